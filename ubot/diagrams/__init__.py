@@ -1,0 +1,1 @@
+"""Builders that compose plants, controllers and planners into Drake ``Diagram``s."""

@@ -1,0 +1,122 @@
+"""``MakeUbotStation``: one or more uBots on a floor as a Drake ``Diagram``.
+
+Modelled on ``MakeHardwareStation`` (RussTedrake/manipulation): a dataclass config
+in, a diagram with named exported ports out.  For each robot ``NAME`` the diagram
+exports:
+
+* inputs ``NAME.actuation`` (feed-forward torques, one per actuator; the wheels are
+  torque driven) and ``NAME.desired_state`` (targets of the implicit PD actuators),
+* outputs ``NAME.state`` and the sensor ports of :class:`~ubot.plant.sensors.UbotSensors`
+  (``NAME.imu_orientation``, ``NAME.imu_angular_velocity``, ``NAME.wheel_encoders``,
+  ``NAME.joint_encoders``, ``NAME.sea_torques``, ``NAME.wrist_wrenches``),
+* ``contact_results`` and ``body_poses`` of the plant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
+
+from ..plant.build import AddGround, AddUbot, UbotModel, plant_config, set_pd_gains
+from ..plant.sensors import UbotSensors
+
+__all__ = ["RobotConfig", "StationConfig", "UbotStation", "MakeUbotStation"]
+
+
+@dataclass
+class RobotConfig:
+    variant: str = "ubot6"
+    name: str | None = None  # model instance name; defaults to the variant
+    pd: bool = True  # implicit PD on every non-wheel actuator
+
+
+@dataclass
+class StationConfig:
+    robots: list[RobotConfig] = field(default_factory=lambda: [RobotConfig()])
+    time_step: float = 1e-3
+    ground_friction: float = 1.0
+    sensors: bool = True
+
+
+@dataclass
+class UbotStation:
+    diagram: object
+    plant: object
+    scene_graph: object
+    models: dict[str, UbotModel]
+    sensors: dict[str, UbotSensors]
+    visualizer: MeshcatVisualizer | None = None
+
+
+def MakeUbotStation(config: StationConfig | None = None, meshcat: Meshcat | None = None) -> UbotStation:
+    """Build the station diagram.
+
+    Args:
+        config: robots, time step and floor; the default is one uBot-6.
+        meshcat: if given, a ``MeshcatVisualizer`` (illustration role) is added.
+    Returns:
+        A :class:`UbotStation` with the built diagram and handles to its parts.
+    """
+    config = StationConfig() if config is None else config
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(plant_config(config.time_step), builder)
+    plant.set_name("plant")
+    models: dict[str, UbotModel] = {}
+    for rc in config.robots:
+        model = AddUbot(plant, rc.variant, rc.name)
+        if model.name in models:
+            raise ValueError(f"StationConfig.robots: two robots are named '{model.name}'; set RobotConfig.name")
+        if rc.pd:
+            set_pd_gains(model)
+        models[model.name] = model
+    AddGround(plant, config.ground_friction)
+    plant.Finalize()
+
+    sensors: dict[str, UbotSensors] = {}
+    for name, model in models.items():
+        builder.ExportInput(plant.get_actuation_input_port(model.instance), f"{name}.actuation")
+        builder.ExportInput(plant.get_desired_state_input_port(model.instance), f"{name}.desired_state")
+        builder.ExportOutput(plant.get_state_output_port(model.instance), f"{name}.state")
+        if config.sensors:
+            s = builder.AddNamedSystem(f"{name}.sensors", UbotSensors(model))
+            s.connect(builder)
+            for i in range(s.num_output_ports()):
+                port = s.get_output_port(i)
+                builder.ExportOutput(port, f"{name}.{port.get_name()}")
+            sensors[name] = s
+    builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+    builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+    visualizer = None
+    if meshcat is not None:
+        visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration, prefix="ubot"))
+    diagram = builder.Build()
+    diagram.set_name("ubot_station")
+    return UbotStation(diagram, plant, scene_graph, models, sensors, visualizer)
+
+
+def hold_inputs(station: UbotStation, context, targets: dict[str, np.ndarray] | None = None) -> None:
+    """Fix every robot's actuation to zero and its PD targets to ``targets[name]`` (or
+    the current positions), so a diagram can be simulated with nothing connected."""
+    plant = station.plant
+    plant_context = plant.GetMyContextFromRoot(context)
+    for name, model in station.models.items():
+        d = station.diagram
+        d.GetInputPort(f"{name}.actuation").FixValue(context, np.zeros(plant.num_actuated_dofs(model.instance)))
+        port = d.GetInputPort(f"{name}.desired_state")
+        x_des = targets[name] if targets and name in targets else pd_targets(model, plant_context)
+        port.FixValue(context, x_des)
+
+
+def pd_targets(model: UbotModel, plant_context) -> np.ndarray:
+    """Desired state [q; v] (one entry per actuator of ``model``, in actuator order) that
+    holds every joint at its current angle; entries of torque-driven actuators are ignored."""
+    plant = model.plant
+    q = plant.GetPositions(plant_context)
+    joints = [plant.get_joint_actuator(i).joint() for i in plant.GetJointActuatorIndices(model.instance)]
+    return np.concatenate([[q[j.position_start()] for j in joints], np.zeros(len(joints))])

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
@@ -33,6 +33,9 @@ class RobotConfig:
     variant: str = "ubot6"
     name: str | None = None  # model instance name; defaults to the variant
     pd: bool = True  # implicit PD on every non-wheel actuator
+    #: Weld the base to the world at this pose [x, y, z, roll, pitch, yaw] instead of
+    #: leaving it floating (arm studies, SEA checks).
+    weld_base: list[float] | None = None
 
 
 @dataclass
@@ -73,6 +76,10 @@ def MakeUbotStation(config: StationConfig | None = None, meshcat: Meshcat | None
             raise ValueError(f"StationConfig.robots: two robots are named '{model.name}'; set RobotConfig.name")
         if rc.pd:
             set_pd_gains(model)
+        if rc.weld_base is not None:
+            x, y, z, r, p, yaw = rc.weld_base
+            plant.WeldFrames(plant.world_frame(), model.base.body_frame(),
+                             RigidTransform(RollPitchYaw(r, p, yaw), [x, y, z]))
         models[model.name] = model
     AddGround(plant, config.ground_friction)
     plant.Finalize()

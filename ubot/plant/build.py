@@ -17,13 +17,14 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (AddMultibodyPlant, CoulombFriction, MultibodyPlant,
                                      MultibodyPlantConfig)
-from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains, RevoluteJoint
+from pydrake.multibody.tree import (ForceElementIndex, ModelInstanceIndex, PdControllerGains,
+                                    RevoluteJoint, RevoluteSpring)
 
 from .generate import describe
 from .layout import Layout, layout_for
 from .specs import RobotSpec, get_spec
 
-__all__ = ["plant_config", "AddUbot", "AddGround", "UbotModel", "set_pd_gains", "default_pd_gains",
+__all__ = ["revolute_springs", "plant_config", "AddUbot", "AddGround", "UbotModel", "set_pd_gains", "default_pd_gains",
            "make_plant"]
 
 
@@ -99,6 +100,16 @@ class UbotModel:
         if name in self.sea_joints:
             q += self.spring_joint(name).get_angle(context)
         return q
+
+
+def revolute_springs(plant: MultibodyPlant) -> dict[str, RevoluteSpring]:
+    """Every ``RevoluteSpring`` of the plant, by the name of its joint."""
+    out = {}
+    for i in range(plant.num_force_elements()):
+        element = plant.get_force_element(ForceElementIndex(i))
+        if isinstance(element, RevoluteSpring):
+            out[element.joint().name()] = element
+    return out
 
 
 def AddUbot(plant: MultibodyPlant, variant: str | RobotSpec = "ubot6", name: str | None = None) -> UbotModel:

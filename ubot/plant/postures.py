@@ -33,6 +33,9 @@ __all__ = ["Posture", "POSTURES", "posture", "apply_posture", "eq_3_1", "SHOULDE
 #: Eq. 3.1's safety distance: h = H - 0.12 m.
 SHOULDER_SAFETY = 0.12
 
+#: Shoulder pitch (negative: adduction) of the supporting arm in the elbow tripod.
+TRIPOD_ADDUCTION = math.radians(-25.0)
+
 POSTURES = ("balancing", "three_point_hand_left", "three_point_hand_right", "three_point_elbow_left",
             "three_point_elbow_right", "four_point_hand", "four_point_elbow", "prone")
 
@@ -116,7 +119,8 @@ def posture(model: UbotModel, name: str, body_height: float | None = None) -> Po
 
     if "elbow" in name:
         lo_h, hi_h = lay.body_height_range
-        H = max(0.30, lo_h) if body_height is None else float(body_height)
+        default = max(0.30, lo_h)
+        H = default if body_height is None else float(body_height)
         if not (math.isfinite(H) and lo_h - 1e-9 <= H <= hi_h + 1e-9):
             raise ValueError(f"posture '{name}': body_height = {H} m is outside {model.variant}'s "
                              f"range [{lo_h}, {hi_h}] m (Sec. 3.3.2.1)")
@@ -130,6 +134,13 @@ def posture(model: UbotModel, name: str, body_height: float | None = None) -> Po
                 q.update({f"{side}_shoulder_roll": theta1, f"{side}_elbow": theta4})
             else:  # free arm lifted back over the body: keeps the ZMP inside the tripod
                 q.update({f"{side}_shoulder_roll": alpha - math.radians(100.0), f"{side}_elbow": 0.0})
+        if len(sides) == 1:
+            # Tripod (Sec. 3.2.3): adduct the supporting arm so its elbow wheel comes in
+            # under the centre of mass, then roll the shoulder until the wheel meets the floor.
+            side = sides[0]
+            q[f"{side}_shoulder_pitch"] = TRIPOD_ADDUCTION
+            theta1 = _roll_onto_floor(model, q, alpha, side, "elbow_wheel", bracket=(theta1 - 0.6, theta1 + 0.3))
+            q[f"{side}_shoulder_roll"] = theta1
         q.update(_head(model, alpha))
         contacts = wheels | {f"{s}_elbow_wheel_collision" for s in sides}
         return Posture(name, alpha, r1, q, frozenset(contacts), body_height=H,
@@ -140,7 +151,9 @@ def posture(model: UbotModel, name: str, body_height: float | None = None) -> Po
     sides = SIDES if name == "four_point_hand" else (name.rsplit("_", 1)[1],)
     for side in SIDES:
         q.update({f"{side}_elbow": 0.0 if side in sides else 1.5})
-    theta1 = _hand_roll_on_floor(model, q, pitch, sides[0])
+    # From straight down along the body (theta1 = 0) the hand is below the floor;
+    # swinging forward it rises: the first crossing is the stance.
+    theta1 = _roll_onto_floor(model, q, pitch, sides[0], "hand", bracket=(0.0, math.pi / 2 + pitch))
     for side in SIDES:
         q[f"{side}_shoulder_roll"] = theta1 if side in sides else pitch + 0.2
     q.update(_head(model, pitch))
@@ -148,11 +161,16 @@ def posture(model: UbotModel, name: str, body_height: float | None = None) -> Po
     return Posture(name, pitch, r1, q, frozenset(contacts))
 
 
-def apply_posture(model: UbotModel, context, p: Posture) -> None:
-    """Write ``p`` into a plant context (positions; velocities zeroed)."""
+def apply_posture(model: UbotModel, context, p: Posture, X_WO: RigidTransform | None = None) -> None:
+    """Write ``p`` into a plant context (positions; velocities zeroed).
+
+    ``X_WO`` places the posture's origin (the point on the floor under the axle) in the
+    world; by default it is the world origin.  A welded base keeps its weld pose.
+    """
     plant = model.plant
     plant.SetVelocities(context, model.instance, np.zeros(plant.num_velocities(model.instance)))
-    plant.SetFreeBodyPose(context, model.base, p.X_WB)
+    if model.base.is_floating_base_body():
+        plant.SetFreeBodyPose(context, model.base, p.X_WB if X_WO is None else X_WO @ p.X_WB)
     model.set_joint_positions(context, p.joints)
     for side in SIDES:
         model.joint(f"{side}_wheel").set_angle(context, 0.0)
@@ -180,20 +198,28 @@ def _balance_pitch(model: UbotModel, q: dict[str, float]) -> float:
     return brentq(com_x, -0.5, 0.5, xtol=1e-10)
 
 
-def _hand_roll_on_floor(model: UbotModel, q: dict[str, float], pitch: float, side: str) -> float:
-    """Shoulder roll that brings ``side``'s hand sphere onto the floor."""
+def _roll_onto_floor(model: UbotModel, q: dict[str, float], pitch: float, side: str, part: str,
+                     bracket: tuple[float, float]) -> float:
+    """Shoulder roll that brings ``side``'s ``part`` ("hand" or "elbow_wheel") onto the floor.
+
+    The lowest point of the hand sphere is its centre minus its radius; that of an elbow
+    wheel (a cylinder of radius r with unit axis a) is its centre minus r * sqrt(1 - a_z^2).
+    """
     ctx = _scratch(model)
     plant = model.plant
-    rh = model.layout.hand_radius
+    lay = model.layout
 
     def low(theta1: float) -> float:
         plant.SetFreeBodyPose(ctx, model.base, RigidTransform(RotationMatrix.MakeYRotation(pitch),
-                                                              [0, 0, model.layout.wheel_radius]))
+                                                              [0, 0, lay.wheel_radius]))
         model.set_joint_positions(ctx, {**q, f"{side}_shoulder_roll": theta1})
-        hand = model.body(f"{side}_hand")
-        centre = plant.CalcPointsPositions(ctx, hand.body_frame(), [0.0, 0.0, -rh], plant.world_frame())
-        return float(centre[2, 0] - rh)
+        if part == "hand":
+            hand = model.body(f"{side}_hand")
+            centre = plant.CalcPointsPositions(ctx, hand.body_frame(), [0.0, 0.0, -lay.hand_radius],
+                                               plant.world_frame())
+            return float(centre[2, 0] - lay.hand_radius)
+        X = plant.EvalBodyPoseInWorld(ctx, model.body(f"{side}_elbow_wheel_link"))
+        a_z = X.rotation().matrix()[2, 1]  # the wheel axle is its link's y axis
+        return float(X.translation()[2] - lay.elbow_wheel_radius * math.sqrt(max(0.0, 1 - a_z * a_z)))
 
-    # From straight down along the body (theta1 = 0) the hand is below the floor;
-    # swinging forward it rises: the first crossing is the stance.
-    return brentq(low, 0.0, math.pi / 2 + pitch, xtol=1e-10)
+    return brentq(low, *bracket, xtol=1e-10)

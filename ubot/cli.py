@@ -1,0 +1,140 @@
+"""The ``ubot`` command line: ``ubot --help`` lists the subcommands."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from .plant.specs import VARIANTS
+
+__all__ = ["main"]
+
+
+def _variant(parser: argparse.ArgumentParser, default: str = "ubot6") -> None:
+    parser.add_argument("--variant", choices=sorted(VARIANTS), default=default,
+                        help=f"which robot (default: {default})")
+
+
+def cmd_demo(args) -> int:
+    from .demo import run_demo
+
+    return run_demo(Path(args.out), serve=args.serve)
+
+
+def cmd_view(args) -> int:
+    from pydrake.systems.analysis import Simulator
+
+    from .diagrams.station import MakeUbotStation, RobotConfig, StationConfig, hold_inputs
+    from .diagrams.visualize import start_meshcat, write_static_html
+    from .plant.postures import apply_posture, posture
+
+    meshcat = start_meshcat(args.port)
+    station = MakeUbotStation(StationConfig(robots=[RobotConfig(args.variant)], sensors=False), meshcat)
+    model = station.models[args.variant]
+    context = station.diagram.CreateDefaultContext()
+    plant_context = station.plant.GetMyMutableContextFromRoot(context)
+    apply_posture(model, plant_context, posture(model, args.posture, args.body_height))
+    if args.simulate > 0:
+        hold_inputs(station, context)
+        station.visualizer.StartRecording()
+        Simulator(station.diagram, context).AdvanceTo(args.simulate)
+        station.visualizer.StopRecording()
+        station.visualizer.PublishRecording()
+    else:
+        station.diagram.ForcedPublish(context)
+    if args.html:
+        path = write_static_html(meshcat, args.html)
+        print(f"wrote {path} ({args.variant}, posture {args.posture})")
+        return 0
+    print(f"MeshCat: {meshcat.web_url()}  ({args.variant}, posture {args.posture}); Ctrl-C to stop", flush=True)
+    try:
+        deadline = time.monotonic() + args.duration if args.duration else None
+        while deadline is None or time.monotonic() < deadline:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+def cmd_export(args) -> int:
+    from .diagrams.visualize import atomic_write_text
+    from .plant.generate import describe
+
+    robot = describe(args.variant)
+    text = robot.to_urdf() if args.format == "urdf" else robot.to_sdf()
+    path = atomic_write_text(args.output, text)
+    print(f"wrote {path}: {args.variant} as {args.format.upper()}, {len(robot.links)} links, "
+          f"{len(robot.joints)} joints")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from .bench import run_benchmark
+
+    return run_benchmark(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ubot",
+        description="uBot-6 / uBot-7 in Drake: models, simulation, MeshCat views and benchmarks "
+                    "(after Ruiken 2017, Belief-Space Planning for Resourceful Manipulation and Mobility).")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("demo", help="the main job: both robots in every named posture, as a MeshCat page",
+                       description="Build uBot-6 and uBot-7, put each through every named posture "
+                                   "(Sec. 3.2) and write a standalone MeshCat page.")
+    p.add_argument("--out", default="out/demo.html", help="page to write (default: out/demo.html)")
+    p.add_argument("--serve", type=float, default=0.0, metavar="SECONDS",
+                   help="also keep the live MeshCat server up this long")
+    p.set_defaults(func=cmd_demo)
+
+    from .plant.postures import POSTURES
+
+    p = sub.add_parser("view", help="show one robot in one posture in MeshCat",
+                       description="Serve MeshCat (prints its URL) with the robot in a named posture, "
+                                   "or with --html write a standalone page instead.")
+    _variant(p)
+    p.add_argument("--posture", choices=POSTURES, default="balancing", help="named posture (Sec. 3.2)")
+    p.add_argument("--body-height", type=float, default=None, metavar="H",
+                   help="body height H [m] for the elbow stances (Eq. 3.1)")
+    p.add_argument("--simulate", type=float, default=0.0, metavar="SECONDS",
+                   help="simulate this long with the posture held by the joint PD (a recording)")
+    p.add_argument("--html", metavar="FILE", help="write a standalone page instead of serving")
+    p.add_argument("--port", type=int, default=None, help="MeshCat port (default: any free port)")
+    p.add_argument("--duration", type=float, default=0.0, metavar="SECONDS",
+                   help="serve this long, then exit (default: until Ctrl-C)")
+    p.set_defaults(func=cmd_view)
+
+    p = sub.add_parser("export", help="write the generated robot model as URDF or SDFormat",
+                       description="Write the model generated from Tables 3.1/3.2 for other tools. "
+                                   "SDFormat carries the SEA springs; URDF has no joint springs.")
+    _variant(p)
+    p.add_argument("--format", choices=("urdf", "sdf"), default="sdf", help="file format (default: sdf)")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="file to write")
+    p.set_defaults(func=cmd_export)
+
+    from .bench import add_bench_parsers
+
+    p = sub.add_parser("bench", help="benchmarks; 'ubot bench NAME --help' documents each",
+                       description="Run a benchmark: prints a table and, with --json FILE, writes the "
+                                   "same figures as one flat JSON object.")
+    add_bench_parsers(p)
+    p.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, OSError) as exc:
+        print(f"ubot {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

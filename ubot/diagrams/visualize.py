@@ -11,9 +11,16 @@ from pydrake.geometry import Meshcat, MeshcatParams
 __all__ = ["start_meshcat", "write_static_html", "atomic_write_text"]
 
 
-def start_meshcat(port: int | None = None) -> Meshcat:
-    """A MeshCat server; ``port=None`` lets the OS pick a free port (no clashes in tests)."""
-    return Meshcat(MeshcatParams(port=0 if port is None else port))
+def start_meshcat(port: int | None = None, camera=((2.2, -2.6, 1.4), (0.0, 0.0, 0.35))) -> Meshcat:
+    """A MeshCat server; ``port=None`` lets the OS pick a free port (no clashes in tests).
+
+    ``camera`` is (position, target) in world coordinates; the default frames a robot
+    standing at the origin.
+    """
+    meshcat = Meshcat(MeshcatParams(port=0 if port is None else port))
+    if camera is not None:
+        meshcat.SetCameraPose(camera_in_world=list(camera[0]), target_in_world=list(camera[1]))
+    return meshcat
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:

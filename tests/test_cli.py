@@ -1,0 +1,63 @@
+"""The ``ubot`` command line: export, view --html, bench --json, errors."""
+
+import json
+
+import pytest
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+
+from ubot.bench import plant as bench_plant
+from ubot.cli import build_parser, main
+from ubot.diagrams.visualize import start_meshcat
+
+
+@pytest.mark.parametrize("fmt", ["urdf", "sdf"])
+def test_export_writes_a_model_drake_parses_strictly(tmp_path, fmt, capsys):
+    out = tmp_path / f"ubot7.{fmt}"
+    assert main(["export", "--variant", "ubot7", "--format", fmt, "-o", str(out)]) == 0
+    plant = MultibodyPlant(1e-3)
+    parser = Parser(plant)
+    parser.SetStrictParsing()
+    parser.AddModels(str(out))
+    plant.Finalize()
+    assert plant.num_actuators() == 14
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_export_to_a_directory_fails_cleanly(tmp_path, capsys):
+    assert main(["export", "--variant", "ubot6", "-o", str(tmp_path)]) == 2
+    assert "is a directory" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == [], "nothing half-written left behind"
+
+
+def test_view_html_writes_a_standalone_page(tmp_path):
+    out = tmp_path / "prone.html"
+    assert main(["view", "--variant", "ubot6", "--posture", "prone", "--html", str(out)]) == 0
+    html = out.read_text()
+    assert html.lstrip().startswith("<!DOCTYPE html>") and "Drake MeshCat" in html
+    # the page embeds the robot's scene: much more than an empty MeshCat page
+    empty = start_meshcat().StaticHtml()
+    assert len(html) > len(empty) + 20_000
+
+
+def test_bench_plant_json_has_documented_keys(tmp_path, capsys):
+    out = tmp_path / "plant.json"
+    assert main(["bench", "plant", "--duration", "0.2", "--json", str(out)]) == 0
+    figures = json.loads(out.read_text())
+    assert set(figures) == set(bench_plant.KEYS)
+    assert all(figures[k] > 0 for k in figures if k.endswith("_rtf"))
+    table = capsys.readouterr().out
+    assert "real-time factor" in table and "prone" in table
+
+
+def test_bench_help_documents_json_keys(capsys):
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["bench", "plant", "--help"])
+    text = capsys.readouterr().out
+    for key in bench_plant.KEYS:
+        assert key in text
+
+
+def test_bad_duration_is_an_error(capsys):
+    assert main(["bench", "plant", "--duration", "-1"]) == 2
+    assert "--duration" in capsys.readouterr().err

@@ -9,7 +9,8 @@ exports:
 * outputs ``NAME.state`` and the sensor ports of :class:`~ubot.plant.sensors.UbotSensors`
   (``NAME.imu_orientation``, ``NAME.imu_angular_velocity``, ``NAME.wheel_encoders``,
   ``NAME.joint_encoders``, ``NAME.sea_torques``, ``NAME.wrist_wrenches``),
-* ``contact_results`` and ``body_poses`` of the plant.
+* ``contact_results`` and ``body_poses`` of the plant, and the plant's
+  ``applied_spatial_force`` input (pushes; may be left unconnected).
 """
 
 from __future__ import annotations
@@ -96,6 +97,7 @@ def MakeUbotStation(config: StationConfig | None = None, meshcat: Meshcat | None
                 port = s.get_output_port(i)
                 builder.ExportOutput(port, f"{name}.{port.get_name()}")
             sensors[name] = s
+    builder.ExportInput(plant.get_applied_spatial_force_input_port(), "applied_spatial_force")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     visualizer = None

@@ -1,0 +1,314 @@
+"""The balancing scenario (Sec. 3.2.4, 3.3.1, 3.4) as one Drake ``Diagram``.
+
+``MakeBalancingDiagram(scenario, meshcat=None)`` wires
+
+    station (plant + sensors) -> BalanceEstimator -> controller (LQR or MPC) -> wheels
+                     joint encoders -> ComCompensator -^
+    command schedule (v, omega) -^        arm trajectory -> implicit-PD targets
+    pushes (ExternallyAppliedSpatialForce at the COM height) -> plant
+
+and logs the planar state, the wheel torques, the set-point and the robot state.
+``simulate_balance`` runs it and returns a :class:`BalanceResult` with the summary
+figures the tests and ``ubot bench balance`` use.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput, MatrixGain, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from ..plant.postures import apply_posture, posture
+from ..systems.balancer import BalanceWeights, LqrBalancer
+from ..systems.com_compensator import ComCompensator
+from ..systems.estimation import BalanceEstimator
+from .station import MakeUbotStation, RobotConfig, StationConfig, pd_targets
+
+__all__ = ["BalanceScenario", "BalancingDiagram", "BalanceResult", "MakeBalancingDiagram",
+           "simulate_balance", "PushSource", "FALL_PITCH"]
+
+#: A pitch error beyond this [rad] from the set-point counts as a fall.
+FALL_PITCH = 0.7
+
+
+@dataclass
+class BalanceScenario:
+    """One balancing experiment.
+
+    ``commands``: (t, v [m/s], omega [rad/s]) held from t on.  ``pushes``: (t, force [N]
+    forward, duration [s]) applied at the COM height.  ``arm_motion``: (t, shoulder roll
+    [rad]) knots for both arms (cubic moves, at rest at every knot).
+    """
+
+    variant: str = "ubot6"
+    controller: str = "lqr"  # "lqr" or "mpc"
+    duration: float = 3.0
+    commands: list = field(default_factory=lambda: [(0.0, 0.0, 0.0)])
+    pushes: list = field(default_factory=list)
+    arm_motion: list | None = None
+    initial_tilt_deg: float = 0.0
+    compensator: bool = True
+    weights: BalanceWeights = field(default_factory=BalanceWeights)
+    mpc_period: float = 0.01
+    mpc_horizon: int = 50
+    log_period: float = 0.005
+
+    def validate(self) -> None:
+        if self.controller not in ("lqr", "mpc"):
+            raise ValueError(f"BalanceScenario.controller = {self.controller!r}: choose 'lqr' or 'mpc'")
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(f"BalanceScenario.duration = {self.duration!r} must be > 0 s")
+        times = [c[0] for c in self.commands]
+        if not self.commands or times != sorted(times) or times[0] != 0.0:
+            raise ValueError(f"BalanceScenario.commands = {self.commands!r}: (t, v, omega) rows with "
+                             "increasing t starting at 0")
+        for t, f, d in self.pushes:
+            if not (d > 0 and math.isfinite(f)):
+                raise ValueError(f"BalanceScenario.pushes: push ({t}, {f}, {d}) needs a finite force "
+                                 "and a duration > 0")
+
+
+class PushSource(LeafSystem):
+    """Pushes as ``ExternallyAppliedSpatialForce``s on the base at a point of it (world +x)."""
+
+    def __init__(self, body_index, point_in_body, pushes):
+        super().__init__()
+        self._body, self._point, self._pushes = body_index, np.asarray(point_in_body, float), list(pushes)
+        self.DeclareAbstractOutputPort("forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+                                       self._calc)
+
+    def _calc(self, context, output) -> None:
+        t = context.get_time()
+        force = sum(f for t0, f, d in self._pushes if t0 <= t < t0 + d)
+        applied = ExternallyAppliedSpatialForce()
+        applied.body_index = self._body
+        applied.p_BoBq_B = self._point
+        applied.F_Bq_W = SpatialForce(tau=np.zeros(3), f=[float(force), 0.0, 0.0])
+        output.set_value([applied])
+
+
+@dataclass
+class BalancingDiagram:
+    diagram: object
+    station: object
+    controller: object
+    compensator: ComCompensator
+    loggers: dict
+    initial_joints: dict
+    model: object
+
+
+def _arm_targets(model, plant_context, arm_motion, duration):
+    """Desired state [q; v] of every actuator over time: hold, plus the arm knots."""
+    q0 = pd_targets(model, plant_context)[: len(model.actuated_joints)]
+    names = [model.plant.get_joint_actuator(i).joint().name()
+             for i in model.plant.GetJointActuatorIndices(model.instance)]
+    if not arm_motion:
+        return PiecewisePolynomial(np.column_stack([q0]))
+    times = [0.0] + [t for t, _ in arm_motion]
+    if times != sorted(times) or len(set(times)) != len(times):
+        raise ValueError(f"arm_motion = {arm_motion!r}: knot times must increase after 0")
+    knots = []
+    for k, t in enumerate(times):
+        q = q0.copy()
+        if k > 0:
+            for side in ("left", "right"):
+                q[names.index(f"{side}_shoulder_roll")] = arm_motion[k - 1][1]
+        knots.append(q)
+    if times[-1] < duration:
+        times.append(duration)
+        knots.append(knots[-1])
+    # Hermite cubics with zero velocity at every knot: each move starts and ends at rest
+    # and never overshoots its knots (a C2 spline through hold knots would ring).
+    knots = np.column_stack(knots)
+    return PiecewisePolynomial.CubicHermite(times, knots, np.zeros_like(knots))
+
+
+def MakeBalancingDiagram(scenario: BalanceScenario, meshcat=None) -> BalancingDiagram:
+    """Build the balancing diagram for ``scenario`` (see the module docstring).
+
+    Returns a :class:`BalancingDiagram` whose ``diagram`` exports ``ubot.planar_state``,
+    ``ubot.wheel_torque`` and ``ubot.pitch_setpoint``.
+    """
+    scenario.validate()
+    builder = DiagramBuilder()
+    station = MakeUbotStation(StationConfig(robots=[RobotConfig(scenario.variant, name="ubot")]), meshcat)
+    builder.AddNamedSystem("station", station.diagram)
+    sd = station.diagram
+    model = station.models["ubot"]
+    plant = station.plant
+    lay = model.layout
+
+    # Initial configuration: the balancing posture (needed for targets and set-points).
+    scratch = plant.CreateDefaultContext()
+    apply_posture(model, scratch, posture(model, "balancing"))
+    names = station.sensors["ubot"].joint_names
+    initial_joints = {n: model.joint_output_angle(scratch, n) for n in names}
+
+    estimator = builder.AddNamedSystem("estimator", BalanceEstimator(lay.wheel_radius, lay.wheel_track_half))
+    for port in ("imu_orientation", "imu_angular_velocity", "wheel_encoders"):
+        builder.Connect(sd.GetOutputPort(f"ubot.{port}"), estimator.GetInputPort(port))
+    compensator = builder.AddNamedSystem("compensator", ComCompensator(
+        model, names, initial_joints, enabled=scenario.compensator))
+    builder.Connect(sd.GetOutputPort("ubot.joint_encoders"), compensator.GetInputPort("joint_encoders"))
+
+    tau_max = model.spec.joint("left_wheel").continuous_torque
+    if scenario.controller == "lqr":
+        controller = LqrBalancer(tau_max, scenario.weights)
+    else:
+        from ..systems.balance_mpc import MpcBalancer
+
+        controller = MpcBalancer(tau_max, scenario.weights, period=scenario.mpc_period,
+                                 horizon=scenario.mpc_horizon)
+    builder.AddNamedSystem("controller", controller)
+    builder.Connect(estimator.GetOutputPort("planar_state"), controller.GetInputPort("planar_state"))
+    builder.Connect(compensator.GetOutputPort("planar_params"), controller.GetInputPort("planar_params"))
+    builder.Connect(compensator.GetOutputPort("pitch_setpoint"), controller.GetInputPort("pitch_setpoint"))
+
+    times = [c[0] for c in scenario.commands]
+    values = np.array([[c[1], c[2]] for c in scenario.commands]).T
+    if len(times) == 1:
+        times, values = [0.0, max(scenario.duration, 1e-3)], np.column_stack([values[:, 0], values[:, 0]])
+    else:
+        times, values = times + [max(scenario.duration, times[-1] + 1e-3)], np.column_stack([values, values[:, -1]])
+    command = builder.AddNamedSystem("command", TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, values)))
+    builder.Connect(command.get_output_port(), controller.GetInputPort("command"))
+
+    actuators = [plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices(model.instance)]
+    S = np.zeros((len(actuators), 2))
+    S[actuators.index("left_wheel"), 0] = 1.0
+    S[actuators.index("right_wheel"), 1] = 1.0
+    to_actuation = builder.AddNamedSystem("wheel_to_actuation", MatrixGain(S))
+    builder.Connect(controller.GetOutputPort("wheel_torque"), to_actuation.get_input_port())
+    builder.Connect(to_actuation.get_output_port(), sd.GetInputPort("ubot.actuation"))
+
+    targets = builder.AddNamedSystem("arm_targets", TrajectorySource(
+        _arm_targets(model, scratch, scenario.arm_motion, scenario.duration), output_derivative_order=1))
+    builder.Connect(targets.get_output_port(), sd.GetInputPort("ubot.desired_state"))
+
+    if scenario.pushes:
+        com = plant.CalcCenterOfMassPositionInWorld(scratch, [model.instance])
+        X_WB = plant.EvalBodyPoseInWorld(scratch, model.base)
+        point_B = X_WB.inverse() @ np.array([0.0, 0.0, com[2]])  # on the body axis, at COM height
+        push = builder.AddNamedSystem("pushes", PushSource(model.base.index(), point_B, scenario.pushes))
+        builder.Connect(push.get_output_port(), sd.GetInputPort("applied_spatial_force"))
+
+    builder.ExportOutput(estimator.GetOutputPort("planar_state"), "ubot.planar_state")
+    builder.ExportOutput(controller.GetOutputPort("wheel_torque"), "ubot.wheel_torque")
+    builder.ExportOutput(compensator.GetOutputPort("pitch_setpoint"), "ubot.pitch_setpoint")
+    dt = scenario.log_period
+    loggers = {
+        "planar_state": LogVectorOutput(estimator.GetOutputPort("planar_state"), builder, dt),
+        "wheel_torque": LogVectorOutput(controller.GetOutputPort("wheel_torque"), builder, dt),
+        "pitch_setpoint": LogVectorOutput(compensator.GetOutputPort("pitch_setpoint"), builder, dt),
+        "state": LogVectorOutput(sd.GetOutputPort("ubot.state"), builder, dt),
+    }
+    diagram = builder.Build()
+    diagram.set_name(f"balancing_{scenario.variant}_{scenario.controller}")
+    return BalancingDiagram(diagram, station, controller, compensator, loggers, initial_joints, model)
+
+
+@dataclass
+class BalanceResult:
+    scenario: BalanceScenario
+    t: np.ndarray
+    planar_state: np.ndarray  # 6 x T
+    wheel_torque: np.ndarray  # 2 x T
+    pitch_setpoint: np.ndarray  # T
+    base_xy: np.ndarray  # 2 x T, world
+    robot_state: np.ndarray  # the robot's [q; v] (instance order) x T
+    wall_time: float
+    fell: bool
+    controller_stats: dict
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.scenario.duration / self.wall_time
+
+    @property
+    def pitch_error(self) -> np.ndarray:
+        return self.planar_state[1] - self.pitch_setpoint
+
+    @property
+    def drift(self) -> float:
+        """Largest horizontal distance of the base from where it started [m]."""
+        return float(np.max(np.linalg.norm(self.base_xy - self.base_xy[:, :1], axis=0)))
+
+    def settle_time(self, tol_deg: float = 0.5) -> float:
+        """First time after which |pitch error| stays below ``tol_deg`` (inf if never)."""
+        bad = np.nonzero(np.abs(self.pitch_error) > math.radians(tol_deg))[0]
+        if len(bad) == 0:
+            return 0.0
+        if bad[-1] == len(self.t) - 1:
+            return math.inf
+        return float(self.t[bad[-1] + 1])
+
+    def mean_speed(self, t0: float, t1: float) -> float:
+        m = (self.t >= t0) & (self.t <= t1)
+        return float(np.mean(self.planar_state[3, m]))
+
+    def mean_yaw_rate(self, t0: float, t1: float) -> float:
+        m = (self.t >= t0) & (self.t <= t1)
+        return float(np.mean(self.planar_state[5, m]))
+
+    def summary(self) -> dict:
+        return {"fell": self.fell, "max_abs_pitch_error_deg": float(np.degrees(np.max(np.abs(self.pitch_error)))),
+                "drift_m": self.drift, "settle_time_s": self.settle_time(),
+                "max_abs_torque_Nm": float(np.max(np.abs(self.wheel_torque))),
+                "real_time_factor": self.real_time_factor}
+
+
+def simulate_balance(scenario: BalanceScenario, meshcat=None, record: bool = False) -> BalanceResult:
+    """Build, initialise (balancing posture, optional tilt) and simulate ``scenario``."""
+    bd = MakeBalancingDiagram(scenario, meshcat)
+    model, plant = bd.model, bd.station.plant
+    context = bd.diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    p = posture(model, "balancing")
+    apply_posture(model, plant_context, p)
+    if scenario.initial_tilt_deg:
+        tilt = math.radians(scenario.initial_tilt_deg)
+        plant.SetFreeBodyPose(plant_context, model.base,
+                              RigidTransform(RotationMatrix.MakeYRotation(p.base_pitch + tilt), [0, 0, p.base_height]))
+    simulator = Simulator(bd.diagram, context)
+    vis = bd.station.visualizer
+    if record and vis is not None:
+        vis.StartRecording(set_transforms_while_recording=False)
+    simulator.Initialize()
+    start = time.perf_counter()
+    fell = False
+    t, step = 0.0, 0.25
+    while t < scenario.duration - 1e-9:
+        t = min(scenario.duration, t + step)
+        simulator.AdvanceTo(t)
+        s = bd.diagram.GetOutputPort("ubot.planar_state").Eval(context)
+        sp = bd.diagram.GetOutputPort("ubot.pitch_setpoint").Eval(context)
+        if abs(s[1] - sp[0]) > FALL_PITCH:
+            fell = True
+            break
+    wall = time.perf_counter() - start
+    if record and vis is not None:
+        vis.StopRecording()
+        vis.PublishRecording()
+    logs = {k: lg.FindLog(context) for k, lg in bd.loggers.items()}
+    ts = logs["planar_state"].sample_times()
+    states = logs["state"].data()
+    scratch = plant.CreateDefaultContext()
+    xy = np.zeros((2, states.shape[1]))
+    for k in range(states.shape[1]):
+        plant.SetPositionsAndVelocities(scratch, model.instance, states[:, k])
+        xy[:, k] = plant.EvalBodyPoseInWorld(scratch, model.base).translation()[:2]
+    n = min(len(ts), states.shape[1], logs["wheel_torque"].data().shape[1], logs["pitch_setpoint"].data().shape[1])
+    stats = getattr(bd.controller, "stats", lambda: {})()
+    return BalanceResult(scenario, ts[:n], logs["planar_state"].data()[:, :n], logs["wheel_torque"].data()[:, :n],
+                         logs["pitch_setpoint"].data()[0, :n], xy[:, :n], states[:, :n], wall, fell, stats)

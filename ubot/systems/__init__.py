@@ -1,0 +1,1 @@
+"""Drake ``LeafSystem``s: balancing (LQR, centre-of-mass compensation), estimation, ..."""

@@ -1,0 +1,139 @@
+"""Balancing controllers as Drake ``LeafSystem``s: the shared frame and the LQR.
+
+Both the LQR (:class:`LqrBalancer`, Sec. 3.2.4: "an LQR ... controls the balancing at
+1 kHz") and the MPC (:class:`ubot.systems.balance_mpc.MpcBalancer`) are
+:class:`BalanceController`s with the same ports, so either drops into the same diagram:
+
+* inputs ``planar_state`` (6, from :class:`~ubot.systems.estimation.BalanceEstimator`),
+  ``command`` ``[v, omega]`` (forward speed m/s, yaw rate rad/s), ``planar_params`` and
+  ``pitch_setpoint`` (from :class:`~ubot.systems.com_compensator.ComCompensator`),
+* output ``wheel_torque`` ``[tau_left, tau_right]``, saturated at the continuous wheel
+  torque of Table 3.2.
+
+Commands are clamped to uBot-6's limits, 1.2 m/s and 4.1 rad/s (Sec. 3.3.1), and
+rate-limited (``accel`` m/s^2, ``yaw_accel`` rad/s^2) so that a step in speed does not
+ask for more lean than the wheels can give.  The reference integrates the shaped
+command: ``x_ref += v dt``, ``psi_ref += omega dt``, held within ``max_lag`` of the robot so
+that a blocked robot does not wind up.  While a speed (or turn) is commanded the band is
+``moving_lag``: the balancer then tracks the speed, and a lag built up while leaning into
+the start is not caught up later with a burst of extra speed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.controllers import LinearQuadraticRegulator
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from .planar_model import PlanarParams, linearize_planar
+
+__all__ = ["V_MAX", "OMEGA_MAX", "EXPERIMENT_SPEED", "EXPERIMENT_TURN_RATE", "BalanceWeights",
+           "BalanceController", "LqrBalancer", "design_lqr", "ParamsCache"]
+
+V_MAX = 1.2  # m/s, Sec. 3.3.1
+OMEGA_MAX = 4.1  # rad/s, Sec. 3.3.1
+EXPERIMENT_SPEED = 0.5  # m/s, Sec. 3.3.4.1
+EXPERIMENT_TURN_RATE = 0.6  # rad/s, Sec. 3.3.4.1
+
+
+@dataclass(frozen=True)
+class BalanceWeights:
+    """Diagonal LQR/MPC weights on ``[x, theta, psi, xdot, thetadot, psidot]`` and the torques."""
+
+    q: tuple = (20.0, 60.0, 4.0, 6.0, 2.0, 1.0)
+    r: tuple = (0.6, 0.6)
+
+    @property
+    def Q(self) -> np.ndarray:
+        return np.diag(self.q)
+
+    @property
+    def R(self) -> np.ndarray:
+        return np.diag(self.r)
+
+
+def design_lqr(p: PlanarParams, weights: BalanceWeights = BalanceWeights()) -> np.ndarray:
+    """LQR gain K (2 x 6) of the planar model linearised with Drake at ``p.theta_eq``."""
+    A, B = linearize_planar(p)
+    K, _ = LinearQuadraticRegulator(A, B, weights.Q, weights.R)
+    return np.asarray(K)
+
+
+class ParamsCache:
+    """Recompute a design only when the planar parameters move by more than ``tol``
+    (relative, or 2 mm of COM), so gains follow the arm posture without re-solving every step."""
+
+    def __init__(self, design, tol: float = 0.01):
+        self._design, self._tol = design, tol
+        self._key: np.ndarray | None = None
+        self.value = None
+        self.redesigns = 0
+
+    def get(self, params_vector: np.ndarray):
+        v = np.asarray(params_vector, dtype=float)
+        if self._key is None or np.any(np.abs(v - self._key) > np.maximum(self._tol * np.abs(self._key), 2e-3)):
+            self.value = self._design(PlanarParams.from_vector(v))
+            self._key = v.copy()
+            self.redesigns += 1
+        return self.value
+
+
+class BalanceController(LeafSystem):
+    """Shared ports, command clamping and reference generation (see the module docstring)."""
+
+    def __init__(self, period: float, tau_max: float, max_lag: float = 0.3, moving_lag: float = 0.05,
+                 accel: float = 0.8, yaw_accel: float = 3.0):
+        super().__init__()
+        self.period = float(period)
+        self.tau_max = float(tau_max)
+        self._max_lag, self._moving_lag = max_lag, moving_lag
+        self._dv, self._dw = accel * self.period, yaw_accel * self.period
+        self._state = self.DeclareVectorInputPort("planar_state", 6)
+        self._command = self.DeclareVectorInputPort("command", 2)
+        self._params = self.DeclareVectorInputPort("planar_params", len(PlanarParams.__dataclass_fields__))
+        self._setpoint = self.DeclareVectorInputPort("pitch_setpoint", 2)
+        # discrete state: [tau_l, tau_r, x_ref, psi_ref, initialised, v_shaped, omega_shaped]
+        self._memory = self.DeclareDiscreteState(7)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        self.DeclareVectorOutputPort("wheel_torque", 2, self._output,
+                                     prerequisites_of_calc={self.xd_ticket()})  # no feedthrough
+
+    def _update(self, context, discrete_state) -> None:
+        s = self._state.Eval(context)
+        v, w = self._command.Eval(context)
+        v, w = float(np.clip(v, -V_MAX, V_MAX)), float(np.clip(w, -OMEGA_MAX, OMEGA_MAX))
+        theta_sp, theta_rate = self._setpoint.Eval(context)
+        mem = context.get_discrete_state(self._memory).get_value().copy()
+        if mem[4] == 0.0:  # first update: reference starts where the robot is
+            mem[2], mem[3], mem[4] = s[0], s[2], 1.0
+        v = mem[5] = mem[5] + float(np.clip(v - mem[5], -self._dv, self._dv))
+        w = mem[6] = mem[6] + float(np.clip(w - mem[6], -self._dw, self._dw))
+        lag_x = self._moving_lag if abs(v) > 1e-6 else self._max_lag
+        lag_psi = self._moving_lag if abs(w) > 1e-6 else self._max_lag
+        mem[2] = float(np.clip(mem[2] + v * self.period, s[0] - lag_x, s[0] + lag_x))
+        mem[3] = float(np.clip(mem[3] + w * self.period, s[2] - lag_psi, s[2] + lag_psi))
+        ref = np.array([mem[2], theta_sp, mem[3], v, theta_rate, w])
+        u = self.control(s, ref, self._params.Eval(context), v, w)
+        mem[:2] = np.clip(u, -self.tau_max, self.tau_max)
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(mem)
+
+    def control(self, s, ref, params_vector, v, w) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _output(self, context, output: BasicVector) -> None:
+        output.SetFromVector(context.get_discrete_state(self._memory).get_value()[:2])
+
+
+class LqrBalancer(BalanceController):
+    """``u = -K (s - s_ref)`` at 1 kHz, saturated; K re-designed when the posture moves the COM."""
+
+    def __init__(self, tau_max: float, weights: BalanceWeights = BalanceWeights(), period: float = 1e-3):
+        super().__init__(period, tau_max)
+        self.weights = weights
+        self.gains = ParamsCache(lambda p: design_lqr(p, weights))
+
+    def control(self, s, ref, params_vector, v, w) -> np.ndarray:
+        K = self.gains.get(params_vector)
+        return -K @ (s - ref)

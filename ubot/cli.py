@@ -70,6 +70,54 @@ def cmd_export(args) -> int:
     return 0
 
 
+def parse_push(text: str) -> tuple[float, float, float]:
+    """'60N@1s' or '60N@1s/0.2s' -> (t, force, duration); units optional."""
+    import re
+
+    m = re.fullmatch(r"\s*(-?[0-9.]+)\s*N?\s*@\s*([0-9.]+)\s*s?\s*(?:/\s*([0-9.]+)\s*s?)?\s*", text)
+    if not m:
+        raise argparse.ArgumentTypeError(f"push {text!r}: write FORCE@TIME, e.g. 60N@1s (or 60N@1s/0.1s)")
+    return float(m.group(2)), float(m.group(1)), float(m.group(3) or 0.1)
+
+
+def parse_at(text: str) -> tuple[float, float]:
+    """'0.5@1' -> (t, value)."""
+    try:
+        value, _, t = text.partition("@")
+        return float(t or 0.0), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: write VALUE@TIME, e.g. 0.5@1") from None
+
+
+def cmd_simulate_balance(args) -> int:
+    import math
+
+    from .diagrams.balancing import BalanceScenario, simulate_balance
+    from .diagrams.visualize import start_meshcat, write_static_html
+
+    commands = {0.0: [0.0, 0.0]}
+    for t, v in args.speed or []:
+        commands.setdefault(t, list(commands[max(k for k in commands if k <= t)]))[0] = v
+    for t, w in args.turn or []:
+        commands.setdefault(t, list(commands[max(k for k in commands if k <= t)]))[1] = w
+    rows = [(t, *commands[t]) for t in sorted(commands)]
+    scenario = BalanceScenario(args.variant, args.controller, duration=args.duration, commands=rows,
+                               pushes=list(args.push or []), initial_tilt_deg=args.tilt,
+                               arm_motion=[(0.5, 0.35), (1.5, math.pi / 2)] if args.arms else None,
+                               compensator=not args.no_compensator)
+    meshcat = start_meshcat() if args.html else None
+    result = simulate_balance(scenario, meshcat=meshcat, record=bool(args.html))
+    from .bench import format_table
+
+    summary = result.summary()
+    summary.update({k: v for k, v in result.controller_stats.items()})
+    print(format_table(["figure", "value"], [[k, float(v) if not isinstance(v, bool) else str(v)]
+                                            for k, v in summary.items()]))
+    if args.html:
+        print(f"wrote {write_static_html(meshcat, args.html)}")
+    return 1 if result.fell else 0
+
+
 def cmd_bench(args) -> int:
     from .bench import run_benchmark
 
@@ -115,6 +163,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", choices=("urdf", "sdf"), default="sdf", help="file format (default: sdf)")
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="file to write")
     p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("simulate", help="run a scenario in the full contact simulation",
+                       description="Run a scenario and print its summary; 'ubot simulate balance --help'.")
+    scen = p.add_subparsers(dest="scenario", metavar="SCENARIO", required=True)
+    b = scen.add_parser("balance", help="balancing with the LQR or the MPC (Sec. 3.2.4)",
+                        description="Balance, drive, turn, swing the arms or take pushes; exit 1 if the robot falls.")
+    _variant(b)
+    b.add_argument("--controller", choices=("lqr", "mpc"), default="lqr", help="balancer (default: lqr)")
+    b.add_argument("--duration", type=float, default=4.0, help="simulated seconds (default 4)")
+    b.add_argument("--push", type=parse_push, action="append", metavar="F@T",
+                   help="push of F newtons at T seconds at the COM height, e.g. 60N@1s (repeatable)")
+    b.add_argument("--speed", type=parse_at, action="append", metavar="V@T", help="forward speed V m/s from T s")
+    b.add_argument("--turn", type=parse_at, action="append", metavar="W@T", help="yaw rate W rad/s from T s")
+    b.add_argument("--tilt", type=float, default=0.0, metavar="DEG", help="initial tilt [deg]")
+    b.add_argument("--arms", action="store_true", help="swing both arms forward-horizontal at 0.5-1.5 s")
+    b.add_argument("--no-compensator", action="store_true", help="hold the initial COM set-point")
+    b.add_argument("--html", metavar="FILE", help="record to a standalone MeshCat page")
+    b.set_defaults(func=cmd_simulate_balance)
 
     from .bench import add_bench_parsers
 

@@ -61,6 +61,7 @@ class BalanceScenario:
     weights: BalanceWeights = field(default_factory=BalanceWeights)
     mpc_period: float = 0.01
     mpc_horizon: int = 50
+    mpc_pitch_bound: float = 0.2  # [rad] soft bound on |pitch - set-point|
     log_period: float = 0.005
 
     def validate(self) -> None:
@@ -169,7 +170,7 @@ def MakeBalancingDiagram(scenario: BalanceScenario, meshcat=None) -> BalancingDi
         from ..systems.balance_mpc import MpcBalancer
 
         controller = MpcBalancer(tau_max, scenario.weights, period=scenario.mpc_period,
-                                 horizon=scenario.mpc_horizon)
+                                 horizon=scenario.mpc_horizon, pitch_bound=scenario.mpc_pitch_bound)
     builder.AddNamedSystem("controller", controller)
     builder.Connect(estimator.GetOutputPort("planar_state"), controller.GetInputPort("planar_state"))
     builder.Connect(compensator.GetOutputPort("planar_params"), controller.GetInputPort("planar_params"))

@@ -41,7 +41,7 @@ def blocking(N: int) -> list[int]:
 
 class MpcBalancer(BalanceController):
     def __init__(self, tau_max: float, weights: BalanceWeights = BalanceWeights(), period: float = 0.01,
-                 horizon: int = 50, pitch_bound: float = 0.35, solver: str = "osqp"):
+                 horizon: int = 50, pitch_bound: float = 0.2, solver: str = "osqp"):
         super().__init__(period, tau_max)
         self.weights, self.horizon, self.pitch_bound, self.solver = weights, int(horizon), pitch_bound, solver
         self._mpc: CondensedLinearMpc | None = None

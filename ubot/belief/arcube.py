@@ -1,0 +1,337 @@
+"""The ARcube domain (Sec. 5.1-5.2): cubes with one ARtag per face.
+
+Cube frame faces ``+x, -x, +y, -y, +z, -z`` (indices 0-5), one distinct tag on each;
+tags are features with positions only.  The robot views a cube square-on (top and
+front face: a two-tag aspect) or diagonally, turned 45 degrees (top, front and right:
+a three-tag aspect).  An aspect node is ``(R, view)``: the cube's orientation ``R``
+relative to the robot (one of the 24 proper rotations; it maps cube-frame vectors to
+the view frame: ``+x`` front, towards the robot; ``+y`` the robot's right; ``+z`` up) and
+``view`` in {square, diagonal}: 48 nodes, 20 aspects (12 two-tag, each on 2 nodes; 8
+three-tag, each on 3 nodes).  The diagonal node ``(R, diagonal)`` is what the robot sees
+after orbiting +45 degrees from ``(R, square)``; its "front" and "right" faces are R's.
+
+Actions (this project's hand-built model, the issue's numbers):
+
+* ``ORBIT+{45k}``, k = 1..7: relative yaw changes by 45 k degrees; outcome k + d for
+  d = -3..4 with probability 0.6 (d = 0), 0.15 (d = +-1), 0.02 otherwise.  Cost 20 + 10 k s.
+* Manual actions from a diagonal node first reposition in front of its front face (a
+  deterministic -45 degree orbit), then act:
+* ``FLIP`` (45 s): about the robot's left-right axis, front face to the top; quarter
+  turns 1/0/2/3 with 0.7/0.1/0.1/0.1.  ``LIFT`` (45 s): quarter turns 0/1/3/2 with
+  0.85/0.05/0.05/0.05.  Eccentric cubes: outcomes leaving the mass face at the bottom
+  x 8, on top x 0.2, renormalised.
+* ``PUSH`` (30 s) on the front face: straight (no visual change) / pivot +45 / pivot -45
+  with 0.8/0.1/0.1; mass at the right face 0.1/0.8/0.1, at the left face 0.1/0.1/0.8.
+
+The number of visually distinct cubes from n tags is C(n, 6) * 5 * 3! (30 for 6 tags);
+each may have eccentric twins with the mass at one face, visually identical.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from .atg import Feature, add_aspect_node, add_outcome, make_atg
+from .compiled import BlockClass, CompiledModel
+
+__all__ = ["FACE_NORMALS", "VIEW_POSITIONS", "ROTATIONS", "ACTIONS", "ARCube", "n_visually_distinct",
+           "canonical_labeling", "distinct_labelings", "arcube_blocks", "arcube_atg", "compile_arcube_set",
+           "make_model_set", "named_model_set", "NAMED_SETS", "node_name", "EDGE_LENGTH", "N_NODES"]
+
+EDGE_LENGTH = 0.2  # m
+TAG_SIGMA = 0.005  # m, tag position standard deviation in the aspect geometry
+N_NODES = 48
+FACE_NORMALS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+#: view-frame directions of the named positions (front is towards the robot)
+VIEW_POSITIONS = {"front": (1, 0, 0), "back": (-1, 0, 0), "right": (0, 1, 0), "left": (0, -1, 0),
+                  "top": (0, 0, 1), "bottom": (0, 0, -1)}
+POSITION_NAMES = tuple(VIEW_POSITIONS)
+ACTIONS = [f"ORBIT+{45 * k}" for k in range(1, 8)] + ["PUSH", "FLIP", "LIFT"]
+ORBIT_D = {d: (0.6 if d == 0 else 0.15 if abs(d) == 1 else 0.02) for d in range(-3, 5)}
+FLIP_Q = {1: 0.7, 0: 0.1, 2: 0.1, 3: 0.1}
+LIFT_Q = {0: 0.85, 1: 0.05, 3: 0.05, 2: 0.05}
+ECCENTRIC_BOTTOM, ECCENTRIC_TOP = 8.0, 0.2
+COSTS = {**{f"ORBIT+{45 * k}": 20.0 + 10.0 * k for k in range(1, 8)}, "PUSH": 30.0, "FLIP": 45.0, "LIFT": 45.0}
+
+
+def _rotations() -> list[np.ndarray]:
+    out = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1, -1), repeat=3):
+            m = np.zeros((3, 3), dtype=int)
+            for i, (j, s) in enumerate(zip(perm, signs)):
+                m[i, j] = s
+            if round(np.linalg.det(m)) == 1:
+                out.append(m)
+    return out
+
+
+ROTATIONS = _rotations()
+_ROT_INDEX = {m.tobytes(): i for i, m in enumerate(ROTATIONS)}
+_FACE_INDEX = {tuple(n): i for i, n in enumerate(FACE_NORMALS)}
+RZ_PLUS = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1]])  # +90 deg about z
+RZ_MINUS = RZ_PLUS.T
+FLIP_ROT = np.array([[0, 0, -1], [0, 1, 0], [1, 0, 0]])  # -90 deg about y: front (+x) to top (+z)
+assert (FLIP_ROT @ np.array([1, 0, 0]) == np.array([0, 0, 1])).all()
+
+
+def _rot(m: np.ndarray) -> int:
+    return _ROT_INDEX[np.asarray(m, dtype=int).tobytes()]
+
+
+def node_index(r: int, view: int) -> int:
+    return 2 * r + view
+
+
+def node_name(n: int) -> str:
+    return f"R{n // 2:02d}-{'sq' if n % 2 == 0 else 'diag'}"
+
+
+def face_at(r: int, position: str) -> int:
+    """Cube face index that sits at view ``position`` under rotation ``r``."""
+    return _FACE_INDEX[tuple(ROTATIONS[r].T @ np.array(VIEW_POSITIONS[position]))]
+
+
+@lru_cache(maxsize=None)
+def _faces_table() -> np.ndarray:
+    """(24, 6): cube face at each named position, per rotation."""
+    return np.array([[face_at(r, p) for p in POSITION_NAMES] for r in range(24)])
+
+
+def n_visually_distinct(n_tags: int) -> int:
+    """Sec. 5.1: |M| = C(n, 6) * 5 * 3!."""
+    return math.comb(n_tags, 6) * 5 * math.factorial(3)
+
+
+def _rotate_labeling(labeling: tuple, r: int) -> tuple:
+    """Labeling after rotating the cube by R: the tag on face i moves to face R n_i."""
+    out = [None] * 6
+    for i, tag in enumerate(labeling):
+        out[_FACE_INDEX[tuple(ROTATIONS[r] @ FACE_NORMALS[i])]] = tag
+    return tuple(out)
+
+
+def canonical_labeling(labeling) -> tuple:
+    """The lexicographically least rotation of a face labeling: equal for cubes that look alike."""
+    return min(_rotate_labeling(tuple(labeling), r) for r in range(24))
+
+
+def distinct_labelings(tags) -> list[tuple]:
+    """All visually distinct cubes carrying exactly these six tags (30 of them)."""
+    tags = tuple(tags)
+    if len(set(tags)) != 6:
+        raise ValueError(f"a cube needs six distinct tags, got {tags}")
+    return sorted({canonical_labeling(p) for p in itertools.permutations(tags)})
+
+
+@dataclass(frozen=True)
+class ARCube:
+    name: str
+    labeling: tuple  # tag id on faces +x, -x, +y, -y, +z, -z
+    mass_face: int | None = None  # eccentric mass at this face; None: uniform
+    edge: float = EDGE_LENGTH
+
+
+# ------------------------------------------------------------------ transitions
+def _outcomes(n: int, action: str, mass_face: int | None) -> dict[int, float]:
+    r, view = divmod(n, 2)
+    R = ROTATIONS[r]
+    if action.startswith("ORBIT"):
+        k = int(action.split("+")[1]) // 45
+        out: dict[int, float] = {}
+        for d, p in ORBIT_D.items():
+            t = view + k + d
+            q, v2 = t // 2, t % 2
+            R2 = np.linalg.matrix_power(RZ_MINUS, q % 4) @ R
+            m = node_index(_rot(R2), v2)
+            out[m] = out.get(m, 0.0) + p
+        return out
+    # manual: from a diagonal node, reposition (-45 deg) to the square node first
+    if action in ("FLIP", "LIFT"):
+        table = FLIP_Q if action == "FLIP" else LIFT_Q
+        out = {}
+        for q, p in table.items():
+            R2 = np.linalg.matrix_power(FLIP_ROT, q) @ R
+            if mass_face is not None:
+                down = (R2 @ FACE_NORMALS[mass_face])[2]
+                p *= ECCENTRIC_BOTTOM if down == -1 else ECCENTRIC_TOP if down == 1 else 1.0
+            m = node_index(_rot(R2), 0)
+            out[m] = out.get(m, 0.0) + p
+        total = sum(out.values())
+        return {m: p / total for m, p in out.items()}
+    if action == "PUSH":
+        probs = (0.8, 0.1, 0.1)
+        if mass_face is not None:
+            side = (R @ FACE_NORMALS[mass_face])[1]
+            probs = (0.1, 0.8, 0.1) if side == 1 else (0.1, 0.1, 0.8) if side == -1 else probs
+        straight = node_index(r, 0)
+        plus = node_index(_rot(RZ_PLUS @ R), 1)
+        minus = node_index(r, 1)
+        return {straight: probs[0], plus: probs[1], minus: probs[2]}
+    raise KeyError(f"unknown ARcube action {action!r}; actions: {ACTIONS}")
+
+
+@lru_cache(maxsize=None)
+def arcube_blocks(mass_face: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """(T, cost): T[a] the 48 x 48 row-stochastic matrix of action a; cost[a] per node."""
+    T = np.zeros((len(ACTIONS), N_NODES, N_NODES))
+    for a, action in enumerate(ACTIONS):
+        for n in range(N_NODES):
+            for m, p in _outcomes(n, action, mass_face).items():
+                T[a, n, m] += p
+    cost = np.array([[COSTS[a]] * N_NODES for a in ACTIONS])
+    T.setflags(write=False)
+    return T, cost
+
+
+# ------------------------------------------------------------------ aspects
+def aspect_key(labeling: tuple, n: int) -> str:
+    r, view = divmod(n, 2)
+    top, front, right = (labeling[face_at(r, p)] for p in ("top", "front", "right"))
+    if view == 0:
+        a, b = sorted((top, front))
+        return f"2:{a}-{b}"
+    triple = (top, front, right)  # cyclic order fixes the corner's chirality
+    i = triple.index(min(triple))
+    t = triple[i:] + triple[:i]
+    return f"3:{t[0]}-{t[1]}-{t[2]}"
+
+
+def _aspect_features(cube: ARCube, n: int) -> list[Feature]:
+    r, view = divmod(n, 2)
+    positions = ("top", "front") if view == 0 else ("top", "front", "right")
+    cov = tuple(tuple(row) for row in (TAG_SIGMA**2 * np.eye(3)).tolist())
+    feats = []
+    for p in positions:
+        f = face_at(r, p)
+        feats.append(Feature("artag", int(cube.labeling[f]), tuple((cube.edge / 2 * FACE_NORMALS[f]).tolist()), cov))
+    return sorted(feats, key=lambda f: f.id)
+
+
+def _params(cube: ARCube, n: int, action: str) -> dict:
+    """Object-frame action parameters (Sec. 4.2.3.2)."""
+    r, view = divmod(n, 2)
+    R = ROTATIONS[r]
+    s = cube.edge / 2
+    if action.startswith("ORBIT"):
+        return {"angle_deg": int(action.split("+")[1])}
+    params: dict = {"reposition_deg": -45 if view == 1 else 0}
+    to_cube = lambda v: (R.T @ np.asarray(v, float)).tolist()  # noqa: E731
+    if action == "PUSH":
+        params["face"] = face_at(r, "front")
+        params["direction"] = to_cube([-1, 0, 0])
+    else:  # FLIP grasps near the front, LIFT above the centre, on the left and right faces
+        offset = [s / 2, 0, 0] if action == "FLIP" else [0, 0, s / 2]
+        params["grasp_left"] = to_cube(np.array([0, -s, 0]) + offset)
+        params["grasp_right"] = to_cube(np.array([0, s, 0]) + offset)
+    return params
+
+
+def arcube_atg(cube: ARCube):
+    """The cube's full ATG (48 aspect nodes, 10 actions) as a ``networkx.MultiDiGraph``."""
+    g = make_atg(cube.name)
+    g.graph.update(labeling=list(cube.labeling), mass_face=cube.mass_face, domain="arcube")
+    faces = _faces_table()
+    for n in range(N_NODES):
+        r = n // 2
+        add_aspect_node(g, node_name(n), aspect_key(cube.labeling, n), _aspect_features(cube, n),
+                        faces={p: int(cube.labeling[faces[r, i]]) for i, p in enumerate(POSITION_NAMES)},
+                        view="square" if n % 2 == 0 else "diagonal")
+    T, cost = arcube_blocks(cube.mass_face)
+    for n in range(N_NODES):
+        for a, action in enumerate(ACTIONS):
+            params = _params(cube, n, action)
+            for m in np.nonzero(T[a, n])[0]:
+                add_outcome(g, node_name(n), action, action.split("+")[0], params, node_name(int(m)),
+                            float(T[a, n, m]), float(cost[a, n]))
+    return g
+
+
+def compile_arcube_set(cubes: list[ARCube], eps: float = 0.01) -> CompiledModel:
+    """Compile directly (no graphs): one 48 x 48 block per action and mass class."""
+    classes_order = sorted({c.mass_face for c in cubes}, key=lambda m: -1 if m is None else m)
+    by_class = {m: [c for c in cubes if c.mass_face == m] for m in classes_order}
+    ordered = [c for m in classes_order for c in by_class[m]]
+    names = [c.name for c in ordered]
+    if len(set(names)) != len(names):
+        raise ValueError("compile_arcube_set: duplicate cube names")
+    labels = np.array([c.labeling for c in ordered])  # (n_obj, 6)
+    faces = _faces_table()  # (24, 6)
+    # aspect key per (object, node), vectorised over objects
+    keys = []
+    for n in range(N_NODES):
+        r, view = divmod(n, 2)
+        top, front, right = (labels[:, faces[r, POSITION_NAMES.index(p)]] for p in ("top", "front", "right"))
+        if view == 0:
+            lo, hi = np.minimum(top, front), np.maximum(top, front)
+            keys.append(np.char.add(np.char.add(np.char.add("2:", lo.astype(str)), "-"), hi.astype(str)))
+        else:
+            trip = np.stack([top, front, right], axis=1)
+            shift = np.argmin(trip, axis=1)
+            rolled = np.stack([trip[np.arange(len(trip)), (shift + j) % 3] for j in range(3)], axis=1)
+            s = np.char.add("3:", rolled[:, 0].astype(str))
+            for j in (1, 2):
+                s = np.char.add(np.char.add(s, "-"), rolled[:, j].astype(str))
+            keys.append(s)
+    key_grid = np.stack(keys, axis=1).ravel()  # (n_obj * 48,)
+    uniq, inverse = np.unique(key_grid, return_inverse=True)
+    classes, start = [], 0
+    for m in classes_order:
+        T, cost = arcube_blocks(m)
+        count = len(by_class[m])
+        classes.append(BlockClass(start, count, N_NODES, T, np.ones((len(ACTIONS), N_NODES), bool), cost))
+        start += count * N_NODES
+    node_faces = labels[:, faces[np.arange(N_NODES) // 2]].reshape(len(ordered) * N_NODES, 6)  # tag per position
+    model = CompiledModel(names, np.arange(len(ordered) + 1) * N_NODES, list(uniq), inverse.astype(np.int64),
+                          list(ACTIONS), classes, eps=eps,
+                          node_table={"faces": node_faces, "positions": POSITION_NAMES},
+                          class_of_object=np.repeat(np.arange(len(classes_order)),
+                                                    [len(by_class[m]) for m in classes_order]))
+    model.cubes = ordered
+    return model
+
+
+# ------------------------------------------------------------------ model sets
+#: |M| -> (visually unique cubes, eccentric variants); |M| = 30 with 16 unique is Sec. 5.4's set
+NAMED_SETS = {30: (16, 14), 60: (30, 30), 120: (60, 60), 1000: (500, 500), 10000: (5000, 5000)}
+
+
+def make_model_set(n_unique: int, n_eccentric: int, seed: int = 0, n_tags: int | None = None) -> list[ARCube]:
+    """A reproducible model set: ``n_unique`` visually distinct cubes and ``n_eccentric``
+    eccentric twins of them (distinct (cube, mass face) pairs).  Names ``o_0 ... o_{M-1}``."""
+    if n_unique < 1 or n_eccentric < 0:
+        raise ValueError(f"model set needs n_unique >= 1 and n_eccentric >= 0, got {n_unique}, {n_eccentric}")
+    if n_eccentric > 6 * n_unique:
+        raise ValueError(f"n_eccentric = {n_eccentric} exceeds six mass faces per unique cube ({6 * n_unique})")
+    if n_tags is None:
+        n_tags = 6
+        while n_visually_distinct(n_tags) < n_unique:
+            n_tags += 1
+    if n_visually_distinct(n_tags) < n_unique:
+        raise ValueError(f"{n_tags} tags give only {n_visually_distinct(n_tags)} distinct cubes < {n_unique}")
+    rng = np.random.default_rng(seed)
+    chosen: set = set()
+    labelings: list[tuple] = []
+    combos = list(itertools.combinations(range(n_tags), 6))
+    while len(labelings) < n_unique:
+        tags = combos[rng.integers(len(combos))]
+        lab = canonical_labeling(tuple(rng.permutation(tags).tolist()))
+        if lab not in chosen:
+            chosen.add(lab)
+            labelings.append(lab)
+    pairs = [(i, f) for i in range(n_unique) for f in range(6)]
+    picks = rng.choice(len(pairs), size=n_eccentric, replace=False) if n_eccentric else []
+    specs = [(lab, None) for lab in labelings] + [(labelings[pairs[p][0]], pairs[p][1]) for p in picks]
+    order = rng.permutation(len(specs))
+    return [ARCube(f"o_{i}", tuple(int(t) for t in specs[j][0]), specs[j][1]) for i, j in enumerate(order)]
+
+
+def named_model_set(size: int, seed: int = 0) -> list[ARCube]:
+    if size not in NAMED_SETS:
+        raise ValueError(f"no named model set of size {size}; named sizes: {sorted(NAMED_SETS)}")
+    return make_model_set(*NAMED_SETS[size], seed=seed)

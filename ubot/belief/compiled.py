@@ -1,0 +1,193 @@
+"""The compiled planning model: a set of ATGs as arrays (Sec. 4.2.3).
+
+State space ``X`` = every aspect node of every known ATG, laid out object by object.
+Objects whose ATGs have identical transition structure (same node count and the same
+per-action matrices: e.g. all uniformly weighted ARcubes) form one *class* and share
+one ``(n_actions, n, n)`` block of row-stochastic matrices; a process update (Eq. 4.6)
+is then one batched product per class, ``b[class].reshape(k, n) @ T[class][a]``, and no
+dense ``|X| x |X|`` matrix is ever stored.
+
+Observations are aspects (Sec. 4.2.3.3).  With ``eps`` the probability of seeing the
+wrong aspect, ``p(z | x) = 1 - eps`` if ``z`` is ``x``'s aspect and ``eps / (|Z| - 1)``
+for each other aspect of the model set.
+
+An action that an ATG does not offer at a node leaves that node where it is (identity
+row), so every action label of the set is defined everywhere.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .atg import ATGError, action_table, validate_atg
+
+__all__ = ["BlockClass", "CompiledModel", "compile_atgs"]
+
+
+@dataclass
+class BlockClass:
+    start: int  # first node index of the class in X
+    count: int  # number of objects
+    size: int  # aspect nodes per object
+    blocks: np.ndarray  # (n_actions, size, size), rows sum to 1
+    available: np.ndarray  # (n_actions, size) bool
+    cost: np.ndarray  # (n_actions, size) expected cost [s]
+
+    @property
+    def stop(self) -> int:
+        return self.start + self.count * self.size
+
+
+@dataclass
+class CompiledModel:
+    objects: list[str]
+    node_offset: np.ndarray  # (n_objects + 1,)
+    aspect_keys: list[str]
+    aspect_of_node: np.ndarray  # (|X|,)
+    actions: list[str]
+    classes: list[BlockClass]
+    eps: float = 0.01
+    node_ids: list | None = None  # per object, the ATG node ids in layout order
+    node_table: dict = field(default_factory=dict)  # vectorised node attributes, e.g. "faces"
+    class_of_object: np.ndarray | None = None
+    atgs: list | None = None
+
+    def __post_init__(self):
+        self.n = int(self.node_offset[-1])
+        self.object_of_node = np.repeat(np.arange(len(self.objects)), np.diff(self.node_offset))
+        self._aspect_index = {k: i for i, k in enumerate(self.aspect_keys)}
+        self._action_index = {a: i for i, a in enumerate(self.actions)}
+        self._object_index = {o: i for i, o in enumerate(self.objects)}
+        if not 0.0 <= self.eps < 1.0:
+            raise ValueError(f"observation noise eps = {self.eps} must be in [0, 1)")
+        nz = len(self.aspect_keys)
+        self.p_match = 1.0 - self.eps if nz > 1 else 1.0
+        self.p_other = self.eps / (nz - 1) if nz > 1 else 0.0
+        cost = np.zeros((len(self.actions), self.n))
+        avail = np.zeros((len(self.actions), self.n), dtype=bool)
+        for c in self.classes:
+            cost[:, c.start:c.stop] = np.tile(c.cost, (1, c.count))
+            avail[:, c.start:c.stop] = np.tile(c.available, (1, c.count))
+        self.cost_of = cost
+        self.available = avail
+
+    # --------------------------------------------------------------- lookup
+    @property
+    def n_objects(self) -> int:
+        return len(self.objects)
+
+    def aspect_index(self, key: str) -> int:
+        try:
+            return self._aspect_index[key]
+        except KeyError:
+            raise KeyError(f"observation {key!r} is not an aspect of any model in the set") from None
+
+    def action_index(self, action: str) -> int:
+        try:
+            return self._action_index[action]
+        except KeyError:
+            raise KeyError(f"unknown action {action!r}; the model set has {self.actions}") from None
+
+    def object_index(self, name: str) -> int:
+        try:
+            return self._object_index[name]
+        except KeyError:
+            raise KeyError(f"unknown object {name!r}") from None
+
+    def nodes_of(self, obj: int | str) -> slice:
+        i = self.object_index(obj) if isinstance(obj, str) else int(obj)
+        return slice(int(self.node_offset[i]), int(self.node_offset[i + 1]))
+
+    def node_index(self, obj: int | str, node) -> int:
+        """Index in X of ATG node ``node`` of object ``obj``."""
+        i = self.object_index(obj) if isinstance(obj, str) else int(obj)
+        if self.node_ids is None:
+            return int(self.node_offset[i]) + int(node)
+        return int(self.node_offset[i]) + self.node_ids[i].index(node)
+
+    # --------------------------------------------------------------- models
+    def predict(self, b: np.ndarray, action: int) -> np.ndarray:
+        """Process update, Eq. 4.6: ``bel_bar(x') = sum_x p(x' | x, a) bel(x)``."""
+        out = np.empty_like(b)
+        for c in self.classes:
+            block = b[c.start:c.stop].reshape(c.count, c.size)
+            out[c.start:c.stop] = (block @ c.blocks[action]).ravel()
+        return out
+
+    def likelihood(self, z: int) -> np.ndarray:
+        """``p(z | x)`` for every aspect node (the observation model above)."""
+        lik = np.full(self.n, self.p_other)
+        lik[self.aspect_of_node == z] = self.p_match
+        return lik
+
+    def transition_row(self, x: int, action: int) -> np.ndarray:
+        """Outcome distribution ``p(. | x, a)`` over X (for simulation)."""
+        e = np.zeros(self.n)
+        e[x] = 1.0
+        return self.predict(e, action)
+
+    def expected_cost(self, b: np.ndarray, action: int) -> float:
+        return float(self.cost_of[action] @ b)
+
+    def transition_matrix(self, action: int):
+        """The whole ``|X| x |X|`` matrix as ``scipy.sparse`` (block diagonal), for solvers."""
+        from scipy.sparse import block_diag, kron, identity
+
+        return block_diag([kron(identity(c.count), c.blocks[action]) for c in self.classes], format="csr")
+
+
+def compile_atgs(atgs, eps: float = 0.01) -> CompiledModel:
+    """Compile validated ATGs (``networkx.MultiDiGraph``s) into a :class:`CompiledModel`."""
+    atgs = list(atgs)
+    if not atgs:
+        raise ATGError("compile_atgs: no ATGs given")
+    names = []
+    for g in atgs:
+        validate_atg(g)
+        names.append(g.graph["object"])
+    if len(set(names)) != len(names):
+        raise ATGError(f"compile_atgs: duplicate object names {sorted(n for n in names if names.count(n) > 1)}")
+    actions = sorted({d["action"] for g in atgs for _, _, d in g.edges(data=True)})
+    a_index = {a: i for i, a in enumerate(actions)}
+    per_object = []
+    for g in atgs:
+        nodes = list(g.nodes)
+        index = {n: i for i, n in enumerate(nodes)}
+        k = len(nodes)
+        blocks = np.tile(np.eye(k), (len(actions), 1, 1))
+        available = np.zeros((len(actions), k), dtype=bool)
+        cost = np.zeros((len(actions), k))
+        for u, acts in action_table(g).items():
+            i = index[u]
+            for a, outcomes in acts.items():
+                j = a_index[a]
+                blocks[j, i] = 0.0
+                for v, p, c, _, _ in outcomes:
+                    blocks[j, i, index[v]] += p
+                available[j, i] = True
+                cost[j, i] = outcomes[0][2]
+        key = (k, blocks.tobytes(), available.tobytes(), cost.tobytes())
+        per_object.append((key, g, nodes, blocks, available, cost))
+    # group identical structures into classes; objects of a class are laid out together
+    order: dict = {}
+    for item in per_object:
+        order.setdefault(item[0], []).append(item)
+    objects, offsets, node_ids, aspect_keys, classes, cls_of, ordered = [], [0], [], {}, [], [], []
+    aspects_per_node = []
+    for ci, (key, items) in enumerate(order.items()):
+        start = offsets[-1]
+        _, _, _, blocks, available, cost = items[0]
+        classes.append(BlockClass(start, len(items), blocks.shape[1], blocks, available, cost))
+        for _, g, nodes, *_ in items:
+            objects.append(g.graph["object"])
+            node_ids.append(nodes)
+            offsets.append(offsets[-1] + len(nodes))
+            cls_of.append(ci)
+            ordered.append(g)
+            for n in nodes:
+                k = g.nodes[n]["aspect"]["key"]
+                aspects_per_node.append(aspect_keys.setdefault(k, len(aspect_keys)))
+    return CompiledModel(objects, np.array(offsets), list(aspect_keys), np.array(aspects_per_node), actions,
+                         classes, eps=eps, node_ids=node_ids, class_of_object=np.array(cls_of), atgs=ordered)

@@ -85,18 +85,17 @@ class ActiveBeliefPlanner:
         """tau for one predicted belief (lines 9-18), with equivalent observations grouped."""
         model, task = self.model, self.task
         above = b_bar > self.config.alpha * b_bar.max()
-        asp = model.aspect_of_node
-        zs, inverse = np.unique(asp[above], return_inverse=True)
-        w = np.bincount(inverse, weights=b_bar[above], minlength=len(zs))
+        w_all = np.bincount(model.aspect_of_node[above], weights=b_bar[above], minlength=len(model.aspect_keys))
+        zs = np.nonzero(w_all)[0]
+        w = w_all[zs]
         below = max(0.0, 1.0 - w.sum())
-        zmap = np.full(len(model.aspect_keys), -1)
-        zmap[zs] = np.arange(len(zs))
-        zi = zmap[asp]
-        sel = zi >= 0
-        S = np.bincount(task.cell_of_node[sel] * len(zs) + zi[sel], weights=b_bar[sel],
+        groups = [model.nodes_with_aspect(int(z)) for z in zs]
+        idx = np.concatenate(groups)
+        zi = np.repeat(np.arange(len(zs)), [len(g) for g in groups])
+        S = np.bincount(task.cell_of_node[idx] * len(zs) + zi, weights=b_bar[idx],
                         minlength=task.n_cells * len(zs)).reshape(task.n_cells, len(zs))
         B = task.cell_belief(b_bar)
-        post = model.p_match * S + model.p_other * (B[:, None] - S)
+        post = model.p_other * B[:, None] + (model.p_match - model.p_other) * S
         post /= post.sum(axis=0, keepdims=True)
         return float(w @ task.metric_of_cells(post) + below * m_now)
 

@@ -41,7 +41,8 @@ from .compiled import BlockClass, CompiledModel
 
 __all__ = ["FACE_NORMALS", "VIEW_POSITIONS", "ROTATIONS", "ACTIONS", "ARCube", "n_visually_distinct",
            "canonical_labeling", "distinct_labelings", "arcube_blocks", "arcube_atg", "compile_arcube_set",
-           "make_model_set", "named_model_set", "NAMED_SETS", "node_name", "EDGE_LENGTH", "N_NODES"]
+           "make_model_set", "named_model_set", "NAMED_SETS", "node_name", "EDGE_LENGTH", "N_NODES",
+           "action_parameters"]
 
 EDGE_LENGTH = 0.2  # m
 TAG_SIGMA = 0.005  # m, tag position standard deviation in the aspect geometry
@@ -294,6 +295,14 @@ def compile_arcube_set(cubes: list[ARCube], eps: float = 0.01) -> CompiledModel:
                                                     [len(by_class[m]) for m in classes_order]))
     model.cubes = ordered
     return model
+
+
+def action_parameters(model: CompiledModel, belief: np.ndarray, action: str) -> dict:
+    """Object-frame parameters of ``action`` at the most likely aspect node (Sec. 4.2.3.2)."""
+    x = int(np.argmax(belief))
+    cube = model.cubes[int(model.object_of_node[x])]
+    return {"object": cube.name, "node": node_name(x - int(model.node_offset[model.object_of_node[x]])),
+            **_params(cube, x % N_NODES, action)}
 
 
 # ------------------------------------------------------------------ model sets

@@ -72,6 +72,9 @@ class CompiledModel:
             avail[:, c.start:c.stop] = np.tile(c.available, (1, c.count))
         self.cost_of = cost
         self.available = avail
+        # nodes grouped by aspect: nodes_with_aspect(z) without scanning X
+        self._by_aspect = np.argsort(self.aspect_of_node, kind="stable")
+        self._aspect_start = np.searchsorted(self.aspect_of_node[self._by_aspect], np.arange(nz + 1))
 
     # --------------------------------------------------------------- lookup
     @property
@@ -116,10 +119,13 @@ class CompiledModel:
             out[c.start:c.stop] = (block @ c.blocks[action]).ravel()
         return out
 
+    def nodes_with_aspect(self, z: int) -> np.ndarray:
+        return self._by_aspect[self._aspect_start[z]:self._aspect_start[z + 1]]
+
     def likelihood(self, z: int) -> np.ndarray:
         """``p(z | x)`` for every aspect node (the observation model above)."""
         lik = np.full(self.n, self.p_other)
-        lik[self.aspect_of_node == z] = self.p_match
+        lik[self.nodes_with_aspect(z)] = self.p_match
         return lik
 
     def transition_row(self, x: int, action: int) -> np.ndarray:

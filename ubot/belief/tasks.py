@@ -57,6 +57,7 @@ class TaskPartition:
     metric_name: str = "entropy"  # or "kl"
     target: np.ndarray | None = None  # T(c) for KL
     goal_cell: int | None = None  # the c_1 of find / orient
+    offsets: np.ndarray | None = None  # cells are contiguous node ranges (recognition): faster sums
 
     def __post_init__(self):
         if self.metric_name not in ("entropy", "kl"):
@@ -70,6 +71,8 @@ class TaskPartition:
 
     def cell_belief(self, b: np.ndarray) -> np.ndarray:
         """``bel(c) = sum_{x in c} bel(x)`` for every cell."""
+        if self.offsets is not None:
+            return np.add.reduceat(b, self.offsets[:-1])
         return np.bincount(self.cell_of_node, weights=b, minlength=self.n_cells)
 
     def metric_of_cells(self, cells: np.ndarray) -> np.ndarray:
@@ -90,7 +93,8 @@ class TaskPartition:
 
 
 def recognition(model: CompiledModel, metric: str = "entropy") -> TaskPartition:
-    return TaskPartition("recognition", "recognition", model.object_of_node.copy(), model.n_objects, metric)
+    return TaskPartition("recognition", "recognition", model.object_of_node.copy(), model.n_objects, metric,
+                         offsets=np.asarray(model.node_offset))
 
 
 def localization(model: CompiledModel, metric: str = "entropy") -> TaskPartition:

@@ -1,0 +1,300 @@
+"""Belief-space core (Chapter 4, Sec. 5.1-5.4): ATGs, ARcube, Bayes filter, tasks, ABP."""
+
+import json
+import math
+from collections import Counter
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from ubot.belief.abp import AbpConfig, ActiveBeliefPlanner
+from ubot.belief.arcube import (ACTIONS, ARCube, arcube_atg, arcube_blocks, compile_arcube_set, distinct_labelings,
+                                make_model_set, n_visually_distinct, named_model_set)
+from ubot.belief.atg import ATGError, add_aspect_node, add_outcome, atg_from_json, atg_to_json, load_atg, make_atg, save_atg
+from ubot.belief.belief import (BeliefError, ZeroLikelihoodError, bayes_update, object_belief, observation_update,
+                                process_update, uniform_prior)
+from ubot.belief.compiled import compile_atgs
+from ubot.belief.sim import AtgSimulator, RandomPolicy, multi_object_episode, run_recognition_episode
+from ubot.belief.tasks import (WeightedTasks, entropy, faces_mask, find, kl_divergence, localization, object_mask,
+                               orient, recognition)
+
+CUBE = ARCube("o_test", distinct_labelings(range(6))[7])
+
+
+# ------------------------------------------------------------------ ARcube counts
+def test_arcube_counts():
+    g = arcube_atg(CUBE)
+    assert g.number_of_nodes() == 48
+    per_aspect = Counter(d["aspect"]["key"] for _, d in g.nodes(data=True))
+    assert len(per_aspect) == 20
+    sizes = Counter((k[0], v) for k, v in per_aspect.items())
+    assert sizes == {("2", 2): 12, ("3", 3): 8}  # 12 two-tag aspects on 2 nodes, 8 three-tag on 3
+    outcomes = Counter()
+    for u, v, d in g.edges(data=True):
+        if u == "R00-sq":
+            outcomes[d["type"]] += 1
+    assert outcomes["ORBIT"] == 7 * 8 and outcomes["FLIP"] == 4 and outcomes["LIFT"] == 4 and outcomes["PUSH"] == 3
+    assert n_visually_distinct(6) == 30 == len(distinct_labelings(range(6)))
+    assert n_visually_distinct(7) == 7 * 30
+
+
+def test_probability_rows_and_eccentric_reweighting():
+    for mass in (None, 0, 4, 5):
+        T, cost = arcube_blocks(mass)
+        assert np.allclose(T.sum(axis=2), 1.0, atol=1e-12)
+        assert (T >= 0).all()
+    Tu, _ = arcube_blocks(None)
+    flip = ACTIONS.index("FLIP")
+    assert sorted(np.round(Tu[flip, 0][Tu[flip, 0] > 0], 6)) == [0.1, 0.1, 0.1, 0.7]
+    # mass at the cube's +x face, seen square-on with identity orientation: that face is at the
+    # front; a quarter flip puts it on top (x 0.2), three quarters put it at the bottom (x 8)
+    Te, _ = arcube_blocks(0)
+    row = Te[flip, 0]
+    raw = {"top": 0.7 * 0.2, "stay": 0.1, "half": 0.1, "bottom": 0.1 * 8}
+    total = sum(raw.values())
+    assert sorted(np.round(row[row > 0], 9)) == sorted(np.round([v / total for v in raw.values()], 9))
+    push = ACTIONS.index("PUSH")
+    assert sorted(Tu[push, 0][Tu[push, 0] > 0]) == pytest.approx([0.1, 0.1, 0.8])
+
+
+def test_orbit_outcome_distribution():
+    T, cost = arcube_blocks(None)
+    a = ACTIONS.index("ORBIT+90")
+    probs = sorted(T[a, 0][T[a, 0] > 0])
+    assert len(probs) == 8 and probs == pytest.approx(sorted([0.6, 0.15, 0.15] + [0.02] * 5))
+    assert cost[a, 0] == 20 + 10 * 2
+    # ORBIT+360 equivalent: k + d = 8 for k = 4, d = 4 returns to the start node
+    a4 = ACTIONS.index("ORBIT+180")
+    assert T[a4, 0, 0] == pytest.approx(0.02)
+
+
+def test_generic_compile_equals_direct_arcube_compile():
+    cubes = make_model_set(4, 3, seed=3)
+    direct = compile_arcube_set(cubes)
+    generic = compile_atgs([arcube_atg(c) for c in cubes])
+    b = np.random.default_rng(0).random(direct.n)
+    b /= b.sum()
+    for name in ("o_0", "o_5"):
+        sd, sg = direct.nodes_of(name), generic.nodes_of(name)
+        assert [direct.aspect_keys[k] for k in direct.aspect_of_node[sd]] == \
+               [generic.aspect_keys[k] for k in generic.aspect_of_node[sg]]
+    assert len(direct.classes) == len({c.mass_face for c in cubes})
+    # no |X| x |X| dense matrix: blocks are 48 x 48 per action and class
+    assert all(c.blocks.shape == (len(ACTIONS), 48, 48) for c in direct.classes)
+
+
+def test_model_sets_are_reproducible():
+    a, b = named_model_set(30, seed=1), named_model_set(30, seed=1)
+    assert a == b and named_model_set(30, seed=2) != a
+    unique = {c.labeling for c in a}
+    assert len(unique) == 16 and sum(c.mass_face is not None for c in a) == 14
+    with pytest.raises(ValueError, match="exceeds six mass faces"):
+        make_model_set(2, 13)
+
+
+# ------------------------------------------------------------------ ATG files
+def _tiny_atg():
+    g = make_atg("box")
+    f = [{"type": "artag", "id": 1, "mean": [0, 0, 0.1], "cov": np.eye(3).tolist()}]
+    for n in ("a", "b", "c"):
+        add_aspect_node(g, n, f"asp-{n}", f)
+    add_outcome(g, "a", "PUSH", "PUSH", {}, "b", 0.7, 3.0)
+    add_outcome(g, "a", "PUSH", "PUSH", {}, "c", 0.3, 3.0)
+    return g
+
+
+def test_atg_json_roundtrip(tmp_path):
+    g = _tiny_atg()
+    path = save_atg(g, tmp_path / "box.json")
+    back = load_atg(path)
+    assert nx.utils.graphs_equal(nx.DiGraph(g), nx.DiGraph(back))
+    assert back.nodes["a"]["aspect"]["key"] == "asp-a"
+
+
+@pytest.mark.parametrize("mutate,match", [
+    (lambda d: d["nodes"][0].pop("aspect"), r"ATG 'box' node 'a': missing field 'aspect'"),
+    (lambda d: d["edges"][0].update(probability=0.5), r"node 'a' action 'PUSH': outcome probabilities sum to 0.8"),
+    (lambda d: d["edges"][0].update(target="zz"), r"node 'a': edge to node 'zz', which does not exist"),
+    (lambda d: d["edges"][1].update(cost=-1), r"node 'a' action 'PUSH': field 'cost' = -1"),
+    (lambda d: d["edges"][1].update(cost=float("nan")), r"field 'cost' = nan"),
+    (lambda d: d["nodes"][1]["aspect"]["features"][0].update(mean=[0, float("nan"), 0]), r"node 'b': feature 0 field 'mean'"),
+    (lambda d: d["graph"].pop("object"), r"missing field 'graph.object'"),
+])
+def test_bad_atg_files_are_rejected(tmp_path, mutate, match):
+    data = atg_to_json(_tiny_atg())
+    mutate(data)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ATGError, match=match):
+        load_atg(path)
+
+
+# ------------------------------------------------------------------ Bayes filter
+def test_bayes_update_against_hand_computation():
+    """3 nodes: a --PUSH--> b (0.7) / c (0.3); b and c keep still (identity rows).
+    Aspects asp-a, asp-b, asp-c, eps = 0.1: p(z | x) = 0.9 or 0.05."""
+    model = compile_atgs([_tiny_atg()], eps=0.1)
+    b0 = np.array([0.5, 0.25, 0.25])
+    b_bar = process_update(model, b0, "PUSH")
+    assert b_bar == pytest.approx([0.0, 0.25 + 0.35, 0.25 + 0.15])  # Eq. 4.6
+    post = observation_update(model, b_bar, "asp-b")  # Eq. 4.7
+    raw = np.array([0.0 * 0.05, 0.6 * 0.9, 0.4 * 0.05])
+    assert post == pytest.approx(raw / raw.sum())
+    assert bayes_update(model, b0, "PUSH", "asp-b") == pytest.approx(post)
+
+
+def test_impossible_observation_raises_or_resets():
+    model = compile_atgs([_tiny_atg()], eps=0.0)
+    b = np.array([1.0, 0.0, 0.0])
+    with pytest.raises(ZeroLikelihoodError, match="asp-b"):
+        observation_update(model, b, "asp-b")
+    with pytest.warns(RuntimeWarning, match="reset to the prior"):
+        reset = observation_update(model, b, "asp-b", on_zero="reset")
+    assert reset == pytest.approx(uniform_prior(model))
+    with pytest.raises(KeyError, match="not an aspect"):
+        observation_update(model, b, "no-such-aspect")
+    with pytest.raises(BeliefError, match="NaN"):
+        process_update(model, np.array([np.nan, 0.5, 0.5]), "PUSH")
+    with pytest.raises(BeliefError, match="sums to"):
+        process_update(model, np.array([0.2, 0.2, 0.2]), "PUSH")
+
+
+def test_belief_stays_a_distribution_over_long_runs():
+    model = compile_arcube_set(named_model_set(30))
+    rng = np.random.default_rng(0)
+    sim = AtgSimulator(model, 3, 5, rng)
+    b = observation_update(model, uniform_prior(model), sim.observe())
+    for _ in range(60):
+        a = int(rng.integers(len(model.actions)))
+        sim.step(a)
+        b = bayes_update(model, b, a, sim.observe())
+        assert abs(b.sum() - 1) < 1e-9 and (b >= 0).all() and np.isfinite(b).all()
+
+
+# ------------------------------------------------------------------ tasks
+@pytest.fixture(scope="module")
+def small():
+    cubes = [ARCube("u", tuple(range(6))), ARCube("v", distinct_labelings(range(6))[3]),
+             ARCube("u_heavy", tuple(range(6)), mass_face=4)]
+    return compile_arcube_set(cubes)
+
+
+def test_task_partitions(small):
+    m = small
+    b = uniform_prior(m)
+    rec = recognition(m)
+    assert rec.n_cells == 3 and rec.cell_belief(b) == pytest.approx([1 / 3] * 3)
+    loc = localization(m)
+    assert loc.n_cells == m.n and loc.metric(b) == pytest.approx(math.log(m.n))
+    top4 = faces_mask(m, top=4, bottom=5)
+    # every cube has tags 0..5, and 4 opposite 5 only where the labeling puts them opposite
+    fnd = find(m, top4)
+    ori = orient(m, top4)
+    assert ori.cell_belief(b)[1] == pytest.approx(top4.mean())
+    objects_with = {m.objects[o] for o in np.unique(m.object_of_node[top4])}
+    assert fnd.cell_belief(b)[1] == pytest.approx(len(objects_with) / 3)
+    assert ori.metric(b) == pytest.approx(-math.log(top4.mean()))  # KL to c1 = -log bel(c1)
+    # success tests, Eq. 4.12 and 4.13
+    sure = np.zeros(m.n)
+    sure[np.nonzero(top4)[0][0]] = 1.0
+    assert rec.succeeded({0: sure}) and ori.succeeded([b, sure]) and not ori.succeeded([b])
+    only = object_mask(m, "v")
+    assert recognition(m).cell_belief(only / only.sum())[m.object_index("v")] == pytest.approx(1.0)
+    w = WeightedTasks([(0.5, rec), (2.0, ori)])
+    assert w.metric(b) == pytest.approx(0.5 * rec.metric(b) + 2.0 * ori.metric(b))
+
+
+def test_metrics():
+    assert entropy(np.array([0.5, 0.5])) == pytest.approx(math.log(2))
+    assert entropy(np.array([1.0, 0.0])) == 0.0
+    assert kl_divergence(np.array([0.0, 1.0]), np.array([0.5, 0.5])) == pytest.approx(math.log(2))
+
+
+# ------------------------------------------------------------------ ABP
+def test_grouped_gains_equal_ungrouped_algorithm_2(small):
+    """Algorithm 2 literally (one posterior per predicted node) against the grouped form."""
+    m = small
+    task = recognition(m)
+    rng = np.random.default_rng(1)
+    b = rng.random(m.n) ** 4
+    b /= b.sum()
+    planner = ActiveBeliefPlanner(m, task, AbpConfig(alpha=0.1))
+    grouped = planner.gains(b)
+    m_now = task.metric(b)
+    for a in range(len(m.actions)):
+        b_bar = m.predict(b, a)
+        tau = 0.0
+        for x in range(m.n):
+            if b_bar[x] > 0.1 * b_bar.max():
+                post = b_bar * m.likelihood(int(m.aspect_of_node[x]))
+                tau += b_bar[x] * task.metric(post / post.sum())
+            else:
+                tau += b_bar[x] * m_now
+        assert grouped[a] == pytest.approx(m_now - tau, abs=1e-9)
+
+
+def test_veto_returns_next_best_and_cost_weighting_changes_choice(small):
+    m = small
+    b = observation_update(m, uniform_prior(m), int(m.aspect_of_node[0]))
+    planner = ActiveBeliefPlanner(m, recognition(m))
+    best = planner.plan(b)
+    second = planner.plan(b, feasible=lambda h, a: a != best.action)
+    assert second.action != best.action and second.gain <= best.gain
+    assert second.action == best.ranking[1][2] or best.ranking[1][0] == best.ranking[0][0]
+    weighted = ActiveBeliefPlanner(m, recognition(m), AbpConfig(cost_weighted=True)).gains(b)
+    assert np.argmax(weighted) == np.argmax(planner.gains(b) / (m.cost_of @ b))
+
+
+def test_deeper_search_and_auto_depth(small):
+    m = small
+    b = observation_update(m, uniform_prior(m), int(m.aspect_of_node[0]))
+    task = orient(m, faces_mask(m, top=3))
+    d1 = ActiveBeliefPlanner(m, task, AbpConfig(depth=1)).plan(b)
+    d2 = ActiveBeliefPlanner(m, task, AbpConfig(depth=2)).plan(b)
+    assert d2.depth == 2 and d1.depth == 1
+    auto = ActiveBeliefPlanner(m, task, AbpConfig(depth="auto", max_depth=3, time_budget=5.0)).plan(b)
+    assert auto.depth >= 2
+    tight = ActiveBeliefPlanner(m, task, AbpConfig(depth="auto", max_depth=3, node_budget=1)).plan(b)
+    assert tight.depth == 1
+
+
+def test_abp_beats_random_on_recognition():
+    model = compile_arcube_set(named_model_set(30))
+    task = recognition(model)
+    abp, rnd = [], []
+    for i in range(8):
+        obj, start = (7 * i) % 30, (11 * i) % 48
+        abp.append(run_recognition_episode(model, ActiveBeliefPlanner(model, task), obj, start,
+                                           np.random.default_rng(i)))
+        rnd.append(run_recognition_episode(model, RandomPolicy(model, np.random.default_rng(100 + i)), obj, start,
+                                           np.random.default_rng(i)))
+    assert all(r.correct for r in abp)
+    assert np.mean([r.actions for r in abp]) < 0.5 * np.mean([r.actions for r in rnd])
+
+
+def test_multi_object_scene_identifies_all_three():
+    model = compile_arcube_set(named_model_set(30))
+    out = multi_object_episode(model, ActiveBeliefPlanner(model, recognition(model)), [2, 9, 21], [0, 13, 30],
+                               np.random.default_rng(4))
+    assert out["identified"] and out["correct"]
+    assert all(n > 0 for n in out["actions_per_hypothesis"].values())
+
+
+# ------------------------------------------------------------------ Drake diagram
+def test_decision_system_ports_and_diagram_episode_converges():
+    from pydrake.systems.framework import LeafSystem  # noqa: F401
+    from ubot.diagrams.recognition import MakeBeliefEpisodeDiagram, run_belief_episode
+
+    model = compile_arcube_set(named_model_set(30))
+    task = recognition(model)
+    diagram, world, decide = MakeBeliefEpisodeDiagram(model, task, ActiveBeliefPlanner(model, task), {0: 11}, {0: 7})
+    assert decide.num_input_ports() == 2 and decide.num_output_ports() == 1
+    assert {decide.get_input_port(i).get_name() for i in range(2)} == {"observation", "skill_done"}
+    ep = run_belief_episode(model, task, ActiveBeliefPlanner(model, task), {0: 11}, {0: 7}, seed=3)
+    assert ep.done and int(np.argmax(ep.object_beliefs[0])) == 11 and ep.object_beliefs[0][11] > 0.95
+    assert ep.actions and all(a.sequence == i + 1 for i, a in enumerate(ep.actions))
+    # simulated time covers the actions' costs (each skill takes its ATG cost)
+    assert ep.sim_time >= ep.action_cost > 0
+    manual = [a for a in ep.actions if a.type in ("FLIP", "LIFT")]
+    assert all("grasp_left" in a.params for a in manual)

@@ -298,3 +298,17 @@ def test_decision_system_ports_and_diagram_episode_converges():
     assert ep.sim_time >= ep.action_cost > 0
     manual = [a for a in ep.actions if a.type in ("FLIP", "LIFT")]
     assert all("grasp_left" in a.params for a in manual)
+
+
+def test_section_5_4_demonstrations():
+    from ubot.belief import demos
+
+    rec, fm = demos.recognize_demo(), demos.find_model_demo()
+    assert rec.succeeded and fm.succeeded
+    assert rec.objects[-1][rec.object_names.index("o_24")] > 0.95
+    assert len(fm.actions) <= len(rec.actions), "find needs no more certainty than recognition"
+    ff = demos.find_features_demo()
+    assert ff.succeeded and ff.cells[-1][1] > 0.95
+    copy = demos.structure_copy_demo()
+    assert [p["oriented"] for p in copy["phases"]] == [True, True]
+    assert copy["phases"][0]["hypothesis"] != copy["phases"][1]["hypothesis"], "a placed cube leaves the scene"

@@ -64,8 +64,10 @@ class HsviResult:
 
 
 class HSVI:
-    def __init__(self, p: POMDP, initial: AlphaVectors | None = None, max_depth: int = 200, seed: int = 0):
+    def __init__(self, p: POMDP, initial: AlphaVectors | None = None, max_depth: int = 200, seed: int = 0,
+                 sawtooth_min_prob: float = 1e-3):
         self.p = p
+        self.sawtooth_min_prob = sawtooth_min_prob
         self._cache = _Cache(p)
         lb = blind_policy_vectors(p)
         if initial is not None:
@@ -127,8 +129,16 @@ class HSVI:
         return pz, post
 
     def _q_upper(self, b, pz, post) -> np.ndarray:
+        """Upper bound on Q(b, a).  Observations with p(z | b, a) < ``sawtooth_min_prob`` use
+        the corner bound c . b' (looser, still an upper bound) instead of the sawtooth."""
         p = self.p
-        ub = self.upper_values(post.reshape(-1, p.n_states)).reshape(p.n_actions, p.n_observations)
+        flat_p = pz.ravel()
+        flat_post = post.reshape(-1, p.n_states)
+        ub = flat_post @ self.corner
+        big = flat_p >= self.sawtooth_min_prob
+        if big.any():
+            ub[big] = self.upper_values(flat_post[big])
+        ub = ub.reshape(p.n_actions, p.n_observations)
         return p.R @ b + p.discount * np.sum(np.where(pz > 1e-12, pz * ub, 0.0), axis=1)
 
     # ------------------------------------------------------------ search

@@ -187,3 +187,21 @@ def multi_object_episode(model: CompiledModel, policy, objects: list[int], start
     return {"actions": n, "time": cost, "actions_per_hypothesis": per_h,
             "identified": all(ob[h][sims[h].object] > stop for h in sims),
             "correct": all(int(np.argmax(ob[h])) == sims[h].object for h in sims)}
+
+
+def orient_episode(model, ap, planner, true_object: int, start_node: int, rng, max_actions: int = 30) -> dict:
+    """Sec. 5.3.4: one ORIENT episode driven by a POMDP planner over an
+    :class:`~ubot.belief.atg_pomdp.AtgPomdp` until it declares ``at_goal``."""
+    from .atg_pomdp import AT_GOAL
+
+    sim = AtgSimulator(model, true_object, start_node, rng)
+    b = observation_update(model, uniform_prior(model), sim.observe())
+    times, n = [], 0
+    for n in range(max_actions):
+        d = planner.plan(b)
+        times.append(d.planning_time)
+        if d.action == AT_GOAL:
+            return {"success": bool(ap.goal[sim.x]), "actions": n, "planning_times": times, "declared": True}
+        sim.step(d.action_index)
+        b = bayes_update(model, b, d.action_index, sim.observe())
+    return {"success": False, "actions": max_actions, "planning_times": times, "declared": False}

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 __all__ = ["BENCHMARKS", "BenchResult", "add_bench_parsers", "run_benchmark", "format_table"]
 
 #: name -> module under ubot.bench
-BENCHMARKS = {"plant": "ubot.bench.plant", "balance": "ubot.bench.balance", "abp": "ubot.bench.abp"}
+BENCHMARKS = {"plant": "ubot.bench.plant", "balance": "ubot.bench.balance", "abp": "ubot.bench.abp", "pomdp": "ubot.bench.pomdp"}
 
 
 @dataclass

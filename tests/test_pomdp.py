@@ -1,0 +1,187 @@
+"""POMDP files, PBVI (Sec. 4.4), the heuristic solver and the ATG construction (Sec. 4.4.3)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ubot.belief.atg_pomdp import AT_GOAL, atg_pomdp
+from ubot.belief.compiled import compile_atgs
+from ubot.belief.hsvi import HSVI
+from ubot.belief.pbvi import PBVI, AlphaVectors, expand_beliefs, point_backup
+from ubot.belief.pomdp import POMDP, evaluate_policy
+from ubot.belief.pomdp_file import PomdpParseError, format_pomdp, parse_pomdp, read_pomdp
+from ubot.belief.tasks import orient
+
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "pomdp"
+if not SHARED.exists():  # CI: a copy of shared/ sits beside the clone
+    SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "pomdp"
+TIGER, HALLWAY = SHARED / "Tiger.pomdp", SHARED / "Hallway.pomdp"
+
+
+@pytest.fixture(scope="module")
+def tiger():
+    return read_pomdp(TIGER)
+
+
+def test_reader_on_tiger(tiger):
+    assert tiger.states == ["tiger-left", "tiger-right"]
+    assert tiger.actions == ["listen", "open-left", "open-right"] and len(tiger.observations) == 2
+    assert tiger.discount == 0.95 and np.allclose(tiger.b0, [0.5, 0.5])
+    assert np.allclose(tiger.R, [[-1, -1], [-100, 10], [10, -100]])
+    assert np.allclose(tiger.O[0], [[0.85, 0.15], [0.15, 0.85]])  # listen accuracy 0.85
+    assert np.allclose(tiger.T[0], np.eye(2)) and np.allclose(tiger.T[1], 0.5)
+
+
+def test_reader_on_hallway():
+    h = read_pomdp(HALLWAY)
+    assert (h.n_states, h.n_actions, h.n_observations) == (60, 5, 21)
+    assert np.allclose(h.T.sum(axis=2), 1) and np.allclose(h.O.sum(axis=2), 1)
+    assert h.b0[56:].sum() == 0 and h.R.max() > 0  # reward for reaching the goal states
+    assert np.allclose(h.T[:, 56], h.b0, atol=1e-5), "reaching the goal restarts the episode"
+
+
+BAD = {
+    "number": ("discount: 0.9\nstates: 2\nactions: 1\nobservations: 1\nT: 0\n1 0\n0 x1\nO: 0\nuniform\n", 7, "x1"),
+    "action": ("discount: 0.9\nstates: 2\nactions: a b\nobservations: 1\nT: c\nidentity\n", 5, "c"),
+    "index": ("discount: 0.9\nstates: 2\nactions: 1\nobservations: 1\nT: 0 : 5 : 0 1.0\n", 5, "5"),
+    "values": ("discount: 0.9\nvalues: money\nstates: 2\n", 2, "money"),
+    "keyword": ("discount: 0.9\nstates: 2\nactions: 1\nobservations: 1\nQ: 0 : 0\n", 5, "Q"),
+    "preamble": ("states: 2\nactions: 1\nobservations: 1\nT: 0\nidentity\nO: 0\nuniform\n", 4, "T"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_malformed_files_name_line_and_token(tmp_path, case):
+    text, line, token = BAD[case]
+    path = tmp_path / f"{case}.pomdp"
+    path.write_text(text)
+    with pytest.raises(PomdpParseError) as err:
+        read_pomdp(path)
+    assert err.value.line == line and err.value.token == token, str(err.value)
+    assert f"{path}:{line}:" in str(err.value)
+
+
+def test_row_that_does_not_sum_to_one_is_rejected():
+    text = "discount: 0.9\nstates: 2\nactions: 1\nobservations: 1\nT: 0\n0.5 0.4\n0 1\nO: 0\nuniform\n"
+    with pytest.raises(PomdpParseError, match="T row for action '0', state '0' sums to 0.9"):
+        parse_pomdp(text)
+
+
+def test_writer_roundtrip(tiger):
+    back = parse_pomdp(format_pomdp(tiger, "round trip"))
+    assert back.states == tiger.states and np.allclose(back.T, tiger.T) and np.allclose(back.R, tiger.R)
+
+
+# ------------------------------------------------------------------ backups
+def _two_state():
+    T = np.stack([np.eye(2), np.eye(2)])
+    O = np.ones((2, 2, 1))
+    R = np.array([[1.0, 0.0], [0.0, 2.0]])
+    return POMDP(["s0", "s1"], ["a0", "a1"], ["z"], T, O, R, 0.5, np.array([0.5, 0.5]))
+
+
+def test_backup_of_a_two_state_problem_against_hand_computation():
+    p = _two_state()
+    B = np.eye(2)
+    V = AlphaVectors(np.zeros((1, 2)), np.array([0]))
+    V1 = point_backup(p, B, V)
+    assert np.allclose(V1.vectors, [[1, 0], [0, 2]]) and list(V1.actions) == [0, 1]
+    V2 = point_backup(p, B, V1)
+    # at s0: a0 gives R + 0.5 [1, 0] = [1.5, 0]; at s1: a1 gives [0, 2] + 0.5 [0, 2] = [0, 3]
+    assert np.allclose(V2.vectors, [[1.5, 0], [0, 3]]) and list(V2.actions) == [0, 1]
+
+
+def test_vectorised_backup_equals_the_equations_written_out():
+    rng = np.random.default_rng(0)
+    S, A, Z = 4, 3, 3
+    T = rng.random((A, S, S)); T /= T.sum(2, keepdims=True)
+    O = rng.random((A, S, Z)); O /= O.sum(2, keepdims=True)
+    p = POMDP(list("abcd"), list("xyz"), list("uvw"), T, O, rng.normal(size=(A, S)), 0.9, np.full(S, 0.25))
+    V = AlphaVectors(rng.normal(size=(5, S)), np.zeros(5, dtype=int))
+    B = rng.dirichlet(np.ones(S), size=4)
+    fast = point_backup(p, B, V)
+    for k, b in enumerate(B):
+        best_val, best_vec = -np.inf, None
+        for a in range(A):
+            g = p.R[a].copy()  # Eq. 4.19
+            for z in range(Z):
+                gaz = [p.discount * (p.T[a] * p.O[a][:, z][None, :]) @ alpha for alpha in V.vectors]  # Eq. 4.20
+                g += max(gaz, key=lambda v: v @ b)  # Eq. 4.21
+            if g @ b > best_val:
+                best_val, best_vec = g @ b, g  # Eq. 4.22
+        assert np.allclose(fast.vectors[k], best_vec)
+
+
+def _tiger_optimum_by_grid(p, n=2001, iters=800):
+    """Value iteration on a fine grid of beliefs p(tiger-left), linear interpolation."""
+    grid = np.linspace(0, 1, n)
+    V = np.zeros(n)
+    for _ in range(iters):
+        Q = []
+        for a in range(p.n_actions):
+            q = grid * p.R[a, 0] + (1 - grid) * p.R[a, 1]
+            for z in range(p.n_observations):
+                b0 = grid * p.T[a, 0, 0] + (1 - grid) * p.T[a, 1, 0]
+                b1 = 1 - b0
+                joint0, joint1 = b0 * p.O[a, 0, z], b1 * p.O[a, 1, z]
+                pz = joint0 + joint1
+                nxt = np.where(pz > 0, joint0 / np.maximum(pz, 1e-300), 0.5)
+                q = q + p.discount * pz * np.interp(nxt, grid, V)
+            Q.append(q)
+        V = np.max(Q, axis=0)
+    return float(np.interp(0.5, grid, V))
+
+
+def test_pbvi_reaches_the_tiger_optimum(tiger):
+    optimum = _tiger_optimum_by_grid(tiger)
+    assert optimum == pytest.approx(19.37, abs=0.01)
+    V = PBVI(tiger, n_points=20, horizon=150, seed=0).solve()
+    assert V.value(tiger.b0) == pytest.approx(optimum, rel=0.01)
+    assert V.value(tiger.b0) <= optimum + 1e-6, "PBVI is a lower bound"
+
+
+def test_belief_expansion_keeps_farthest_new_points(tiger):
+    B = expand_beliefs(tiger, tiger.b0[None, :], np.random.default_rng(0))
+    assert len(B) == 2 and np.abs(B[1] - B[0]).sum() > 0.1
+    B2 = expand_beliefs(tiger, B, np.random.default_rng(1))
+    assert 2 <= len(B2) <= 4
+
+
+def test_hsvi_brackets_the_optimum_and_honours_its_budget(tiger):
+    s = HSVI(tiger)
+    quick = s.solve(time_budget=0.3, target_gap=0.001)
+    assert quick.time < 1.0 and quick.lower <= 19.3714 + 1e-6 <= quick.upper + 1e-6
+    r = s.solve(time_budget=8.0, target_gap=0.001)
+    assert r.lower <= 19.3714 + 1e-6 <= r.upper + 1e-6
+    assert r.gap >= 0 and (r.gap <= 0.001 * abs(r.upper) + 1e-9 or r.time >= 8.0)
+    assert r.lower == pytest.approx(19.37, rel=0.01)
+
+
+def test_policy_evaluator_on_a_fixed_policy(tiger):
+    ev = evaluate_policy(tiger, lambda b: 0, runs=50, steps=40, seed=1)  # always listen: -1 per step
+    assert ev.mean == pytest.approx(-(1 - 0.95**40) / 0.05) and ev.stderr == pytest.approx(0.0, abs=1e-12)
+
+
+# ------------------------------------------------------------------ ATG -> POMDP
+def test_heaven_and_hell_on_a_three_node_orient_task():
+    from test_belief import _tiny_atg
+
+    model = compile_atgs([_tiny_atg()], eps=0.1)
+    task = orient(model, np.array([False, True, False]))  # the goal: node b
+    ap = atg_pomdp(model, task, discount=0.9)
+    p = ap.pomdp
+    g = p.actions.index(AT_GOAL)
+    heaven, hell = ap.heaven, ap.hell
+    assert p.states[heaven] == "heaven" and p.states[hell] == "hell"
+    assert p.T[g, 1, heaven] == 1.0 and p.T[g, 0, hell] == 1.0 and p.T[g, 2, hell] == 1.0
+    for a in range(p.n_actions):
+        assert p.T[a, heaven, heaven] == 1.0 and p.T[a, hell, hell] == 1.0
+    assert np.all(p.R[:, heaven] == 0) and np.all(p.R[:, hell] == -3.0)  # the maximal cost
+    assert p.R[p.actions.index("PUSH"), 0] == -3.0
+    assert p.O[0, heaven, -1] == 1.0 and p.observations[-1] == "end"
+    # the goal-initialised vector: declaring now is worth 0 in b, the discounted hell elsewhere
+    assert ap.initial.vectors[0, 1] == 0.0 and ap.initial.vectors[0, 0] == pytest.approx(0.9 * -3.0 / 0.1)
+    # from certainty in b the best action is to declare the goal
+    V = PBVI(p, n_points=5, horizon=20, initial=ap.initial).solve(ap.to_state([0.0, 1.0, 0.0]))
+    assert p.actions[V.action(ap.to_state([0.0, 1.0, 0.0]))] == AT_GOAL

@@ -1,0 +1,169 @@
+"""POMDP solvers: PBVI (Sec. 4.4) and the heuristic (HSVI-style) solver on Tiger, Hallway
+and the ARcube ORIENT task (Sec. 5.3.4).
+
+For each problem and solver: planning time, belief points (PBVI) or bounds (HSVI), and
+the mean discounted reward +- standard error over ``--runs`` simulated runs of
+``--steps`` steps from the start distribution.  ARcube: ORIENT tasks ('4' on top, '0' in
+front) on one cube (48 aspect nodes + heaven/hell, 10 actions + at_goal), online: success
+rate, actions to goal and planning time per action (PBVI at 10 belief points and horizon
+7, against the thesis's ~55 s), and the HSVI bound gap from the first belief after 2 s.
+Goals: Tiger within 0.1% of 19.37; Hallway within 5% of ~1.0; ARcube PBVI under 0.5 s per
+action, HSVI gap under 1% in 2 s.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from . import BenchResult
+
+DESCRIPTION = __doc__
+KEYS = {
+    "tiger_pbvi_time_s": "Tiger: PBVI solve time (20 points, 150 backups) [s]",
+    "tiger_pbvi_value": "Tiger: PBVI value at the start belief",
+    "tiger_pbvi_reward_mean": "Tiger: PBVI mean discounted reward over the runs",
+    "tiger_pbvi_reward_se": "Tiger: ... its standard error",
+    "tiger_hsvi_time_s": "Tiger: HSVI time to a 0.1% gap (or its budget) [s]",
+    "tiger_hsvi_lower": "Tiger: HSVI lower bound at the start belief",
+    "tiger_hsvi_upper": "Tiger: HSVI upper bound at the start belief",
+    "tiger_hsvi_reward_mean": "Tiger: HSVI mean discounted reward",
+    "tiger_hsvi_reward_se": "Tiger: ... its standard error",
+    "tiger_optimum": "Tiger: the optimal value for discount 0.95 from the uniform start (19.37)",
+    "hallway_pbvi_time_s": "Hallway: PBVI solve time [s]",
+    "hallway_pbvi_points": "Hallway: PBVI belief points",
+    "hallway_pbvi_reward_mean": "Hallway: PBVI mean discounted reward over 251-step runs",
+    "hallway_pbvi_reward_se": "Hallway: ... its standard error",
+    "hallway_hsvi_time_s": "Hallway: HSVI solve time [s]",
+    "hallway_hsvi_lower": "Hallway: HSVI lower bound",
+    "hallway_hsvi_upper": "Hallway: HSVI upper bound",
+    "hallway_hsvi_reward_mean": "Hallway: HSVI mean discounted reward over 251-step runs",
+    "hallway_hsvi_reward_se": "Hallway: ... its standard error",
+    "arcube_pbvi_success": "ARcube ORIENT: PBVI (10 points, horizon 7) success rate",
+    "arcube_pbvi_actions": "ARcube ORIENT: PBVI mean actions to the goal",
+    "arcube_pbvi_plan_s": "ARcube ORIENT: PBVI median planning time per action [s]",
+    "arcube_pbvi_speedup_vs_thesis": "ARcube ORIENT: thesis 55 s / our PBVI time per action",
+    "arcube_hsvi_success": "ARcube ORIENT: HSVI success rate",
+    "arcube_hsvi_actions": "ARcube ORIENT: HSVI mean actions to the goal",
+    "arcube_hsvi_plan_s": "ARcube ORIENT: HSVI median planning time per action [s]",
+    "arcube_hsvi_gap_2s": "ARcube ORIENT: HSVI relative bound gap at the first belief after 2 s",
+    "runs": "simulated runs per evaluation",
+}
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--runs", type=int, default=1000, help="simulated runs per evaluation (default 1000)")
+    parser.add_argument("--steps", type=int, default=251, help="steps per run (default 251)")
+    parser.add_argument("--hallway-budget", type=float, default=30.0, help="HSVI time on Hallway [s] (default 30)")
+    parser.add_argument("--episodes", type=int, default=20, help="ARcube ORIENT episodes per solver (default 20)")
+    parser.add_argument("--shared", default=None, help="folder with Tiger.pomdp and Hallway.pomdp "
+                                                       "(default: ../shared/pomdp beside the checkout)")
+
+
+def _shared(args) -> Path:
+    if args.shared:
+        return Path(args.shared)
+    here = Path(__file__).resolve().parents[2]
+    for cand in (here.parent / "shared" / "pomdp", here / "shared" / "pomdp"):
+        if cand.exists():
+            return cand
+    raise FileNotFoundError("Tiger.pomdp / Hallway.pomdp not found; pass --shared FOLDER")
+
+
+def run(args) -> BenchResult:
+    from ..belief.arcube import ARCube, compile_arcube_set
+    from ..belief.atg_pomdp import atg_pomdp
+    from ..belief.belief import observation_update, uniform_prior
+    from ..belief.hsvi import HSVI, HsviPlanner
+    from ..belief.pbvi import PBVI, PbviPlanner
+    from ..belief.pomdp import evaluate_policy
+    from ..belief.pomdp_file import read_pomdp
+    from ..belief.sim import AtgSimulator, orient_episode
+    from ..belief.tasks import faces_mask, orient
+
+    if args.runs < 2 or args.steps < 1 or args.episodes < 1:
+        raise ValueError("--runs must be >= 2, --steps and --episodes >= 1")
+    folder = _shared(args)
+    figures = {"runs": float(args.runs), "tiger_optimum": 19.3714}
+    rows = []
+    bar = tqdm(total=7, desc="bench pomdp", leave=False)
+
+    def evaluate(p, policy):
+        return evaluate_policy(p, policy.action, runs=args.runs, steps=args.steps, seed=0)
+
+    tiger = read_pomdp(folder / "Tiger.pomdp")
+    t0 = time.perf_counter()
+    V = PBVI(tiger, 20, 150).solve()
+    figures["tiger_pbvi_time_s"] = time.perf_counter() - t0
+    figures["tiger_pbvi_value"] = V.value(tiger.b0)
+    ev = evaluate(tiger, V)
+    figures["tiger_pbvi_reward_mean"], figures["tiger_pbvi_reward_se"] = ev.mean, ev.stderr
+    rows.append(["Tiger", "PBVI", figures["tiger_pbvi_time_s"], f"{len(V.vectors)} vectors, 20 points",
+                 f"V(b0) = {V.value(tiger.b0):.4f}", f"{ev.mean:.3f} +- {ev.stderr:.3f}"])
+    bar.update()
+    h = HSVI(tiger)
+    r = h.solve(time_budget=15.0, target_gap=0.001)
+    ev = evaluate(tiger, h.lower)
+    figures.update(tiger_hsvi_time_s=r.time, tiger_hsvi_lower=r.lower, tiger_hsvi_upper=r.upper,
+                   tiger_hsvi_reward_mean=ev.mean, tiger_hsvi_reward_se=ev.stderr)
+    rows.append(["Tiger", "HSVI", r.time, f"[{r.lower:.4f}, {r.upper:.4f}]", f"gap {r.gap:.4f}",
+                 f"{ev.mean:.3f} +- {ev.stderr:.3f}"])
+    bar.update()
+
+    hall = read_pomdp(folder / "Hallway.pomdp")
+    t0 = time.perf_counter()
+    solver = PBVI(hall, 64, 60, time_budget=args.hallway_budget)
+    V = solver.solve()
+    figures["hallway_pbvi_time_s"] = time.perf_counter() - t0
+    figures["hallway_pbvi_points"] = float(len(solver.points))
+    ev = evaluate(hall, V)
+    figures["hallway_pbvi_reward_mean"], figures["hallway_pbvi_reward_se"] = ev.mean, ev.stderr
+    rows.append(["Hallway", "PBVI", figures["hallway_pbvi_time_s"], f"{len(solver.points)} points",
+                 f"V(b0) = {V.value(hall.b0):.3f}", f"{ev.mean:.3f} +- {ev.stderr:.3f}"])
+    bar.update()
+    h = HSVI(hall)
+    r = h.solve(time_budget=args.hallway_budget, target_gap=0.01)
+    ev = evaluate(hall, h.lower)
+    figures.update(hallway_hsvi_time_s=r.time, hallway_hsvi_lower=r.lower, hallway_hsvi_upper=r.upper,
+                   hallway_hsvi_reward_mean=ev.mean, hallway_hsvi_reward_se=ev.stderr)
+    rows.append(["Hallway", "HSVI", r.time, f"[{r.lower:.3f}, {r.upper:.3f}]", f"gap {r.gap:.3f}",
+                 f"{ev.mean:.3f} +- {ev.stderr:.3f}"])
+    bar.update()
+
+    model = compile_arcube_set([ARCube("cube", tuple(range(6)))])
+    ap = atg_pomdp(model, orient(model, faces_mask(model, top=4, front=0)))
+    for name, make in (("pbvi", lambda: PbviPlanner(ap.pomdp, 10, 7, initial=ap.initial, to_state=ap.to_state)),
+                       ("hsvi", lambda: HsviPlanner(ap.pomdp, time_budget=0.5, target_gap=0.01, initial=ap.initial,
+                                                    to_state=ap.to_state))):
+        outs = []
+        for e in range(args.episodes):
+            rng = np.random.default_rng([e, 7])
+            outs.append(orient_episode(model, ap, make(), 0, int(rng.integers(48)), rng))
+        figures[f"arcube_{name}_success"] = float(np.mean([o["success"] for o in outs]))
+        figures[f"arcube_{name}_actions"] = float(np.mean([o["actions"] for o in outs]))
+        figures[f"arcube_{name}_plan_s"] = float(np.median([t for o in outs for t in o["planning_times"]]))
+        bar.update()
+    figures["arcube_pbvi_speedup_vs_thesis"] = 55.0 / figures["arcube_pbvi_plan_s"]
+    rng = np.random.default_rng(0)
+    sim = AtgSimulator(model, 0, int(rng.integers(48)), rng)
+    b = ap.to_state(observation_update(model, uniform_prior(model), sim.observe()))
+    r = HSVI(ap.pomdp, ap.initial).solve(b, 2.0, 0.01)
+    figures["arcube_hsvi_gap_2s"] = r.gap / max(abs(r.lower), abs(r.upper))
+    bar.update()
+    bar.close()
+    for name in ("pbvi", "hsvi"):
+        rows.append(["ARcube ORIENT", name.upper(), figures[f"arcube_{name}_plan_s"], "per action",
+                     f"success {100 * figures[f'arcube_{name}_success']:.0f}%, "
+                     f"{figures[f'arcube_{name}_actions']:.1f} actions", "-"])
+    notes = [f"Tiger: PBVI {figures['tiger_pbvi_value']:.4f}, HSVI lower {figures['tiger_hsvi_lower']:.4f} "
+             f"(optimum 19.3714; goal within 0.1%)",
+             f"Hallway: HSVI {figures['hallway_hsvi_reward_mean']:.3f} +- {figures['hallway_hsvi_reward_se']:.3f}, "
+             f"PBVI {figures['hallway_pbvi_reward_mean']:.3f} (goal within 5% of ~1.0)",
+             f"ARcube: PBVI {figures['arcube_pbvi_plan_s'] * 1e3:.0f} ms per action "
+             f"({figures['arcube_pbvi_speedup_vs_thesis']:.0f}x the thesis's 55 s; goal < 0.5 s); HSVI gap after 2 s "
+             f"{100 * figures['arcube_hsvi_gap_2s']:.1f}% (goal < 1%)"]
+    return BenchResult(["problem", "solver", "time [s]", "points / bounds", "value", "discounted reward"],
+                       rows, figures, notes)

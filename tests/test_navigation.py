@@ -1,0 +1,115 @@
+"""Dexterous mobility: worlds, primitives, heuristic and lattice A* (Sec. 6.1-6.2.3)."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ubot.navigation.astar import plan_lattice
+from ubot.navigation.heuristic import heuristic_table
+from ubot.navigation.lattice import (BALANCING, PRONE, Primitive, PrimitiveError, PrimitiveSet, make_primitives,
+                                     validate_primitives)
+from ubot.navigation.scenarios import GOAL, START, scenario
+from ubot.navigation.world import World, WorldFileError, load_world, save_world
+
+PRIMS = make_primitives()
+
+
+def _small_world():
+    """3.6 m x 2.4 m, a wall stub from below at x = 1.2 m, a low-hanging bar at x = 2.2 m."""
+    clearance = np.full((60, 90), np.inf)
+    clearance[:2, :] = clearance[-2:, :] = clearance[:, :2] = clearance[:, -2:] = 0.0
+    clearance[2:28, 30:33] = 0.0
+    clearance[:, 55:58] = np.where(clearance[:, 55:58] > 0, 0.6, 0.0)
+    return World(clearance, np.ones_like(clearance, dtype=bool), 0.04, (0.0, 0.0), "small")
+
+
+def test_world_roundtrip_and_posture_maps(tmp_path):
+    w = scenario("S2")
+    path = save_world(w, tmp_path / "s2.json")
+    back = load_world(path)
+    assert np.array_equal(back.clearance, w.clearance) and back.resolution == w.resolution
+    # the low bar blocks balancing but not prone-scooting; footprints differ
+    bar = (w.clearance == 0.6)
+    assert not w.affords("balancing")[bar].any() and w.affords("prone")[bar].all()
+    assert w.obstacles("prone").sum() > w.obstacles("balancing").sum() - bar.sum() * 4
+
+
+def test_bad_world_files(tmp_path):
+    w = _small_world()
+    path = save_world(w, tmp_path / "m.json")
+    legend = json.loads(path.read_text())
+    grey = sorted(legend["levels"])[0]
+    del legend["levels"][grey]
+    (tmp_path / "m.json").write_text(json.dumps(legend))
+    with pytest.raises(WorldFileError, match=rf"grey level {grey} .* is not in the legend"):
+        load_world(path)
+    (tmp_path / "m.json").write_text(json.dumps({"image": "m.pgm", "levels": {}}))
+    with pytest.raises(WorldFileError, match="missing field 'resolution'"):
+        load_world(path)
+    (tmp_path / "m.pgm").write_bytes(b"P2\n3 3\n255\n")
+    (tmp_path / "m.json").write_text(json.dumps({"image": "m.pgm", "resolution": 0.04, "levels": {}}))
+    with pytest.raises(WorldFileError, match="not a binary PGM"):
+        load_world(path)
+    (tmp_path / "m.pgm").write_bytes(b"P5\n3 3\n255\n" + bytes(5))
+    with pytest.raises(WorldFileError, match="5 pixel bytes, header says 3 x 3"):
+        load_world(path)
+
+
+def test_primitives_end_on_the_lattice_and_respect_postures():
+    step = 2 * math.pi / 36
+    assert all(isinstance(p.dx, int) and isinstance(p.dy, int) for p in PRIMS.primitives)
+    prone_arcs = [p for p in PRIMS.primitives if p.posture == PRONE and p.dheading]
+    assert prone_arcs and all(0.3 / (abs(p.dheading) * step) >= 1.2 for p in prone_arcs)
+    assert not [p for p in PRIMS.primitives if p.posture == PRONE and p.kind == "rotate"]
+    rotations = [p for p in PRIMS.primitives if p.kind == "rotate"]
+    assert all(p.cost == pytest.approx(0.5 * 2 * step / 0.3) for p in rotations)  # 0.3 rad -> 2 headings
+    assert {p.cost for p in PRIMS.primitives if p.kind == "forward"} == {0.48, 0.60}  # Table 6.1
+    bad = PrimitiveSet(0.04, [Primitive(PRONE, 3, "forward", 7, 0, 2, 0.48, ((0, 0), (7, 0)), 0.3)])
+    with pytest.raises(PrimitiveError, match=r"primitive 0 \(prone, heading 3, forward, dh 2\): radius"):
+        validate_primitives(bad)
+    bad = PrimitiveSet(0.04, [Primitive(BALANCING, 0, "forward", 7, 0, 0, 0.6, ((0, 0),), 0.3)])
+    with pytest.raises(PrimitiveError, match="swept cells must include the start and end"):
+        validate_primitives(bad)
+
+
+def test_astar_is_optimal_against_exhaustive_search():
+    w = _small_world()
+    start, goal = (0.6, 0.6, 0.0), (3.0, 1.8)
+    a = plan_lattice(w, start, goal, primitives=PRIMS)
+    d = plan_lattice(w, start, goal, primitives=PRIMS, use_heuristic=False)
+    assert a.found and d.found
+    assert a.cost == pytest.approx(d.cost)
+    assert a.expansions < d.expansions
+    assert a.transitions == 2, "the bar at x = 2.2 m is passed scooting"
+
+
+def test_heuristic_is_admissible_on_sampled_states():
+    w = _small_world()
+    goal = (3.0, 1.8)
+    H = heuristic_table(w, PRIMS, w.cell(*goal))
+    rng = np.random.default_rng(0)
+    free = np.argwhere(~w.obstacles("balancing"))
+    for k in range(6):
+        y, x = free[rng.integers(len(free))]
+        true = plan_lattice(w, (x * 0.04, y * 0.04, rng.uniform(0, 2 * math.pi)), goal, primitives=PRIMS,
+                            use_heuristic=False)
+        if true.found:
+            assert H[BALANCING, y, x] <= true.cost + 1e-9
+
+
+def test_paths_never_cross_obstacles_and_scenarios_transitions():
+    expected = {"S1": 0, "S2": 2, "S3": 4}  # Sec. 6.2.1
+    for name, transitions in expected.items():
+        w = scenario(name)
+        plan = plan_lattice(w, START, GOAL, primitives=PRIMS)
+        assert plan.found and plan.transitions == transitions, (name, plan.transitions)
+        for (p, x, y, h), move in zip(plan.states, plan.moves):
+            if move == "transition":
+                assert not w.obstacles("balancing")[y, x] and not w.obstacles("prone")[y, x]
+                continue
+            assert move.posture == p and move.start_heading == h
+            for dx, dy in move.cells:
+                assert not w.obstacles(("balancing", "prone")[p])[y + dy, x + dx]
+        assert plan.expansions_per_second > 0

@@ -1,0 +1,218 @@
+"""Lattice A* (Sec. 6.2.3) with a compiled core.
+
+The environment (the world's per-posture obstacle maps and the motion primitives of
+:mod:`.lattice`) is kept apart from the search: :func:`plan_lattice` packs them into
+arrays and runs :func:`_search`, an A* with a binary heap compiled by numba (pure
+Python manages tens of thousands of expansions per second; the goal here is 250,000).
+States are ``(posture, y, x, heading)``; the goal is a cell (within one cell) in a
+posture, any heading.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .heuristic import heuristic_table
+from .lattice import BALANCING, N_HEADINGS, POSTURE_NAMES, TRANSITION_COST, PrimitiveSet, make_primitives
+from .world import World
+
+__all__ = ["LatticePlan", "plan_lattice", "pack_primitives"]
+
+
+def pack_primitives(ps: PrimitiveSet):
+    order = sorted(range(len(ps.primitives)), key=lambda i: (ps.primitives[i].posture, ps.primitives[i].start_heading))
+    prims = [ps.primitives[i] for i in order]
+    offset = np.zeros(2 * N_HEADINGS + 1, dtype=np.int64)
+    for p in prims:
+        offset[p.posture * N_HEADINGS + p.start_heading + 1] += 1
+    offset = np.cumsum(offset)
+    dx = np.array([p.dx for p in prims], dtype=np.int64)
+    dy = np.array([p.dy for p in prims], dtype=np.int64)
+    dh = np.array([p.dheading for p in prims], dtype=np.int64)
+    cost = np.array([p.cost for p in prims])
+    cell_off = np.zeros(len(prims) + 1, dtype=np.int64)
+    cell_off[1:] = np.cumsum([len(p.cells) for p in prims])
+    cells = np.array([c for p in prims for c in p.cells], dtype=np.int64).reshape(-1, 2)
+    return offset, dx, dy, dh, cost, cell_off, cells[:, 0].copy(), cells[:, 1].copy(), prims
+
+
+@njit(cache=True)
+def _push(heap_f, heap_s, size, f, s):
+    if size >= len(heap_f):
+        nf = np.empty(2 * len(heap_f))
+        ns = np.empty(2 * len(heap_s), dtype=np.int64)
+        nf[:size] = heap_f[:size]
+        ns[:size] = heap_s[:size]
+        heap_f, heap_s = nf, ns
+    i = size
+    heap_f[i] = f
+    heap_s[i] = s
+    while i > 0:
+        parent = (i - 1) >> 1
+        if heap_f[parent] <= heap_f[i]:
+            break
+        heap_f[parent], heap_f[i] = heap_f[i], heap_f[parent]
+        heap_s[parent], heap_s[i] = heap_s[i], heap_s[parent]
+        i = parent
+    return heap_f, heap_s, size + 1
+
+
+@njit(cache=True)
+def _pop(heap_f, heap_s, size):
+    f, s = heap_f[0], heap_s[0]
+    size -= 1
+    heap_f[0] = heap_f[size]
+    heap_s[0] = heap_s[size]
+    i = 0
+    while True:
+        l, r, m = 2 * i + 1, 2 * i + 2, i
+        if l < size and heap_f[l] < heap_f[m]:
+            m = l
+        if r < size and heap_f[r] < heap_f[m]:
+            m = r
+        if m == i:
+            break
+        heap_f[m], heap_f[i] = heap_f[i], heap_f[m]
+        heap_s[m], heap_s[i] = heap_s[i], heap_s[m]
+        i = m
+    return f, s, size
+
+
+@njit(cache=True)
+def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost,
+            max_expansions):
+    P, ny, nx = occ.shape
+    H = 36
+    n = P * ny * nx * H
+    g = np.full(n, np.inf)
+    closed = np.zeros(n, dtype=np.uint8)
+    parent = np.full(n, -1, dtype=np.int64)
+    how = np.full(n, -1, dtype=np.int64)  # primitive index, or -2 for a transition
+    heap_f = np.empty(1 << 16)
+    heap_s = np.empty(1 << 16, dtype=np.int64)
+    size = 0
+    g[start] = 0.0
+    sh = start % H
+    sx = (start // H) % nx
+    sy = (start // (H * nx)) % ny
+    sp = start // (H * nx * ny)
+    heap_f, heap_s, size = _push(heap_f, heap_s, size, htab[sp, sy, sx], start)
+    expansions = 0
+    found = -1
+    while size > 0:
+        f, s, size = _pop(heap_f, heap_s, size)
+        if closed[s]:
+            continue
+        closed[s] = 1
+        expansions += 1
+        h = s % H
+        x = (s // H) % nx
+        y = (s // (H * nx)) % ny
+        p = s // (H * nx * ny)
+        if p == goal_p and abs(x - goal_x) <= 1 and abs(y - goal_y) <= 1:
+            found = s
+            break
+        if expansions >= max_expansions:
+            break
+        gs = g[s]
+        for j in range(offset[p * H + h], offset[p * H + h + 1]):
+            x2, y2 = x + pdx[j], y + pdy[j]
+            if x2 < 0 or y2 < 0 or x2 >= nx or y2 >= ny:
+                continue
+            ok = True
+            for c in range(cell_off[j], cell_off[j + 1]):
+                cx, cy = x + cdx[c], y + cdy[c]
+                if cx < 0 or cy < 0 or cx >= nx or cy >= ny or occ[p, cy, cx]:
+                    ok = False
+                    break
+            if not ok:
+                continue
+            h2 = (h + pdh[j]) % H
+            s2 = ((p * ny + y2) * nx + x2) * H + h2
+            g2 = gs + pcost[j]
+            if g2 < g[s2]:
+                g[s2] = g2
+                parent[s2] = s
+                how[s2] = j
+                heap_f, heap_s, size = _push(heap_f, heap_s, size, g2 + htab[p, y2, x2], s2)
+        q = 1 - p
+        if not occ[q, y, x]:
+            s2 = ((q * ny + y) * nx + x) * H + h
+            g2 = gs + tcost[p]
+            if g2 < g[s2]:
+                g[s2] = g2
+                parent[s2] = s
+                how[s2] = -2
+                heap_f, heap_s, size = _push(heap_f, heap_s, size, g2 + htab[q, y, x], s2)
+    return found, expansions, g, parent, how, closed
+
+
+@dataclass
+class LatticePlan:
+    found: bool
+    cost: float  # s
+    states: list  # (posture, x, y, heading) along the path
+    moves: list  # between consecutive states: a lattice Primitive, or "transition"
+    transitions: int
+    expansions: int
+    search_time: float  # s (the compiled search only)
+    heuristic_time: float  # s
+    expanded_cells: np.ndarray  # (2, ny, nx) bool: cells with an expanded state, per posture
+
+    @property
+    def expansions_per_second(self) -> float:
+        return self.expansions / max(self.search_time, 1e-12)
+
+
+def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[float, float],
+                 start_posture: int = BALANCING, goal_posture: int = BALANCING,
+                 primitives: PrimitiveSet | None = None, max_expansions: int = 50_000_000,
+                 use_heuristic: bool = True) -> LatticePlan:
+    """A* on the state lattice from ``start`` = (x, y, heading rad) to the ``goal`` cell
+    (``use_heuristic=False``: Dijkstra, the exhaustive reference)."""
+    ps = primitives or make_primitives(world.resolution)
+    occ = np.stack([world.obstacles("balancing"), world.obstacles("prone")]).astype(np.uint8)
+    sx, sy = world.cell(start[0], start[1])
+    gx, gy = world.cell(goal[0], goal[1])
+    ny, nx = world.shape
+    if ny * nx * 2 * N_HEADINGS > 2**31:
+        raise ValueError(f"world '{world.name}' of {nx} x {ny} cells is too large for the lattice search")
+    for what, (x, y), p in (("start", (sx, sy), start_posture), ("goal", (gx, gy), goal_posture)):
+        if not (0 <= x < nx and 0 <= y < ny):
+            raise ValueError(f"{what} ({x * world.resolution:.2f}, {y * world.resolution:.2f}) m is outside the map")
+        if occ[p, y, x]:
+            raise ValueError(f"{what} cell ({x}, {y}) is in collision in the {POSTURE_NAMES[p]} map")
+    h0 = int(round(start[2] / (2 * math.pi / N_HEADINGS))) % N_HEADINGS
+    t0 = time.perf_counter()
+    htab = heuristic_table(world, ps, (gx, gy), goal_posture)
+    t_h = time.perf_counter() - t0
+    htab = np.where(np.isfinite(htab), htab, 1e18) if use_heuristic else np.zeros_like(htab)
+    offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, prims = pack_primitives(ps)
+    tcost = np.array([TRANSITION_COST[(0, 1)], TRANSITION_COST[(1, 0)]])
+    start_state = ((start_posture * ny + sy) * nx + sx) * N_HEADINGS + h0
+    t0 = time.perf_counter()
+    found, expansions, g, parent, how, closed = _search(occ, htab, start_state, gx, gy, goal_posture, offset, pdx,
+                                                        pdy, pdh, pcost, cell_off, cdx, cdy, tcost, max_expansions)
+    t_s = time.perf_counter() - t0
+    expanded = closed.reshape(2, ny, nx, N_HEADINGS).any(axis=3)
+    if found < 0:
+        return LatticePlan(False, math.inf, [], [], 0, int(expansions), t_s, t_h, expanded)
+    states, moves, s = [], [], found
+    while s >= 0:
+        if parent[s] >= 0:
+            moves.append("transition" if how[s] == -2 else prims[how[s]])
+        h = s % N_HEADINGS
+        x = (s // N_HEADINGS) % nx
+        y = (s // (N_HEADINGS * nx)) % ny
+        p = s // (N_HEADINGS * nx * ny)
+        states.append((int(p), int(x), int(y), int(h)))
+        s = parent[s]
+    states.reverse()
+    moves.reverse()
+    transitions = sum(1 for a, b in zip(states, states[1:]) if a[0] != b[0])
+    return LatticePlan(True, float(g[found]), states, moves, transitions, int(expansions), t_s, t_h, expanded)

@@ -1,7 +1,5 @@
 """POMDP files, PBVI (Sec. 4.4), the heuristic solver and the ATG construction (Sec. 4.4.3)."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -12,11 +10,9 @@ from ubot.belief.pbvi import PBVI, AlphaVectors, expand_beliefs, point_backup
 from ubot.belief.pomdp import POMDP, evaluate_policy
 from ubot.belief.pomdp_file import PomdpParseError, format_pomdp, parse_pomdp, read_pomdp
 from ubot.belief.tasks import orient
+from ubot.shared_data import shared_dir
 
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "pomdp"
-if not SHARED.exists():  # CI: a copy of shared/ sits beside the clone
-    SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "pomdp"
-TIGER, HALLWAY = SHARED / "Tiger.pomdp", SHARED / "Hallway.pomdp"
+TIGER, HALLWAY = shared_dir("pomdp", "Tiger.pomdp"), shared_dir("pomdp", "Hallway.pomdp")
 
 
 @pytest.fixture(scope="module")

@@ -60,17 +60,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--hallway-budget", type=float, default=30.0, help="HSVI time on Hallway [s] (default 30)")
     parser.add_argument("--episodes", type=int, default=20, help="ARcube ORIENT episodes per solver (default 20)")
     parser.add_argument("--shared", default=None, help="folder with Tiger.pomdp and Hallway.pomdp "
-                                                       "(default: ../shared/pomdp beside the checkout)")
+                                                       "(default: ../shared/pomdp beside the checkout, or $UBOT_SHARED/pomdp)")
 
 
 def _shared(args) -> Path:
-    if args.shared:
-        return Path(args.shared)
-    here = Path(__file__).resolve().parents[2]
-    for cand in (here.parent / "shared" / "pomdp", here / "shared" / "pomdp"):
-        if cand.exists():
-            return cand
-    raise FileNotFoundError("Tiger.pomdp / Hallway.pomdp not found; pass --shared FOLDER")
+    from ..shared_data import shared_dir
+
+    return Path(args.shared) if args.shared else shared_dir("pomdp")
 
 
 def run(args) -> BenchResult:

@@ -137,3 +137,16 @@ def test_description_rejects_broken_trees():
     robot.links[1].inertial = type(robot.links[1].inertial)(-1.0, (0, 0, 0), (1, 1, 1))
     with pytest.raises(ValueError, match="'mass' = -1.0"):
         robot.to_urdf()
+
+
+def test_head_camera_frame_looks_forward(plant_bundle):
+    from ubot.plant.generate import CAMERA_FOV_DEG
+
+    plant, _, model = plant_bundle
+    ctx = plant.CreateDefaultContext()
+    plant.SetFreeBodyPose(ctx, model.base, RigidTransform([0, 0, model.layout.wheel_radius]))
+    X = plant.CalcRelativeTransform(ctx, plant.world_frame(), model.frame("camera"))
+    R = X.rotation().matrix()
+    assert np.allclose(R[:, 2], [1, 0, 0], atol=1e-9), "optical axis (+z) points forward"
+    assert np.allclose(R[:, 1], [0, 0, -1], atol=1e-9), "image y points down"
+    assert X.translation()[2] > 0.7 and CAMERA_FOV_DEG == (58.0, 45.0)  # Asus Xtion, Sec. 3.1.1.1

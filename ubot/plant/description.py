@@ -220,7 +220,7 @@ class RobotDescription:
 
 
 def _fmt(v) -> str:
-    return " ".join(f"{float(x):.9g}" for x in v)
+    return " ".join(f"{float(x):.15g}" for x in v)
 
 
 def _shape_sdf(s) -> str:

@@ -21,7 +21,7 @@ from .heuristic import heuristic_table
 from .lattice import BALANCING, N_HEADINGS, POSTURE_NAMES, TRANSITION_COST, PrimitiveSet, make_primitives
 from .world import World
 
-__all__ = ["LatticePlan", "plan_lattice", "pack_primitives"]
+__all__ = ["LatticePlan", "plan_lattice", "pack_primitives", "local_search", "PackedPrimitives"]
 
 
 def pack_primitives(ps: PrimitiveSet):
@@ -85,7 +85,7 @@ def _pop(heap_f, heap_s, size):
 
 @njit(cache=True)
 def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost,
-            max_expansions):
+            max_expansions, f_bound=np.inf):
     P, ny, nx = occ.shape
     H = 36
     n = P * ny * nx * H
@@ -135,13 +135,13 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
             h2 = (h + pdh[j]) % H
             s2 = ((p * ny + y2) * nx + x2) * H + h2
             g2 = gs + pcost[j]
-            if g2 < g[s2]:
+            if g2 < g[s2] and g2 + htab[p, y2, x2] <= f_bound:
                 g[s2] = g2
                 parent[s2] = s
                 how[s2] = j
                 heap_f, heap_s, size = _push(heap_f, heap_s, size, g2 + htab[p, y2, x2], s2)
         q = 1 - p
-        if not occ[q, y, x]:
+        if tcost[p] < np.inf and not occ[q, y, x]:
             s2 = ((q * ny + y) * nx + x) * H + h
             g2 = gs + tcost[p]
             if g2 < g[s2]:
@@ -216,3 +216,52 @@ def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[fl
     moves.reverse()
     transitions = sum(1 for a, b in zip(states, states[1:]) if a[0] != b[0])
     return LatticePlan(True, float(g[found]), states, moves, transitions, int(expansions), t_s, t_h, expanded)
+
+
+class PackedPrimitives:
+    """Primitives as arrays for the compiled search (build once, reuse for many searches)."""
+
+    def __init__(self, ps: PrimitiveSet):
+        self.ps = ps
+        (self.offset, self.dx, self.dy, self.dh, self.cost, self.cell_off, self.cdx, self.cdy,
+         self.prims) = pack_primitives(ps)
+        self.rate = [ps.min_cost_per_metre(p) for p in (0, 1)]
+
+
+def local_search(occ_p: np.ndarray, posture: int, start: tuple[int, int, int], goal: tuple[int, int],
+                 packed: PackedPrimitives, resolution: float, bound: float = np.inf, margin_cells: int = 12,
+                 window=None):
+    """Single-posture lattice A* (no transitions) in a window around ``start`` and ``goal``
+    (or the given ``window`` = (x0, y0, x1, y1)), with the straight-line heuristic and an
+    optional cost ``bound``.  Returns (cost, states [(p, x, y, h)], moves, expansions),
+    cost ``inf`` if there is no path within the bound."""
+    ny, nx = occ_p.shape
+    (sx, sy, sh), (gx, gy) = start, goal
+    if window is None:
+        window = (min(sx, gx) - margin_cells, min(sy, gy) - margin_cells, max(sx, gx) + margin_cells,
+                  max(sy, gy) + margin_cells)
+    x0, y0 = max(0, window[0]), max(0, window[1])
+    x1, y1 = min(nx, window[2] + 1), min(ny, window[3] + 1)
+    sub = occ_p[y0:y1, x0:x1]
+    occ = np.ones((2,) + sub.shape, dtype=np.uint8)
+    occ[posture] = sub
+    ys, xs = np.mgrid[0:sub.shape[0], 0:sub.shape[1]]
+    dist = np.hypot(xs - (gx - x0), ys - (gy - y0)) * resolution * packed.rate[posture] / 1.0824
+    htab = np.stack([dist, dist])
+    start_state = ((posture * sub.shape[0] + (sy - y0)) * sub.shape[1] + (sx - x0)) * N_HEADINGS + sh
+    found, expansions, g, parent, how, _ = _search(
+        occ, htab, start_state, gx - x0, gy - y0, posture, packed.offset, packed.dx, packed.dy, packed.dh,
+        packed.cost, packed.cell_off, packed.cdx, packed.cdy, np.array([np.inf, np.inf]), 10_000_000, bound)
+    if found < 0:
+        return np.inf, [], [], int(expansions)
+    wy, wx = sub.shape
+    states, moves, s = [], [], found
+    while s >= 0:
+        if parent[s] >= 0:
+            moves.append(packed.prims[how[s]])
+        h = s % N_HEADINGS
+        x = (s // N_HEADINGS) % wx
+        y = (s // (N_HEADINGS * wx)) % wy
+        states.append((posture, int(x + x0), int(y + y0), int(h)))
+        s = parent[s]
+    return float(g[found]), states[::-1], moves[::-1], int(expansions)

@@ -113,3 +113,59 @@ def test_paths_never_cross_obstacles_and_scenarios_transitions():
             for dx, dy in move.cells:
                 assert not w.obstacles(("balancing", "prone")[p])[y + dy, x + dx]
         assert plan.expansions_per_second > 0
+
+
+# ------------------------------------------------------------------ hierarchical A* and ATGs
+def test_hierarchical_astar_on_the_scenarios():
+    from ubot.navigation.astar import PackedPrimitives
+    from ubot.navigation.hastar import plan_hierarchical
+
+    packed = PackedPrimitives(PRIMS)
+    for name, transitions in {"S1": 0, "S2": 2, "S3": 4}.items():
+        w = scenario(name)
+        optimal = plan_lattice(w, START, GOAL, primitives=PRIMS)
+        plan = plan_hierarchical(w, START, GOAL, packed=packed)
+        assert plan.found and plan.transitions == transitions, name
+        assert optimal.cost - 1e-9 <= plan.cost <= 1.15 * optimal.cost, (name, plan.cost, optimal.cost)
+        kinds = {s.kind for s in plan.subgoals}
+        assert {"start", "goal"} <= kinds
+        assert ("boundary" in kinds) == (name != "S1"), "borders between posture sets only in S2 and S3"
+        assert "corner" in kinds or name != "S1", "the bends' convex corners"
+        # the refined path is feasible: consecutive states of one posture are lattice moves
+        occ = {0: w.obstacles("balancing"), 1: w.obstacles("prone")}
+        assert all(not occ[p][y, x] for p, x, y, _ in plan.states)
+
+
+def test_environment_atgs_with_a_door():
+    from ubot.navigation.env_atg import compile_environment, environment_atgs, s3_door_map, start_belief
+
+    topo = s3_door_map()
+    atgs, priors = environment_atgs(topo)
+    assert len(atgs) == 2 and priors == [0.5, 0.5]
+    open_g, closed_g = atgs
+    assert open_g.number_of_nodes() == closed_g.number_of_nodes()
+    assert closed_g.number_of_edges() < open_g.number_of_edges(), "no passage through the closed door"
+    # the door is observable only where it is seen
+    keys = lambda g: {d["aspect"]["key"] for _, d in g.nodes(data=True)}  # noqa: E731
+    differ = keys(open_g) ^ keys(closed_g)
+    assert differ and all("door_view" in k or k.startswith("door/") for k in differ)
+    model, task, prior = compile_environment(topo, "B")
+    b = start_belief(model, prior, "A")
+    assert task.cell_belief(b)[1] == 0 and abs(b.sum() - 1) < 1e-12
+
+
+def test_atg_level_hastar_and_the_door_episode():
+    from ubot.navigation.env_atg import atg_path, door_episode, environment_atgs, s3_door_map
+
+    topo = s3_door_map()
+    open_g, closed_g = environment_atgs(topo)[0]
+    _, c_open = atg_path(open_g, ("A", "balancing"), ("B", "balancing"))
+    path, c_closed = atg_path(closed_g, ("A", "balancing"), ("B", "balancing"))
+    assert c_open < c_closed
+    assert sum(1 for a, b in zip(path, path[1:]) if a[1] != b[1]) == 4, "S3's hallway needs four transitions"
+    for door_open in (True, False):
+        ep = door_episode(topo, door_open)
+        assert ep["reached"], door_open
+        assert ep["actions"][0] == "goto:A_north", "with the door unknown, go and look first"
+        assert ep["door_belief"] > 0.99, "the door's state is known by the end"
+    assert door_episode(topo, True)["cost"] == pytest.approx(c_open)

@@ -11,7 +11,8 @@ Subgoals (the thesis placed them by hand, Fig. 6.8) are generated from the world
 
 plus the start and the goal.  The subgoal graph has a node per (subgoal, posture it
 affords).  Its edges are single-posture lattice A* searches between subgoals in line of
-sight, bounded by a cost limit from the straight-line heuristic, evaluated when the
+sight (walls block the view; low obstacles do not), starting with the heading the
+abstract path arrived with, bounded by a cost limit from the straight-line heuristic, evaluated when the
 abstract A* first needs them; transitions are allowed only at subgoals.  The abstract
 path is then *refined*: each stretch between postural transitions is re-planned with the
 lattice A* directly from one transition point to the next (Sec. 6.2.4).
@@ -55,7 +56,7 @@ def _free_postures(world: World, x: int, y: int) -> tuple:
 
 def generate_subgoals(world: World, start: tuple[int, int], goal: tuple[int, int], spacing: float = 1.5,
                       corner_offset: float = 0.2, border_spacing: float = 0.8,
-                      corner_spacing: float = 1.0) -> list[Subgoal]:
+                      corner_spacing: float = 0.6) -> list[Subgoal]:
     res = world.resolution
     free_b, free_p = ~world.obstacles("balancing"), ~world.obstacles("prone")
     both = free_b & free_p
@@ -66,17 +67,22 @@ def generate_subgoals(world: World, start: tuple[int, int], goal: tuple[int, int
         if post:
             subgoals.append(Subgoal(int(x), int(y), kind, post))
 
-    # boundaries: on each side of every border between regions of different posture sets
-    classes = [both, free_b & ~free_p, free_p & ~free_b]
-    grown = [binary_dilation(c, structure=disc(0.3 / res)) for c in classes]
+    # boundaries: on each side of every border between terrain regions that afford different
+    # posture sets (the annotated map, not the footprint-dilated obstacle maps)
+    aff_b, aff_p = world.affords("balancing"), world.affords("prone")
+    classes = [aff_b & aff_p, aff_b & ~aff_p, aff_p & ~aff_b]
+    grown = [binary_dilation(c, structure=disc(0.6 / res)) for c in classes]
     for k, region in enumerate(classes):
         for j in range(len(classes)):
-            if j == k:
+            if j == k or not classes[j].any():
                 continue
-            labels, n = label(region & grown[j], structure=np.ones((3, 3)))
+            band = region & grown[j] & (free_b | free_p)
+            labels, n = label(band, structure=np.ones((3, 3)))
             for c in range(1, n + 1):
                 ys, xs = np.nonzero(labels == c)
-                # the cell nearest the centroid, then more along long borders
+                prefer = both[ys, xs]  # transitions need both postures to fit
+                if prefer.any():
+                    ys, xs = ys[prefer], xs[prefer]
                 order = np.argsort((xs - xs.mean()) ** 2 + (ys - ys.mean()) ** 2)
                 chosen = []
                 for i in order:
@@ -95,7 +101,8 @@ def generate_subgoals(world: World, start: tuple[int, int], goal: tuple[int, int
             for y, x in np.argwhere(corner):
                 cx, cy = x - dx * off, y - dy * off
                 if 0 <= cx < world.shape[1] and 0 <= cy < world.shape[0] and free[cy, cx]:
-                    if all(math.hypot(cx - s.x, cy - s.y) * res > corner_spacing for s in subgoals):
+                    if all(math.hypot(cx - s.x, cy - s.y) * res > corner_spacing for s in subgoals
+                           if s.kind == "corner"):
                         add(cx, cy, "corner")
     add(*start, "start")
     add(*goal, "goal")
@@ -135,6 +142,7 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
     res = world.resolution
     packed = packed or PackedPrimitives(make_primitives(res))
     occ = [world.obstacles("balancing").astype(np.uint8), world.obstacles("prone").astype(np.uint8)]
+    walls = world.clearance <= 0.0  # what blocks the view: walls, not low obstacles or footprint margins
     s_cell, g_cell = world.cell(start[0], start[1]), world.cell(goal[0], goal[1])
     sgs = subgoals if subgoals is not None else generate_subgoals(world, s_cell, g_cell)
     start_i = next(i for i, s in enumerate(sgs) if s.kind == "start")
@@ -145,20 +153,19 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
     cache: dict = {}
     low = searches = 0
 
-    def heading_to(i, j):
-        return int(round(math.atan2(sgs[j].y - sgs[i].y, sgs[j].x - sgs[i].x) / (2 * math.pi / N_HEADINGS))) % N_HEADINGS
-
-    def edge(i, j, p):
+    def edge(i, j, p, h_start):
+        """Local single-posture search from subgoal i (arriving with heading h_start) to j:
+        (cost, heading at j)."""
         nonlocal low, searches
-        key = (i, j, p)
+        key = (i, j, p, h_start)
         if key not in cache:
             straight = math.dist(xy[i], xy[j]) * res * packed.rate[p]
             bound = bound_factor * straight + 3.0
-            cost, _, _, exp = local_search(occ[p], p, (sgs[i].x, sgs[i].y, heading_to(i, j)), (sgs[j].x, sgs[j].y),
-                                           packed, res, bound)
+            cost, states, _, exp = local_search(occ[p], p, (sgs[i].x, sgs[i].y, h_start), (sgs[j].x, sgs[j].y),
+                                                packed, res, bound)
             low += exp
             searches += 1
-            cache[key] = cost
+            cache[key] = (cost, states[-1][3] if states else h_start)
         return cache[key]
 
     def h(i):
@@ -168,6 +175,7 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
     start_node, goal_nodes = (start_i, BALANCING), {(goal_i, BALANCING)}
     g = {start_node: 0.0}
     parent = {start_node: None}
+    arrive = {start_node: h0}  # heading on arrival along the best path found so far
     heap = [(h(start_i), 0.0, start_node)]
     closed = set()
     expansions = 0
@@ -185,23 +193,24 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
         succ = []
         q = 1 - p
         if q in sgs[i].postures:
-            succ.append(((i, q), TRANSITION_COST[(p, q)]))
+            succ.append(((i, q), TRANSITION_COST[(p, q)], arrive[node]))
         for j in range(len(sgs)):
             if j == i or p not in sgs[j].postures:
                 continue
-            if math.dist(xy[i], xy[j]) * res > visibility or not line_of_sight(occ[p], (sgs[i].x, sgs[i].y),
+            if math.dist(xy[i], xy[j]) * res > visibility or not line_of_sight(walls, (sgs[i].x, sgs[i].y),
                                                                               (sgs[j].x, sgs[j].y)):
                 continue
             if (j, p) in closed:
                 continue
-            c = edge(i, j, p)
+            c, h_end = edge(i, j, p, arrive[node])
             if math.isfinite(c):
-                succ.append(((j, p), c))
-        for nxt, c in succ:
+                succ.append(((j, p), c, h_end))
+        for nxt, c, h_end in succ:
             g2 = gv + c
             if g2 < g.get(nxt, math.inf):
                 g[nxt] = g2
                 parent[nxt] = node
+                arrive[nxt] = h_end
                 heapq.heappush(heap, (g2 + h(nxt[0]), g2, nxt))
     if found is None:
         return HierarchicalPlan(False, math.inf, math.inf, [], [], 0, expansions, low, searches, sgs,

@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 __all__ = ["BENCHMARKS", "BenchResult", "add_bench_parsers", "run_benchmark", "format_table"]
 
 #: name -> module under ubot.bench
-BENCHMARKS = {"plant": "ubot.bench.plant", "balance": "ubot.bench.balance", "abp": "ubot.bench.abp", "pomdp": "ubot.bench.pomdp"}
+BENCHMARKS = {"plant": "ubot.bench.plant", "balance": "ubot.bench.balance", "abp": "ubot.bench.abp", "pomdp": "ubot.bench.pomdp",
+              "navigation": "ubot.bench.navigation"}
 
 
 @dataclass
@@ -62,7 +63,7 @@ def run_benchmark(args) -> int:
 
     mod = _module(args.bench)
     result: BenchResult = mod.run(args)
-    missing = set(mod.KEYS) - set(result.figures)
+    missing = set(mod.KEYS) - set(result.figures) - set(getattr(mod, "optional_keys", lambda a: set())(args))
     extra = set(result.figures) - set(mod.KEYS)
     if missing or extra:
         raise RuntimeError(f"bench {args.bench}: figures do not match the documented keys "

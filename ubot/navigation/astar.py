@@ -85,7 +85,9 @@ def _pop(heap_f, heap_s, size):
 
 @njit(cache=True)
 def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost,
-            max_expansions, f_bound=np.inf):
+            max_expansions, f_bound=np.inf, prim_posture=-1):
+    """A*; with ``prim_posture >= 0`` the search is single-posture: occ/htab have one layer
+    (index 0) and that posture's primitives are used."""
     P, ny, nx = occ.shape
     H = 36
     n = P * ny * nx * H
@@ -120,7 +122,8 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
         if expansions >= max_expansions:
             break
         gs = g[s]
-        for j in range(offset[p * H + h], offset[p * H + h + 1]):
+        pp = p if prim_posture < 0 else prim_posture
+        for j in range(offset[pp * H + h], offset[pp * H + h + 1]):
             x2, y2 = x + pdx[j], y + pdy[j]
             if x2 < 0 or y2 < 0 or x2 >= nx or y2 >= ny:
                 continue
@@ -141,7 +144,7 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
                 how[s2] = j
                 heap_f, heap_s, size = _push(heap_f, heap_s, size, g2 + htab[p, y2, x2], s2)
         q = 1 - p
-        if tcost[p] < np.inf and not occ[q, y, x]:
+        if prim_posture < 0 and tcost[p] < np.inf and not occ[q, y, x]:
             s2 = ((q * ny + y) * nx + x) * H + h
             g2 = gs + tcost[p]
             if g2 < g[s2]:
@@ -242,19 +245,16 @@ def local_search(occ_p: np.ndarray, posture: int, start: tuple[int, int, int], g
                   max(sy, gy) + margin_cells)
     x0, y0 = max(0, window[0]), max(0, window[1])
     x1, y1 = min(nx, window[2] + 1), min(ny, window[3] + 1)
-    sub = occ_p[y0:y1, x0:x1]
-    occ = np.ones((2,) + sub.shape, dtype=np.uint8)
-    occ[posture] = sub
-    ys, xs = np.mgrid[0:sub.shape[0], 0:sub.shape[1]]
-    dist = np.hypot(xs - (gx - x0), ys - (gy - y0)) * resolution * packed.rate[posture] / 1.0824
-    htab = np.stack([dist, dist])
-    start_state = ((posture * sub.shape[0] + (sy - y0)) * sub.shape[1] + (sx - x0)) * N_HEADINGS + sh
+    sub = np.ascontiguousarray(occ_p[y0:y1, x0:x1])[None, :, :]  # one layer: this posture only
+    ys, xs = np.mgrid[0:sub.shape[1], 0:sub.shape[2]]
+    htab = (np.hypot(xs - (gx - x0), ys - (gy - y0)) * resolution * packed.rate[posture] / 1.0824)[None, :, :]
+    start_state = ((sy - y0) * sub.shape[2] + (sx - x0)) * N_HEADINGS + sh
     found, expansions, g, parent, how, _ = _search(
-        occ, htab, start_state, gx - x0, gy - y0, posture, packed.offset, packed.dx, packed.dy, packed.dh,
-        packed.cost, packed.cell_off, packed.cdx, packed.cdy, np.array([np.inf, np.inf]), 10_000_000, bound)
+        sub, htab, start_state, gx - x0, gy - y0, 0, packed.offset, packed.dx, packed.dy, packed.dh,
+        packed.cost, packed.cell_off, packed.cdx, packed.cdy, np.array([np.inf, np.inf]), 10_000_000, bound, posture)
     if found < 0:
         return np.inf, [], [], int(expansions)
-    wy, wx = sub.shape
+    wy, wx = sub.shape[1], sub.shape[2]
     states, moves, s = [], [], found
     while s >= 0:
         if parent[s] >= 0:

@@ -136,7 +136,7 @@ class HierarchicalPlan:
 
 
 def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tuple[float, float],
-                      visibility: float = 2.5, bound_factor: float = 2.0, packed: PackedPrimitives | None = None,
+                      visibility: float = 2.5, bound_factor: float = 1.5, packed: PackedPrimitives | None = None,
                       subgoals: list[Subgoal] | None = None) -> HierarchicalPlan:
     t0 = time.perf_counter()
     res = world.resolution
@@ -160,7 +160,7 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
         key = (i, j, p, h_start)
         if key not in cache:
             straight = math.dist(xy[i], xy[j]) * res * packed.rate[p]
-            bound = bound_factor * straight + 3.0
+            bound = bound_factor * straight + 1.0
             cost, states, _, exp = local_search(occ[p], p, (sgs[i].x, sgs[i].y, h_start), (sgs[j].x, sgs[j].y),
                                                 packed, res, bound)
             low += exp

@@ -85,7 +85,7 @@ def _pop(heap_f, heap_s, size):
 
 @njit(cache=True)
 def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost,
-            max_expansions, f_bound=np.inf, prim_posture=-1):
+            max_expansions, f_bound=np.inf, prim_posture=-1, goal_tol=1, goal_free=np.zeros((0, 0), np.uint8)):
     """A*; with ``prim_posture >= 0`` the search is single-posture: occ/htab have one layer
     (index 0) and that posture's primitives are used."""
     P, ny, nx = occ.shape
@@ -116,7 +116,8 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
         x = (s // H) % nx
         y = (s // (H * nx)) % ny
         p = s // (H * nx * ny)
-        if p == goal_p and abs(x - goal_x) <= 1 and abs(y - goal_y) <= 1:
+        if p == goal_p and abs(x - goal_x) <= goal_tol and abs(y - goal_y) <= goal_tol and (
+                goal_free.shape[0] == 0 or goal_free[y, x]):
             found = s
             break
         if expansions >= max_expansions:
@@ -139,6 +140,7 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
             s2 = ((p * ny + y2) * nx + x2) * H + h2
             g2 = gs + pcost[j]
             if g2 < g[s2] and g2 + htab[p, y2, x2] <= f_bound:
+                closed[s2] = 0  # re-open: the lattice heuristic is admissible, not exactly consistent
                 g[s2] = g2
                 parent[s2] = s
                 how[s2] = j
@@ -148,6 +150,7 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
             s2 = ((q * ny + y) * nx + x) * H + h
             g2 = gs + tcost[p]
             if g2 < g[s2]:
+                closed[s2] = 0
                 g[s2] = g2
                 parent[s2] = s
                 how[s2] = -2
@@ -233,10 +236,11 @@ class PackedPrimitives:
 
 def local_search(occ_p: np.ndarray, posture: int, start: tuple[int, int, int], goal: tuple[int, int],
                  packed: PackedPrimitives, resolution: float, bound: float = np.inf, margin_cells: int = 12,
-                 window=None):
+                 window=None, goal_tol: int = 3, goal_free: np.ndarray | None = None):
     """Single-posture lattice A* (no transitions) in a window around ``start`` and ``goal``
     (or the given ``window`` = (x0, y0, x1, y1)), with the straight-line heuristic and an
-    optional cost ``bound``.  Returns (cost, states [(p, x, y, h)], moves, expansions),
+    optional cost ``bound``; the goal is reached within ``goal_tol`` cells (and, if given, on a
+    cell where ``goal_free`` is true: e.g. where a postural transition fits).  Returns (cost, states [(p, x, y, h)], moves, expansions),
     cost ``inf`` if there is no path within the bound."""
     ny, nx = occ_p.shape
     (sx, sy, sh), (gx, gy) = start, goal
@@ -251,7 +255,9 @@ def local_search(occ_p: np.ndarray, posture: int, start: tuple[int, int, int], g
     start_state = ((sy - y0) * sub.shape[2] + (sx - x0)) * N_HEADINGS + sh
     found, expansions, g, parent, how, _ = _search(
         sub, htab, start_state, gx - x0, gy - y0, 0, packed.offset, packed.dx, packed.dy, packed.dh,
-        packed.cost, packed.cell_off, packed.cdx, packed.cdy, np.array([np.inf, np.inf]), 10_000_000, bound, posture)
+        packed.cost, packed.cell_off, packed.cdx, packed.cdy, np.array([np.inf, np.inf]), 10_000_000, bound, posture,
+        goal_tol, np.zeros((0, 0), np.uint8) if goal_free is None
+        else np.ascontiguousarray(goal_free[y0:y1, x0:x1]).astype(np.uint8))
     if found < 0:
         return np.inf, [], [], int(expansions)
     wy, wx = sub.shape[1], sub.shape[2]

@@ -143,6 +143,7 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
     packed = packed or PackedPrimitives(make_primitives(res))
     occ = [world.obstacles("balancing").astype(np.uint8), world.obstacles("prone").astype(np.uint8)]
     walls = world.clearance <= 0.0  # what blocks the view: walls, not low obstacles or footprint margins
+    transition_ok = (occ[0] == 0) & (occ[1] == 0)
     s_cell, g_cell = world.cell(start[0], start[1]), world.cell(goal[0], goal[1])
     sgs = subgoals if subgoals is not None else generate_subgoals(world, s_cell, g_cell)
     start_i = next(i for i, s in enumerate(sgs) if s.kind == "start")
@@ -152,6 +153,9 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
     rate_min = min(packed.rate)
     cache: dict = {}
     low = searches = 0
+
+    def heading_to(i, j):
+        return int(round(math.atan2(sgs[j].y - sgs[i].y, sgs[j].x - sgs[i].x) / (2 * math.pi / N_HEADINGS))) % N_HEADINGS
 
     def edge(i, j, p, h_start):
         """Local single-posture search from subgoal i (arriving with heading h_start) to j:
@@ -171,11 +175,11 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
     def h(i):
         return math.dist(xy[i], xy[goal_i]) * res * rate_min / 1.0824
 
-    # abstract A* over (subgoal, posture)
-    start_node, goal_nodes = (start_i, BALANCING), {(goal_i, BALANCING)}
+    # abstract A* over (subgoal, posture, arrival heading): a prone robot cannot turn in
+    # place, so where it may go next depends on how it arrived
+    start_node = (start_i, BALANCING, -1)
     g = {start_node: 0.0}
     parent = {start_node: None}
-    arrive = {start_node: h0}  # heading on arrival along the best path found so far
     heap = [(h(start_i), 0.0, start_node)]
     closed = set()
     expansions = 0
@@ -186,38 +190,40 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
             continue
         closed.add(node)
         expansions += 1
-        if node in goal_nodes:
+        i, p, hd = node
+        if i == goal_i and p == BALANCING:
             found = node
             break
-        i, p = node
         succ = []
-        q = 1 - p
-        if q in sgs[i].postures:
-            succ.append(((i, q), TRANSITION_COST[(p, q)], arrive[node]))
-        for j in range(len(sgs)):
-            if j == i or p not in sgs[j].postures:
+        visible = [j for j in range(len(sgs)) if j != i and math.dist(xy[i], xy[j]) * res <= visibility
+                   and line_of_sight(walls, (sgs[i].x, sgs[i].y), (sgs[j].x, sgs[j].y))]
+        if p == BALANCING:
+            # balancing turns in place: its nodes carry no heading; a transition to prone may
+            # face any visible prone neighbour first
+            if PRONE in sgs[i].postures:
+                for j in visible:
+                    if PRONE in sgs[j].postures:
+                        succ.append(((i, PRONE, heading_to(i, j)), TRANSITION_COST[(BALANCING, PRONE)]))
+        elif BALANCING in sgs[i].postures:
+            succ.append(((i, BALANCING, -1), TRANSITION_COST[(PRONE, BALANCING)]))
+        for j in visible:
+            if p not in sgs[j].postures:
                 continue
-            if math.dist(xy[i], xy[j]) * res > visibility or not line_of_sight(walls, (sgs[i].x, sgs[i].y),
-                                                                              (sgs[j].x, sgs[j].y)):
-                continue
-            if (j, p) in closed:
-                continue
-            c, h_end = edge(i, j, p, arrive[node])
+            c, h_end = edge(i, j, p, heading_to(i, j) if p == BALANCING else hd)
             if math.isfinite(c):
-                succ.append(((j, p), c, h_end))
-        for nxt, c, h_end in succ:
+                succ.append(((j, p, -1 if p == BALANCING else h_end), c))
+        for nxt, c in succ:
             g2 = gv + c
-            if g2 < g.get(nxt, math.inf):
+            if nxt not in closed and g2 < g.get(nxt, math.inf):
                 g[nxt] = g2
                 parent[nxt] = node
-                arrive[nxt] = h_end
                 heapq.heappush(heap, (g2 + h(nxt[0]), g2, nxt))
     if found is None:
         return HierarchicalPlan(False, math.inf, math.inf, [], [], 0, expansions, low, searches, sgs,
                                 time.perf_counter() - t0)
     path, n = [], found
     while n is not None:
-        path.append(n)
+        path.append(n[:2])
         n = parent[n]
     path.reverse()
     # refinement: re-plan each single-posture stretch between transitions directly
@@ -229,33 +235,42 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
         else:
             cur.append(b)
     stretches.append(cur)
-    states, total, heading = [], 0.0, h0
+    states, total = [], 0.0
+    here = (s_cell[0], s_cell[1], h0)  # each stretch starts where the previous one ended
     transitions = len(stretches) - 1
     for k, stretch in enumerate(stretches):
         p = stretch[0][1]
-        a, b = sgs[stretch[0][0]], sgs[stretch[-1][0]]
+        b = sgs[stretch[-1][0]]
         if k > 0:
             total += TRANSITION_COST[(1 - p, p)]
-        if (a.x, a.y) == (b.x, b.y):
+        if len(stretch) == 1:
             continue
         pts = np.array([(sgs[i].x, sgs[i].y) for i, _ in stretch])
         margin = 25
         window = (int(pts[:, 0].min()) - margin, int(pts[:, 1].min()) - margin, int(pts[:, 0].max()) + margin,
                   int(pts[:, 1].max()) + margin)
-        cost, seg, _, exp = local_search(occ[p], p, (a.x, a.y, heading), (b.x, b.y), packed, res, window=window)
+        last = k == len(stretches) - 1
+        tol = 1 if b.kind == "goal" else 3  # the goal itself within one cell, like the lattice A*
+        # an intermediate stretch must end where the next postural transition fits
+        cost, seg, _, exp = local_search(occ[p], p, here, (b.x, b.y), packed, res, window=window,
+                                         goal_tol=tol, goal_free=None if last else transition_ok)
         low += exp
         searches += 1
         if not math.isfinite(cost):  # the abstract path still holds: follow its edges instead
             cost, seg = 0.0, []
-            for (i, _), (j, _) in zip(stretch, stretch[1:]):
-                c, part, _, exp = local_search(occ[p], p, (sgs[i].x, sgs[i].y, heading), (sgs[j].x, sgs[j].y),
-                                               packed, res)
+            for n_edge, ((i, _), (j, _)) in enumerate(zip(stretch, stretch[1:])):
+                final = n_edge == len(stretch) - 2
+                c, part, _, exp = local_search(occ[p], p, here, (sgs[j].x, sgs[j].y), packed, res,
+                                               goal_tol=1 if sgs[j].kind == "goal" else 3,
+                                               goal_free=transition_ok if final and not last else None)
                 low += exp
                 cost += c
                 seg += part
-                heading = part[-1][3] if part else heading
+                if part:
+                    here = (part[-1][1], part[-1][2], part[-1][3])
         total += cost
         states += seg
-        heading = seg[-1][3] if seg else heading
+        if seg:
+            here = (seg[-1][1], seg[-1][2], seg[-1][3])
     return HierarchicalPlan(True, total, g[found], path, states, transitions, expansions, low, searches, sgs,
                             time.perf_counter() - t0)

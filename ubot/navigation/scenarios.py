@@ -1,14 +1,15 @@
 """The three scenarios of Fig. 6.2, built in code (Sec. 6.2.1).
 
-An 11 m x 9 m world of 4 cm cells.  Room A (x 0.4-4.4 m, y 0.4-4.4 m) and room B
-(x 6.6-10.6 m, y 4.6-8.6 m) are joined by an angled hallway 1.6 m wide whose centre line
-runs from (4.0, 2.4) east to the bend at (5.8, 2.4) and then at 40 degrees to room B
+A 15 m x 10 m world of 4 cm cells.  Room A (x 0.4-6.4 m, y 0.4-5.4 m) and room B
+(x 8.6-14.6 m, y 4.6-9.6 m) are joined by an angled hallway 1.6 m wide whose centre line
+runs from (6.0, 2.4) east to the bend at (7.8, 2.4) and then at 40 degrees to room B
 (40 degrees: a lattice heading, Sec. 6.2.3).  Start: A = (2.0, 2.4), heading east;
-goal: B = (8.6, 6.8); both balancing.
+goal: B = (12.6, 7.8); both balancing.  (The rooms' size bounds the exhaustive search in
+S3's heuristic depression, Sec. 6.2.3.3.)
 
 * ``S1``: the hallway is free: the best plan has no transition.
 * ``S2``: low-hanging obstacles (0.6 m clearance) 0.6 m long across the hallway at its
-  entrance (x 4.6-5.2 m) and exit (2.3-2.9 m along the 40 degree leg) block balancing:
+  entrance (x 6.6-7.2 m) and exit (2.3-2.9 m along the 40 degree leg) block balancing:
   the best plan scoots the whole hallway (2 transitions).
 * ``S3``: as S2, but rubble narrows the bend to 1.2 m around a jog of 0.35 m to the left
   within 0.4 m: the scooting turn radius (>= 1.2 m, Sec. 3.3.2.2) cannot take it, a
@@ -26,12 +27,12 @@ from .world import World
 
 __all__ = ["scenario", "SCENARIOS", "START", "GOAL"]
 
-SIZE = (11.0, 9.0)
+SIZE = (15.0, 10.0)
 RES = 0.04
 START = (2.0, 2.4, 0.0)  # x, y, heading [rad]
-GOAL = (8.6, 6.8)
+GOAL = (12.6, 7.8)
 HALL_WIDTH = 1.6
-BEND = np.array([5.8, 2.4])
+BEND = np.array([7.8, 2.4])
 LEG2 = np.array([math.cos(math.radians(40)), math.sin(math.radians(40))])
 SCENARIOS = ("S1", "S2", "S3")
 
@@ -59,9 +60,9 @@ def scenario(name: str) -> World:
         raise ValueError(f"unknown scenario {name!r}; choose one of {SCENARIOS}")
     X, Y = _grid()
     clearance = np.zeros(X.shape)
-    rooms = ((X >= 0.4) & (X <= 4.4) & (Y >= 0.4) & (Y <= 4.4)) | ((X >= 6.6) & (X <= 10.6) & (Y >= 4.6) & (Y <= 8.6))
+    rooms = ((X >= 0.4) & (X <= 6.4) & (Y >= 0.4) & (Y <= 5.4)) | ((X >= 8.6) & (X <= 14.6) & (Y >= 4.6) & (Y <= 9.6))
     end = BEND + LEG2 * ((4.6 + 0.6 - BEND[1]) / LEG2[1])
-    centre = [np.array([4.0, 2.4]), BEND, end]
+    centre = [np.array([6.0, 2.4]), BEND, end]
     hall = _dist_to_polyline(X, Y, centre) <= HALL_WIDTH / 2
     if name == "S3":  # rubble at the bend: free only within 0.6 m of a jogged centre line
         u1, n1 = np.array([1.0, 0.0]), np.array([0.0, 1.0])
@@ -71,7 +72,7 @@ def scenario(name: str) -> World:
         hall &= ~near_bend | (_dist_to_polyline(X, Y, jog) <= 0.6)
     clearance[rooms | hall] = np.inf
     if name in ("S2", "S3"):
-        entrance = hall & (X >= 4.6) & (X <= 5.2)
+        entrance = hall & (X >= 6.6) & (X <= 7.2)
         along = (X - BEND[0]) * LEG2[0] + (Y - BEND[1]) * LEG2[1]
         exit_ = hall & (along >= 2.3) & (along <= 2.9) & (X > BEND[0])
         clearance[entrance | exit_] = 0.6

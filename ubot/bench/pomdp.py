@@ -50,6 +50,11 @@ KEYS = {
     "arcube_hsvi_actions": "ARcube ORIENT: HSVI mean actions to the goal",
     "arcube_hsvi_plan_s": "ARcube ORIENT: HSVI median planning time per action [s]",
     "arcube_hsvi_gap_2s": "ARcube ORIENT: HSVI relative bound gap at the first belief after 2 s",
+    "door_pbvi_s": "Sec. 6.5 door map: PBVI (10 points, horizon 7) decision time at the start [s]",
+    "door_pbvi_right": "1 if PBVI's first action is the right one (go and look at the door)",
+    "door_hsvi_s": "Sec. 6.5 door map: HSVI decision time at the start [s]",
+    "door_hsvi_right": "1 if HSVI's first action is the right one",
+    "door_hsvi_gap": "Sec. 6.5 door map: HSVI bound gap at the start after its decision",
     "runs": "simulated runs per evaluation",
 }
 
@@ -85,7 +90,7 @@ def run(args) -> BenchResult:
     folder = _shared(args)
     figures = {"runs": float(args.runs), "tiger_optimum": 19.3714}
     rows = []
-    bar = tqdm(total=7, desc="bench pomdp", leave=False)
+    bar = tqdm(total=8, desc="bench pomdp", leave=False)
 
     def evaluate(p, policy):
         return evaluate_policy(p, policy.action, runs=args.runs, steps=args.steps, seed=0)
@@ -148,6 +153,21 @@ def run(args) -> BenchResult:
     b = ap.to_state(observation_update(model, uniform_prior(model), sim.observe()))
     r = HSVI(ap.pomdp, ap.initial).solve(b, 2.0, 0.01)
     figures["arcube_hsvi_gap_2s"] = r.gap / max(abs(r.lower), abs(r.upper))
+    bar.update()
+    from ..navigation.env_atg import compile_environment, s3_door_map, start_belief
+
+    nav_model, nav_task, prior = compile_environment(s3_door_map(), "B")
+    nb = start_belief(nav_model, prior, "A")
+    nap = atg_pomdp(nav_model, nav_task, discount=0.99)
+    dp = PbviPlanner(nap.pomdp, 10, 7, initial=nap.initial, to_state=nap.to_state).plan(nb)
+    hs = HsviPlanner(nap.pomdp, time_budget=2.0, target_gap=0.01, initial=nap.initial, to_state=nap.to_state)
+    dh = hs.plan(nb)
+    right = "goto:A_north"  # with the door unknown, going to look is cheaper in expectation
+    figures.update(door_pbvi_s=dp.planning_time, door_pbvi_right=float(dp.action == right),
+                   door_hsvi_s=dh.planning_time, door_hsvi_right=float(dh.action == right),
+                   door_hsvi_gap=hs.last.gap)
+    rows.append(["door map (6.5)", "PBVI", dp.planning_time, "10 points, horizon 7", f"first: {dp.action}", "-"])
+    rows.append(["door map (6.5)", "HSVI", dh.planning_time, f"gap {hs.last.gap:.3g}", f"first: {dh.action}", "-"])
     bar.update()
     bar.close()
     for name in ("pbvi", "hsvi"):

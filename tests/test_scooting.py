@@ -1,0 +1,62 @@
+"""Prone-scooting kinematics and Jacobian steering (Sec. 3.3.2)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ubot.plant.build import make_plant
+from ubot.plant.postures import apply_posture, posture
+from ubot.systems.scooting import (MAX_SCOOT_SPEED, balancing_power, min_turn_radius, scoot_geometry,
+                                   scooting_power, steer, steering_errors, wheel_speeds)
+
+
+@pytest.fixture(scope="module")
+def ubot6():
+    return make_plant("ubot6")
+
+
+def _ctx(ubot6, H):
+    plant, _, model = ubot6
+    ctx = plant.CreateDefaultContext()
+    apply_posture(model, ctx, posture(model, "four_point_elbow", body_height=H))
+    return model, ctx
+
+
+def test_straight_geometry_has_no_steering_error(ubot6):
+    model, ctx = _ctx(ubot6, 0.40)
+    geo = scoot_geometry(model, ctx)
+    assert geo.wheelbase > 0.3 and abs(geo.virtual_wheel[1]) < 1e-9
+    assert all(abs(e) < 1e-9 for e in steering_errors(geo, 0.0).values())
+    errs = steering_errors(geo, math.radians(15))
+    assert all(e > 0.05 for e in errs.values()), "a commanded turn starts with an error on both wheels"
+
+
+def test_jacobian_steering_converges_and_meets_the_centre_of_rotation(ubot6):
+    model, ctx = _ctx(ubot6, 0.40)
+    phi = math.radians(20)
+    q, errs = steer(model, ctx, phi)
+    assert max(abs(e) for e in errs.values()) < 1e-3
+    geo = scoot_geometry(model, ctx)
+    R = np.array([geo.axle_x, geo.wheelbase / math.tan(phi)])
+    for p, a in geo.wheels.values():  # each projected axle passes through R (Ackermann, no slip)
+        d = (R - p) / np.linalg.norm(R - p)
+        assert abs(d[0] * a[1] - d[1] * a[0]) < 1e-3
+    assert q["left_shoulder_yaw"] * q["right_shoulder_yaw"] < 0, "the arms steer in opposite senses"
+
+
+def test_min_turn_radius_shrinks_with_body_height(ubot6):
+    """Fig. 3.18's trend (thesis: 1.2 m lowest, 0.68 m highest)."""
+    model = ubot6[2]
+    r = [min_turn_radius(model, H) for H in (0.28, 0.36, 0.46)]
+    assert all(np.isfinite(r)) and r[0] > r[1] > r[2] > 0.3
+
+
+def test_no_slip_wheel_speeds_and_power_models():
+    wl, wr = wheel_speeds(0.625, 1.5, 0.155, 0.115)
+    assert wr / wl == pytest.approx((1.5 + 0.155) / (1.5 - 0.155))
+    assert (wl + wr) / 2 * 0.115 == pytest.approx(0.625)
+    with pytest.raises(ValueError, match="exceeds 1.8"):
+        wheel_speeds(MAX_SCOOT_SPEED + 0.1, 2.0, 0.155, 0.115)
+    assert balancing_power(0.0) == pytest.approx(2.6)  # Sec. 3.3.4.1
+    assert scooting_power(0.0, 0.24) == pytest.approx(80.0) and scooting_power(0.0, 0.46) == pytest.approx(16.0)

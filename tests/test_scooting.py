@@ -60,3 +60,24 @@ def test_no_slip_wheel_speeds_and_power_models():
         wheel_speeds(MAX_SCOOT_SPEED + 0.1, 2.0, 0.155, 0.115)
     assert balancing_power(0.0) == pytest.approx(2.6)  # Sec. 3.3.4.1
     assert scooting_power(0.0, 0.24) == pytest.approx(80.0) and scooting_power(0.0, 0.46) == pytest.approx(16.0)
+
+
+# ------------------------------------------------------------------ full contact simulation
+def test_scooting_straight_holds_its_heading():
+    from ubot.diagrams.scooting import simulate_scoot
+
+    r = simulate_scoot("ubot6", body_height=0.30, speed=0.625, radius=math.inf, duration=4.0)
+    assert r.distance > 2.0, f"drove {r.distance:.2f} m"
+    assert abs(r.heading_change_deg) < 3.0
+
+
+@pytest.mark.parametrize("height,radius", [(0.42, 1.5), (0.46, None)])
+def test_scooting_turns_at_the_commanded_radius(ubot6, height, radius):
+    from ubot.diagrams.scooting import simulate_scoot
+
+    model = ubot6[2]
+    radius = radius or min_turn_radius(model, height)  # the tightest turn at the tallest height
+    r = simulate_scoot("ubot6", body_height=height, speed=0.5, radius=radius, duration=8.0)
+    assert r.heading_change_deg > 30, "turned left"
+    assert r.fitted_radius() == pytest.approx(radius, rel=0.10)
+    assert r.elbow_slip < 0.1, f"elbow wheels slip sideways at {r.elbow_slip:.3f} m/s"

@@ -34,6 +34,9 @@ class RobotConfig:
     variant: str = "ubot6"
     name: str | None = None  # model instance name; defaults to the variant
     pd: bool = True  # implicit PD on every non-wheel actuator
+    #: if > 0, the wheels get implicit velocity control (PD with kp = 0, kd = this)
+    #: instead of torque control: their entries of the desired state are wheel speeds
+    wheel_velocity_gain: float = 0.0
     #: Weld the base to the world at this pose [x, y, z, roll, pitch, yaw] instead of
     #: leaving it floating (arm studies, SEA checks).
     weld_base: list[float] | None = None
@@ -76,7 +79,13 @@ def MakeUbotStation(config: StationConfig | None = None, meshcat: Meshcat | None
         if model.name in models:
             raise ValueError(f"StationConfig.robots: two robots are named '{model.name}'; set RobotConfig.name")
         if rc.pd:
-            set_pd_gains(model)
+            gains = None
+            if rc.wheel_velocity_gain > 0:
+                from ..plant.build import default_pd_gains
+
+                gains = default_pd_gains(model)
+                gains.update({f"{side}_wheel": (0.0, rc.wheel_velocity_gain) for side in ("left", "right")})
+            set_pd_gains(model, gains)
         if rc.weld_base is not None:
             x, y, z, r, p, yaw = rc.weld_base
             plant.WeldFrames(plant.world_frame(), model.base.body_frame(),

@@ -11,8 +11,8 @@ import pytest
 from ubot.belief.abp import AbpConfig, ActiveBeliefPlanner
 from ubot.belief.arcube import (ACTIONS, ARCube, arcube_atg, arcube_blocks, compile_arcube_set, distinct_labelings,
                                 make_model_set, n_visually_distinct, named_model_set)
-from ubot.belief.atg import ATGError, add_aspect_node, add_outcome, atg_from_json, atg_to_json, load_atg, make_atg, save_atg
-from ubot.belief.belief import (BeliefError, ZeroLikelihoodError, bayes_update, object_belief, observation_update,
+from ubot.belief.atg import ATGError, add_aspect_node, add_outcome, atg_to_json, load_atg, make_atg, save_atg
+from ubot.belief.belief import (BeliefError, ZeroLikelihoodError, bayes_update, observation_update,
                                 process_update, uniform_prior)
 from ubot.belief.compiled import compile_atgs
 from ubot.belief.sim import AtgSimulator, RandomPolicy, multi_object_episode, run_recognition_episode

@@ -3,7 +3,6 @@
 Each notebook asserts on what it computes; ``UBOT_NOTEBOOK_FAST=1`` shortens its runs.
 """
 
-import os
 from pathlib import Path
 
 import nbformat

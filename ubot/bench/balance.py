@@ -10,7 +10,6 @@ the same torque limits (Table 3.2), found by bisection.  Baseline: the LQR.  Goa
 
 from __future__ import annotations
 
-import numpy as np
 from tqdm import tqdm
 
 from . import BenchResult

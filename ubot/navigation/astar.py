@@ -99,7 +99,6 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
     heap_s = np.empty(1 << 16, dtype=np.int64)
     size = 0
     g[start] = 0.0
-    sh = start % H
     sx = (start // H) % nx
     sy = (start // (H * nx)) % ny
     sp = start // (H * nx * ny)

@@ -18,7 +18,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (AddMultibodyPlant, CoulombFriction, MultibodyPlant,
                                      MultibodyPlantConfig)
 from pydrake.multibody.tree import (ForceElementIndex, ModelInstanceIndex, PdControllerGains,
-                                    RevoluteJoint, RevoluteSpring)
+                                    PrismaticJoint, RevoluteJoint, RevoluteSpring)
 
 from .generate import describe
 from .layout import Layout, layout_for
@@ -62,6 +62,13 @@ class UbotModel:
     layout: Layout
     actuated_joints: list[str] = field(default_factory=list)  # in actuator order
     sea_joints: list[str] = field(default_factory=list)
+    _scratch: object = field(default=None, repr=False)  # a private context for kinematic queries
+
+    def scratch_context(self):
+        """A plant context owned by this model for kinematic computations (postures, solvers)."""
+        if self._scratch is None:
+            self._scratch = self.plant.CreateDefaultContext()
+        return self._scratch
 
     @property
     def variant(self) -> str:
@@ -90,8 +97,11 @@ class UbotModel:
     def set_joint_positions(self, context, positions: dict[str, float]) -> None:
         """Set output angles by name; for an SEA joint the motor takes the angle, the spring 0."""
         for name, q in positions.items():
-            self.joint(name).set_angle(context, float(q)) if hasattr(self.joint(name), "set_angle") \
-                else self.joint(name).set_translation(context, float(q))
+            joint = self.joint(name)
+            if isinstance(joint, PrismaticJoint):
+                joint.set_translation(context, float(q))
+            else:
+                joint.set_angle(context, float(q))
             if name in self.sea_joints:
                 self.spring_joint(name).set_angle(context, 0.0)
 

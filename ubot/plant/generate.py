@@ -209,7 +209,7 @@ def _arm(robot: RobotDescription, spec: RobotSpec, lay: Layout, side: str) -> No
     # Shoulder roll and pitch housings: two small bodies at the shoulder centre.
     roll_link = Link(f"{side}_shoulder_link", Inertial(0.6 * ms["shoulder"], (0, 0, 0),
                                                        sphere_inertia(0.6 * ms["shoulder"], 0.05)),
-                     visuals=[Geometry(f"{side}_shoulder_visual", Cylinder(0.05, 0.06), (0, s * 0.0, 0), _ROLL_Y,
+                     visuals=[Geometry(f"{side}_shoulder_visual", Cylinder(0.05, 0.06), (0, 0, 0), _ROLL_Y,
                                        color=_DARK)])
     _add_joint(robot, spec, f"{side}_shoulder_roll", "trunk", roll_link,
                (0.0, s * lay.shoulder_half_span, lay.b - lay.base_top), (0.0, -1.0, 0.0), damping=0.1)

@@ -177,11 +177,7 @@ def apply_posture(model: UbotModel, context, p: Posture, X_WO: RigidTransform | 
 
 
 def _scratch(model: UbotModel):
-    ctx = getattr(model, "_posture_context", None)
-    if ctx is None:
-        ctx = model.plant.CreateDefaultContext()
-        model._posture_context = ctx
-    return ctx
+    return model.scratch_context()
 
 
 def _balance_pitch(model: UbotModel, q: dict[str, float]) -> float:

@@ -104,3 +104,22 @@ def test_body_height_out_of_range_is_refused():
         posture(model, "handstand")
     with pytest.raises(ValueError, match="no solution"):
         eq_3_1(2.0, 0.3, 0.5, 0.115, 0.035)
+
+
+def test_three_point_reach_is_refused_when_the_zmp_would_leave_the_triangle(plant_bundle):
+    from ubot.plant.stability import ReachRefused, check_reach, support_margin
+
+    plant, scene_graph, model = plant_bundle
+    p = posture(model, "three_point_hand_left")
+    ctx = plant.CreateDefaultContext()
+    apply_posture(model, ctx, p)
+    before = support_margin(model, scene_graph, ctx, p.contacts)
+    assert before > 0.045
+    small = check_reach(model, scene_graph, ctx, p.contacts, {"right_elbow": 1.2}, margin=0.04)
+    assert small > 0.04 and support_margin(model, scene_graph, ctx, p.contacts) == pytest.approx(before)
+    # the free (right) arm reaching out sideways and forward drags the COM towards the edge
+    # between the right wheel and the left hand
+    with pytest.raises(ReachRefused, match="ZMP would come within"):
+        check_reach(model, scene_graph, ctx, p.contacts,
+                    {"right_shoulder_pitch": 1.5, "right_shoulder_roll": 1.6, "right_elbow": 0.0}, margin=0.04)
+    assert support_margin(model, scene_graph, ctx, p.contacts) == pytest.approx(before), "context restored"

@@ -61,3 +61,12 @@ def test_bench_help_documents_json_keys(capsys):
 def test_bad_duration_is_an_error(capsys):
     assert main(["bench", "plant", "--duration", "-1"]) == 2
     assert "--duration" in capsys.readouterr().err
+
+
+def test_demo_writes_both_pages_and_checks_the_physics(tmp_path, capsys):
+    from ubot.demo import run_demo
+
+    assert run_demo(tmp_path / "demo.html") == 0
+    out = capsys.readouterr().out
+    assert (tmp_path / "demo.html").stat().st_size > 100_000 and (tmp_path / "balance.html").exists()
+    assert "MISMATCH" not in out and "fell: False" in out

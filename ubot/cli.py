@@ -131,9 +131,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "(after Ruiken 2017, Belief-Space Planning for Resourceful Manipulation and Mobility).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("demo", help="the main job: both robots in every named posture, as a MeshCat page",
+    p = sub.add_parser("demo", help="the main job: both robots in every named posture, and balancing, as MeshCat pages",
                        description="Build uBot-6 and uBot-7, put each through every named posture "
-                                   "(Sec. 3.2) and write a standalone MeshCat page.")
+                                   "(Sec. 3.2) and write a standalone MeshCat page; then record uBot-7 "
+                                   "balancing through a push (out/balance.html).")
     p.add_argument("--out", default="out/demo.html", help="page to write (default: out/demo.html)")
     p.add_argument("--serve", type=float, default=0.0, metavar="SECONDS",
                    help="also keep the live MeshCat server up this long")

@@ -210,44 +210,32 @@ class _Parser:
             return np.full(cols, 1.0 / cols)
         return self.numbers(cols)
 
-    def entry_T(self, T):
-        S = T.shape[1]
+    def _probability_entry(self, M, row_kind: str, col_kind: str, allow_identity: bool) -> None:
+        """``a`` + matrix | ``a : row`` + vector | ``a : row : col p`` into M[a, row, col];
+        a partial row starts from zeros."""
+        rows, cols = M.shape[1], M.shape[2]
         a = self.index("actions")
         if self.peek()[0] != ":":
-            M = self._matrix(S, S, True)
-            T[np.ix_(a, range(S), range(S))] = M
+            M[np.ix_(a, range(rows), range(cols))] = self._matrix(rows, cols, allow_identity)
             return
         self.next()
-        s = self.index("states")
+        r = self.index(row_kind)
         if self.peek()[0] != ":":
-            T[np.ix_(a, s, range(S))] = self._row(S)
+            M[np.ix_(a, r, range(cols))] = self._row(cols)
             return
         self.next()
-        s2 = self.index("states")
+        c = self.index(col_kind)
         p = self.number()
-        sub = T[np.ix_(a, s, range(S))]
-        sub = np.where(np.isnan(sub), 0.0, sub)  # a partial row starts from zeros
-        sub[:, :, s2] = p
-        T[np.ix_(a, s, range(S))] = sub
+        sub = M[np.ix_(a, r, range(cols))]
+        sub = np.where(np.isnan(sub), 0.0, sub)
+        sub[:, :, c] = p
+        M[np.ix_(a, r, range(cols))] = sub
+
+    def entry_T(self, T):
+        self._probability_entry(T, "states", "states", allow_identity=True)
 
     def entry_O(self, O):
-        S, Z = O.shape[1], O.shape[2]
-        a = self.index("actions")
-        if self.peek()[0] != ":":
-            O[np.ix_(a, range(S), range(Z))] = self._matrix(S, Z, False)
-            return
-        self.next()
-        s2 = self.index("states")
-        if self.peek()[0] != ":":
-            O[np.ix_(a, s2, range(Z))] = self._row(Z)
-            return
-        self.next()
-        z = self.index("observations")
-        p = self.number()
-        sub = O[np.ix_(a, s2, range(Z))]
-        sub = np.where(np.isnan(sub), 0.0, sub)
-        sub[:, :, z] = p
-        O[np.ix_(a, s2, range(Z))] = sub
+        self._probability_entry(O, "states", "observations", allow_identity=False)
 
     def entry_R(self, R4):
         S, Z = R4.shape[1], R4.shape[3]

@@ -106,6 +106,8 @@ def test_sensor_ports(variant):
     enc = station.diagram.GetOutputPort(f"{variant}.joint_encoders").Eval(context)
     names = station.sensors[variant].joint_names
     assert len(enc) == 2 * len(names)
+    model.set_joint_positions(pc, {"left_elbow": -0.2})
+    enc = station.diagram.GetOutputPort(f"{variant}.joint_encoders").Eval(context)
     assert enc[names.index("left_elbow")] == pytest.approx(-0.2)
     assert station.diagram.GetOutputPort(f"{variant}.sea_torques").size() == (9 if variant == "ubot7" else 0)
 

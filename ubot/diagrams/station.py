@@ -6,7 +6,7 @@ exports:
 
 * inputs ``NAME.actuation`` (feed-forward torques, one per actuator; the wheels are
   torque driven) and ``NAME.desired_state`` (targets of the implicit PD actuators),
-* outputs ``NAME.state`` and the sensor ports of :class:`~ubot.plant.sensors.UbotSensors`
+* outputs ``NAME.state``, ``NAME.net_actuation`` (torques applied, PD included) and the sensor ports of :class:`~ubot.plant.sensors.UbotSensors`
   (``NAME.imu_orientation``, ``NAME.imu_angular_velocity``, ``NAME.wheel_encoders``,
   ``NAME.joint_encoders``, ``NAME.sea_torques``, ``NAME.wrist_wrenches``),
 * ``contact_results`` and ``body_poses`` of the plant, and the plant's
@@ -23,10 +23,10 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
-from ..plant.build import AddGround, AddUbot, UbotModel, plant_config, set_pd_gains
+from ..plant.build import AddBoxObstacle, AddGround, AddUbot, UbotModel, plant_config, set_pd_gains
 from ..plant.sensors import UbotSensors
 
-__all__ = ["RobotConfig", "StationConfig", "UbotStation", "MakeUbotStation"]
+__all__ = ["RobotConfig", "BoxObstacle", "StationConfig", "UbotStation", "MakeUbotStation"]
 
 
 @dataclass
@@ -40,6 +40,26 @@ class RobotConfig:
     #: Weld the base to the world at this pose [x, y, z, roll, pitch, yaw] instead of
     #: leaving it floating (arm studies, SEA checks).
     weld_base: list[float] | None = None
+    #: Effort limit of the arm, torso and head actuators as a multiple of Table 3.2's
+    #: *continuous* torque (the wheels keep theirs).  Gear motors give more for seconds;
+    #: the postural transitions use 1.5 (see :data:`ubot.systems.transitions.INTERMITTENT_TORQUE`).
+    intermittent_torque_factor: float = 1.0
+
+
+@dataclass
+class BoxObstacle:
+    """A box welded to the world (collision + illustration), e.g. a table top or leg."""
+
+    name: str
+    size: tuple[float, float, float]  # [m] along x, y, z
+    center: tuple[float, float, float]  # [m] world position of the box centre
+    color: tuple[float, float, float, float] = (0.55, 0.35, 0.2, 1.0)
+
+    def validate(self) -> None:
+        if not all(np.isfinite(self.size)) or min(self.size) <= 0:
+            raise ValueError(f"BoxObstacle '{self.name}': size = {self.size} must be three positive lengths")
+        if not all(np.isfinite(self.center)):
+            raise ValueError(f"BoxObstacle '{self.name}': center = {self.center} must be finite")
 
 
 @dataclass
@@ -48,6 +68,7 @@ class StationConfig:
     time_step: float = 1e-3
     ground_friction: float = 1.0
     sensors: bool = True
+    obstacles: list[BoxObstacle] = field(default_factory=list)
 
 
 @dataclass
@@ -86,12 +107,22 @@ def MakeUbotStation(config: StationConfig | None = None, meshcat: Meshcat | None
                 gains = default_pd_gains(model)
                 gains.update({f"{side}_wheel": (0.0, rc.wheel_velocity_gain) for side in ("left", "right")})
             set_pd_gains(model, gains)
+        if not (1.0 <= rc.intermittent_torque_factor <= 3.0):
+            raise ValueError(f"RobotConfig.intermittent_torque_factor = {rc.intermittent_torque_factor}: "
+                             "choose a multiple of the continuous torque in [1, 3]")
+        for name in model.actuated_joints:
+            if not name.endswith("_wheel") and rc.intermittent_torque_factor != 1.0:
+                actuator = plant.GetJointActuatorByName(name, model.instance)
+                actuator.set_effort_limit(model.spec.joint(name).continuous_torque * rc.intermittent_torque_factor)
         if rc.weld_base is not None:
             x, y, z, r, p, yaw = rc.weld_base
             plant.WeldFrames(plant.world_frame(), model.base.body_frame(),
                              RigidTransform(RollPitchYaw(r, p, yaw), [x, y, z]))
         models[model.name] = model
     AddGround(plant, config.ground_friction)
+    for ob in config.obstacles:
+        ob.validate()
+        AddBoxObstacle(plant, ob, config.ground_friction)
     plant.Finalize()
 
     sensors: dict[str, UbotSensors] = {}
@@ -99,6 +130,7 @@ def MakeUbotStation(config: StationConfig | None = None, meshcat: Meshcat | None
         builder.ExportInput(plant.get_actuation_input_port(model.instance), f"{name}.actuation")
         builder.ExportInput(plant.get_desired_state_input_port(model.instance), f"{name}.desired_state")
         builder.ExportOutput(plant.get_state_output_port(model.instance), f"{name}.state")
+        builder.ExportOutput(plant.get_net_actuation_output_port(model.instance), f"{name}.net_actuation")
         if config.sensors:
             s = builder.AddNamedSystem(f"{name}.sensors", UbotSensors(model))
             s.connect(builder)

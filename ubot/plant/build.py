@@ -24,7 +24,7 @@ from .generate import describe
 from .layout import Layout, layout_for
 from .specs import RobotSpec, get_spec
 
-__all__ = ["revolute_springs", "plant_config", "AddUbot", "AddGround", "UbotModel", "set_pd_gains", "default_pd_gains",
+__all__ = ["revolute_springs", "plant_config", "AddUbot", "AddGround", "AddBoxObstacle", "UbotModel", "set_pd_gains", "default_pd_gains",
            "make_plant"]
 
 
@@ -153,6 +153,18 @@ def AddGround(plant: MultibodyPlant, mu: float = 1.0) -> None:
     plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(), HalfSpace(), "ground", props)
     plant.RegisterVisualGeometry(plant.world_body(), RigidTransform([0, 0, -0.005]), Box(12, 12, 0.01),
                                  "ground_visual", np.array([0.85, 0.85, 0.8, 1.0]))
+
+
+def AddBoxObstacle(plant: MultibodyPlant, obstacle, mu: float = 1.0) -> None:
+    """Weld ``obstacle`` (a :class:`~ubot.diagrams.station.BoxObstacle`) to the world."""
+    props = ProximityProperties()
+    AddContactMaterial(dissipation=20.0, point_stiffness=2.0e5, friction=CoulombFriction(mu, mu),
+                       properties=props)
+    props.AddProperty("material", "relaxation_time", 0.002)
+    X = RigidTransform(list(obstacle.center))
+    shape = Box(*obstacle.size)
+    plant.RegisterCollisionGeometry(plant.world_body(), X, shape, obstacle.name, props)
+    plant.RegisterVisualGeometry(plant.world_body(), X, shape, f"{obstacle.name}_visual", np.array(obstacle.color))
 
 
 def default_pd_gains(model: UbotModel) -> dict[str, tuple[float, float]]:

@@ -28,10 +28,14 @@ from scipy.optimize import brentq
 from .build import UbotModel
 from .specs import SIDES
 
-__all__ = ["Posture", "POSTURES", "posture", "apply_posture", "eq_3_1", "SHOULDER_SAFETY"]
+__all__ = ["Posture", "POSTURES", "posture", "apply_posture", "eq_3_1", "SHOULDER_SAFETY", "PRONE_ARM_ROLL",
+           "roll_onto_floor", "balance_pitch", "head_level"]
 
 #: Eq. 3.1's safety distance: h = H - 0.12 m.
 SHOULDER_SAFETY = 0.12
+
+#: Shoulder roll of the prone posture: arms stretched forward past the head.
+PRONE_ARM_ROLL = math.pi
 
 #: Shoulder pitch (negative: adduction) of the supporting arm in the elbow tripod.
 TRIPOD_ADDUCTION = math.radians(-25.0)
@@ -70,7 +74,7 @@ def eq_3_1(h: float, a: float, b: float, r1: float, r2: float) -> tuple[float, f
     return alpha + beta, alpha, beta
 
 
-def _head(model: UbotModel, pitch: float) -> dict[str, float]:
+def head_level(model: UbotModel, pitch: float) -> dict[str, float]:
     """Head lower tilt that levels the camera against the body pitch, within limits."""
     lo, hi = model.spec.joint("head_lower_tilt").range_rad
     q = {"head_lower_tilt": float(np.clip(-pitch, lo, hi))}
@@ -103,15 +107,18 @@ def posture(model: UbotModel, name: str, body_height: float | None = None) -> Po
 
     if name == "balancing":
         q.update(relaxed)
-        pitch = _balance_pitch(model, q)
-        q.update(_head(model, pitch))
+        pitch = balance_pitch(model, q)
+        q.update(head_level(model, pitch))
         return Posture(name, pitch, r1, q, frozenset(wheels))
 
     if name == "prone":
         # Lying on the chest pads: base x axis points down, pads' outer faces on the floor.
+        # Arms stretched out past the head, just above the floor: the start (and end) of
+        # the transitions to the hand and elbow stances (Sec. 3.2.5), which swing the arms
+        # down in front and never sweep them through the floor.
         pitch = math.pi / 2
-        q.update({**_both("shoulder_pitch", 0.15), **_both("elbow", -0.2)})
-        q.update(_head(model, pitch))
+        q.update({**_both("shoulder_roll", PRONE_ARM_ROLL), **_both("shoulder_pitch", 0.15), **_both("elbow", 0.0)})
+        q.update(head_level(model, pitch))
         contacts = {"front_pad_0", "front_pad_1", "chest_pad_0", "chest_pad_1"}
         if abs(lay.depth / 2 - r1) < 1e-3:  # uBot-6: body depth equals the wheel diameter
             contacts |= wheels
@@ -139,9 +146,9 @@ def posture(model: UbotModel, name: str, body_height: float | None = None) -> Po
             # under the centre of mass, then roll the shoulder until the wheel meets the floor.
             side = sides[0]
             q[f"{side}_shoulder_pitch"] = TRIPOD_ADDUCTION
-            theta1 = _roll_onto_floor(model, q, alpha, side, "elbow_wheel", bracket=(theta1 - 0.6, theta1 + 0.3))
+            theta1 = roll_onto_floor(model, q, alpha, side, "elbow_wheel", bracket=(theta1 - 0.6, theta1 + 0.3))
             q[f"{side}_shoulder_roll"] = theta1
-        q.update(_head(model, alpha))
+        q.update(head_level(model, alpha))
         contacts = wheels | {f"{s}_elbow_wheel_collision" for s in sides}
         return Posture(name, alpha, r1, q, frozenset(contacts), body_height=H,
                        notes={"theta1": theta1, "beta": beta, "h": H - SHOULDER_SAFETY})
@@ -153,10 +160,10 @@ def posture(model: UbotModel, name: str, body_height: float | None = None) -> Po
         q.update({f"{side}_elbow": 0.0 if side in sides else 1.5})
     # From straight down along the body (theta1 = 0) the hand is below the floor;
     # swinging forward it rises: the first crossing is the stance.
-    theta1 = _roll_onto_floor(model, q, pitch, sides[0], "hand", bracket=(0.0, math.pi / 2 + pitch))
+    theta1 = roll_onto_floor(model, q, pitch, sides[0], "hand", bracket=(0.0, math.pi / 2 + pitch))
     for side in SIDES:
         q[f"{side}_shoulder_roll"] = theta1 if side in sides else pitch + 0.2
-    q.update(_head(model, pitch))
+    q.update(head_level(model, pitch))
     contacts = wheels | {f"{s}_hand_collision" for s in sides}
     return Posture(name, pitch, r1, q, frozenset(contacts))
 
@@ -180,7 +187,7 @@ def _scratch(model: UbotModel):
     return model.scratch_context()
 
 
-def _balance_pitch(model: UbotModel, q: dict[str, float]) -> float:
+def balance_pitch(model: UbotModel, q: dict[str, float]) -> float:
     """Pitch that puts the robot's centre of mass over the axle (Sec. 3.4)."""
     ctx = _scratch(model)
     plant = model.plant
@@ -188,15 +195,16 @@ def _balance_pitch(model: UbotModel, q: dict[str, float]) -> float:
     def com_x(pitch: float) -> float:
         plant.SetFreeBodyPose(ctx, model.base, RigidTransform(RotationMatrix.MakeYRotation(pitch),
                                                               [0, 0, model.layout.wheel_radius]))
-        model.set_joint_positions(ctx, {**q, **_head(model, pitch)})
+        model.set_joint_positions(ctx, {**q, **head_level(model, pitch)})
         return float(plant.CalcCenterOfMassPositionInWorld(ctx, [model.instance])[0])
 
     return brentq(com_x, -0.5, 0.5, xtol=1e-10)
 
 
-def _roll_onto_floor(model: UbotModel, q: dict[str, float], pitch: float, side: str, part: str,
-                     bracket: tuple[float, float]) -> float:
-    """Shoulder roll that brings ``side``'s ``part`` ("hand" or "elbow_wheel") onto the floor.
+def roll_onto_floor(model: UbotModel, q: dict[str, float], pitch: float, side: str, part: str,
+                    bracket: tuple[float, float], height: float = 0.0) -> float:
+    """Shoulder roll that brings ``side``'s ``part`` ("hand" or "elbow_wheel") onto the floor
+    (or to ``height`` above it; negative presses into it) with the base at ``pitch``.
 
     The lowest point of the hand sphere is its centre minus its radius; that of an elbow
     wheel (a cylinder of radius r with unit axis a) is its centre minus r * sqrt(1 - a_z^2).
@@ -218,4 +226,4 @@ def _roll_onto_floor(model: UbotModel, q: dict[str, float], pitch: float, side: 
         a_z = X.rotation().matrix()[2, 1]  # the wheel axle is its link's y axis
         return float(X.translation()[2] - lay.elbow_wheel_radius * math.sqrt(max(0.0, 1 - a_z * a_z)))
 
-    return brentq(low, *bracket, xtol=1e-10)
+    return brentq(lambda theta1: low(theta1) - height, *bracket, xtol=1e-10)

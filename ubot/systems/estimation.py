@@ -4,37 +4,44 @@
 into the planar state ``[x, theta, psi, xdot, thetadot, psidot]`` of
 :mod:`ubot.systems.planar_model`:
 
-* pitch ``theta`` and its rate from the IMU orientation and gyro (roll-pitch-yaw of
-  the base; rates via ``CalcRpyDtFromAngularVelocityInParent``),
+* pitch ``theta`` from the IMU orientation: the body axis's angle about the wheel axle
+  (no gimbal lock when prone); its rate is the gyro's component along the axle,
 * travel ``x`` and heading ``psi`` from wheel odometry: a wheel's encoder reads its
   angle relative to the body, so its rolling angle is ``phi_rel + theta``; then
   ``x = r (phi_l + phi_r) / 2`` and ``psi = r (phi_r - phi_l) / (2 w)``,
-* yaw rate from the gyro.
+* yaw rate from the gyro (about the vertical).
 """
 
 from __future__ import annotations
 
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
-from pydrake.math import RollPitchYaw, RotationMatrix
+from pydrake.math import RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 __all__ = ["BalanceEstimator", "planar_state_from_sensors"]
 
 
 def planar_state_from_sensors(quat_wxyz, gyro_B, wheels, r: float, w: float) -> np.ndarray:
-    """The estimator's formula (see the module docstring) as a plain function."""
+    """The estimator's formula (see the module docstring) as a plain function.
+
+    Pitch is the angle of the body's z axis about the wheel axle (body y), measured from
+    the vertical towards the heading ``f = y_B x z_W``.  Unlike roll-pitch-yaw angles this
+    has no singularity at 90 degrees (prone, Sec. 3.2.1).
+    """
     q = np.asarray(quat_wxyz, dtype=float)
-    R = RotationMatrix(Quaternion(q / np.linalg.norm(q)))
-    rpy = RollPitchYaw(R)
-    w_W = R.multiply(np.asarray(gyro_B, dtype=float))
-    rpy_dot = rpy.CalcRpyDtFromAngularVelocityInParent(w_W)
-    theta, thetad = rpy.pitch_angle(), rpy_dot[1]
+    R = RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix()
+    y_B, z_B = R[:, 1], R[:, 2]
+    f = np.cross(y_B, [0.0, 0.0, 1.0])
+    f /= max(np.linalg.norm(f), 1e-12)
+    theta = float(np.arctan2(z_B @ f, z_B[2]))
+    w_W = R @ np.asarray(gyro_B, dtype=float)
+    thetad, psid = float(w_W @ y_B), float(w_W[2])
     phi_l, phi_r, dphi_l, dphi_r = wheels
     phi_l, phi_r = phi_l + theta, phi_r + theta
     dphi_l, dphi_r = dphi_l + thetad, dphi_r + thetad
     return np.array([r * (phi_l + phi_r) / 2, theta, r * (phi_r - phi_l) / (2 * w),
-                     r * (dphi_l + dphi_r) / 2, thetad, rpy_dot[2]])
+                     r * (dphi_l + dphi_r) / 2, thetad, psid])
 
 
 class BalanceEstimator(LeafSystem):

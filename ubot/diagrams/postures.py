@@ -1,0 +1,277 @@
+"""Postural transitions and scooting in the full contact simulation (Sec. 3.2.5, 3.3.2).
+
+``MakePostureDiagram`` wires
+
+    station (plant + sensors, optional box obstacles)
+      -> BalanceEstimator -> PostureSupervisor -> wheel torques -> plant actuation
+      -> ComCompensator  -^                   -> implicit-PD targets (desired state)
+      -> ContactMonitor (contact results at 100 Hz: what touches the floor and the obstacles)
+
+and :func:`simulate_steps` runs a sequence of :class:`~ubot.systems.transitions.Transition` s
+from its first source posture, returning per step the simulated duration, the measured
+floor contacts at the end, every robot geometry that touched the floor or an obstacle on
+the way, and the wall time.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import ContactResults
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput, MatrixGain
+
+from ..plant.postures import apply_posture, posture
+from ..systems.com_compensator import ComCompensator
+from ..systems.estimation import BalanceEstimator
+from ..systems.supervisor import PostureSupervisor
+from ..systems.transitions import INTERMITTENT_TORQUE, Transition
+from .station import BoxObstacle, MakeUbotStation, RobotConfig, StationConfig
+
+__all__ = ["ContactMonitor", "PostureDiagram", "StepResult", "PostureRun", "MakePostureDiagram",
+           "simulate_steps", "table_obstacles"]
+
+
+class ContactMonitor(LeafSystem):
+    """Samples the plant's contact results at ``rate`` Hz and records, per sample, the
+    robot geometries touching the floor and those touching any obstacle."""
+
+    def __init__(self, plant, scene_graph, robot_instance, obstacle_names=(), rate: float = 100.0):
+        super().__init__()
+        inspector = scene_graph.model_inspector()
+        self._robot = {}
+        for index in plant.GetBodyIndices(robot_instance):
+            for gid in plant.GetCollisionGeometriesForBody(plant.get_body(index)):
+                self._robot[gid] = inspector.GetName(gid).split("::")[-1]
+        self._ground, self._obstacles = set(), set()
+        for gid in plant.GetCollisionGeometriesForBody(plant.world_body()):
+            name = inspector.GetName(gid).split("::")[-1]
+            (self._obstacles if name in obstacle_names else self._ground).add(gid)
+        self._input = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self.DeclarePeriodicPublishEvent(1.0 / rate, 0.0, self._sample)
+        self.samples: list[tuple[float, frozenset, frozenset]] = []
+
+    def contacts(self, results) -> tuple[frozenset, frozenset]:
+        """(robot geometries on the floor, robot geometries on obstacles) in ``results``."""
+        floor, obstacle = set(), set()
+        for i in range(results.num_point_pair_contacts()):
+            pair = results.point_pair_contact_info(i).point_pair()
+            for a, b in ((pair.id_A, pair.id_B), (pair.id_B, pair.id_A)):
+                if a in self._robot:
+                    if b in self._ground:
+                        floor.add(self._robot[a])
+                    elif b in self._obstacles:
+                        obstacle.add(self._robot[a])
+        return frozenset(floor), frozenset(obstacle)
+
+    def _sample(self, context) -> None:
+        floor, obstacle = self.contacts(self._input.Eval(context))
+        self.samples.append((context.get_time(), floor, obstacle))
+
+
+@dataclass
+class PostureDiagram:
+    diagram: object
+    station: object
+    supervisor: PostureSupervisor
+    monitor: ContactMonitor
+    loggers: dict
+    model: object
+
+
+def table_obstacles(x_near: float, depth: float = 0.8, width: float = 1.2, height: float = 0.50,
+                    top: float = 0.04, leg: float = 0.05) -> list[BoxObstacle]:
+    """A table (Fig. 6.1): a top ``height`` m high over [x_near, x_near + depth] x
+    [-width/2, width/2] on four legs at its corners."""
+    if not (height > top > 0 and depth > 2 * leg and width > 2 * leg):
+        raise ValueError(f"table_obstacles: height = {height}, top = {top}, depth = {depth}, "
+                         f"width = {width}, leg = {leg} do not make a table")
+    xs = (x_near + leg / 2, x_near + depth - leg / 2)
+    ys = (-width / 2 + leg / 2, width / 2 - leg / 2)
+    out = [BoxObstacle("table_top", (depth, width, top), (x_near + depth / 2, 0.0, height - top / 2))]
+    for i, (x, y) in enumerate((x, y) for x in xs for y in ys):
+        out.append(BoxObstacle(f"table_leg_{i}", (leg, leg, height - top), (x, y, (height - top) / 2)))
+    return out
+
+
+def MakePostureDiagram(variant: str, steps: list[Transition], obstacles: list[BoxObstacle] | None = None,
+                       meshcat=None, log_period: float = 0.01) -> PostureDiagram:
+    builder = DiagramBuilder()
+    obstacles = list(obstacles or [])
+    robot = RobotConfig(variant, name="ubot", intermittent_torque_factor=INTERMITTENT_TORQUE)
+    station = MakeUbotStation(StationConfig(robots=[robot], obstacles=obstacles), meshcat)
+    builder.AddNamedSystem("station", station.diagram)
+    sd, model, plant = station.diagram, station.models["ubot"], station.plant
+    lay = model.layout
+    first = posture(model, steps[0].source)
+    scratch = plant.CreateDefaultContext()
+    apply_posture(model, scratch, first)
+    names = station.sensors["ubot"].joint_names
+    initial_joints = {n: model.joint_output_angle(scratch, n) for n in names}
+
+    estimator = builder.AddNamedSystem("estimator", BalanceEstimator(lay.wheel_radius, lay.wheel_track_half))
+    for port in ("imu_orientation", "imu_angular_velocity", "wheel_encoders"):
+        builder.Connect(sd.GetOutputPort(f"ubot.{port}"), estimator.GetInputPort(port))
+    compensator = builder.AddNamedSystem("compensator", ComCompensator(model, names, initial_joints))
+    builder.Connect(sd.GetOutputPort("ubot.joint_encoders"), compensator.GetInputPort("joint_encoders"))
+    supervisor = builder.AddNamedSystem("supervisor", PostureSupervisor(model, steps))
+    builder.Connect(estimator.GetOutputPort("planar_state"), supervisor.GetInputPort("planar_state"))
+    builder.Connect(compensator.GetOutputPort("planar_params"), supervisor.GetInputPort("planar_params"))
+    builder.Connect(compensator.GetOutputPort("pitch_setpoint"), supervisor.GetInputPort("pitch_setpoint"))
+    builder.Connect(sd.GetOutputPort("ubot.wheel_encoders"), supervisor.GetInputPort("wheel_encoders"))
+
+    actuators = supervisor.names
+    S = np.zeros((len(actuators), 2))
+    S[actuators.index("left_wheel"), 0] = 1.0
+    S[actuators.index("right_wheel"), 1] = 1.0
+    to_actuation = builder.AddNamedSystem("wheel_to_actuation", MatrixGain(S))
+    builder.Connect(supervisor.GetOutputPort("wheel_torque"), to_actuation.get_input_port())
+    builder.Connect(to_actuation.get_output_port(), sd.GetInputPort("ubot.actuation"))
+    builder.Connect(supervisor.GetOutputPort("desired_state"), sd.GetInputPort("ubot.desired_state"))
+
+    monitor = builder.AddNamedSystem("contact_monitor", ContactMonitor(
+        plant, station.scene_graph, model.instance, {o.name for o in obstacles}))
+    builder.Connect(sd.GetOutputPort("contact_results"), monitor.get_input_port())
+    builder.ExportOutput(supervisor.GetOutputPort("posture"), "posture")
+    builder.ExportOutput(supervisor.GetOutputPort("contact_set"), "contact_set")
+    builder.ExportOutput(supervisor.GetOutputPort("status"), "status")
+    loggers = {
+        "state": LogVectorOutput(sd.GetOutputPort("ubot.state"), builder, log_period),
+        "status": LogVectorOutput(supervisor.GetOutputPort("status"), builder, log_period),
+        "wheel_torque": LogVectorOutput(supervisor.GetOutputPort("wheel_torque"), builder, log_period),
+        "planar_state": LogVectorOutput(estimator.GetOutputPort("planar_state"), builder, log_period),
+        "actuation": LogVectorOutput(sd.GetOutputPort("ubot.net_actuation"), builder, log_period),
+    }
+    diagram = builder.Build()
+    diagram.set_name(f"postures_{variant}")
+    return PostureDiagram(diagram, station, supervisor, monitor, loggers, model)
+
+
+@dataclass
+class StepResult:
+    source: str
+    target: str
+    start: float  # [s] simulated
+    end: float
+    wall_time: float  # [s]
+    table_3_3_time: float | None
+    final_contacts: frozenset  # measured from the contact results at the end of the step
+    expected_contacts: frozenset
+    touched_floor: frozenset  # every robot geometry that touched the floor during the step
+    touched_obstacles: frozenset
+    allowed: frozenset  # contacts permitted on the way (source and target postures)
+    #: per actuated joint (wheels excluded): largest |torque| and RMS torque over the step,
+    #: each divided by Table 3.2's continuous torque
+    peak_torque_ratio: dict = field(default_factory=dict)
+    rms_torque_ratio: dict = field(default_factory=dict)
+
+    @property
+    def duration(self) -> float:
+        return self.end - self.start
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.duration / self.wall_time
+
+    @property
+    def reached(self) -> bool:
+        return self.final_contacts == self.expected_contacts
+
+    @property
+    def unexpected_contacts(self) -> frozenset:
+        return self.touched_floor - self.allowed
+
+    @property
+    def ok(self) -> bool:
+        return self.reached and not self.unexpected_contacts and not self.touched_obstacles
+
+    def worst_joint(self, which: str = "peak") -> tuple[str, float]:
+        d = self.peak_torque_ratio if which == "peak" else self.rms_torque_ratio
+        name = max(d, key=d.get)
+        return name, d[name]
+
+
+@dataclass
+class PostureRun:
+    variant: str
+    steps: list[StepResult]
+    t: np.ndarray
+    robot_state: np.ndarray  # instance [q; v] x T
+    status: np.ndarray  # 4 x T
+    wheel_torque: np.ndarray
+    planar_state: np.ndarray
+    actuation: np.ndarray  # actuator-order torques x T
+    names: list = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return all(s.ok for s in self.steps)
+
+    def failures(self) -> list[str]:
+        out = []
+        for k, s in enumerate(self.steps):
+            where = f"step {k} ({s.source} -> {s.target}, t = {s.start:.2f}-{s.end:.2f} s)"
+            if not s.reached:
+                out.append(f"{where}: ended touching {sorted(s.final_contacts)}, expected "
+                           f"{sorted(s.expected_contacts)}")
+            if s.unexpected_contacts:
+                out.append(f"{where}: {sorted(s.unexpected_contacts)} touched the floor")
+            if s.touched_obstacles:
+                out.append(f"{where}: {sorted(s.touched_obstacles)} touched an obstacle")
+        return out
+
+
+def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObstacle] | None = None,
+                   meshcat=None, record: bool = False, settle: float = 0.3, progress=None) -> PostureRun:
+    """Simulate ``steps`` from the first step's source posture; ``settle`` [s] of hold is
+    added after the last step before the final contact set is measured."""
+    pd = MakePostureDiagram(variant, steps, obstacles, meshcat)
+    model, plant = pd.model, pd.station.plant
+    context = pd.diagram.CreateDefaultContext()
+    pc = plant.GetMyMutableContextFromRoot(context)
+    apply_posture(model, pc, posture(model, steps[0].source))
+    simulator = Simulator(pd.diagram, context)
+    vis = pd.station.visualizer
+    if record and vis is not None:
+        vis.StartRecording(set_transforms_while_recording=False)
+    simulator.Initialize()
+    results_port = pd.station.diagram.GetOutputPort("contact_results")
+    station_context = pd.station.diagram.GetMyContextFromRoot(context)
+    times = pd.supervisor.step_times()
+    out = []
+    for k, (step, (t0, t1)) in enumerate(zip(steps, times)):
+        t_end = t1 + (settle if k == len(steps) - 1 else 0.0)
+        start = time.perf_counter()
+        simulator.AdvanceTo(t_end)
+        wall = time.perf_counter() - start
+        final_floor, _ = pd.monitor.contacts(results_port.Eval(station_context))
+        samples = [s for s in pd.monitor.samples if t0 <= s[0] <= t_end]
+        touched = frozenset().union(*[s[1] for s in samples]) if samples else frozenset()
+        hit = frozenset().union(*[s[2] for s in samples]) if samples else frozenset()
+        src, tgt = posture(model, step.source).contacts, posture(model, step.target).contacts
+        out.append(StepResult(step.source, step.target, t0, t1, wall, step.table_3_3_time, final_floor,
+                              frozenset(tgt), touched, hit, frozenset(src | tgt)))
+        if progress is not None:
+            progress(k, out[-1])
+    if record and vis is not None:
+        vis.StopRecording()
+        vis.PublishRecording()
+    logs = {k: lg.FindLog(context) for k, lg in pd.loggers.items()}
+    n = min(lg.data().shape[1] for lg in logs.values())
+    t = logs["state"].sample_times()[:n]
+    tau = logs["actuation"].data()[:, :n]
+    names = pd.supervisor.names
+    for step in out:
+        m = (t >= step.start) & (t <= step.end)
+        for i, name in enumerate(names):
+            if name.endswith("_wheel") or not m.any():
+                continue
+            cont = model.spec.joint(name).continuous_torque
+            step.peak_torque_ratio[name] = float(np.max(np.abs(tau[i, m])) / cont)
+            step.rms_torque_ratio[name] = float(np.sqrt(np.mean(tau[i, m] ** 2)) / cont)
+    return PostureRun(variant, out, t, logs["state"].data()[:, :n], logs["status"].data()[:, :n],
+                      logs["wheel_torque"].data()[:, :n], logs["planar_state"].data()[:, :n], tau, names)

@@ -1,0 +1,152 @@
+"""The posture supervisor: runs a sequence of transitions (and drives) as one ``LeafSystem``.
+
+``PostureSupervisor(model, steps)`` plays the phases of each
+:class:`~ubot.systems.transitions.Transition` in turn, at 1 kHz:
+
+* ``desired_state`` (output): the phase trajectory's targets ``[q; qdot]`` for the
+  implicit-PD actuators (Drake's ``PdControllerGains`` track them);
+* ``wheel_torque`` (output): in ``"balance"`` phases the LQR of Sec. 3.2.4
+  (``u = -K (s - s_ref)``, K re-designed as the arms move the COM, with the set-point of
+  the :class:`~ubot.systems.com_compensator.ComCompensator`); in ``"roll"`` phases a PD
+  on each wheel's rolling angle (encoder + pitch, Sec. 3.1.2.3) following the phase's
+  rolling offsets (zero: hold the base); both saturated at Table 3.2's wheel torque;
+* ``posture`` (output): the index in :data:`~ubot.plant.postures.POSTURES` of the posture
+  the robot is in, the source of a transition until it is complete;
+* ``contact_set`` (abstract output): that posture's floor contacts (geometry names);
+* ``status`` (output): ``[step, phase within the step, time into the phase, done]``.
+
+On entering a phase the supervisor latches the wheels' rolling angles and the balance
+reference (travel and heading), so a phase starts from where the last one left the robot.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from ..plant.build import UbotModel
+from ..plant.postures import POSTURES, posture
+from ..plant.specs import SIDES
+from .balancer import BalanceWeights, ParamsCache, design_lqr
+from .planar_model import PlanarParams
+from .transitions import Transition
+
+__all__ = ["PostureSupervisor"]
+
+
+class PostureSupervisor(LeafSystem):
+    def __init__(self, model: UbotModel, steps: list[Transition], period: float = 1e-3,
+                 weights: BalanceWeights = BalanceWeights(), wheel_kp: float | None = None, wheel_kd: float = 3.0):
+        super().__init__()
+        if not steps:
+            raise ValueError("PostureSupervisor: steps is empty; give at least one transition")
+        for a, b in zip(steps, steps[1:]):
+            if a.target != b.source:
+                raise ValueError(f"PostureSupervisor: step {a.source}->{a.target} is followed by "
+                                 f"{b.source}->{b.target}; each step must start where the last one ended")
+        self.model, self.steps, self.period = model, list(steps), float(period)
+        self.names = list(model.actuated_joints)
+        self._wheels = [self.names.index(f"{s}_wheel") for s in SIDES]
+        self.tau_max = model.spec.joint("left_wheel").continuous_torque
+        # rolling-angle PD: saturates at 0.05 rad (6 mm of travel) of error
+        self._kp = self.tau_max / 0.05 if wheel_kp is None else float(wheel_kp)
+        self._kd = float(wheel_kd)
+        self.gains = ParamsCache(lambda p: design_lqr(p, weights))
+        # the flat phase list: (step index, phase index in step, phase, start time)
+        self.phases, t = [], 0.0
+        for i, step in enumerate(self.steps):
+            for j, ph in enumerate(step.phases):
+                self.phases.append((i, j, ph, t))
+                t += ph.duration
+        self.end_time = t
+        self._starts = np.array([p[3] for p in self.phases])
+        self._contacts = {name: posture(model, name).contacts for name in set(
+            [s.source for s in self.steps] + [s.target for s in self.steps])}
+        n = len(self.names)
+        self._state = self.DeclareVectorInputPort("planar_state", 6)
+        self._params = self.DeclareVectorInputPort("planar_params", len(PlanarParams.__dataclass_fields__))
+        self._setpoint = self.DeclareVectorInputPort("pitch_setpoint", 2)
+        self._encoders = self.DeclareVectorInputPort("wheel_encoders", 4)
+        # discrete state: [tau_l, tau_r, phase, phi0_l, phi0_r, x_ref, psi_ref]
+        self._memory = self.DeclareDiscreteState(np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        held = {self.xd_ticket()}
+        self.DeclareVectorOutputPort("wheel_torque", 2, self._out_torque, prerequisites_of_calc=held)
+        timed = {self.time_ticket()}
+        self.DeclareVectorOutputPort("desired_state", 2 * n, self._out_desired, prerequisites_of_calc=timed)
+        self.DeclareVectorOutputPort("posture", 1, self._out_posture, prerequisites_of_calc=timed)
+        self.DeclareVectorOutputPort("status", 4, self._out_status, prerequisites_of_calc=timed)
+        self.DeclareAbstractOutputPort("contact_set", lambda: AbstractValue.Make(frozenset()),
+                                       self._out_contacts, prerequisites_of_calc=timed)
+
+    # -- schedule --------------------------------------------------------------------
+    def locate(self, t: float) -> tuple[int, float]:
+        """(flat phase index, time into that phase); past the end, the last phase at its end."""
+        k = int(np.searchsorted(self._starts, t, side="right") - 1)
+        k = max(0, min(k, len(self.phases) - 1))
+        _, _, ph, t0 = self.phases[k]
+        return k, min(t - t0, ph.duration)
+
+    def posture_at(self, t: float) -> str:
+        if t >= self.end_time:
+            return self.steps[-1].target
+        i, _, _, _ = self.phases[self.locate(t)[0]]
+        return self.steps[i].source
+
+    def step_times(self) -> list[tuple[float, float]]:
+        """(start, end) time of every step."""
+        out, t = [], 0.0
+        for s in self.steps:
+            out.append((t, t + s.duration))
+            t += s.duration
+        return out
+
+    # -- control ---------------------------------------------------------------------
+    def _update(self, context, discrete_state) -> None:
+        t = context.get_time()
+        k, tau = self.locate(t)
+        ph = self.phases[k][2]
+        s = self._state.Eval(context)
+        enc = self._encoders.Eval(context)
+        mem = context.get_discrete_state(self._memory).get_value().copy()
+        rolling = enc[:2] + s[1]
+        rolling_rate = enc[2:] + s[4]
+        if int(mem[2]) != k:  # entering a phase: latch where the robot is
+            mem[2], mem[3:5], mem[5], mem[6] = k, rolling, s[0], s[2]
+        if ph.wheels == "balance":
+            theta_sp, theta_rate = self._setpoint.Eval(context)
+            if ph.lean:
+                x = min(1.0, tau / ph.duration)
+                theta_sp += ph.lean * x * x * (3.0 - 2.0 * x)
+            ref = np.array([mem[5], theta_sp, mem[6], 0.0, theta_rate, 0.0])
+            u = -self.gains.get(self._params.Eval(context)) @ (s - ref)
+        else:
+            q = ph.trajectory.value(tau).ravel()
+            qd = ph.trajectory.EvalDerivative(tau, 1).ravel() if tau < ph.duration else np.zeros(len(q))
+            target = mem[3:5] + q[self._wheels]
+            u = self._kp * (target - rolling) + self._kd * (qd[self._wheels] - rolling_rate)
+        mem[:2] = np.clip(u, -self.tau_max, self.tau_max)
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(mem)
+
+    def _out_torque(self, context, output: BasicVector) -> None:
+        output.SetFromVector(context.get_discrete_state(self._memory).get_value()[:2])
+
+    def _out_desired(self, context, output: BasicVector) -> None:
+        k, tau = self.locate(context.get_time())
+        traj = self.phases[k][2].trajectory
+        q = traj.value(tau).ravel()
+        qd = traj.EvalDerivative(tau, 1).ravel() if tau < traj.end_time() else np.zeros(len(q))
+        output.SetFromVector(np.concatenate([q, qd]))
+
+    def _out_posture(self, context, output: BasicVector) -> None:
+        output.SetAtIndex(0, POSTURES.index(self.posture_at(context.get_time())))
+
+    def _out_status(self, context, output: BasicVector) -> None:
+        t = context.get_time()
+        k, tau = self.locate(t)
+        i, j, _, _ = self.phases[k]
+        output.SetFromVector([i, j, tau, float(t >= self.end_time)])
+
+    def _out_contacts(self, context, output) -> None:
+        output.set_value(frozenset(self._contacts[self.posture_at(context.get_time())]))

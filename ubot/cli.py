@@ -20,7 +20,7 @@ def _variant(parser: argparse.ArgumentParser, default: str = "ubot6") -> None:
 def cmd_demo(args) -> int:
     from .demo import run_demo
 
-    return run_demo(Path(args.out), serve=args.serve)
+    return run_demo(Path(args.out), serve=args.serve, extra_pages=not args.only_main)
 
 
 def cmd_view(args) -> int:
@@ -131,13 +131,18 @@ def build_parser() -> argparse.ArgumentParser:
                     "(after Ruiken 2017, Belief-Space Planning for Resourceful Manipulation and Mobility).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("demo", help="the main job: both robots in every named posture, and balancing, as MeshCat pages",
-                       description="Build uBot-6 and uBot-7, put each through every named posture "
-                                   "(Sec. 3.2) and write a standalone MeshCat page; then record uBot-7 "
-                                   "balancing through a push (out/balance.html).")
+    p = sub.add_parser("demo", help="the main job: uBot-6 scoots under a table (Fig. 6.1), as MeshCat pages",
+                       description="Simulate Fig. 6.1: uBot-6 balancing in front of a 50 cm table goes "
+                                   "down to the 4-point elbow stance (Table 3.3's transitions), scoots "
+                                   "under the table and gets back up to balancing on the far side; "
+                                   "prints the times per phase and writes a standalone MeshCat page. "
+                                   "Beside it: postures.html (both robots in every named posture) and "
+                                   "balance.html (uBot-7 balancing through a push). Exit 1 if the robot "
+                                   "falls, misses a posture or touches the table.")
     p.add_argument("--out", default="out/demo.html", help="page to write (default: out/demo.html)")
     p.add_argument("--serve", type=float, default=0.0, metavar="SECONDS",
                    help="also keep the live MeshCat server up this long")
+    p.add_argument("--only-main", action="store_true", help="skip the posture-tour and balancing pages")
     p.set_defaults(func=cmd_demo)
 
     from .plant.postures import POSTURES

@@ -1,57 +1,100 @@
-"""The main job (``ubot demo`` / ``make demo``).
+"""The main job (``ubot demo`` / ``make demo``): Fig. 6.1, "scoot under the table".
 
-Builds uBot-6 and uBot-7, shows each named posture of Sec. 3.2 in a MeshCat
-recording and writes the standalone page ``out/demo.html``; then records uBot-7
-balancing under the MPC through a 60 N push (``out/balance.html``).  It fails (exit 1)
-if a posture's measured floor contacts differ from the ones it should have or the
-robot falls.
+uBot-6 balances in front of a 50 cm table, goes down to the 4-point elbow stance through
+Table 3.3's transitions, prone-scoots under the table and comes back up to balancing on
+the far side (:mod:`ubot.diagrams.under_table`), all in the full Drake contact
+simulation, recorded to ``out/demo.html`` (a standalone MeshCat page) with a summary of
+the times per phase.  It then writes two more pages beside it: both robots in every
+named posture (``postures.html``) and uBot-7 balancing under the MPC through a 60 N
+push (``balance.html``).
+
+Exit status 1 (and a message saying what went wrong) if the robot falls, misses a
+posture, touches the table, or a page's check fails.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
 from .bench import format_table
-from .diagrams.posture_tour import record_posture_tour
 from .diagrams.visualize import start_meshcat, write_static_html
 
-__all__ = ["run_demo"]
+__all__ = ["run_demo", "under_table_rows"]
+
+#: camera framing the table scene (position, target)
+SCENE_CAMERA = ((0.9, -3.6, 1.7), (0.9, 0.0, 0.3))
 
 
-def run_demo(out: Path = Path("out/demo.html"), serve: float = 0.0) -> int:
-    meshcat = start_meshcat()
+def under_table_rows(run) -> list[list]:
+    """One summary row per step: Table 3.3's time, simulated time, wall time, checks."""
+    rows = []
+    for s in run.steps:
+        name = "scoot under the table" if s.source == s.target else f"{s.source} -> {s.target}"
+        table = s.table_3_3_time if s.table_3_3_time is not None else "-"
+        gap = f"{100 * s.min_clearance:.1f} cm" if math.isfinite(s.min_clearance) else "-"
+        rows.append([name, table, round(s.duration, 2), round(s.wall_time, 1), gap,
+                     "ok" if s.ok else "FAILED"])
+    return rows
+
+
+def run_demo(out: Path = Path("out/demo.html"), serve: float = 0.0, extra_pages: bool = True) -> int:
+    from .diagrams.under_table import UnderTableFailure, run_under_the_table
+
+    out = Path(out)
     start = time.perf_counter()
-    station, frames = record_posture_tour(meshcat)
-    rows, failures = [], []
-    for f in frames:
-        ok = f.contacts == f.expected
-        if not ok:
-            failures.append(f)
-        rows.append([f"{f.time:.0f} s", f.robot, f.posture, ", ".join(sorted(c.replace("_collision", "")
-                                                                         for c in f.contacts)),
-                     "ok" if ok else "MISMATCH"])
-    print(format_table(["at", "robot", "posture", "floor contacts (measured)", "check"], rows))
+    meshcat = start_meshcat(camera=SCENE_CAMERA)
+    print("Fig. 6.1: uBot-6 scoots under a 50 cm table (full contact simulation)", flush=True)
+    try:
+        plan, run = run_under_the_table(meshcat=meshcat, record=True, progress=lambda k, s: print(
+            f"  step {k + 1}: {s.source} -> {s.target} done at t = {s.end:.2f} s", flush=True))
+    except UnderTableFailure as e:
+        write_static_html(meshcat, out)
+        print(str(e))
+        print(f"demo FAILED (the recording so far is in {out})")
+        return 1
+    print(format_table(["phase", "Table 3.3 [s]", "simulated [s]", "wall [s]", "closest to table", "check"],
+                       under_table_rows(run)))
+    total = run.steps[-1].end
+    down = sum(s.duration for s in run.steps[:3])
+    up = sum(s.duration for s in run.steps[4:])
+    print(f"down to 4-point elbow {down:.2f} s (Table 6.1: 19.00 s), back up {up:.2f} s (18.30 s); "
+          f"scooted {plan.scoot_distance:.2f} m; {total:.1f} s simulated in "
+          f"{sum(s.wall_time for s in run.steps):.1f} s")
     path = write_static_html(meshcat, out)
-    print(f"\nwrote {path.resolve()} ({path.stat().st_size / 1e6:.1f} MB) in "
-          f"{time.perf_counter() - start:.1f} s: open it in a browser and press play")
+    print(f"wrote {path.resolve()} ({path.stat().st_size / 1e6:.1f} MB): open it in a browser and press play")
     if serve > 0:
         print(f"live MeshCat at {meshcat.web_url()} for {serve:.0f} s", flush=True)
         time.sleep(serve)
+    if not extra_pages:
+        return 0
+    return _posture_page(out.with_name("postures.html")) or _balance_page(out.with_name("balance.html"))
+
+
+def _posture_page(path: Path) -> int:
+    from .diagrams.posture_tour import record_posture_tour
+
+    meshcat = start_meshcat()
+    _, frames = record_posture_tour(meshcat)
+    bad = [f for f in frames if f.contacts != f.expected]
+    for f in bad:
+        print(f"posture tour: {f.robot} {f.posture} touches {sorted(f.contacts)}, expected {sorted(f.expected)}")
+    page = write_static_html(meshcat, path)
+    print(f"wrote {page.resolve()}: both robots in every named posture; contacts "
+          f"{'MISMATCH' if bad else 'as expected'}")
+    return 1 if bad else 0
+
+
+def _balance_page(path: Path) -> int:
     from .diagrams.balancing import BalanceScenario, simulate_balance
 
-    balance_meshcat = start_meshcat()
+    meshcat = start_meshcat()
     result = simulate_balance(BalanceScenario("ubot7", "mpc", duration=3.0, pushes=[(1.0, 60.0, 0.1)],
                                               commands=[(0.0, 0.0, 0.0), (1.8, 0.5, 0.0)]),
-                              meshcat=balance_meshcat, record=True)
-    balance_page = write_static_html(balance_meshcat, out.with_name("balance.html"))
+                              meshcat=meshcat, record=True)
+    page = write_static_html(meshcat, path)
     summary = result.summary()
-    print(f"wrote {balance_page.resolve()}: uBot-7, MPC, 60 N push at 1 s, then 0.5 m/s; max pitch error "
+    print(f"wrote {page.resolve()}: uBot-7, MPC, 60 N push at 1 s, then 0.5 m/s; max pitch error "
           f"{summary['max_abs_pitch_error_deg']:.1f} deg, fell: {summary['fell']}")
-    if failures:
-        print(f"demo FAILED: {len(failures)} posture(s) touch the floor with the wrong bodies")
-        return 1
-    if result.fell:
-        print("demo FAILED: uBot-7 fell while balancing")
-        return 1
-    return 0
+    return 1 if result.fell else 0

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.geometry import QueryObject
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
@@ -38,7 +39,11 @@ __all__ = ["ContactMonitor", "PostureDiagram", "StepResult", "PostureRun", "Make
 
 class ContactMonitor(LeafSystem):
     """Samples the plant's contact results at ``rate`` Hz and records, per sample, the
-    robot geometries touching the floor and those touching any obstacle."""
+    robot geometries touching the floor and those touching any obstacle, and (with the
+    scene graph's ``query_object`` connected) the robot's clearance to the obstacles."""
+
+    #: clearances beyond this [m] are recorded as this
+    CLEARANCE_RANGE = 1.0
 
     def __init__(self, plant, scene_graph, robot_instance, obstacle_names=(), rate: float = 100.0):
         super().__init__()
@@ -52,8 +57,11 @@ class ContactMonitor(LeafSystem):
             name = inspector.GetName(gid).split("::")[-1]
             (self._obstacles if name in obstacle_names else self._ground).add(gid)
         self._input = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self._query = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
         self.DeclarePeriodicPublishEvent(1.0 / rate, 0.0, self._sample)
         self.samples: list[tuple[float, frozenset, frozenset]] = []
+        #: (time, smallest signed distance [m] between the robot and any obstacle)
+        self.clearances: list[tuple[float, float]] = []
 
     def contacts(self, results) -> tuple[frozenset, frozenset]:
         """(robot geometries on the floor, robot geometries on obstacles) in ``results``."""
@@ -71,6 +79,11 @@ class ContactMonitor(LeafSystem):
     def _sample(self, context) -> None:
         floor, obstacle = self.contacts(self._input.Eval(context))
         self.samples.append((context.get_time(), floor, obstacle))
+        if self._obstacles and self._query.HasValue(context) and len(self.samples) % 5 == 1:  # 20 Hz
+            query = self._query.Eval(context)
+            d = [query.ComputeSignedDistancePairClosestPoints(a, b).distance
+                 for a in self._robot for b in self._obstacles]
+            self.clearances.append((context.get_time(), min(min(d), self.CLEARANCE_RANGE)))
 
 
 @dataclass
@@ -135,7 +148,9 @@ def MakePostureDiagram(variant: str, steps: list[Transition], obstacles: list[Bo
 
     monitor = builder.AddNamedSystem("contact_monitor", ContactMonitor(
         plant, station.scene_graph, model.instance, {o.name for o in obstacles}))
-    builder.Connect(sd.GetOutputPort("contact_results"), monitor.get_input_port())
+    builder.Connect(sd.GetOutputPort("contact_results"), monitor.GetInputPort("contact_results"))
+    if obstacles:
+        builder.Connect(sd.GetOutputPort("query_object"), monitor.GetInputPort("query_object"))
     builder.ExportOutput(supervisor.GetOutputPort("posture"), "posture")
     builder.ExportOutput(supervisor.GetOutputPort("contact_set"), "contact_set")
     builder.ExportOutput(supervisor.GetOutputPort("status"), "status")
@@ -166,6 +181,7 @@ class StepResult:
     allowed: frozenset  # contacts permitted on the way (source and target postures)
     #: per actuated joint (wheels excluded): largest |torque| and RMS torque over the step,
     #: each divided by Table 3.2's continuous torque
+    min_clearance: float = float("inf")  # [m] closest approach to an obstacle (inf: none)
     peak_torque_ratio: dict = field(default_factory=dict)
     rms_torque_ratio: dict = field(default_factory=dict)
 
@@ -253,8 +269,10 @@ def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObs
         touched = frozenset().union(*[s[1] for s in samples]) if samples else frozenset()
         hit = frozenset().union(*[s[2] for s in samples]) if samples else frozenset()
         src, tgt = posture(model, step.source).contacts, posture(model, step.target).contacts
+        gaps = [d for tt, d in pd.monitor.clearances if t0 <= tt <= t_end]
         out.append(StepResult(step.source, step.target, t0, t1, wall, step.table_3_3_time, final_floor,
-                              frozenset(tgt), touched, hit, frozenset(src | tgt)))
+                              frozenset(tgt), touched, hit, frozenset(src | tgt),
+                              min(gaps) if gaps else float("inf")))
         if progress is not None:
             progress(k, out[-1])
     if record and vis is not None:

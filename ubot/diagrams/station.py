@@ -9,7 +9,7 @@ exports:
 * outputs ``NAME.state``, ``NAME.net_actuation`` (torques applied, PD included) and the sensor ports of :class:`~ubot.plant.sensors.UbotSensors`
   (``NAME.imu_orientation``, ``NAME.imu_angular_velocity``, ``NAME.wheel_encoders``,
   ``NAME.joint_encoders``, ``NAME.sea_torques``, ``NAME.wrist_wrenches``),
-* ``contact_results`` and ``body_poses`` of the plant, and the plant's
+* ``contact_results`` and ``body_poses`` of the plant, the scene graph's ``query_object``, and the plant's
   ``applied_spatial_force`` input (pushes; may be left unconnected).
 """
 
@@ -141,6 +141,7 @@ def MakeUbotStation(config: StationConfig | None = None, meshcat: Meshcat | None
     builder.ExportInput(plant.get_applied_spatial_force_input_port(), "applied_spatial_force")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+    builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     visualizer = None
     if meshcat is not None:
         visualizer = MeshcatVisualizer.AddToBuilder(

@@ -30,9 +30,10 @@ from ..plant.build import UbotModel
 from ..plant.postures import apply_posture, posture
 
 __all__ = ["ScootGeometry", "scoot_geometry", "steering_errors", "steer", "min_turn_radius",
-           "wheel_speeds", "MAX_SCOOT_SPEED", "STEERING_LIMITS", "scooting_power", "balancing_power"]
+           "wheel_speeds", "MAX_SCOOT_SPEED", "EXPERIMENT_SCOOT_SPEED", "STEERING_LIMITS", "scooting_power", "balancing_power"]
 
 MAX_SCOOT_SPEED = 1.8  # m/s, Sec. 3.3.2.3
+EXPERIMENT_SCOOT_SPEED = 0.625  # m/s, the fixed scooting speed of the experiments (Sec. 3.3.4)
 #: Steering ranges of theta_2 (shoulder pitch) and theta_3 (shoulder yaw) [rad]: inside
 #: Table 3.2's ranges, narrowed so the arm clears the trunk (Sec. 3.3.2.2: "limited to
 #: avoid collision with the upper trunk").  This project's estimate.

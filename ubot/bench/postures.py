@@ -1,0 +1,114 @@
+"""Real-time factor of every Table 3.3 transition and of prone-scooting (uBot-6, full contact simulation).
+
+The six transitions run as one chain (balancing -> 4-point hand -> prone -> 4-point
+elbow -> prone -> 4-point hand -> balancing), each starting where the last one ended;
+then a straight scoot in the 4-point elbow stance at the experiments' 0.625 m/s
+(Sec. 3.3.4).  Besides speed, each row reports whether the target posture was reached
+(measured floor contacts), and the largest peak and RMS arm torque as multiples of
+Table 3.2's continuous torque (the transitions allow 1.5x peaks).  The baseline is
+the bare plant lying prone with its joints held (``ubot bench plant``): the ratio says
+what the controllers and the moving contacts cost.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from tqdm import tqdm
+
+from . import BenchResult
+
+DESCRIPTION = __doc__
+CHAIN = (("balancing", "four_point_hand"), ("four_point_hand", "prone"), ("prone", "four_point_elbow"),
+         ("four_point_elbow", "prone"), ("prone", "four_point_hand"), ("four_point_hand", "balancing"))
+
+
+def _key(a: str, b: str) -> str:
+    return f"{a}_to_{b}"
+
+
+KEYS = {}
+for _a, _b in CHAIN:
+    _k = _key(_a, _b)
+    KEYS[f"{_k}_rtf"] = f"{_a} -> {_b}: simulated seconds per wall-clock second"
+    KEYS[f"{_k}_sim_s"] = f"{_a} -> {_b}: simulated duration [s] (Table 3.3's mean time)"
+    KEYS[f"{_k}_reached"] = f"{_a} -> {_b}: 1 if the measured floor contacts are the target's, else 0"
+    KEYS[f"{_k}_peak_torque_ratio"] = f"{_a} -> {_b}: largest |arm torque| / continuous torque"
+    KEYS[f"{_k}_rms_torque_ratio"] = f"{_a} -> {_b}: largest RMS arm torque / continuous torque"
+KEYS.update({
+    "scoot_rtf": "straight scoot: simulated seconds per wall-clock second",
+    "scoot_sim_s": "straight scoot: simulated duration [s]",
+    "scoot_distance_m": "straight scoot: distance driven by the axle [m]",
+    "scoot_heading_drift_deg": "straight scoot: heading change [deg]",
+    "chain_rtf": "all six transitions: simulated seconds per wall-clock second",
+    "baseline_prone_rtf": "baseline: bare plant lying prone, joints held (bench plant)",
+    "chain_vs_baseline": "chain_rtf / baseline_prone_rtf",
+})
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--scoot-distance", type=float, default=2.0, help="straight scoot length [m] (default 2)")
+
+
+def _heading(plant, model, state) -> float:
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(ctx, model.instance, state)
+    R = plant.EvalBodyPoseInWorld(ctx, model.base).rotation().matrix()
+    f = np.cross(R[:, 1], [0.0, 0.0, 1.0])
+    return math.atan2(f[1], f[0])
+
+
+def run(args) -> BenchResult:
+    from ..diagrams.postures import simulate_steps
+    from ..plant.build import make_plant
+    from ..systems.scooting import EXPERIMENT_SCOOT_SPEED
+    from ..systems.transitions import Transition, TransitionLibrary, drive_phase
+    from .plant import simulate_scenario
+
+    distance = float(args.scoot_distance)
+    if not (math.isfinite(distance) and 0 < distance <= 20):
+        raise ValueError(f"--scoot-distance = {args.scoot_distance} must be in (0, 20] m")
+    plant, _, model = make_plant("ubot6")
+    lib = TransitionLibrary(model)
+    figures, rows = {}, []
+    with tqdm(total=3, desc="bench postures", unit="run", leave=False) as bar:
+        chain = simulate_steps("ubot6", [lib.plan(a, b) for a, b in CHAIN])
+        bar.update()
+        for s in chain.steps:
+            k = _key(s.source, s.target)
+            peak, rms = s.worst_joint("peak"), s.worst_joint("rms")
+            figures.update({f"{k}_rtf": s.real_time_factor, f"{k}_sim_s": s.duration,
+                            f"{k}_reached": float(s.reached), f"{k}_peak_torque_ratio": peak[1],
+                            f"{k}_rms_torque_ratio": rms[1]})
+            rows.append([f"{s.source} -> {s.target}", s.table_3_3_time, s.duration, s.wall_time,
+                         s.real_time_factor, "yes" if s.ok else "NO", f"{peak[1]:.2f} ({peak[0]})",
+                         f"{rms[1]:.2f} ({rms[0]})"])
+        scoot = Transition("four_point_elbow", "four_point_elbow",
+                           (drive_phase(lib, lib.elbow_stance_targets(), distance, EXPERIMENT_SCOOT_SPEED),))
+        run_s = simulate_steps("ubot6", [scoot], settle=0.0)
+        bar.update()
+        s = run_s.steps[0]
+        xy = []
+        for k in (0, run_s.robot_state.shape[1] - 1):
+            ctx = plant.CreateDefaultContext()
+            plant.SetPositionsAndVelocities(ctx, model.instance, run_s.robot_state[:, k])
+            xy.append(plant.EvalBodyPoseInWorld(ctx, model.base).translation()[:2])
+        drift = math.degrees(_heading(plant, model, run_s.robot_state[:, -1])
+                             - _heading(plant, model, run_s.robot_state[:, 0]))
+        figures.update({"scoot_rtf": s.real_time_factor, "scoot_sim_s": s.duration,
+                        "scoot_distance_m": float(np.linalg.norm(xy[1] - xy[0])), "scoot_heading_drift_deg": drift})
+        rows.append([f"scoot {distance:.1f} m at {EXPERIMENT_SCOOT_SPEED} m/s", "-", s.duration, s.wall_time,
+                     s.real_time_factor, "yes" if s.ok else "NO", f"{s.worst_joint('peak')[1]:.2f}",
+                     f"{s.worst_joint('rms')[1]:.2f}"])
+        base = simulate_scenario("ubot6", "prone", 5.0)["rtf"]
+        bar.update()
+    sim = sum(s.duration for s in chain.steps)
+    wall = sum(s.wall_time for s in chain.steps)
+    figures.update({"chain_rtf": sim / wall, "baseline_prone_rtf": base, "chain_vs_baseline": sim / wall / base})
+    rows.append(["all six transitions", "-", sim, wall, sim / wall, "yes" if chain.ok else "NO", "", ""])
+    notes = [f"baseline (bare plant prone, joints held): real-time factor {base:.2f}; "
+             f"the transition chain runs at {sim / wall / base:.2f} of it",
+             f"scoot heading drift {drift:.3f} deg over {figures['scoot_distance_m']:.2f} m"]
+    return BenchResult(["transition", "Table 3.3 [s]", "simulated [s]", "wall [s]", "real-time factor",
+                        "reached", "peak torque / cont.", "RMS torque / cont."], rows, figures, notes)

@@ -69,6 +69,16 @@ def test_scooting_straight_holds_its_heading():
     r = simulate_scoot("ubot6", body_height=0.30, speed=0.625, radius=math.inf, duration=4.0)
     assert r.distance > 2.0, f"drove {r.distance:.2f} m"
     assert abs(r.heading_change_deg) < 3.0
+    # the leading elbow wheels stay on their tracks: the arms do not swing in
+    assert r.arm_drift_deg < 3.0, f"shoulder pitch moved {r.arm_drift_deg:.1f} deg"
+
+
+def test_open_loop_arm_references_let_the_leading_elbow_wheels_swing_in():
+    """The reason for the caster trim: without it the arms fold to the joint limit."""
+    from ubot.diagrams.scooting import simulate_scoot
+
+    r = simulate_scoot("ubot6", body_height=0.30, speed=0.625, radius=math.inf, duration=3.0, stabilise=False)
+    assert r.arm_drift_deg > 15.0
 
 
 @pytest.mark.parametrize("height,radius", [(0.42, 1.5), (0.46, None)])
@@ -81,3 +91,4 @@ def test_scooting_turns_at_the_commanded_radius(ubot6, height, radius):
     assert r.heading_change_deg > 30, "turned left"
     assert r.fitted_radius() == pytest.approx(radius, rel=0.10)
     assert r.elbow_slip < 0.1, f"elbow wheels slip sideways at {r.elbow_slip:.3f} m/s"
+    assert r.arm_drift_deg < 10.0

@@ -136,6 +136,7 @@ def MakePostureDiagram(variant: str, steps: list[Transition], obstacles: list[Bo
     builder.Connect(compensator.GetOutputPort("planar_params"), supervisor.GetInputPort("planar_params"))
     builder.Connect(compensator.GetOutputPort("pitch_setpoint"), supervisor.GetInputPort("pitch_setpoint"))
     builder.Connect(sd.GetOutputPort("ubot.wheel_encoders"), supervisor.GetInputPort("wheel_encoders"))
+    builder.Connect(sd.GetOutputPort("ubot.state"), supervisor.GetInputPort("state"))
 
     actuators = supervisor.names
     S = np.zeros((len(actuators), 2))

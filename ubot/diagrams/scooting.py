@@ -20,35 +20,52 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
 from ..plant.postures import apply_posture, posture
-from ..systems.scooting import scoot_geometry, steer, wheel_speeds
+from ..systems.scooting import STEERING_LIMITS, caster_trim, scoot_geometry, steer, wheel_speeds
 from .station import MakeUbotStation, RobotConfig, StationConfig, pd_targets
 
 __all__ = ["JacobianSteering", "ScootResult", "simulate_scoot"]
 
 
 class JacobianSteering(LeafSystem):
-    """Eq. 3.3 in a loop on the arm references; output ``desired_state`` for
-    every actuator: arms at the posture with shoulder pitch/yaw steered for ``phi_des``,
-    wheels at the no-slip speeds for ``speed`` about the resulting centre of rotation."""
+    """Eq. 3.3 in a loop on the arm references, stabilised on the measured arms; output
+    ``desired_state`` for every actuator: arms at the posture with shoulder pitch/yaw
+    steered for ``phi_des``, wheels at the no-slip speeds for ``speed`` about the
+    resulting centre of rotation.
 
-    def __init__(self, model, base_posture, phi_des: float, speed: float, period: float = 0.05):
+    An elbow wheel ahead of its shoulder is a leading caster: with the references alone
+    (open loop), its rolling swings the arm in until the shoulder saturates (measured:
+    shoulder pitch at its -30 degree limit within 2 s at 0.625 m/s; driving backwards
+    it stays within 0.5 degrees).  :func:`~ubot.systems.scooting.caster_trim` therefore
+    trims the shoulder yaw from the measured arm angles to keep each wheel on its track.
+    """
+
+    def __init__(self, model, base_posture, phi_des: float, speed: float, period: float = 0.05,
+                 stabilise: bool = True):
         super().__init__()
         self._model, self._posture = model, base_posture
-        self._phi, self._speed = phi_des, speed
+        self._phi, self._speed, self._stabilise = phi_des, speed, stabilise
         plant = model.plant
         self._ctx = plant.CreateDefaultContext()
         apply_posture(model, self._ctx, base_posture)
         self._names = [plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices(model.instance)]
+        self._steered = [f"{s}_shoulder_{j}" for s in ("left", "right") for j in ("pitch", "yaw")]
+        self._where = {n: _instance_position_index(model, n) for n in self._steered}
         self._x0 = pd_targets(model, self._ctx)
         steer(model, self._ctx, phi_des, iterations=40)  # start from converged steering
-        self._targets = self.DeclareDiscreteState(self._update_targets(self._x0.copy()))
+        self._nominal = scoot_geometry(model, self._ctx).wheels
+        self._measured = plant.CreateDefaultContext()
+        apply_posture(model, self._measured, base_posture)
+        self._state = self.DeclareVectorInputPort("state", plant.num_multibody_states(model.instance))
+        x0 = self._update_targets(self._x0.copy())
+        self._yaw = [self._names.index(f"{s}_shoulder_yaw") for s in ("left", "right")]
+        self._targets = self.DeclareDiscreteState(np.concatenate([x0, [0.0, 0.0]]))  # + yaw trims
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareVectorOutputPort("desired_state", len(self._x0), self._output,
                                      prerequisites_of_calc={self.xd_ticket()})
 
     def _update_targets(self, x: np.ndarray) -> np.ndarray:
         m, n = self._model, len(self._names)
-        q, _ = steer(m, self._ctx, self._phi, iterations=1)  # one Eq. 3.3 step from the measured angles
+        q, _ = steer(m, self._ctx, self._phi, iterations=1)  # one Eq. 3.3 step on the references
         for name, value in q.items():
             x[self._names.index(name)] = value
         geo = scoot_geometry(m, self._ctx)
@@ -59,13 +76,30 @@ class JacobianSteering(LeafSystem):
         return x
 
     def _update(self, context, discrete_state) -> None:
-        # Eq. 3.3 updates the arm *references* (Sec. 3.3.2.2) on the kinematic model in the
-        # stance's nominal body pose; the implicit PD tracks them
-        x = context.get_discrete_state(self._targets).get_value().copy()
-        discrete_state.get_mutable_vector(self._targets).SetFromVector(self._update_targets(x))
+        mem = context.get_discrete_state(self._targets).get_value().copy()
+        x, trims = mem[:-2], mem[-2:]
+        x = self._update_targets(x)
+        if self._stabilise:
+            q = self._state.Eval(context)
+            self._model.set_joint_positions(self._measured, {n: q[i] for n, i in self._where.items()})
+            d = caster_trim(self._model, self._measured, self._nominal, self._phi)
+            lo, hi = STEERING_LIMITS["shoulder_yaw"]
+            for k, side in enumerate(("left", "right")):
+                base = x[self._yaw[k]]
+                trims[k] = float(np.clip(base + trims[k] + d[side], lo, hi) - base)
+                x[self._yaw[k]] = base + trims[k]
+        discrete_state.get_mutable_vector(self._targets).SetFromVector(np.concatenate([x, trims]))
 
     def _output(self, context, output: BasicVector) -> None:
-        output.SetFromVector(context.get_discrete_state(self._targets).get_value())
+        output.SetFromVector(context.get_discrete_state(self._targets).get_value()[:-2])
+
+
+def _instance_position_index(model, joint_name: str) -> int:
+    """Index of a joint's position in its robot instance's state vector."""
+    plant = model.plant
+    probe = np.zeros(plant.num_positions())
+    probe[model.joint(joint_name).position_start()] = 1.0
+    return int(np.argmax(plant.GetPositionsFromArray(model.instance, probe)))
 
 
 @dataclass
@@ -76,6 +110,9 @@ class ScootResult:
     elbow_slip: float  # mean |lateral speed| of the elbow wheels [m/s]
     distance: float
     commanded_radius: float
+    #: largest change of either shoulder pitch (theta_2) from its start [deg]: an arm
+    #: swung in by its leading elbow wheel shows here
+    arm_drift_deg: float = 0.0
 
     @property
     def heading_change_deg(self) -> float:
@@ -88,8 +125,9 @@ class ScootResult:
 
 
 def simulate_scoot(variant: str = "ubot6", body_height: float = 0.30, speed: float = 0.625,
-                   radius: float = math.inf, duration: float = 4.0) -> ScootResult:
-    """Scoot at ``speed`` on a turn of ``radius`` (inf: straight; positive: left)."""
+                   radius: float = math.inf, duration: float = 4.0, stabilise: bool = True) -> ScootResult:
+    """Scoot at ``speed`` on a turn of ``radius`` (inf: straight; positive: left);
+    ``stabilise=False`` drops the caster trim (the open-loop references)."""
     station = MakeUbotStation(StationConfig(robots=[RobotConfig(variant, wheel_velocity_gain=2.0)], sensors=False))
     model = station.models[variant]
     plant = station.plant
@@ -100,8 +138,9 @@ def simulate_scoot(variant: str = "ubot6", body_height: float = 0.30, speed: flo
     phi = 0.0 if math.isinf(radius) else math.atan(L / radius)
     builder = DiagramBuilder()
     builder.AddNamedSystem("station", station.diagram)
-    steering = builder.AddNamedSystem("steering", JacobianSteering(model, p, phi, speed))
+    steering = builder.AddNamedSystem("steering", JacobianSteering(model, p, phi, speed, stabilise=stabilise))
     builder.Connect(steering.GetOutputPort("desired_state"), station.diagram.GetInputPort(f"{variant}.desired_state"))
+    builder.Connect(station.diagram.GetOutputPort(f"{variant}.state"), steering.GetInputPort("state"))
     log = LogVectorOutput(station.diagram.GetOutputPort(f"{variant}.state"), builder, 0.05)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
@@ -116,9 +155,10 @@ def simulate_scoot(variant: str = "ubot6", body_height: float = 0.30, speed: flo
     Simulator(diagram, context).AdvanceTo(duration)
     data = log.FindLog(context).data()
     ctx = plant.CreateDefaultContext()
-    xy, yaw, slip = [], [], []
+    xy, yaw, slip, theta2 = [], [], [], []
     for k in range(data.shape[1]):
         plant.SetPositionsAndVelocities(ctx, model.instance, data[:, k])
+        theta2.append([model.joint(f"{s}_shoulder_pitch").get_angle(ctx) for s in ("left", "right")])
         X = plant.EvalBodyPoseInWorld(ctx, model.base)
         xy.append(X.translation()[:2])
         yaw.append(RollPitchYaw(X.rotation()).yaw_angle())
@@ -129,5 +169,7 @@ def simulate_scoot(variant: str = "ubot6", body_height: float = 0.30, speed: flo
             a = axle[:2] / max(np.linalg.norm(axle[:2]), 1e-9)
             slip.append(abs(float(V[:2] @ a)))  # velocity along the axle is sideways slip
     xy = np.array(xy)
+    theta2 = np.array(theta2)
     return ScootResult(log.FindLog(context).sample_times(), xy, np.unwrap(np.array(yaw)), float(np.mean(slip)),
-                       float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1))), radius)
+                       float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1))), radius,
+                       float(np.degrees(np.max(np.abs(theta2 - theta2[0])))))

@@ -30,7 +30,7 @@ from ..plant.build import UbotModel
 from ..plant.postures import apply_posture, posture
 
 __all__ = ["ScootGeometry", "scoot_geometry", "steering_errors", "steer", "min_turn_radius",
-           "wheel_speeds", "MAX_SCOOT_SPEED", "EXPERIMENT_SCOOT_SPEED", "STEERING_LIMITS", "scooting_power", "balancing_power"]
+           "wheel_speeds", "caster_trim", "MAX_SCOOT_SPEED", "EXPERIMENT_SCOOT_SPEED", "STEERING_LIMITS", "scooting_power", "balancing_power"]
 
 MAX_SCOOT_SPEED = 1.8  # m/s, Sec. 3.3.2.3
 EXPERIMENT_SCOOT_SPEED = 0.625  # m/s, the fixed scooting speed of the experiments (Sec. 3.3.4)
@@ -117,6 +117,40 @@ def steer(model: UbotModel, context, phi_des: float, iterations: int = 40, h: fl
     q = {n: model.joint_output_angle(context, n) for n in
          [f"{s}_shoulder_{j}" for s in ("left", "right") for j in ("pitch", "yaw")]}
     return q, errs
+
+
+def caster_trim(model: UbotModel, measured_context, nominal_wheels: dict, phi_des: float,
+                lookahead: float = 0.3, gain: float = 0.5, h: float = 1e-4) -> dict:
+    """Shoulder-yaw (theta_3) corrections that keep the elbow wheels on their tracks.
+
+    An elbow wheel ahead of its shoulder is a *leading* caster: held at fixed joint
+    targets, its own rolling swings the arm in until the shoulder saturates.  This trim
+    steers each wheel back onto its nominal track: the wanted axle direction of Eq. 3.2
+    is turned by ``-atan(e / lookahead)``, ``e`` the wheel's sideways offset from where
+    the nominal configuration puts it, and theta_3 moves by ``gain`` times the Newton
+    step on that error (the yaw turns the wheel about the upper arm without moving its
+    contact).  ``measured_context`` holds the measured arm angles in the stance's
+    nominal body pose; ``nominal_wheels`` is :func:`scoot_geometry`'s ``wheels`` there.
+    Returns ``{side: delta theta_3}``.
+    """
+    geo = scoot_geometry(model, measured_context)
+    want = steering_errors(geo, phi_des)
+    out = {}
+    for side in ("left", "right"):
+        p, _ = geo.wheels[side]
+        p0, a0 = nominal_wheels[side]
+        forward = np.array([a0[1], -a0[0]])  # along the nominal rolling direction
+        lateral = float((p - p0) @ a0) if abs(forward[0]) > 0 else 0.0
+        eps = _wrap_half(want[side] - math.atan(lateral / lookahead))
+        name = f"{side}_shoulder_yaw"
+        q3 = model.joint_output_angle(measured_context, name)
+        model.set_joint_positions(measured_context, {name: q3 + h})
+        e_h = _wrap_half(steering_errors(scoot_geometry(model, measured_context), phi_des)[side]
+                         - math.atan(lateral / lookahead))
+        model.set_joint_positions(measured_context, {name: q3})
+        slope = (e_h - eps) / h
+        out[side] = 0.0 if abs(slope) < 1e-6 else float(-gain * eps / slope)
+    return out
 
 
 def min_turn_radius(model: UbotModel, body_height: float, tol: float = math.radians(1.0)) -> float:

@@ -15,6 +15,10 @@
 * ``contact_set`` (abstract output): that posture's floor contacts (geometry names);
 * ``status`` (output): ``[step, phase within the step, time into the phase, done]``.
 
+Scooting phases (``Phase.steer`` set) also trim the shoulder yaw at 20 Hz from the
+measured arm angles (input ``state``, the robot's ``[q; v]``), which keeps the leading
+elbow wheels on their tracks (:func:`~ubot.systems.scooting.caster_trim`).
+
 On entering a phase the supervisor latches the wheels' rolling angles and the balance
 reference (travel and heading), so a phase starts from where the last one left the robot.
 """
@@ -68,17 +72,51 @@ class PostureSupervisor(LeafSystem):
         self._params = self.DeclareVectorInputPort("planar_params", len(PlanarParams.__dataclass_fields__))
         self._setpoint = self.DeclareVectorInputPort("pitch_setpoint", 2)
         self._encoders = self.DeclareVectorInputPort("wheel_encoders", 4)
-        # discrete state: [tau_l, tau_r, phase, phi0_l, phi0_r, x_ref, psi_ref]
-        self._memory = self.DeclareDiscreteState(np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0]))
+        self._robot_state = self.DeclareVectorInputPort("state", model.plant.num_multibody_states(model.instance))
+        self._yaw = [self.names.index(f"{s}_shoulder_yaw") for s in SIDES]
+        self._steering = {k: self._steering_setup(ph) for k, (_, _, ph, _) in enumerate(self.phases)
+                          if ph.steer is not None}
+        # discrete state: [tau_l, tau_r, phase, phi0_l, phi0_r, x_ref, psi_ref, trim_l, trim_r]
+        self._memory = self.DeclareDiscreteState(np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         held = {self.xd_ticket()}
         self.DeclareVectorOutputPort("wheel_torque", 2, self._out_torque, prerequisites_of_calc=held)
         timed = {self.time_ticket()}
-        self.DeclareVectorOutputPort("desired_state", 2 * n, self._out_desired, prerequisites_of_calc=timed)
+        self.DeclareVectorOutputPort("desired_state", 2 * n, self._out_desired,
+                                     prerequisites_of_calc={self.time_ticket(), self.xd_ticket()})
         self.DeclareVectorOutputPort("posture", 1, self._out_posture, prerequisites_of_calc=timed)
         self.DeclareVectorOutputPort("status", 4, self._out_status, prerequisites_of_calc=timed)
         self.DeclareAbstractOutputPort("contact_set", lambda: AbstractValue.Make(frozenset()),
                                        self._out_contacts, prerequisites_of_calc=timed)
+
+    def _steering_setup(self, ph):
+        """Nominal wheel tracks and a context for the measured arms of a scooting phase."""
+        from ..plant.postures import apply_posture
+        from .scooting import scoot_geometry
+
+        q = ph.trajectory.value(ph.trajectory.start_time()).ravel()
+        joints = {n: float(v) for n, v in zip(self.names, q) if not n.endswith("_wheel")}
+        ctx = self.model.plant.CreateDefaultContext()
+        apply_posture(self.model, ctx, posture(self.model, "four_point_elbow"))
+        self.model.set_joint_positions(ctx, joints)
+        where = {}
+        plant = self.model.plant
+        for n in (f"{s}_shoulder_{j}" for s in SIDES for j in ("pitch", "yaw")):
+            probe = np.zeros(plant.num_positions())
+            probe[self.model.joint(n).position_start()] = 1.0
+            where[n] = int(np.argmax(plant.GetPositionsFromArray(self.model.instance, probe)))
+        return scoot_geometry(self.model, ctx).wheels, ctx, where
+
+    def _trim(self, k: int, ph, context, trims: np.ndarray) -> np.ndarray:
+        from .scooting import STEERING_LIMITS, caster_trim
+
+        nominal, ctx, where = self._steering[k]
+        x = self._robot_state.Eval(context)
+        self.model.set_joint_positions(ctx, {n: x[i] for n, i in where.items()})
+        d = caster_trim(self.model, ctx, nominal, ph.steer)
+        lo, hi = STEERING_LIMITS["shoulder_yaw"]
+        base = ph.trajectory.value(min(context.get_time() - self.phases[k][3], ph.duration)).ravel()[self._yaw]
+        return np.clip(base + trims + np.array([d[s] for s in SIDES]), lo, hi) - base
 
     # -- schedule --------------------------------------------------------------------
     def locate(self, t: float) -> tuple[int, float]:
@@ -113,7 +151,9 @@ class PostureSupervisor(LeafSystem):
         rolling = enc[:2] + s[1]
         rolling_rate = enc[2:] + s[4]
         if int(mem[2]) != k:  # entering a phase: latch where the robot is
-            mem[2], mem[3:5], mem[5], mem[6] = k, rolling, s[0], s[2]
+            mem[2], mem[3:5], mem[5], mem[6], mem[7:9] = k, rolling, s[0], s[2], 0.0
+        if k in self._steering and abs(t / 0.05 - round(t / 0.05)) < 1e-6:  # 20 Hz
+            mem[7:9] = self._trim(k, ph, context, mem[7:9])
         if ph.wheels == "balance":
             theta_sp, theta_rate = self._setpoint.Eval(context)
             if ph.lean:
@@ -137,6 +177,10 @@ class PostureSupervisor(LeafSystem):
         traj = self.phases[k][2].trajectory
         q = traj.value(tau).ravel()
         qd = traj.EvalDerivative(tau, 1).ravel() if tau < traj.end_time() else np.zeros(len(q))
+        if k in self._steering:
+            mem = context.get_discrete_state(self._memory).get_value()
+            if int(mem[2]) == k:
+                q[self._yaw] += mem[7:9]
         output.SetFromVector(np.concatenate([q, qd]))
 
     def _out_posture(self, context, output: BasicVector) -> None:

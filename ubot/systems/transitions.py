@@ -69,6 +69,10 @@ class Phase:
     #: "balance" only: offset [rad] added to the balancer's pitch set-point, ramped in over
     #: the phase, so the robot leans forward onto its hands before the hand-over
     lean: float = 0.0
+    #: "roll" only: scooting with this steering angle phi_des [rad] (Sec. 3.3.2.2): the
+    #: supervisor trims the shoulder yaw from the measured arms to keep the leading elbow
+    #: wheels on their tracks (:func:`~ubot.systems.scooting.caster_trim`)
+    steer: float | None = None
 
     def __post_init__(self):
         if self.wheels not in WHEEL_MODES:
@@ -360,7 +364,7 @@ def drive_phase(library: TransitionLibrary, targets: np.ndarray, distance: float
     for k, tt in enumerate(t):
         knots[wheels, k] = x(tt) / r
     traj = PiecewisePolynomial.CubicShapePreserving(t, knots, zero_end_point_derivatives=True)
-    return Phase(label, "roll", traj, posture_name)
+    return Phase(label, "roll", traj, posture_name, steer=0.0)
 
 
 def _place(model: UbotModel, ctx, pitch: float, joints: dict[str, float]) -> None:

@@ -21,3 +21,9 @@ def plant_bundle(variant):
 
 def station_for(variant, **robot_kwargs):
     return MakeUbotStation(StationConfig(robots=[RobotConfig(variant, **robot_kwargs)]))
+
+
+@pytest.fixture(scope="session")
+def ubot6():
+    """(plant, scene_graph, model) of uBot-6, finalized."""
+    return make_plant("ubot6")

@@ -63,10 +63,13 @@ def test_bad_duration_is_an_error(capsys):
     assert "--duration" in capsys.readouterr().err
 
 
-def test_demo_writes_both_pages_and_checks_the_physics(tmp_path, capsys):
+def test_demo_scoots_under_the_table_and_writes_its_pages(tmp_path, capsys):
     from ubot.demo import run_demo
 
     assert run_demo(tmp_path / "demo.html") == 0
     out = capsys.readouterr().out
-    assert (tmp_path / "demo.html").stat().st_size > 100_000 and (tmp_path / "balance.html").exists()
-    assert "MISMATCH" not in out and "fell: False" in out
+    assert (tmp_path / "demo.html").stat().st_size > 1_000_000  # a recording, not an empty scene
+    assert (tmp_path / "postures.html").exists() and (tmp_path / "balance.html").exists()
+    # the summary: seven phases, each checked, with Table 3.3's time beside the simulated one
+    assert out.count(" ok") >= 7 and "FAILED" not in out and "MISMATCH" not in out and "fell: False" in out
+    assert "scoot under the table" in out and "Table 6.1: 19.00 s" in out

@@ -11,11 +11,6 @@ from ubot.systems.scooting import (MAX_SCOOT_SPEED, balancing_power, min_turn_ra
                                    scooting_power, steer, steering_errors, wheel_speeds)
 
 
-@pytest.fixture(scope="module")
-def ubot6():
-    return make_plant("ubot6")
-
-
 def _ctx(ubot6, H):
     plant, _, model = ubot6
     ctx = plant.CreateDefaultContext()

@@ -20,7 +20,10 @@ def _variant(parser: argparse.ArgumentParser, default: str = "ubot6") -> None:
 def cmd_demo(args) -> int:
     from .demo import run_demo
 
-    return run_demo(Path(args.out), serve=args.serve, extra_pages=not args.only_main)
+    if args.table_height is not None and not (0.2 <= args.table_height <= 2.0):
+        print(f"ubot demo: --table-height = {args.table_height} m must be within [0.2, 2.0]", file=sys.stderr)
+        return 2
+    return run_demo(Path(args.out), serve=args.serve, extra_pages=not args.only_main, table_height=args.table_height)
 
 
 def cmd_view(args) -> int:
@@ -143,6 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--serve", type=float, default=0.0, metavar="SECONDS",
                    help="also keep the live MeshCat server up this long")
     p.add_argument("--only-main", action="store_true", help="skip the posture-tour and balancing pages")
+    p.add_argument("--table-height", type=float, default=None, metavar="M",
+                   help="height of the table top [m] (default 0.50; lower it to see the demo refuse)")
     p.set_defaults(func=cmd_demo)
 
     from .plant.postures import POSTURES

@@ -32,23 +32,26 @@ def under_table_rows(run) -> list[list]:
     rows = []
     for s in run.steps:
         name = "scoot under the table" if s.source == s.target else f"{s.source} -> {s.target}"
-        table = s.table_3_3_time if s.table_3_3_time is not None else "-"
+        table = f"{s.table_3_3_time:.2f}" if s.table_3_3_time is not None else "-"
         gap = f"{100 * s.min_clearance:.1f} cm" if math.isfinite(s.min_clearance) else "-"
         rows.append([name, table, round(s.duration, 2), round(s.wall_time, 1), gap,
                      "ok" if s.ok else "FAILED"])
     return rows
 
 
-def run_demo(out: Path = Path("out/demo.html"), serve: float = 0.0, extra_pages: bool = True) -> int:
-    from .diagrams.under_table import UnderTableFailure, run_under_the_table
+def run_demo(out: Path = Path("out/demo.html"), serve: float = 0.0, extra_pages: bool = True,
+             table_height: float | None = None) -> int:
+    from .diagrams.under_table import TABLE_HEIGHT, UnderTableFailure, run_under_the_table
 
     out = Path(out)
     start = time.perf_counter()
     meshcat = start_meshcat(camera=SCENE_CAMERA)
-    print("Fig. 6.1: uBot-6 scoots under a 50 cm table (full contact simulation)", flush=True)
+    height = TABLE_HEIGHT if table_height is None else float(table_height)
+    print(f"Fig. 6.1: uBot-6 scoots under a {100 * height:.0f} cm table (full contact simulation)", flush=True)
     try:
-        plan, run = run_under_the_table(meshcat=meshcat, record=True, progress=lambda k, s: print(
-            f"  step {k + 1}: {s.source} -> {s.target} done at t = {s.end:.2f} s", flush=True))
+        plan, run = run_under_the_table(meshcat=meshcat, record=True, table_height=height, progress=lambda k, s: print(
+            f"  step {k + 1}: {s.source} -> {s.target} {'done' if s.ok else 'FAILED'} at t = {s.end:.2f} s",
+            flush=True))
     except UnderTableFailure as e:
         write_static_html(meshcat, out)
         print(str(e))

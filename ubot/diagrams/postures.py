@@ -231,7 +231,7 @@ class PostureRun:
     def failures(self) -> list[str]:
         out = []
         for k, s in enumerate(self.steps):
-            where = f"step {k} ({s.source} -> {s.target}, t = {s.start:.2f}-{s.end:.2f} s)"
+            where = f"step {k + 1} ({s.source} -> {s.target}, t = {s.start:.2f}-{s.end:.2f} s)"
             if not s.reached:
                 out.append(f"{where}: ended touching {sorted(s.final_contacts)}, expected "
                            f"{sorted(s.expected_contacts)}")
@@ -243,9 +243,12 @@ class PostureRun:
 
 
 def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObstacle] | None = None,
-                   meshcat=None, record: bool = False, settle: float = 0.3, progress=None) -> PostureRun:
+                   meshcat=None, record: bool = False, settle: float = 0.3, progress=None,
+                   stop_on_failure: bool = False) -> PostureRun:
     """Simulate ``steps`` from the first step's source posture; ``settle`` [s] of hold is
-    added after the last step before the final contact set is measured."""
+    added after the last step before the final contact set is measured.  ``progress(k,
+    step_result)`` is called after each step; ``stop_on_failure`` ends the run after the
+    first step that fails (the result then has fewer steps than asked for)."""
     pd = MakePostureDiagram(variant, steps, obstacles, meshcat)
     model, plant = pd.model, pd.station.plant
     context = pd.diagram.CreateDefaultContext()
@@ -276,6 +279,8 @@ def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObs
                               min(gaps) if gaps else float("inf")))
         if progress is not None:
             progress(k, out[-1])
+        if stop_on_failure and not out[-1].ok:
+            break
     if record and vis is not None:
         vis.StopRecording()
         vis.PublishRecording()

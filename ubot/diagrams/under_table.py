@@ -60,7 +60,8 @@ def _front(model: UbotModel, scene_graph, pitch: float, joints: dict, axle_x: fl
     return float(world_aabb(model, scene_graph, ctx, "collision")[1][0])
 
 
-def under_the_table_plan(model: UbotModel, scene_graph, body_height: float | None = None) -> UnderTablePlan:
+def under_the_table_plan(model: UbotModel, scene_graph, body_height: float | None = None,
+                         table_height: float = TABLE_HEIGHT) -> UnderTablePlan:
     """The Fig. 6.1 steps for ``model`` (whose plant's ``scene_graph`` is given) and the table."""
     lib = TransitionLibrary(model, body_height)
     down = [lib.plan("balancing", "four_point_hand"), lib.plan("four_point_hand", "prone"),
@@ -89,16 +90,19 @@ def under_the_table_plan(model: UbotModel, scene_graph, body_height: float | Non
                        (drive_phase(lib, lib.elbow_stance_targets(), distance, EXPERIMENT_SCOOT_SPEED,
                                     label="scoot under the table"),), body_height=lib.body_height)
     return UnderTablePlan(down + [scoot] + up, near, distance,
-                          table_obstacles(near, TABLE_DEPTH, TABLE_WIDTH, TABLE_HEIGHT))
+                          table_obstacles(near, TABLE_DEPTH, TABLE_WIDTH, table_height))
 
 
-def run_under_the_table(meshcat=None, record: bool = False, progress=None) -> tuple[UnderTablePlan, PostureRun]:
-    """Simulate the plan for uBot-6; raises :class:`UnderTableFailure` on any failure."""
+def run_under_the_table(meshcat=None, record: bool = False, progress=None,
+                        table_height: float = TABLE_HEIGHT) -> tuple[UnderTablePlan, PostureRun]:
+    """Simulate the plan for uBot-6; raises :class:`UnderTableFailure` at the first
+    failing step.  ``table_height`` [m] is the top's height (the issue's 0.50 m)."""
     from ..plant.build import make_plant
 
     _, scene_graph, model = make_plant("ubot6")
-    plan = under_the_table_plan(model, scene_graph)
-    run = simulate_steps("ubot6", plan.steps, plan.obstacles, meshcat=meshcat, record=record, progress=progress)
+    plan = under_the_table_plan(model, scene_graph, table_height=table_height)
+    run = simulate_steps("ubot6", plan.steps, plan.obstacles, meshcat=meshcat, record=record, progress=progress,
+                         stop_on_failure=True)
     problems = run.failures()
     if problems:
         raise UnderTableFailure("scoot under the table FAILED:\n  " + "\n  ".join(problems))

@@ -1,0 +1,172 @@
+"""Postural transitions in the full contact simulation (Sec. 3.2.5, Table 3.3, Fig. 6.1).
+
+One module-scoped run of the Fig. 6.1 plan (down through three Table 3.3 edges, a scoot
+under a 50 cm table, up through the other three) serves most checks; the supervisor's
+ports and the failure paths use short runs of their own.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ubot.diagrams.postures import simulate_steps, table_obstacles
+from ubot.plant.posture_graph import TABLE_3_3
+from ubot.plant.postures import POSTURES, posture
+from ubot.systems.supervisor import PostureSupervisor
+from ubot.systems.transitions import Transition, TransitionLibrary, drive_phase
+
+
+@pytest.fixture(scope="module")
+def library(ubot6):
+    return TransitionLibrary(ubot6[2])
+
+
+@pytest.fixture(scope="module")
+def under_table():
+    from ubot.diagrams.under_table import run_under_the_table
+
+    return run_under_the_table()
+
+
+def _steps(under_table):
+    plan, run = under_table
+    return [s for s in run.steps if s.source != s.target]
+
+
+def test_every_table_3_3_edge_is_run_and_reaches_its_target(under_table, ubot6):
+    steps = _steps(under_table)
+    assert {(s.source, s.target) for s in steps} == set(TABLE_3_3)
+    for s in steps:
+        assert s.final_contacts == posture(ubot6[2], s.target).contacts, (s.source, s.target)
+        assert not s.unexpected_contacts, (s.source, s.target, sorted(s.unexpected_contacts))
+
+
+def test_each_transition_starts_in_its_source_posture(under_table, ubot6):
+    plan, run = under_table
+    assert run.steps[0].source == "balancing"
+    for prev, s in zip(run.steps, run.steps[1:]):
+        # measured, not assumed: the floor contacts at the end of one step are the next
+        # step's source posture
+        assert prev.final_contacts == posture(ubot6[2], s.source).contacts
+
+
+def test_transition_durations_are_table_3_3s_and_add_up_to_table_6_1(under_table):
+    steps = _steps(under_table)
+    for s in steps:
+        mean, std = TABLE_3_3[(s.source, s.target)][2:]
+        assert abs(s.duration - mean) <= max(std, 0.01)
+    plan, run = under_table
+    down = sum(s.duration for s in run.steps[:3])
+    up = sum(s.duration for s in run.steps[4:])
+    assert down == pytest.approx(19.00, abs=0.1) and up == pytest.approx(18.30, abs=0.1)  # Table 6.1
+
+
+def test_arm_torques_stay_within_the_continuous_rating_on_average(under_table):
+    """Peaks may use the intermittent rating; the RMS over each transition may not
+    exceed Table 3.2's continuous torque (a thermal budget)."""
+    for s in _steps(under_table):
+        name, rms = s.worst_joint("rms")
+        assert rms <= 1.0, f"{s.source} -> {s.target}: {name} RMS {rms:.2f} x continuous"
+
+
+def test_the_robot_passes_under_the_table_without_touching_it(under_table):
+    plan, run = under_table
+    assert run.ok, run.failures()
+    scoot = run.steps[3]
+    assert scoot.source == scoot.target == "four_point_elbow"
+    assert 0.03 < scoot.min_clearance < 0.25  # it really went under the top
+    assert all(not s.touched_obstacles for s in run.steps)
+    # it ends balancing upright on the far side of the table
+    far = plan.table_near_edge + 0.8
+    x = run.planar_state[0, -1]
+    from ubot.plant.build import make_plant
+
+    plant, _, model = make_plant("ubot6")
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(ctx, model.instance, run.robot_state[:, -1])
+    axle = plant.EvalBodyPoseInWorld(ctx, model.base).translation()
+    assert axle[0] > far, f"axle at x = {axle[0]:.2f} m, table ends at {far:.2f} m (odometry {x:.2f})"
+    assert abs(run.planar_state[1, -1]) < math.radians(20)
+
+
+def test_supervisor_reports_the_posture_and_its_contacts(library):
+    from pydrake.systems.analysis import Simulator
+
+    from ubot.diagrams.postures import MakePostureDiagram
+    from ubot.plant.postures import apply_posture
+
+    step = library.plan("four_point_elbow", "prone")
+    pd = MakePostureDiagram("ubot6", [step])
+    context = pd.diagram.CreateDefaultContext()
+    apply_posture(pd.model, pd.station.plant.GetMyMutableContextFromRoot(context),
+                  posture(pd.model, "four_point_elbow"))
+    sim = Simulator(pd.diagram, context)
+    sim.AdvanceTo(1.0)
+    assert POSTURES[int(pd.diagram.GetOutputPort("posture").Eval(context)[0])] == "four_point_elbow"
+    assert pd.diagram.GetOutputPort("status").Eval(context)[3] == 0.0
+    sim.AdvanceTo(step.duration + 0.2)
+    assert POSTURES[int(pd.diagram.GetOutputPort("posture").Eval(context)[0])] == "prone"
+    reported = pd.diagram.GetOutputPort("contact_set").Eval(context)
+    measured, _ = pd.monitor.contacts(pd.station.diagram.GetOutputPort("contact_results").Eval(
+        pd.station.diagram.GetMyContextFromRoot(context)))
+    assert reported == measured == posture(pd.model, "prone").contacts
+    assert pd.diagram.GetOutputPort("status").Eval(context)[3] == 1.0
+
+
+def test_touching_an_obstacle_is_reported(library):
+    """Scooting into a low box: the monitor names the body that hit it."""
+    scoot = Transition("four_point_elbow", "four_point_elbow",
+                       (drive_phase(library, library.elbow_stance_targets(), 1.5, 0.5),))
+    box = table_obstacles(1.0, height=0.25)  # lower than the robot's head in the stance
+    run = simulate_steps("ubot6", [scoot], box)
+    assert not run.ok
+    assert run.steps[0].touched_obstacles
+    assert any("touched an obstacle" in f for f in run.failures())
+
+
+def test_the_demo_refuses_a_table_too_low_to_pass(tmp_path, capsys):
+    from ubot.demo import run_demo
+
+    assert run_demo(tmp_path / "demo.html", extra_pages=False, table_height=0.33) == 1
+    out = capsys.readouterr().out
+    assert "touched an obstacle" in out and "demo FAILED" in out
+    assert (tmp_path / "demo.html").exists()
+
+
+def test_bad_plans_are_refused(library, ubot6):
+    with pytest.raises(ValueError, match="no transition controller for balancing -> prone"):
+        library.plan("balancing", "prone")
+    a, b = library.plan("balancing", "four_point_hand"), library.plan("prone", "four_point_elbow")
+    with pytest.raises(ValueError, match="must start where the last one ended"):
+        PostureSupervisor(ubot6[2], [a, b])
+    with pytest.raises(ValueError, match="exceeds the 1.8 m/s"):
+        drive_phase(library, library.elbow_stance_targets(), 1.0, 2.5)
+    with pytest.raises(ValueError, match="wheels"):
+        from ubot.systems.transitions import Phase
+
+        Phase("x", "skate", a.phases[0].trajectory)
+
+
+def test_stance_paths_keep_their_supports_on_the_floor(library, ubot6):
+    """Kinematics of the paths the controllers follow: hands (elbow wheels) at floor height."""
+    model = ubot6[2]
+    plant = model.plant
+    ctx = plant.CreateDefaultContext()
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    for p in np.radians([0.0, 20.0, 40.0, 60.0, 85.0]):
+        plant.SetFreeBodyPose(ctx, model.base, RigidTransform(RotationMatrix.MakeYRotation(p),
+                                                              [0, 0, model.layout.wheel_radius]))
+        model.set_joint_positions(ctx, library.hand_stance(p))
+        c = plant.CalcPointsPositions(ctx, model.body("right_hand").body_frame(),
+                                      [0, 0, -model.layout.hand_radius], plant.world_frame())
+        assert c[2, 0] - model.layout.hand_radius == pytest.approx(0.0, abs=1e-6)
+    for p in np.radians([70.0, 80.0, 90.0]):
+        plant.SetFreeBodyPose(ctx, model.base, RigidTransform(RotationMatrix.MakeYRotation(p),
+                                                              [0, 0, model.layout.wheel_radius]))
+        model.set_joint_positions(ctx, library.elbow_stance(p))
+        z = plant.EvalBodyPoseInWorld(ctx, model.body("left_elbow_wheel_link")).translation()[2]
+        assert z == pytest.approx(model.layout.elbow_wheel_radius, abs=1e-6)  # Eq. 3.1

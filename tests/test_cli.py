@@ -73,3 +73,21 @@ def test_demo_scoots_under_the_table_and_writes_its_pages(tmp_path, capsys):
     # the summary: seven phases, each checked, with Table 3.3's time beside the simulated one
     assert out.count(" ok") >= 7 and "FAILED" not in out and "MISMATCH" not in out and "fell: False" in out
     assert "scoot under the table" in out and "Table 6.1: 19.00 s" in out
+
+
+@pytest.mark.parametrize("name", ["postures", "balance", "navigation"])
+def test_every_bench_help_documents_its_json_keys(name, capsys):
+    import importlib
+
+    from ubot.bench import BENCHMARKS
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["bench", name, "--help"])
+    text = capsys.readouterr().out
+    for key in importlib.import_module(BENCHMARKS[name]).KEYS:
+        assert key in text
+
+
+def test_demo_rejects_a_nonsense_table_height(capsys):
+    assert main(["demo", "--table-height", "-1"]) == 2
+    assert "--table-height" in capsys.readouterr().err

@@ -223,6 +223,8 @@ class PostureRun:
     planar_state: np.ndarray
     actuation: np.ndarray  # actuator-order torques x T
     names: list = field(default_factory=list)
+    #: the contact monitor's samples: (t, robot geometries on the floor, on obstacles)
+    contact_samples: list = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -298,4 +300,5 @@ def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObs
             step.peak_torque_ratio[name] = float(np.max(np.abs(tau[i, m])) / cont)
             step.rms_torque_ratio[name] = float(np.sqrt(np.mean(tau[i, m] ** 2)) / cont)
     return PostureRun(variant, out, t, logs["state"].data()[:, :n], logs["status"].data()[:, :n],
-                      logs["wheel_torque"].data()[:, :n], logs["planar_state"].data()[:, :n], tau, names)
+                      logs["wheel_torque"].data()[:, :n], logs["planar_state"].data()[:, :n], tau, names,
+                      list(pd.monitor.samples))

@@ -169,3 +169,18 @@ def test_atg_level_hastar_and_the_door_episode():
         assert ep["actions"][0] == "goto:A_north", "with the door unknown, go and look first"
         assert ep["door_belief"] > 0.99, "the door's state is known by the end"
     assert door_episode(topo, True)["cost"] == pytest.approx(c_open)
+
+
+def test_forward_reach_length_is_the_dubins_turn_then_straight_length():
+    import math
+
+    from ubot.navigation.hastar import forward_reach_length
+
+    R = 1.2
+    assert forward_reach_length(2.0, 0.0, R) == pytest.approx(2.0)  # straight ahead
+    # a quarter turn to the left ends at (R, R): a quarter circle, no straight part
+    assert forward_reach_length(R, R, R) == pytest.approx(math.pi / 2 * R, rel=1e-6)
+    # behind the car: at least half a turn first
+    assert forward_reach_length(-1.0, 3 * R, R) > math.pi / 2 * R
+    # mirror symmetry left/right
+    assert forward_reach_length(1.0, 2.0, R) == pytest.approx(forward_reach_length(1.0, -2.0, R))

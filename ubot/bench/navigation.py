@@ -28,6 +28,7 @@ for _s in ("S1", "S2", "S3"):
                    ("astar_transitions", "A* postural transitions"),
                    ("astar_expansions_per_s", "A* expansions per second (compiled search)"),
                    ("hastar_time_s", "HA* time: subgoals, abstract search with local searches, refinement [s]"),
+                   ("hastar_query_s", "HA* without its subgoal generation: abstract search + refinement [s]"),
                    ("hastar_expansions", "HA* abstract (subgoal-graph) expansions"),
                    ("hastar_local_searches", "HA* low-level lattice searches"),
                    ("hastar_cost_s", "HA* refined path cost [s]"), ("hastar_transitions", "HA* transitions"),
@@ -55,6 +56,8 @@ def optional_keys(args) -> set:
 def add_arguments(parser) -> None:
     parser.add_argument("--scenarios", nargs="+", default=["S1", "S2", "S3"], choices=["S1", "S2", "S3"],
                         help="which scenarios (default all; the JSON then has only their keys)")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="time each planner this many times and report the median (default 3)")
 
 
 def run(args) -> BenchResult:
@@ -73,14 +76,23 @@ def run(args) -> BenchResult:
     plan_lattice(scenario("S1"), START, GOAL, primitives=ps, max_expansions=10)  # compile the numba core
     plan_hierarchical(scenario("S1"), START, GOAL, packed=packed)
     figures, rows = {}, []
+    if args.repeats < 1:
+        raise ValueError(f"--repeats = {args.repeats} must be >= 1")
+
+    def timed(fn):
+        runs = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            out = fn()
+            runs.append((time.perf_counter() - t0, out))
+        runs.sort(key=lambda r: r[0])
+        return runs[len(runs) // 2]
+
     for name in tqdm(args.scenarios, desc="bench navigation", leave=False):
         w = scenario(name)
-        t0 = time.perf_counter()
-        a = plan_lattice(w, START, GOAL, primitives=ps)
-        ta = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        h = plan_hierarchical(w, START, GOAL, packed=packed)
-        th = time.perf_counter() - t0
+        ta, a = timed(lambda: plan_lattice(w, START, GOAL, primitives=ps))
+        th, h = timed(lambda: plan_hierarchical(w, START, GOAL, packed=packed))
+        figures[f"{name}_hastar_query_s"] = h.time_abstract + h.time_refine
         figures.update({f"{name}_astar_time_s": ta, f"{name}_astar_expansions": float(a.expansions),
                         f"{name}_astar_cost_s": a.cost, f"{name}_astar_transitions": float(a.transitions),
                         f"{name}_astar_expansions_per_s": a.expansions_per_second,
@@ -115,7 +127,7 @@ def run(args) -> BenchResult:
                           ("ABP (expectimax)", d.planning_time, d.action), ("PBVI 10/7", dp.planning_time, dp.action),
                           ("HSVI", dh.planning_time, dh.action)):
         rows.append(["door map", label, t, "-", "-", "-", f"first action {act}"])
-    notes = []
+    notes = [f"median of {args.repeats} runs per planner; HA* time includes its subgoal generation"]
     if "S3" in args.scenarios:
         notes.append(f"S3: HA* {figures['S3_hastar_speedup']:.2f}x the speed of A* (goal >= 10), cost ratio "
                      f"{figures['S3_hastar_cost_ratio']:.3f} (goal <= 1.15); A* "

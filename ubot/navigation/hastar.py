@@ -10,29 +10,41 @@ Subgoals (the thesis placed them by hand, Fig. 6.8) are generated from the world
 * *coverage*: a subgoal wherever free space is far from every other subgoal,
 
 plus the start and the goal.  The subgoal graph has a node per (subgoal, posture it
-affords).  Its edges are single-posture lattice A* searches between subgoals in line of
-sight (walls block the view; low obstacles do not), starting with the heading the
-abstract path arrived with, bounded by a cost limit from the straight-line heuristic, evaluated when the
-abstract A* first needs them; transitions are allowed only at subgoals.  The abstract
-path is then *refined*: each stretch between postural transitions is re-planned with the
-lattice A* directly from one transition point to the next (Sec. 6.2.4).
+affords; for prone also the arrival heading, since a prone robot cannot turn in place).
+Its edges are single-posture lattice A* searches between subgoals in line of sight
+(walls block the view; low obstacles do not), bounded by a cost limit from the
+straight-line time (``bound_factor`` x it + ``bound_slack`` s); transitions are allowed
+only at subgoals.  The abstract search is *lazy* A*: an edge enters the queue with its
+straight-line lower bound and its local search runs only when it reaches the front.  Its
+heuristic is a Dijkstra backwards from the goal over (subgoal, posture) with those lower
+bounds and the transition costs (the abstract analogue of Sec. 6.2.3.2's table), so it
+knows which stretches need a posture change.  Two shortcuts avoid searches: a balancing
+edge whose straight line is free is costed at its straight-line time (balancing turns in
+place), and a prone edge whose end lies beyond what the 1.2 m turn radius can reach
+within the bound (:func:`forward_reach_length`) is dropped.  The abstract path is then
+*refined*: each stretch between postural transitions is re-planned with the lattice A*
+directly from one transition point to the next (Sec. 6.2.4).
 """
 
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.ndimage import binary_dilation, label
+from scipy.ndimage import distance_transform_edt, label
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from .astar import PackedPrimitives, local_search
-from .lattice import BALANCING, N_HEADINGS, PRONE, TRANSITION_COST, make_primitives
+from .lattice import BALANCING, N_HEADINGS, PRONE, PRONE_MIN_RADIUS, TRANSITION_COST, make_primitives
 from .world import World, disc
 
-__all__ = ["Subgoal", "generate_subgoals", "HierarchicalPlan", "plan_hierarchical", "line_of_sight"]
+__all__ = ["Subgoal", "generate_subgoals", "HierarchicalPlan", "plan_hierarchical", "line_of_sight",
+           "forward_reach_length"]
 
 
 @dataclass(frozen=True)
@@ -48,6 +60,23 @@ def line_of_sight(occ: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -> bo
     xs = np.rint(np.linspace(a[0], b[0], n)).astype(int)
     ys = np.rint(np.linspace(a[1], b[1], n)).astype(int)
     return not occ[ys, xs].any()
+
+
+def forward_reach_length(du: float, dv: float, radius: float) -> float:
+    """Length [m] of the shortest turn-then-straight path (Dubins CS) for a car that only
+    drives forward with turn radius >= ``radius``, from the origin heading along +u to
+    the point (du, dv); the straight distance if the point lies inside both turning
+    circles (then a CC path is shorter and this is no bound)."""
+    best = math.inf
+    for side in (1.0, -1.0):  # left circle centre (0, R), right (0, -R)
+        v = side * dv
+        d = math.hypot(du, v - radius)
+        if d < radius:
+            continue
+        phi = math.atan2(v - radius, du)
+        arc = (phi - math.acos(radius / d) + math.pi / 2) % (2 * math.pi)
+        best = min(best, radius * arc + math.sqrt(d * d - radius * radius))
+    return best if math.isfinite(best) else math.hypot(du, dv)
 
 
 def _free_postures(world: World, x: int, y: int) -> tuple:
@@ -71,7 +100,8 @@ def generate_subgoals(world: World, start: tuple[int, int], goal: tuple[int, int
     # posture sets (the annotated map, not the footprint-dilated obstacle maps)
     aff_b, aff_p = world.affords("balancing"), world.affords("prone")
     classes = [aff_b & aff_p, aff_b & ~aff_p, aff_p & ~aff_b]
-    grown = [binary_dilation(c, structure=disc(0.6 / res)) for c in classes]
+    # within 0.6 m of each class (a Euclidean distance transform: a 30-cell disc dilation is slow)
+    grown = [distance_transform_edt(~c) * res <= 0.6 if c.any() else c for c in classes]
     for k, region in enumerate(classes):
         for j in range(len(classes)):
             if j == k or not classes[j].any():
@@ -129,6 +159,10 @@ class HierarchicalPlan:
     local_searches: int
     subgoals: list = field(default_factory=list)
     time: float = 0.0  # s, subgoals + abstract search + refinement
+    #: the parts of ``time`` [s]
+    time_subgoals: float = 0.0
+    time_abstract: float = 0.0
+    time_refine: float = 0.0
 
     @property
     def expansions(self) -> int:
@@ -136,8 +170,9 @@ class HierarchicalPlan:
 
 
 def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tuple[float, float],
-                      visibility: float = 2.5, bound_factor: float = 1.5, packed: PackedPrimitives | None = None,
-                      subgoals: list[Subgoal] | None = None) -> HierarchicalPlan:
+                      visibility: float = 2.5, bound_factor: float = 1.2, packed: PackedPrimitives | None = None,
+                      subgoals: list[Subgoal] | None = None, weight: float = 1.0,
+                      bound_slack: float = 0.5, prone_headings: int = N_HEADINGS) -> HierarchicalPlan:
     t0 = time.perf_counter()
     res = world.resolution
     packed = packed or PackedPrimitives(make_primitives(res))
@@ -146,6 +181,7 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
     transition_ok = (occ[0] == 0) & (occ[1] == 0)
     s_cell, g_cell = world.cell(start[0], start[1]), world.cell(goal[0], goal[1])
     sgs = subgoals if subgoals is not None else generate_subgoals(world, s_cell, g_cell)
+    t_subgoals = time.perf_counter() - t0
     start_i = next(i for i, s in enumerate(sgs) if s.kind == "start")
     goal_i = next(i for i, s in enumerate(sgs) if s.kind == "goal")
     h0 = int(round(start[2] / (2 * math.pi / N_HEADINGS))) % N_HEADINGS
@@ -153,6 +189,13 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
     rate_min = min(packed.rate)
     cache: dict = {}
     low = searches = 0
+
+    if N_HEADINGS % prone_headings:
+        raise ValueError(f"prone_headings = {prone_headings} must divide the lattice's {N_HEADINGS} headings")
+    coarse = N_HEADINGS // prone_headings
+
+    def snap(hd: int) -> int:
+        return (int(round(hd / coarse)) % prone_headings) * coarse
 
     def heading_to(i, j):
         return int(round(math.atan2(sgs[j].y - sgs[i].y, sgs[j].x - sgs[i].x) / (2 * math.pi / N_HEADINGS))) % N_HEADINGS
@@ -164,7 +207,19 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
         key = (i, j, p, h_start)
         if key not in cache:
             straight = math.dist(xy[i], xy[j]) * res * packed.rate[p]
-            bound = bound_factor * straight + 1.0
+            bound = bound_factor * straight + bound_slack
+            if p == BALANCING and line_of_sight(occ[p], (sgs[i].x, sgs[i].y), (sgs[j].x, sgs[j].y)):
+                # balancing turns in place: with the straight line free, driving it is the
+                # edge (costed at the straight-line time; the refinement plans the lattice path)
+                cache[key] = (straight, h_start)
+                return cache[key]
+            if p == PRONE:  # prune what the turn radius cannot reach within the bound
+                a = h_start * 2 * math.pi / N_HEADINGS
+                dx, dy = (xy[j] - xy[i]) * res
+                du, dv = dx * math.cos(a) + dy * math.sin(a), -dx * math.sin(a) + dy * math.cos(a)
+                if forward_reach_length(du, dv, PRONE_MIN_RADIUS) * packed.rate[p] > bound:
+                    cache[key] = (math.inf, h_start)
+                    return cache[key]
             cost, states, _, exp = local_search(occ[p], p, (sgs[i].x, sgs[i].y, h_start), (sgs[j].x, sgs[j].y),
                                                 packed, res, bound)
             low += exp
@@ -172,21 +227,63 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
             cache[key] = (cost, states[-1][3] if states else h_start)
         return cache[key]
 
-    def h(i):
-        return math.dist(xy[i], xy[goal_i]) * res * rate_min / 1.0824
+    visible_cache: dict = {}
 
-    # abstract A* over (subgoal, posture, arrival heading): a prone robot cannot turn in
-    # place, so where it may go next depends on how it arrived
+    def visible(i):
+        if i not in visible_cache:
+            visible_cache[i] = [j for j in range(len(sgs)) if j != i and math.dist(xy[i], xy[j]) * res <= visibility
+                                and line_of_sight(walls, (sgs[i].x, sgs[i].y), (sgs[j].x, sgs[j].y))]
+        return visible_cache[i]
+
+    # Heuristic: Dijkstra backwards from the goal over (subgoal, posture) with straight-line
+    # drive costs (a lower bound on every local search) and the transition costs: the
+    # abstract analogue of Sec. 6.2.3.2's look-up table.  It knows which stretches need a
+    # posture change, which a distance-only bound does not.
+    n = len(sgs)
+    rows, cols, vals = [], [], []
+    for i in range(n):
+        for p in (BALANCING, PRONE):
+            if p not in sgs[i].postures:
+                continue
+            for j in visible(i):
+                if p in sgs[j].postures:
+                    rows.append(2 * i + p), cols.append(2 * j + p)
+                    vals.append(math.dist(xy[i], xy[j]) * res * packed.rate[p])
+        if BALANCING in sgs[i].postures and PRONE in sgs[i].postures:
+            for a, b in ((BALANCING, PRONE), (PRONE, BALANCING)):
+                rows.append(2 * i + a), cols.append(2 * i + b), vals.append(TRANSITION_COST[(a, b)])
+    graph = csr_matrix((vals, (rows, cols)), shape=(2 * n, 2 * n))
+    to_goal = dijkstra(graph.T.tocsr(), indices=2 * goal_i + BALANCING)
+
+    def h(i, p=BALANCING):
+        return weight * float(to_goal[2 * i + p])
+
+    # Abstract A* over (subgoal, posture, arrival heading): a prone robot cannot turn in
+    # place, so where it may go next depends on how it arrived.  Edges are evaluated
+    # lazily (lazy A*): a drive edge enters the queue with its straight-line lower bound
+    # and its local lattice search runs only when it comes to the front.
     start_node = (start_i, BALANCING, -1)
     g = {start_node: 0.0}
     parent = {start_node: None}
-    heap = [(h(start_i), 0.0, start_node)]
+    tie = itertools.count()
+    heap = [(h(start_i, BALANCING), next(tie), 0.0, start_node, None)]  # (f, tie, g, node, pending edge)
     closed = set()
     expansions = 0
     found = None
     while heap:
-        f, gv, node = heapq.heappop(heap)
-        if node in closed:
+        f, _, gv, node, pending = heapq.heappop(heap)
+        if pending is not None:  # evaluate the edge, then queue its real end node
+            i, j, p, h_start = pending
+            c, h_end = edge(i, j, p, h_start)
+            # a prone arrival heading is kept to the nearest of ``prone_headings`` directions:
+            # the next edge starts from it (the refinement re-plans the real headings)
+            nxt = (j, p, -1 if p == BALANCING else snap(h_end))
+            if math.isfinite(c) and nxt not in closed and gv + c < g.get(nxt, math.inf):
+                g[nxt] = gv + c
+                parent[nxt] = node
+                heapq.heappush(heap, (gv + c + h(j, p), next(tie), gv + c, nxt, None))
+            continue
+        if node in closed or gv > g.get(node, math.inf):
             continue
         closed.add(node)
         expansions += 1
@@ -195,32 +292,30 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
             found = node
             break
         succ = []
-        visible = [j for j in range(len(sgs)) if j != i and math.dist(xy[i], xy[j]) * res <= visibility
-                   and line_of_sight(walls, (sgs[i].x, sgs[i].y), (sgs[j].x, sgs[j].y))]
         if p == BALANCING:
             # balancing turns in place: its nodes carry no heading; a transition to prone may
             # face any visible prone neighbour first
             if PRONE in sgs[i].postures:
-                for j in visible:
+                for j in visible(i):
                     if PRONE in sgs[j].postures:
                         succ.append(((i, PRONE, heading_to(i, j)), TRANSITION_COST[(BALANCING, PRONE)]))
         elif BALANCING in sgs[i].postures:
             succ.append(((i, BALANCING, -1), TRANSITION_COST[(PRONE, BALANCING)]))
-        for j in visible:
-            if p not in sgs[j].postures:
-                continue
-            c, h_end = edge(i, j, p, heading_to(i, j) if p == BALANCING else hd)
-            if math.isfinite(c):
-                succ.append(((j, p, -1 if p == BALANCING else h_end), c))
-        for nxt, c in succ:
+        for nxt, c in succ:  # transitions: exact costs, no search
             g2 = gv + c
             if nxt not in closed and g2 < g.get(nxt, math.inf):
                 g[nxt] = g2
                 parent[nxt] = node
-                heapq.heappush(heap, (g2 + h(nxt[0]), g2, nxt))
+                heapq.heappush(heap, (g2 + h(nxt[0], nxt[1]), next(tie), g2, nxt, None))
+        for j in visible(i):
+            if p in sgs[j].postures:
+                bound = math.dist(xy[i], xy[j]) * res * packed.rate[p]  # no lattice path is shorter
+                heapq.heappush(heap, (gv + bound + h(j, p), next(tie), gv, node,
+                                      (i, j, p, heading_to(i, j) if p == BALANCING else hd)))
+    t_abstract = time.perf_counter() - t0 - t_subgoals
     if found is None:
         return HierarchicalPlan(False, math.inf, math.inf, [], [], 0, expansions, low, searches, sgs,
-                                time.perf_counter() - t0)
+                                time.perf_counter() - t0, t_subgoals, t_abstract)
     path, n = [], found
     while n is not None:
         path.append(n[:2])
@@ -272,5 +367,6 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
         states += seg
         if seg:
             here = (seg[-1][1], seg[-1][2], seg[-1][3])
+    t_total = time.perf_counter() - t0
     return HierarchicalPlan(True, total, g[found], path, states, transitions, expansions, low, searches, sgs,
-                            time.perf_counter() - t0)
+                            t_total, t_subgoals, t_abstract, t_total - t_subgoals - t_abstract)

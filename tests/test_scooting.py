@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pytest
 
-from ubot.plant.build import make_plant
 from ubot.plant.postures import apply_posture, posture
 from ubot.systems.scooting import (MAX_SCOOT_SPEED, balancing_power, min_turn_radius, scoot_geometry,
                                    scooting_power, steer, steering_errors, wheel_speeds)

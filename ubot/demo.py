@@ -44,7 +44,6 @@ def run_demo(out: Path = Path("out/demo.html"), serve: float = 0.0, extra_pages:
     from .diagrams.under_table import TABLE_HEIGHT, UnderTableFailure, run_under_the_table
 
     out = Path(out)
-    start = time.perf_counter()
     meshcat = start_meshcat(camera=SCENE_CAMERA)
     height = TABLE_HEIGHT if table_height is None else float(table_height)
     print(f"Fig. 6.1: uBot-6 scoots under a {100 * height:.0f} cm table (full contact simulation)", flush=True)

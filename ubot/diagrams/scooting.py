@@ -49,7 +49,7 @@ class JacobianSteering(LeafSystem):
         apply_posture(model, self._ctx, base_posture)
         self._names = [plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices(model.instance)]
         self._steered = [f"{s}_shoulder_{j}" for s in ("left", "right") for j in ("pitch", "yaw")]
-        self._where = {n: _instance_position_index(model, n) for n in self._steered}
+        self._where = {n: model.position_index(n) for n in self._steered}
         self._x0 = pd_targets(model, self._ctx)
         steer(model, self._ctx, phi_des, iterations=40)  # start from converged steering
         self._nominal = scoot_geometry(model, self._ctx).wheels
@@ -92,14 +92,6 @@ class JacobianSteering(LeafSystem):
 
     def _output(self, context, output: BasicVector) -> None:
         output.SetFromVector(context.get_discrete_state(self._targets).get_value()[:-2])
-
-
-def _instance_position_index(model, joint_name: str) -> int:
-    """Index of a joint's position in its robot instance's state vector."""
-    plant = model.plant
-    probe = np.zeros(plant.num_positions())
-    probe[model.joint(joint_name).position_start()] = 1.0
-    return int(np.argmax(plant.GetPositionsFromArray(model.instance, probe)))
 
 
 @dataclass

@@ -41,7 +41,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from .astar import PackedPrimitives, local_search
 from .lattice import BALANCING, N_HEADINGS, PRONE, PRONE_MIN_RADIUS, TRANSITION_COST, make_primitives
-from .world import World, disc
+from .world import World
 
 __all__ = ["Subgoal", "generate_subgoals", "HierarchicalPlan", "plan_hierarchical", "line_of_sight",
            "forward_reach_length"]
@@ -186,7 +186,6 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
     goal_i = next(i for i, s in enumerate(sgs) if s.kind == "goal")
     h0 = int(round(start[2] / (2 * math.pi / N_HEADINGS))) % N_HEADINGS
     xy = np.array([(s.x, s.y) for s in sgs], dtype=float)
-    rate_min = min(packed.rate)
     cache: dict = {}
     low = searches = 0
 

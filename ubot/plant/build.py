@@ -94,6 +94,12 @@ class UbotModel:
     def spring_joint(self, name: str) -> RevoluteJoint:
         return self.joint(f"{name}_spring")
 
+    def position_index(self, joint_name: str) -> int:
+        """Index of a joint's position in this robot instance's position (and state) vector."""
+        probe = np.zeros(self.plant.num_positions())
+        probe[self.joint(joint_name).position_start()] = 1.0
+        return int(np.argmax(self.plant.GetPositionsFromArray(self.instance, probe)))
+
     def set_joint_positions(self, context, positions: dict[str, float]) -> None:
         """Set output angles by name; for an SEA joint the motor takes the angle, the spring 0."""
         for name, q in positions.items():

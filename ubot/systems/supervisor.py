@@ -99,12 +99,7 @@ class PostureSupervisor(LeafSystem):
         ctx = self.model.plant.CreateDefaultContext()
         apply_posture(self.model, ctx, posture(self.model, "four_point_elbow"))
         self.model.set_joint_positions(ctx, joints)
-        where = {}
-        plant = self.model.plant
-        for n in (f"{s}_shoulder_{j}" for s in SIDES for j in ("pitch", "yaw")):
-            probe = np.zeros(plant.num_positions())
-            probe[self.model.joint(n).position_start()] = 1.0
-            where[n] = int(np.argmax(plant.GetPositionsFromArray(self.model.instance, probe)))
+        where = {n: self.model.position_index(n) for n in (f"{s}_shoulder_{j}" for s in SIDES for j in ("pitch", "yaw"))}
         return scoot_geometry(self.model, ctx).wheels, ctx, where
 
     def _trim(self, k: int, ph, context, trims: np.ndarray) -> np.ndarray:

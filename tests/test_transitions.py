@@ -170,3 +170,34 @@ def test_stance_paths_keep_their_supports_on_the_floor(library, ubot6):
         model.set_joint_positions(ctx, library.elbow_stance(p))
         z = plant.EvalBodyPoseInWorld(ctx, model.body("left_elbow_wheel_link")).translation()[2]
         assert z == pytest.approx(model.layout.elbow_wheel_radius, abs=1e-6)  # Eq. 3.1
+
+
+def test_ubot7_runs_the_same_six_transitions_within_its_continuous_arm_torques():
+    """uBot-7's SEA arms (Table 3.2: 45 N m shoulder, 12 N m elbow) take every edge of
+    Table 3.3 with the same controllers and never need more than the continuous torque."""
+    from ubot.bench.postures import CHAIN
+    from ubot.plant.build import make_plant
+
+    model = make_plant("ubot7")[2]
+    lib = TransitionLibrary(model)
+    run = simulate_steps("ubot7", [lib.plan(a, b) for a, b in CHAIN], stop_on_failure=True)
+    assert len(run.steps) == len(CHAIN) and run.ok, run.failures()
+    for s in run.steps:
+        arms = {k: v for k, v in s.peak_torque_ratio.items() if "shoulder" in k or "elbow" in k}
+        assert max(arms.values()) <= 1.0, (s.source, s.target, max(arms, key=arms.get))
+
+
+@pytest.mark.parametrize("variant_name", ["ubot6", "ubot7"])
+def test_targets_are_continuous_across_phases_and_steps(variant_name):
+    """A jump in a PD target between phases is a torque spike: every phase starts where the
+    one before it ended (wheel entries are offsets, relative to the phase start)."""
+    from ubot.bench.postures import CHAIN
+    from ubot.plant.build import make_plant
+
+    lib = TransitionLibrary(make_plant(variant_name)[2])
+    phases = [ph for a, b in CHAIN for ph in lib.plan(a, b).phases]
+    joints = [i for i, n in enumerate(lib.names) if not n.endswith("_wheel")]
+    for a, b in zip(phases, phases[1:]):
+        end = a.trajectory.value(a.trajectory.end_time()).ravel()[joints]
+        start = b.trajectory.value(b.trajectory.start_time()).ravel()[joints]
+        assert np.max(np.abs(end - start)) < 1e-6, (a.label, b.label)

@@ -194,8 +194,9 @@ class TransitionLibrary:
         """Straight arms reaching down to :attr:`REACH_CLEARANCE` above the floor while
         balancing (pitch and arm angle solved together: the arms move the COM)."""
         q = dict(self._balancing.joints)
-        for side in SIDES:
-            q[f"{side}_elbow"] = 0.0
+        for side in SIDES:  # the hand stance's straight arms, so the hand path continues smoothly
+            for j in ("shoulder_pitch", "shoulder_yaw", "elbow"):
+                q[f"{side}_{j}"] = self._hand.joints[f"{side}_{j}"]
         pitch = self._balancing.base_pitch
         for _ in range(8):
             theta1 = roll_onto_floor(self.model, q, pitch, "left", "hand", bracket=(pitch, pitch + 2.0),
@@ -265,7 +266,8 @@ class TransitionLibrary:
         phases = (
             self.move("reach down", 2.2, "balance", bal, reach, posture_name="balancing"),
             # the balancer's set-point moves forward: the robot tips onto its hands
-            self.move("lean onto the hands", 0.8, "balance", reach, reach,
+            self.move("lean onto the hands", 0.8, "balance", reach,
+                      self.vector({**reach_q, **head_level(self.model, p_touch)}),
                       lean=(p_touch - reach_pitch) + self.LANDING_LEAN),
             self.path("lean forward", 2.26, "roll", p_touch, hand_p, self.hand_stance, self._hand_travel),
         )
@@ -299,9 +301,9 @@ class TransitionLibrary:
 
     def _prone_to_four_point_hand(self) -> Transition:
         p_start = math.pi / 2
-        press = self.vector(self.hand_stance(p_start, -self.PRESS))
+        on_floor = self.vector(self.hand_stance(p_start))
         phases = (
-            self.move("hands on the floor", 1.5, "roll", self.vector(self._prone.joints), press,
+            self.move("hands on the floor", 1.5, "roll", self.vector(self._prone.joints), on_floor,
                       posture_name="prone"),
             self.path("push up (wheels drive in)", 8.54, "roll", p_start, self._hand.base_pitch,
                       self.hand_stance, self._hand_travel),

@@ -29,12 +29,16 @@ SCENE_CAMERA = ((0.9, -3.6, 1.7), (0.9, 0.0, 0.3))
 
 def under_table_rows(run) -> list[list]:
     """One summary row per step: Table 3.3's time, simulated time, wall time, checks."""
+    from .plant.posture_graph import TABLE_3_3
+
     rows = []
     for s in run.steps:
         name = "scoot under the table" if s.source == s.target else f"{s.source} -> {s.target}"
         table = f"{s.table_3_3_time:.2f}" if s.table_3_3_time is not None else "-"
+        energy = TABLE_3_3.get((s.source, s.target), (None,))[0]
+        work = f"{s.mechanical_energy:.0f}" + (f" / {energy:.0f}" if energy else "")
         gap = f"{100 * s.min_clearance:.1f} cm" if math.isfinite(s.min_clearance) else "-"
-        rows.append([name, table, round(s.duration, 2), round(s.wall_time, 1), gap,
+        rows.append([name, table, round(s.duration, 2), round(s.wall_time, 1), work, gap,
                      "ok" if s.ok else "FAILED"])
     return rows
 
@@ -56,8 +60,8 @@ def run_demo(out: Path = Path("out/demo.html"), serve: float = 0.0, extra_pages:
         print(str(e))
         print(f"demo FAILED (the recording so far is in {out})")
         return 1
-    print(format_table(["phase", "Table 3.3 [s]", "simulated [s]", "wall [s]", "closest to table", "check"],
-                       under_table_rows(run)))
+    print(format_table(["phase", "Table 3.3 [s]", "simulated [s]", "wall [s]", "work / Table 3.3 [J]",
+                        "closest to table", "check"], under_table_rows(run)))
     total = run.steps[-1].end
     down = sum(s.duration for s in run.steps[:3])
     up = sum(s.duration for s in run.steps[4:])

@@ -17,6 +17,7 @@ import math
 import numpy as np
 from tqdm import tqdm
 
+from ..plant.posture_graph import TABLE_3_3
 from . import BenchResult
 
 DESCRIPTION = __doc__
@@ -36,6 +37,8 @@ for _a, _b in CHAIN:
     KEYS[f"{_k}_reached"] = f"{_a} -> {_b}: 1 if the measured floor contacts are the target's, else 0"
     KEYS[f"{_k}_peak_torque_ratio"] = f"{_a} -> {_b}: largest |arm torque| / continuous torque"
     KEYS[f"{_k}_rms_torque_ratio"] = f"{_a} -> {_b}: largest RMS arm torque / continuous torque"
+    KEYS[f"{_k}_work_J"] = f"{_a} -> {_b}: positive mechanical work of the actuators [J]"
+    KEYS[f"{_k}_work_vs_table_3_3"] = f"{_a} -> {_b}: that work / Table 3.3's mean (electrical) energy"
 KEYS.update({
     "scoot_rtf": "straight scoot: simulated seconds per wall-clock second",
     "scoot_sim_s": "straight scoot: simulated duration [s]",
@@ -78,12 +81,14 @@ def run(args) -> BenchResult:
         for s in chain.steps:
             k = _key(s.source, s.target)
             peak, rms = s.worst_joint("peak"), s.worst_joint("rms")
+            table_energy = TABLE_3_3[(s.source, s.target)][0]
             figures.update({f"{k}_rtf": s.real_time_factor, f"{k}_sim_s": s.duration,
                             f"{k}_reached": float(s.reached), f"{k}_peak_torque_ratio": peak[1],
-                            f"{k}_rms_torque_ratio": rms[1]})
-            rows.append([f"{s.source} -> {s.target}", s.table_3_3_time, s.duration, s.wall_time,
+                            f"{k}_rms_torque_ratio": rms[1], f"{k}_work_J": s.mechanical_energy,
+                            f"{k}_work_vs_table_3_3": s.mechanical_energy / table_energy})
+            rows.append([f"{s.source} -> {s.target}", f"{s.table_3_3_time:.2f}", s.duration, s.wall_time,
                          s.real_time_factor, "yes" if s.ok else "NO", f"{peak[1]:.2f} ({peak[0]})",
-                         f"{rms[1]:.2f} ({rms[0]})"])
+                         f"{rms[1]:.2f} ({rms[0]})", f"{s.mechanical_energy:.0f} / {table_energy:.0f}"])
         scoot = Transition("four_point_elbow", "four_point_elbow",
                            (drive_phase(lib, lib.elbow_stance_targets(), distance, EXPERIMENT_SCOOT_SPEED),))
         run_s = simulate_steps("ubot6", [scoot], settle=0.0)
@@ -100,15 +105,18 @@ def run(args) -> BenchResult:
                         "scoot_distance_m": float(np.linalg.norm(xy[1] - xy[0])), "scoot_heading_drift_deg": drift})
         rows.append([f"scoot {distance:.1f} m at {EXPERIMENT_SCOOT_SPEED} m/s", "-", s.duration, s.wall_time,
                      s.real_time_factor, "yes" if s.ok else "NO", f"{s.worst_joint('peak')[1]:.2f}",
-                     f"{s.worst_joint('rms')[1]:.2f}"])
+                     f"{s.worst_joint('rms')[1]:.2f}", f"{s.mechanical_energy:.0f} / -"])
         base = simulate_scenario("ubot6", "prone", 5.0)["rtf"]
         bar.update()
     sim = sum(s.duration for s in chain.steps)
     wall = sum(s.wall_time for s in chain.steps)
     figures.update({"chain_rtf": sim / wall, "baseline_prone_rtf": base, "chain_vs_baseline": sim / wall / base})
-    rows.append(["all six transitions", "-", sim, wall, sim / wall, "yes" if chain.ok else "NO", "", ""])
+    rows.append(["all six transitions", "-", sim, wall, sim / wall, "yes" if chain.ok else "NO", "", "", ""])
     notes = [f"baseline (bare plant prone, joints held): real-time factor {base:.2f}; "
              f"the transition chain runs at {sim / wall / base:.2f} of it",
              f"scoot heading drift {drift:.3f} deg over {figures['scoot_distance_m']:.2f} m"]
+    notes.append("work: positive mechanical work of the actuators; Table 3.3 lists the electrical energy "
+                 "drawn, which adds motor and drive losses")
     return BenchResult(["transition", "Table 3.3 [s]", "simulated [s]", "wall [s]", "real-time factor",
-                        "reached", "peak torque / cont.", "RMS torque / cont."], rows, figures, notes)
+                        "reached", "peak torque / cont.", "RMS torque / cont.", "work / Table 3.3 [J]"],
+                       rows, figures, notes)

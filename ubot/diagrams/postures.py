@@ -183,6 +183,9 @@ class StepResult:
     #: per actuated joint (wheels excluded): largest |torque| and RMS torque over the step,
     #: each divided by Table 3.2's continuous torque
     min_clearance: float = float("inf")  # [m] closest approach to an obstacle (inf: none)
+    #: positive mechanical work of all actuators over the step [J] (Table 3.3 lists the
+    #: electrical energy, which adds the motors' and drives' losses)
+    mechanical_energy: float = 0.0
     peak_torque_ratio: dict = field(default_factory=dict)
     rms_torque_ratio: dict = field(default_factory=dict)
 
@@ -291,8 +294,15 @@ def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObs
     t = logs["state"].sample_times()[:n]
     tau = logs["actuation"].data()[:, :n]
     names = pd.supervisor.names
+    nq = plant.num_positions(model.instance)
+    v = logs["state"].data()[nq:, :n]
+    power = np.zeros(n)
+    for i, name in enumerate(names):
+        power += np.maximum(tau[i] * v[model.velocity_index(name)], 0.0)
+    dt = np.diff(t, prepend=t[0])
     for step in out:
         m = (t >= step.start) & (t <= step.end)
+        step.mechanical_energy = float(np.sum(power[m] * dt[m]))
         for i, name in enumerate(names):
             if name.endswith("_wheel") or not m.any():
                 continue

@@ -100,6 +100,12 @@ class UbotModel:
         probe[self.joint(joint_name).position_start()] = 1.0
         return int(np.argmax(self.plant.GetPositionsFromArray(self.instance, probe)))
 
+    def velocity_index(self, joint_name: str) -> int:
+        """Index of a joint's velocity in this robot instance's velocity vector."""
+        probe = np.zeros(self.plant.num_velocities())
+        probe[self.joint(joint_name).velocity_start()] = 1.0
+        return int(np.argmax(self.plant.GetVelocitiesFromArray(self.instance, probe)))
+
     def set_joint_positions(self, context, positions: dict[str, float]) -> None:
         """Set output angles by name; for an SEA joint the motor takes the angle, the spring 0."""
         for name, q in positions.items():

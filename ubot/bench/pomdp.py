@@ -50,6 +50,8 @@ KEYS = {
     "arcube_hsvi_actions": "ARcube ORIENT: HSVI mean actions to the goal",
     "arcube_hsvi_plan_s": "ARcube ORIENT: HSVI median planning time per action [s]",
     "arcube_hsvi_gap_2s": "ARcube ORIENT: HSVI relative bound gap at the first belief after 2 s",
+    "arcube_hsvi_lower_2s": "ARcube ORIENT: HSVI lower bound at the first belief after 2 s",
+    "arcube_hsvi_upper_2s": "ARcube ORIENT: HSVI upper bound at the first belief after 2 s",
     "door_pbvi_s": "Sec. 6.5 door map: PBVI (10 points, horizon 7) decision time at the start [s]",
     "door_pbvi_right": "1 if PBVI's first action is the right one (go and look at the door)",
     "door_hsvi_s": "Sec. 6.5 door map: HSVI decision time at the start [s]",
@@ -57,6 +59,10 @@ KEYS = {
     "door_hsvi_gap": "Sec. 6.5 door map: HSVI bound gap at the start after its decision",
     "runs": "simulated runs per evaluation",
 }
+
+
+#: HSVI on the ARcube starts its lower bound from PBVI at 30 points, horizon 20 (see ubot.belief.hsvi)
+ARCUBE_SEED = (30, 20)
 
 
 def add_arguments(parser) -> None:
@@ -138,7 +144,7 @@ def run(args) -> BenchResult:
     ap = atg_pomdp(model, orient(model, faces_mask(model, top=4, front=0)))
     for name, make in (("pbvi", lambda: PbviPlanner(ap.pomdp, 10, 7, initial=ap.initial, to_state=ap.to_state)),
                        ("hsvi", lambda: HsviPlanner(ap.pomdp, time_budget=0.5, target_gap=0.01, initial=ap.initial,
-                                                    to_state=ap.to_state))):
+                                                    to_state=ap.to_state, pbvi_seed=ARCUBE_SEED))):
         outs = []
         for e in range(args.episodes):
             rng = np.random.default_rng([e, 7])
@@ -151,8 +157,9 @@ def run(args) -> BenchResult:
     rng = np.random.default_rng(0)
     sim = AtgSimulator(model, 0, int(rng.integers(48)), rng)
     b = ap.to_state(observation_update(model, uniform_prior(model), sim.observe()))
-    r = HSVI(ap.pomdp, ap.initial).solve(b, 2.0, 0.01)
+    r = HSVI(ap.pomdp, ap.initial, pbvi_seed=ARCUBE_SEED).solve(b, 2.0, 0.01)
     figures["arcube_hsvi_gap_2s"] = r.gap / max(abs(r.lower), abs(r.upper))
+    figures["arcube_hsvi_lower_2s"], figures["arcube_hsvi_upper_2s"] = r.lower, r.upper
     bar.update()
     from ..navigation.env_atg import compile_environment, s3_door_map, start_belief
 

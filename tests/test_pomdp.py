@@ -181,3 +181,28 @@ def test_heaven_and_hell_on_a_three_node_orient_task():
     # from certainty in b the best action is to declare the goal
     V = PBVI(p, n_points=5, horizon=20, initial=ap.initial).solve(ap.to_state([0.0, 1.0, 0.0]))
     assert p.actions[V.action(ap.to_state([0.0, 1.0, 0.0]))] == AT_GOAL
+
+
+def test_sawtooth_upper_bound_matches_its_formula():
+    """The compiled sawtooth against the formula written out: min(c.b, min_i c.b + phi_i (v_i - c.b_i))."""
+    from ubot.belief.hsvi import HSVI
+
+    rng = np.random.default_rng(3)
+    p = read_pomdp(TIGER)
+    h = HSVI(p)
+    pts = rng.dirichlet(np.ones(p.n_states), size=6)
+    pts[0] = [1.0, 0.0]  # a point with partial support
+    for b in pts:
+        h._add_point(b, float(b @ h.corner) - rng.uniform(0, 5))
+    B = rng.dirichlet(np.ones(p.n_states), size=20)
+    B[0] = [0.0, 1.0]
+    expect = []
+    for b in B:
+        cb = b @ h.corner
+        best = cb
+        for bi, vi in zip(h.points, h.point_values):
+            supp = bi > 0
+            phi = np.min(b[supp] / bi[supp])
+            best = min(best, cb + phi * (vi - bi @ h.corner))
+        expect.append(best)
+    assert np.allclose(h.upper_values(B), expect)

@@ -28,12 +28,47 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .abp import Decision
 from .pbvi import AlphaVectors, _Cache, point_backup
 from .pomdp import POMDP
 
 __all__ = ["HSVI", "HsviResult", "HsviPlanner", "fast_informed_bound", "blind_policy_vectors"]
+
+
+@njit(cache=True)
+def _sawtooth_correction(B, idx, val, drop, order):
+    """``min(0, min_i phi_i drop_i)`` per row b of B, ``phi_i = min_{s in supp b_i} b(s) / b_i(s)``
+    (``idx``/``val``: each point's support, padded with an index past the last state).
+
+    A point can lower the bound by at most its ``drop_i`` (phi <= 1), and scanning its
+    support only shrinks phi, so points that cannot beat the best so far are skipped or
+    left early; ``order`` lists the points by increasing ``drop`` (the most promising first),
+    so once ``drop`` reaches the best correction so far the scan ends."""
+    n, S = B.shape
+    out = np.zeros(n)
+    for r in range(n):
+        best = 0.0
+        for k in range(order.shape[0]):
+            i = order[k]
+            d = drop[i]
+            if d >= best:
+                break
+            phi = 1.0
+            for j in range(idx.shape[1]):
+                s = idx[i, j]
+                if s >= S:
+                    break
+                ratio = B[r, s] / val[i, j]
+                if ratio < phi:
+                    phi = ratio
+                    if phi * d >= best:
+                        break
+            if phi * d < best:
+                best = phi * d
+        out[r] = best
+    return out
 
 
 def blind_policy_vectors(p: POMDP) -> AlphaVectors:
@@ -78,6 +113,7 @@ class HSVI:
         self._initial = initial
         self.sawtooth_min_prob = sawtooth_min_prob
         self._cache = _Cache(p)
+        self._O_azt = np.ascontiguousarray(np.transpose(p.O, (0, 2, 1)))
         lb = blind_policy_vectors(p)
         if initial is not None:
             lb = AlphaVectors(np.vstack([lb.vectors, initial.vectors]), np.concatenate([lb.actions, initial.actions]))
@@ -89,6 +125,7 @@ class HSVI:
         self._idx = np.zeros((0, 1), dtype=int)
         self._val = np.ones((0, 1))
         self._drop = np.zeros(0)
+        self._order = np.zeros(0, dtype=np.int64)
         self.trials = 0
         self._updates = 0
 
@@ -108,6 +145,31 @@ class HSVI:
         row_idx[:len(nz)], row_val[:len(nz)] = nz, b[nz]
         self._idx, self._val = np.vstack([idx, row_idx]), np.vstack([val, row_val])
         self._drop = np.append(self._drop, v - b @ self.corner)
+        self._order = np.argsort(self._drop, kind="stable")
+
+    def prune_upper(self) -> int:
+        """Drop upper-bound points the others already bound at least as tightly; returns how many."""
+        keep = np.ones(len(self.points), bool)
+        for i in np.argsort(-self._drop):  # the weakest points first
+            keep[i] = False
+            others = np.nonzero(keep)[0]
+            if len(others) == 0:
+                keep[i] = True
+                continue
+            sub = self._order_of(others)
+            u = self.points[i] @ self.corner + _sawtooth_correction(
+                self.points[i][None, :], self._idx, self._val, self._drop, sub)[0]
+            if u > self.point_values[i] + 1e-12:
+                keep[i] = True
+        dropped = int((~keep).sum())
+        if dropped:
+            self.points, self.point_values = self.points[keep], self.point_values[keep]
+            self._idx, self._val, self._drop = self._idx[keep], self._val[keep], self._drop[keep]
+            self._order = np.argsort(self._drop, kind="stable")
+        return dropped
+
+    def _order_of(self, subset: np.ndarray) -> np.ndarray:
+        return subset[np.argsort(self._drop[subset], kind="stable")]
 
     def upper_values(self, B: np.ndarray) -> np.ndarray:
         """Sawtooth for each row b of B: ``min(c.b, min_i c.b + phi_i (v_i - c.b_i))`` with
@@ -116,11 +178,8 @@ class HSVI:
         cb = B @ self.corner
         if len(self.points) == 0:
             return cb
-        idx, val, drop = self._idx, self._val, self._drop
-        B_ext = np.hstack([B, np.full((len(B), 1), np.inf)])  # the padding column never wins the min
-        with np.errstate(over="ignore"):
-            phi = (B_ext[:, idx] / val[None, :, :]).min(axis=2)  # (n, k)
-        return np.minimum(cb, cb + (phi * drop[None, :]).min(axis=1))
+        return cb + _sawtooth_correction(np.ascontiguousarray(B, dtype=float), self._idx, self._val, self._drop,
+                                         self._order)
 
     def upper_value(self, b: np.ndarray) -> float:
         return float(self.upper_values(b[None, :])[0])
@@ -131,7 +190,7 @@ class HSVI:
     def _successors(self, b: np.ndarray):
         """p(z | b, a) (A, Z) and the posteriors (A, Z, S) (zero rows for impossible z)."""
         p = self.p
-        joint = np.einsum("s,ast,atz->azt", b, p.T, p.O, optimize=True)  # (A, Z, S')
+        joint = (b @ p.T)[:, None, :] * self._O_azt  # b T_a (.) O_a,z: (A, Z, S')
         pz = joint.sum(axis=2)
         with np.errstate(invalid="ignore", divide="ignore"):
             post = np.where(pz[..., None] > 0, joint / pz[..., None], 0.0)
@@ -162,6 +221,8 @@ class HSVI:
         self._updates += 1
         if self._updates % 64 == 0:
             self.lower = self.lower.pruned()
+        if self._updates % 256 == 0:
+            self.prune_upper()
 
     def _explore(self, b: np.ndarray, eps: float, t: int, deadline: float | None) -> None:
         gamma = self.p.discount

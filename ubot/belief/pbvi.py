@@ -76,14 +76,15 @@ def point_backup(p: POMDP, B: np.ndarray, V: AlphaVectors, cache: _Cache | None 
     ``Gamma^a_b = R_a + gamma T_a sum_z O_{a,z} (.) alpha_{best(a, z)}``.
     """
     B = np.atleast_2d(B)
-    pred = np.einsum("bs,ast->bat", B, p.T, optimize=True)  # b T_a: (n, A, S')
-    joint = pred[:, :, None, :] * np.transpose(p.O, (0, 2, 1))[None, :, :, :]  # (n, A, Z, S')
+    O_azt = np.transpose(p.O, (0, 2, 1))
+    pred = np.transpose(B @ p.T, (1, 0, 2))  # b T_a: (n, A, S')
+    joint = pred[:, :, None, :] * O_azt[None, :, :, :]  # (n, A, Z, S')
     scores = joint @ V.vectors.T  # (n, A, Z, k)
     best = np.argmax(scores, axis=3)  # Eq. 4.21's argmax
     chosen = V.vectors[best]  # (n, A, Z, S')
-    W = np.einsum("atz,bazt->bat", p.O, chosen, optimize=True)  # sum_z O (.) alpha
-    gab = p.R[None, :, :] + p.discount * np.einsum("ast,bat->bas", p.T, W, optimize=True)  # (n, A, S)
-    values = np.einsum("bas,bs->ba", gab, B)
+    W = (O_azt[None] * chosen).sum(axis=2)  # sum_z O (.) alpha: (n, A, S')
+    gab = p.R[None, :, :] + p.discount * np.matmul(W[:, :, None, :], np.transpose(p.T, (0, 2, 1))[None])[:, :, 0, :]
+    values = (gab * B[:, None, :]).sum(axis=2)
     a_star = np.argmax(values, axis=1)  # Eq. 4.22
     return AlphaVectors(gab[np.arange(len(B)), a_star], a_star)
 

@@ -9,7 +9,9 @@ suggests beyond PBVI.
   combined by the sawtooth approximation.
 * Exploration: from ``b0`` follow the action greedy in the upper bound and the
   observation with the largest weighted excess gap ``p(z) (gap(b') - eps gamma^-(t+1))``;
-  update both bounds on the way back.  Dominated alpha-vectors are pruned.
+  update both bounds on the way back (only the explored action's Q is re-evaluated: the
+  others' stale values are still upper bounds).  Dominated alpha-vectors and upper-bound
+  points are pruned; the sawtooth is compiled (numba) and skips points that cannot win.
 
 ``solve`` stops when the gap at ``b0`` is under ``target_gap`` (absolute, or relative to
 ``|V(b0)|`` if ``relative``) or the time budget is spent, and reports both bounds.
@@ -210,12 +212,24 @@ class HSVI:
         return p.R @ b + p.discount * np.sum(np.where(pz > 1e-12, pz * ub, 0.0), axis=1)
 
     # ------------------------------------------------------------ search
-    def _update(self, b, pz, post) -> None:
+    def _q_upper_action(self, b, pz, post, a: int) -> float:
+        """Upper bound on Q(b, a) for one action, from the current bound."""
+        p = self.p
+        live = pz[a] > 1e-12
+        ub = post[a, live] @ self.corner
+        big = pz[a, live] >= self.sawtooth_min_prob
+        if big.any():
+            ub[big] = self.upper_values(post[a, live][big])
+        return float(p.R[a] @ b + p.discount * (pz[a, live] @ ub))
+
+    def _update(self, b, q_upper: np.ndarray) -> None:
+        """Back both bounds up at ``b``; ``q_upper`` holds upper bounds on Q(b, .) (stale
+        entries are still upper bounds: the bound only ever decreases)."""
         new = point_backup(self.p, b[None, :], self.lower, self._cache)
         if new.value(b) > self.lower.value(b) + 1e-12:
             self.lower = AlphaVectors(np.vstack([self.lower.vectors, new.vectors]),
                                       np.concatenate([self.lower.actions, new.actions]))
-        v = float(np.max(self._q_upper(b, pz, post)))
+        v = float(np.max(q_upper))
         if v < self.upper_value(b) - 1e-12:
             self._add_point(b, v)
         self._updates += 1
@@ -231,14 +245,16 @@ class HSVI:
         if self.upper_value(b) - self.lower_value(b) <= eps * gamma ** (-t):
             return
         pz, post = self._successors(b)
-        a = int(np.argmax(self._q_upper(b, pz, post)))
+        q = self._q_upper(b, pz, post)
+        a = int(np.argmax(q))
         gaps = self.upper_values(post[a]) - self.lower.values(post[a])
         excess = np.where(pz[a] > 1e-12, pz[a] * (gaps - eps * gamma ** (-(t + 1))), -np.inf)
         z = int(np.argmax(excess))
         if np.isfinite(excess[z]):
             self._explore(post[a, z], eps, t + 1, deadline)
-        pz, post = self._successors(b)
-        self._update(b, pz, post)
+        # only the explored action's successors changed: refresh its Q, keep the others
+        q[a] = min(q[a], self._q_upper_action(b, pz, post, a))
+        self._update(b, q)
 
     def solve(self, b0: np.ndarray | None = None, time_budget: float = 2.0, target_gap: float = 0.01,
               relative: bool = True) -> HsviResult:

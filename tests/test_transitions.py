@@ -16,7 +16,7 @@ from ubot.diagrams.postures import simulate_steps, table_obstacles
 from ubot.plant.posture_graph import TABLE_3_3
 from ubot.plant.postures import POSTURES, posture
 from ubot.systems.supervisor import PostureSupervisor
-from ubot.systems.transitions import Transition, TransitionLibrary, drive_phase
+from ubot.systems.transitions import TransitionLibrary, drive_phase
 
 
 @pytest.fixture(scope="module")
@@ -118,8 +118,7 @@ def test_supervisor_reports_the_posture_and_its_contacts(library):
 
 def test_touching_an_obstacle_is_reported(library):
     """Scooting into a low box: the monitor names the body that hit it."""
-    scoot = Transition("four_point_elbow", "four_point_elbow",
-                       (drive_phase(library, library.elbow_stance_targets(), 1.5, 0.5),))
+    scoot = library.scoot(1.5, speed=0.5)
     box = table_obstacles(1.0, height=0.25)  # lower than the robot's head in the stance
     run = simulate_steps("ubot6", [scoot], box)
     assert not run.ok

@@ -66,7 +66,7 @@ def run(args) -> BenchResult:
     from ..diagrams.postures import simulate_steps
     from ..plant.build import make_plant
     from ..systems.scooting import EXPERIMENT_SCOOT_SPEED
-    from ..systems.transitions import Transition, TransitionLibrary, drive_phase
+    from ..systems.transitions import TransitionLibrary
     from .plant import simulate_scenario
 
     distance = float(args.scoot_distance)
@@ -89,9 +89,7 @@ def run(args) -> BenchResult:
             rows.append([f"{s.source} -> {s.target}", f"{s.table_3_3_time:.2f}", s.duration, s.wall_time,
                          s.real_time_factor, "yes" if s.ok else "NO", f"{peak[1]:.2f} ({peak[0]})",
                          f"{rms[1]:.2f} ({rms[0]})", f"{s.mechanical_energy:.0f} / {table_energy:.0f}"])
-        scoot = Transition("four_point_elbow", "four_point_elbow",
-                           (drive_phase(lib, lib.elbow_stance_targets(), distance, EXPERIMENT_SCOOT_SPEED),))
-        run_s = simulate_steps("ubot6", [scoot], settle=0.0)
+        run_s = simulate_steps("ubot6", [lib.scoot(distance)], settle=0.0)
         bar.update()
         s = run_s.steps[0]
         xy = []

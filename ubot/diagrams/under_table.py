@@ -19,8 +19,7 @@ from dataclasses import dataclass
 
 from ..plant.build import UbotModel
 from ..plant.postures import posture
-from ..systems.scooting import EXPERIMENT_SCOOT_SPEED
-from ..systems.transitions import Transition, TransitionLibrary, drive_phase
+from ..systems.transitions import Transition, TransitionLibrary
 from .postures import PostureRun, simulate_steps, table_obstacles
 
 __all__ = ["TABLE_HEIGHT", "UnderTableFailure", "UnderTablePlan", "under_the_table_plan", "run_under_the_table"]
@@ -86,9 +85,7 @@ def under_the_table_plan(model: UbotModel, scene_graph, body_height: float | Non
     near = front + NEAR_MARGIN
     axle = rolled(down)
     distance = (near + TABLE_DEPTH + MARGIN + r) - axle  # the base wheels are the rear when scooting
-    scoot = Transition("four_point_elbow", "four_point_elbow",
-                       (drive_phase(lib, lib.elbow_stance_targets(), distance, EXPERIMENT_SCOOT_SPEED,
-                                    label="scoot under the table"),), body_height=lib.body_height)
+    scoot = lib.scoot(distance, label="scoot under the table")
     return UnderTablePlan(down + [scoot] + up, near, distance,
                           table_obstacles(near, TABLE_DEPTH, TABLE_WIDTH, table_height))
 

@@ -74,8 +74,8 @@ class PostureSupervisor(LeafSystem):
         self._encoders = self.DeclareVectorInputPort("wheel_encoders", 4)
         self._robot_state = self.DeclareVectorInputPort("state", model.plant.num_multibody_states(model.instance))
         self._yaw = [self.names.index(f"{s}_shoulder_yaw") for s in SIDES]
-        self._steering = {k: self._steering_setup(ph) for k, (_, _, ph, _) in enumerate(self.phases)
-                          if ph.steer is not None}
+        self._steering = {k: self._steering_setup(ph, self.steps[i].body_height)
+                          for k, (i, _, ph, _) in enumerate(self.phases) if ph.steer is not None}
         # discrete state: [tau_l, tau_r, phase, phi0_l, phi0_r, x_ref, psi_ref, trim_l, trim_r]
         self._memory = self.DeclareDiscreteState(np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
@@ -89,15 +89,16 @@ class PostureSupervisor(LeafSystem):
         self.DeclareAbstractOutputPort("contact_set", lambda: AbstractValue.Make(frozenset()),
                                        self._out_contacts, prerequisites_of_calc=timed)
 
-    def _steering_setup(self, ph):
-        """Nominal wheel tracks and a context for the measured arms of a scooting phase."""
+    def _steering_setup(self, ph, body_height: float | None):
+        """Nominal wheel tracks and a context for the measured arms of a scooting phase
+        (in the elbow stance at ``body_height``)."""
         from ..plant.postures import apply_posture
         from .scooting import scoot_geometry
 
         q = ph.trajectory.value(ph.trajectory.start_time()).ravel()
         joints = {n: float(v) for n, v in zip(self.names, q) if not n.endswith("_wheel")}
         ctx = self.model.plant.CreateDefaultContext()
-        apply_posture(self.model, ctx, posture(self.model, "four_point_elbow"))
+        apply_posture(self.model, ctx, posture(self.model, "four_point_elbow", body_height))
         self.model.set_joint_positions(ctx, joints)
         where = {n: self.model.position_index(n) for n in (f"{s}_shoulder_{j}" for s in SIDES for j in ("pitch", "yaw"))}
         return scoot_geometry(self.model, ctx).wheels, ctx, where

@@ -334,6 +334,15 @@ class TransitionLibrary:
         """Targets that hold the elbow stance (what the elbow transitions end on)."""
         return self.vector(self.elbow_stance(self._elbow.base_pitch, -self.PRESS))
 
+    def scoot(self, distance: float, speed: float | None = None, label: str = "scoot") -> Transition:
+        """Prone-scoot ``distance`` [m] straight in the elbow stance (default speed: the
+        experiments' 0.625 m/s, Sec. 3.3.4) as a one-phase step."""
+        from .scooting import EXPERIMENT_SCOOT_SPEED
+
+        phase = drive_phase(self, self.elbow_stance_targets(), distance,
+                            EXPERIMENT_SCOOT_SPEED if speed is None else speed, label=label)
+        return Transition("four_point_elbow", "four_point_elbow", (phase,), body_height=self.body_height)
+
 
 def drive_phase(library: TransitionLibrary, targets: np.ndarray, distance: float, speed: float,
                 accel: float = 0.5, label: str = "scoot", posture_name: str = "four_point_elbow") -> Phase:

@@ -200,3 +200,20 @@ def test_targets_are_continuous_across_phases_and_steps(variant_name):
         end = a.trajectory.value(a.trajectory.end_time()).ravel()[joints]
         start = b.trajectory.value(b.trajectory.start_time()).ravel()[joints]
         assert np.max(np.abs(end - start)) < 1e-6, (a.label, b.label)
+
+
+def test_elbow_transitions_and_scooting_at_a_taller_body_height(ubot6):
+    """Eq. 3.1's stance at H = 0.44 m: down from prone, a scoot, back to prone."""
+    lib = TransitionLibrary(ubot6[2], body_height=0.44)
+    run = simulate_steps("ubot6", [lib.plan("prone", "four_point_elbow"), lib.scoot(1.0),
+                                   lib.plan("four_point_elbow", "prone")], stop_on_failure=True)
+    assert len(run.steps) == 3 and run.ok, run.failures()
+
+
+def test_transitions_hold_on_a_slipperier_floor(library):
+    """Friction 0.5 instead of 1.0: the hands must not slide away while the wheels push."""
+    from ubot.bench.postures import CHAIN
+
+    run = simulate_steps("ubot6", [library.plan(a, b) for a, b in CHAIN], stop_on_failure=True,
+                         ground_friction=0.5)
+    assert len(run.steps) == len(CHAIN) and run.ok, run.failures()

@@ -112,11 +112,12 @@ def table_obstacles(x_near: float, depth: float = 0.8, width: float = 1.2, heigh
 
 
 def MakePostureDiagram(variant: str, steps: list[Transition], obstacles: list[BoxObstacle] | None = None,
-                       meshcat=None, log_period: float = 0.01) -> PostureDiagram:
+                       meshcat=None, log_period: float = 0.01, ground_friction: float = 1.0) -> PostureDiagram:
     builder = DiagramBuilder()
     obstacles = list(obstacles or [])
     robot = RobotConfig(variant, name="ubot", intermittent_torque_factor=INTERMITTENT_TORQUE)
-    station = MakeUbotStation(StationConfig(robots=[robot], obstacles=obstacles), meshcat)
+    station = MakeUbotStation(StationConfig(robots=[robot], obstacles=obstacles, ground_friction=ground_friction),
+                              meshcat)
     builder.AddNamedSystem("station", station.diagram)
     sd, model, plant = station.diagram, station.models["ubot"], station.plant
     lay = model.layout
@@ -249,12 +250,12 @@ class PostureRun:
 
 def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObstacle] | None = None,
                    meshcat=None, record: bool = False, settle: float = 0.3, progress=None,
-                   stop_on_failure: bool = False) -> PostureRun:
+                   stop_on_failure: bool = False, ground_friction: float = 1.0) -> PostureRun:
     """Simulate ``steps`` from the first step's source posture; ``settle`` [s] of hold is
     added after the last step before the final contact set is measured.  ``progress(k,
     step_result)`` is called after each step; ``stop_on_failure`` ends the run after the
     first step that fails (the result then has fewer steps than asked for)."""
-    pd = MakePostureDiagram(variant, steps, obstacles, meshcat)
+    pd = MakePostureDiagram(variant, steps, obstacles, meshcat, ground_friction=ground_friction)
     model, plant = pd.model, pd.station.plant
     context = pd.diagram.CreateDefaultContext()
     pc = plant.GetMyMutableContextFromRoot(context)

@@ -90,13 +90,17 @@ def test_heuristic_is_admissible_on_sampled_states():
     goal = (3.0, 1.8)
     H = heuristic_table(w, PRIMS, w.cell(*goal))
     rng = np.random.default_rng(0)
-    free = np.argwhere(~w.obstacles("balancing"))
-    for k in range(6):
-        y, x = free[rng.integers(len(free))]
-        true = plan_lattice(w, (x * 0.04, y * 0.04, rng.uniform(0, 2 * math.pi)), goal, primitives=PRIMS,
-                            use_heuristic=False)
-        if true.found:
-            assert H[BALANCING, y, x] <= true.cost + 1e-9
+    checked = 0
+    for p, name in ((BALANCING, "balancing"), (PRONE, "prone")):
+        free = np.argwhere(~w.obstacles(name))
+        for k in range(6):
+            y, x = free[rng.integers(len(free))]
+            true = plan_lattice(w, (x * 0.04, y * 0.04, rng.uniform(0, 2 * math.pi)), goal, start_posture=p,
+                                primitives=PRIMS, use_heuristic=False)
+            if true.found:
+                assert H[p, y, x] <= true.cost + 1e-9, (name, x, y)
+                checked += 1
+    assert checked >= 8
 
 
 def test_paths_never_cross_obstacles_and_scenarios_transitions():

@@ -237,7 +237,8 @@ def local_search(occ_p: np.ndarray, posture: int, start: tuple[int, int, int], g
                  packed: PackedPrimitives, resolution: float, bound: float = np.inf, margin_cells: int = 12,
                  window=None, goal_tol: int = 3, goal_free: np.ndarray | None = None):
     """Single-posture lattice A* (no transitions) in a window around ``start`` and ``goal``
-    (or the given ``window`` = (x0, y0, x1, y1)), with the straight-line heuristic and an
+    (or the given ``window`` = (x0, y0, x1, y1)), with the straight-line heuristic (to the
+    edge of the goal square) and an
     optional cost ``bound``; the goal is reached within ``goal_tol`` cells (and, if given, on a
     cell where ``goal_free`` is true: e.g. where a postural transition fits).  Returns (cost, states [(p, x, y, h)], moves, expansions),
     cost ``inf`` if there is no path within the bound."""
@@ -250,7 +251,9 @@ def local_search(occ_p: np.ndarray, posture: int, start: tuple[int, int, int], g
     x1, y1 = min(nx, window[2] + 1), min(ny, window[3] + 1)
     sub = np.ascontiguousarray(occ_p[y0:y1, x0:x1])[None, :, :]  # one layer: this posture only
     ys, xs = np.mgrid[0:sub.shape[1], 0:sub.shape[2]]
-    htab = (np.hypot(xs - (gx - x0), ys - (gy - y0)) * resolution * packed.rate[posture] / 1.0824)[None, :, :]
+    # straight-line time to the goal square (within goal_tol cells): no lattice path is shorter
+    reach = np.maximum(np.hypot(xs - (gx - x0), ys - (gy - y0)) - goal_tol * math.sqrt(2.0), 0.0)
+    htab = (reach * resolution * packed.rate[posture])[None, :, :]
     start_state = ((sy - y0) * sub.shape[2] + (sx - x0)) * N_HEADINGS + sh
     found, expansions, g, parent, how, _ = _search(
         sub, htab, start_state, gx - x0, gy - y0, 0, packed.offset, packed.dx, packed.dy, packed.dh,

@@ -91,3 +91,12 @@ def test_every_bench_help_documents_its_json_keys(name, capsys):
 def test_demo_rejects_a_nonsense_table_height(capsys):
     assert main(["demo", "--table-height", "-1"]) == 2
     assert "--table-height" in capsys.readouterr().err
+
+
+def test_simulate_postures_runs_a_transition_and_routes_through_table_3_3(capsys):
+    assert main(["simulate", "postures", "--through", "four_point_elbow", "prone"]) == 0
+    out = capsys.readouterr().out
+    assert "four_point_elbow -> prone" in out and " ok" in out
+    # a posture without a controller on the way is refused, naming it
+    assert main(["simulate", "postures", "--through", "prone", "three_point_hand_left"]) == 2
+    assert "three_point_hand_left" in capsys.readouterr().err

@@ -121,6 +121,50 @@ def cmd_simulate_balance(args) -> int:
     return 1 if result.fell else 0
 
 
+def cmd_simulate_postures(args) -> int:
+    from .bench import format_table
+    from .demo import under_table_rows
+    from .diagrams.postures import simulate_steps
+    from .diagrams.visualize import start_meshcat, write_static_html
+    from .plant.build import make_plant
+    from .systems.transitions import TransitionLibrary
+
+    names = args.through
+    if len(names) < 2:
+        print("ubot simulate postures: --through needs at least two postures", file=sys.stderr)
+        return 2
+    import networkx as nx
+
+    from .plant.posture_graph import TABLE_3_3
+
+    # a pair that is not an edge of Table 3.3 goes the fastest way through the controlled edges
+    graph = nx.DiGraph()
+    for (a, b), (_, _, seconds, _) in TABLE_3_3.items():
+        graph.add_edge(a, b, time=seconds)
+    route = [names[0]]
+    for a, b in zip(names, names[1:]):
+        try:
+            route += nx.shortest_path(graph, a, b, weight="time")[1:]
+        except (nx.NetworkXNoPath, nx.NodeNotFound):
+            print(f"ubot simulate postures: no controlled transitions lead from {a} to {b} "
+                  f"(the controllers cover Table 3.3's edges between {', '.join(sorted(graph))})", file=sys.stderr)
+            return 2
+    if route != list(names):
+        print("route: " + " -> ".join(route))
+    lib = TransitionLibrary(make_plant(args.variant)[2], args.body_height)
+    steps = [lib.plan(a, b) for a, b in zip(route, route[1:])]
+    meshcat = start_meshcat() if args.html else None
+    run = simulate_steps(args.variant, steps, meshcat=meshcat, record=bool(args.html),
+                         ground_friction=args.friction)
+    print(format_table(["phase", "Table 3.3 [s]", "simulated [s]", "wall [s]", "work / Table 3.3 [J]",
+                        "closest to an obstacle", "check"], under_table_rows(run)))
+    for problem in run.failures():
+        print(problem)
+    if args.html:
+        print(f"wrote {write_static_html(meshcat, args.html)}")
+    return 0 if run.ok else 1
+
+
 def cmd_bench(args) -> int:
     from .bench import run_benchmark
 
@@ -192,6 +236,22 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--no-compensator", action="store_true", help="hold the initial COM set-point")
     b.add_argument("--html", metavar="FILE", help="record to a standalone MeshCat page")
     b.set_defaults(func=cmd_simulate_balance)
+    from .plant.postures import POSTURES as _POSTURES
+
+    t = scen.add_parser("postures", help="postural transitions through Table 3.3's graph (Sec. 3.2.5)",
+                        description="Run the transition controllers through a sequence of postures, each "
+                                    "step an edge of Table 3.3 (e.g. --through prone four_point_elbow prone); "
+                                    "print each step's time beside Table 3.3's and its checks; exit 1 if a "
+                                    "posture is missed or another body touches the floor.")
+    _variant(t)
+    t.add_argument("--through", nargs="+", choices=_POSTURES, metavar="POSTURE",
+                   default=["balancing", "four_point_hand", "prone", "four_point_elbow"],
+                   help="postures to pass through (default: balancing four_point_hand prone four_point_elbow)")
+    t.add_argument("--body-height", type=float, default=None, metavar="H",
+                   help="elbow-stance body height H [m] (Eq. 3.1; default 0.30)")
+    t.add_argument("--friction", type=float, default=1.0, help="floor friction coefficient (default 1.0)")
+    t.add_argument("--html", metavar="FILE", help="record to a standalone MeshCat page")
+    t.set_defaults(func=cmd_simulate_postures)
 
     from .bench import add_bench_parsers
 

@@ -24,9 +24,11 @@ still the hardest edge (Table 3.3's 981 J): the arms' effort limit in transition
 :data:`INTERMITTENT_TORQUE` times the continuous torque.  Phase durations add up to
 Table 3.3's mean times.
 
-Hand-over at contact: the balancer is on while the hands come down (2-point -> 4-point)
-and is switched on once the hand path has brought the centre of mass just ahead of
-the axle (4-point -> 2-point), after which the arms lift.
+Hand-over at contact: going down (2-point -> 4-point) the balancer stays on while the
+arms reach down and its set-point then moves forward, tipping the robot onto its hands
+before the wheels switch to holding; going up (4-point -> 2-point) the balancer is
+switched on once the hand path has brought the centre of mass just past the axle, and
+the arms lift (elbows first: swinging the arms back would drive the hands into the floor).
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ from ..plant.postures import balance_pitch, eq_3_1, head_level, posture, roll_on
 from ..plant.posture_graph import TABLE_3_3
 from ..plant.specs import SIDES
 
-__all__ = ["WHEEL_MODES", "INTERMITTENT_TORQUE", "Phase", "Transition", "TransitionLibrary", "drive_phase", "TRANSITIONS"]
+__all__ = ["WHEEL_MODES", "INTERMITTENT_TORQUE", "Phase", "Transition", "TransitionLibrary", "drive_phase"]
 
 WHEEL_MODES = ("balance", "roll")
 
@@ -52,9 +54,6 @@ WHEEL_MODES = ("balance", "roll")
 #: above it stands); 1.5x is a usual intermittent rating of a planetary gear motor.  The
 #: RMS torque over each transition is reported against the continuous torque.
 INTERMITTENT_TORQUE = 1.5
-
-#: The transitions with controllers: every edge of Table 3.3.
-TRANSITIONS = tuple(TABLE_3_3)
 
 
 @dataclass(frozen=True)
@@ -100,11 +99,6 @@ class Transition:
         row = TABLE_3_3.get((self.source, self.target))
         return None if row is None else row[2]
 
-    @property
-    def final_targets(self) -> np.ndarray:
-        last = self.phases[-1].trajectory
-        return last.value(last.end_time()).ravel()
-
 
 def _smoothstep(s: np.ndarray) -> np.ndarray:
     return s * s * (3.0 - 2.0 * s)
@@ -118,8 +112,9 @@ class TransitionLibrary:
 
     #: Hand height [m] above the floor when the arms have reached down while balancing.
     REACH_CLEARANCE = 0.03
-    #: Hands and elbow wheels are targeted this far [m] into the floor, so that the PD
-    #: presses them on and they take load rather than hover.
+    #: Elbow wheels are targeted this far [m] into the floor, so that the PD presses them on
+    #: and they take load rather than hover.  (Hands are not: pushing a hand into the floor
+    #: levers the body backwards, which tipped the robot over at the hand-over.)
     PRESS = 0.01
     #: Pitch [rad] beyond the centre-of-mass-over-axle pitch at which the balancer takes over.
     HANDOVER_LEAN = math.radians(3.0)

@@ -34,7 +34,8 @@ from ..systems.com_compensator import ComCompensator
 from ..systems.estimation import BalanceEstimator
 from .station import MakeUbotStation, RobotConfig, StationConfig, pd_targets
 
-__all__ = ["BalanceScenario", "BalancingDiagram", "BalanceResult", "MakeBalancingDiagram",
+__all__ = ["BalanceScenario", "BalancingDiagram", "BalanceResult", "MakeBalancingDiagram", "AddBalanceSensing",
+           "ConnectWheelTorques",
            "simulate_balance", "PushSource", "FALL_PITCH"]
 
 #: A pitch error beyond this [rad] from the set-point counts as a fall.
@@ -135,6 +136,36 @@ def _arm_targets(model, plant_context, arm_motion, duration):
     return PiecewisePolynomial.CubicHermite(times, knots, np.zeros_like(knots))
 
 
+def AddBalanceSensing(builder, station, name: str, initial_context, compensator: bool = True):
+    """Add the balancer's sensing to ``builder`` for robot ``name`` of ``station``: the
+    :class:`BalanceEstimator` on its IMU and wheel encoders and the :class:`ComCompensator`
+    on its joint encoders, started from the joint angles in ``initial_context`` (a plant
+    context).  Returns ``(estimator, compensator, initial_joints)``."""
+    sd, model = station.diagram, station.models[name]
+    lay = model.layout
+    names = station.sensors[name].joint_names
+    initial_joints = {n: model.joint_output_angle(initial_context, n) for n in names}
+    estimator = builder.AddNamedSystem("estimator", BalanceEstimator(lay.wheel_radius, lay.wheel_track_half))
+    for port in ("imu_orientation", "imu_angular_velocity", "wheel_encoders"):
+        builder.Connect(sd.GetOutputPort(f"{name}.{port}"), estimator.GetInputPort(port))
+    comp = builder.AddNamedSystem("compensator", ComCompensator(model, names, initial_joints, enabled=compensator))
+    builder.Connect(sd.GetOutputPort(f"{name}.joint_encoders"), comp.GetInputPort("joint_encoders"))
+    return estimator, comp, initial_joints
+
+
+def ConnectWheelTorques(builder, station, name: str, wheel_torque_port) -> None:
+    """Route a ``[tau_left, tau_right]`` output into robot ``name``'s actuation input (the
+    other actuators' feed-forward stays zero)."""
+    plant, model = station.plant, station.models[name]
+    actuators = [plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices(model.instance)]
+    S = np.zeros((len(actuators), 2))
+    S[actuators.index("left_wheel"), 0] = 1.0
+    S[actuators.index("right_wheel"), 1] = 1.0
+    to_actuation = builder.AddNamedSystem("wheel_to_actuation", MatrixGain(S))
+    builder.Connect(wheel_torque_port, to_actuation.get_input_port())
+    builder.Connect(to_actuation.get_output_port(), station.diagram.GetInputPort(f"{name}.actuation"))
+
+
 def MakeBalancingDiagram(scenario: BalanceScenario, meshcat=None) -> BalancingDiagram:
     """Build the balancing diagram for ``scenario`` (see the module docstring).
 
@@ -148,20 +179,12 @@ def MakeBalancingDiagram(scenario: BalanceScenario, meshcat=None) -> BalancingDi
     sd = station.diagram
     model = station.models["ubot"]
     plant = station.plant
-    lay = model.layout
 
     # Initial configuration: the balancing posture (needed for targets and set-points).
     scratch = plant.CreateDefaultContext()
     apply_posture(model, scratch, posture(model, "balancing"))
-    names = station.sensors["ubot"].joint_names
-    initial_joints = {n: model.joint_output_angle(scratch, n) for n in names}
-
-    estimator = builder.AddNamedSystem("estimator", BalanceEstimator(lay.wheel_radius, lay.wheel_track_half))
-    for port in ("imu_orientation", "imu_angular_velocity", "wheel_encoders"):
-        builder.Connect(sd.GetOutputPort(f"ubot.{port}"), estimator.GetInputPort(port))
-    compensator = builder.AddNamedSystem("compensator", ComCompensator(
-        model, names, initial_joints, enabled=scenario.compensator))
-    builder.Connect(sd.GetOutputPort("ubot.joint_encoders"), compensator.GetInputPort("joint_encoders"))
+    estimator, compensator, initial_joints = AddBalanceSensing(builder, station, "ubot", scratch,
+                                                               compensator=scenario.compensator)
 
     tau_max = model.spec.joint("left_wheel").continuous_torque
     if scenario.controller == "lqr":
@@ -185,13 +208,7 @@ def MakeBalancingDiagram(scenario: BalanceScenario, meshcat=None) -> BalancingDi
     command = builder.AddNamedSystem("command", TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, values)))
     builder.Connect(command.get_output_port(), controller.GetInputPort("command"))
 
-    actuators = [plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices(model.instance)]
-    S = np.zeros((len(actuators), 2))
-    S[actuators.index("left_wheel"), 0] = 1.0
-    S[actuators.index("right_wheel"), 1] = 1.0
-    to_actuation = builder.AddNamedSystem("wheel_to_actuation", MatrixGain(S))
-    builder.Connect(controller.GetOutputPort("wheel_torque"), to_actuation.get_input_port())
-    builder.Connect(to_actuation.get_output_port(), sd.GetInputPort("ubot.actuation"))
+    ConnectWheelTorques(builder, station, "ubot", controller.GetOutputPort("wheel_torque"))
 
     targets = builder.AddNamedSystem("arm_targets", TrajectorySource(
         _arm_targets(model, scratch, scenario.arm_motion, scenario.duration), output_derivative_order=1))

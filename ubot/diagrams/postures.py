@@ -24,13 +24,12 @@ from pydrake.geometry import QueryObject
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import LogVectorOutput, MatrixGain
+from pydrake.systems.primitives import LogVectorOutput
 
 from ..plant.postures import apply_posture, posture
-from ..systems.com_compensator import ComCompensator
-from ..systems.estimation import BalanceEstimator
 from ..systems.supervisor import PostureSupervisor
 from ..systems.transitions import INTERMITTENT_TORQUE, Transition
+from .balancing import AddBalanceSensing, ConnectWheelTorques
 from .station import BoxObstacle, MakeUbotStation, RobotConfig, StationConfig
 
 __all__ = ["ContactMonitor", "PostureDiagram", "StepResult", "PostureRun", "MakePostureDiagram",
@@ -120,18 +119,9 @@ def MakePostureDiagram(variant: str, steps: list[Transition], obstacles: list[Bo
                               meshcat)
     builder.AddNamedSystem("station", station.diagram)
     sd, model, plant = station.diagram, station.models["ubot"], station.plant
-    lay = model.layout
-    first = posture(model, steps[0].source)
     scratch = plant.CreateDefaultContext()
-    apply_posture(model, scratch, first)
-    names = station.sensors["ubot"].joint_names
-    initial_joints = {n: model.joint_output_angle(scratch, n) for n in names}
-
-    estimator = builder.AddNamedSystem("estimator", BalanceEstimator(lay.wheel_radius, lay.wheel_track_half))
-    for port in ("imu_orientation", "imu_angular_velocity", "wheel_encoders"):
-        builder.Connect(sd.GetOutputPort(f"ubot.{port}"), estimator.GetInputPort(port))
-    compensator = builder.AddNamedSystem("compensator", ComCompensator(model, names, initial_joints))
-    builder.Connect(sd.GetOutputPort("ubot.joint_encoders"), compensator.GetInputPort("joint_encoders"))
+    apply_posture(model, scratch, posture(model, steps[0].source))
+    estimator, compensator, _ = AddBalanceSensing(builder, station, "ubot", scratch)
     supervisor = builder.AddNamedSystem("supervisor", PostureSupervisor(model, steps))
     builder.Connect(estimator.GetOutputPort("planar_state"), supervisor.GetInputPort("planar_state"))
     builder.Connect(compensator.GetOutputPort("planar_params"), supervisor.GetInputPort("planar_params"))
@@ -139,13 +129,7 @@ def MakePostureDiagram(variant: str, steps: list[Transition], obstacles: list[Bo
     builder.Connect(sd.GetOutputPort("ubot.wheel_encoders"), supervisor.GetInputPort("wheel_encoders"))
     builder.Connect(sd.GetOutputPort("ubot.state"), supervisor.GetInputPort("state"))
 
-    actuators = supervisor.names
-    S = np.zeros((len(actuators), 2))
-    S[actuators.index("left_wheel"), 0] = 1.0
-    S[actuators.index("right_wheel"), 1] = 1.0
-    to_actuation = builder.AddNamedSystem("wheel_to_actuation", MatrixGain(S))
-    builder.Connect(supervisor.GetOutputPort("wheel_torque"), to_actuation.get_input_port())
-    builder.Connect(to_actuation.get_output_port(), sd.GetInputPort("ubot.actuation"))
+    ConnectWheelTorques(builder, station, "ubot", supervisor.GetOutputPort("wheel_torque"))
     builder.Connect(supervisor.GetOutputPort("desired_state"), sd.GetInputPort("ubot.desired_state"))
 
     monitor = builder.AddNamedSystem("contact_monitor", ContactMonitor(

@@ -183,26 +183,83 @@ def test_heaven_and_hell_on_a_three_node_orient_task():
     assert p.actions[V.action(ap.to_state([0.0, 1.0, 0.0]))] == AT_GOAL
 
 
-def test_sawtooth_upper_bound_matches_its_formula():
-    """The compiled sawtooth against the formula written out: min(c.b, min_i c.b + phi_i (v_i - c.b_i))."""
+def test_upper_bound_matches_its_formula():
+    """The compiled bound against the formula written out:
+    min(max_a f_a.b, c.b, min_i c.b + phi_i (v_i - c.b_i))."""
     from ubot.belief.hsvi import HSVI
 
     rng = np.random.default_rng(3)
     p = read_pomdp(TIGER)
     h = HSVI(p)
+    c, f = h.upper.corner, h.upper.fib
+    assert np.allclose(c, f.max(axis=0))
     pts = rng.dirichlet(np.ones(p.n_states), size=6)
     pts[0] = [1.0, 0.0]  # a point with partial support
     for b in pts:
-        h._add_point(b, float(b @ h.corner) - rng.uniform(0, 5))
+        h.upper.add(b, float(b @ c) - rng.uniform(0, 15))
     B = rng.dirichlet(np.ones(p.n_states), size=20)
     B[0] = [0.0, 1.0]
     expect = []
     for b in B:
-        cb = b @ h.corner
-        best = cb
-        for bi, vi in zip(h.points, h.point_values):
+        cb = b @ c
+        best = min(cb, max(f @ b))
+        for bi, vi in zip(h.upper.points, h.upper.point_values):
             supp = bi > 0
             phi = np.min(b[supp] / bi[supp])
-            best = min(best, cb + phi * (vi - bi @ h.corner))
+            best = min(best, cb + phi * (vi - bi @ c))
         expect.append(best)
-    assert np.allclose(h.upper_values(B), expect)
+    got = h.upper_values(B)
+    assert np.allclose(got, expect)
+    # both parts matter on these draws: some beliefs are bound by the FIB, some by a point
+    fib_only = np.array([max(f @ b) for b in B])
+    assert np.any(got < fib_only - 1e-6) and np.any(np.isclose(got, fib_only))
+
+
+@pytest.fixture(scope="module")
+def arcube_orient():
+    from ubot.belief.arcube import ARCube, compile_arcube_set
+    from ubot.belief.tasks import faces_mask
+
+    model = compile_arcube_set([ARCube("cube", tuple(range(6)))])
+    return model, atg_pomdp(model, orient(model, faces_mask(model, top=4, front=0)))
+
+
+def test_hsvi_bounds_bracket_simulated_returns_on_the_arcube(arcube_orient):
+    """Sec. 5.3.4's ORIENT task: whatever policy is simulated, its mean return may not beat
+    the upper bound, and the lower bound's own greedy policy earns at least the lower bound
+    (each within three standard errors of 2,000 runs)."""
+    from ubot.belief.belief import observation_update, uniform_prior
+    from ubot.belief.hsvi import HSVI
+    from ubot.belief.sim import AtgSimulator
+
+    model, ap = arcube_orient
+    p = ap.pomdp
+    rng = np.random.default_rng(0)
+    b = ap.to_state(observation_update(model, uniform_prior(model), AtgSimulator(model, 0, 5, rng).observe()))
+    h = HSVI(p, ap.initial)
+    r = h.solve(b, time_budget=1.0, target_gap=0.02)
+    assert r.lower <= r.upper and r.relative_gap < 0.1
+    start = POMDP(p.states, p.actions, p.observations, p.T, p.O, p.R, p.discount, b)
+    tail = float(-p.R.min()) * p.discount**150 / (1 - p.discount)  # what 150 steps leave out
+    own = evaluate_policy(start, h.lower.action, runs=2000, steps=150, seed=2)
+    assert own.mean >= r.lower - 3 * own.stderr - tail
+    assert own.mean <= r.upper + 3 * own.stderr
+    pbvi = PBVI(p, 10, 7, initial=ap.initial).solve(b)
+    other = evaluate_policy(start, pbvi.action, runs=2000, steps=150, seed=3)
+    assert other.mean <= r.upper + 3 * other.stderr
+
+
+def test_hsvi_upper_bound_never_drops_below_a_later_lower_bound(arcube_orient):
+    """Validity of both bounds over a run: each snapshot's upper bound stays above the lower
+    bound reached much later, and the gap closes monotonically."""
+    from ubot.belief.hsvi import HSVI
+
+    model, ap = arcube_orient
+    h = HSVI(ap.pomdp, ap.initial)
+    uppers, gaps = [], []
+    for _ in range(4):
+        r = h.solve(ap.pomdp.b0, time_budget=0.4, target_gap=0.001)
+        uppers.append(r.upper)
+        gaps.append(r.gap)
+    assert all(u >= r.lower - 1e-9 for u in uppers)
+    assert all(g2 <= g1 + 1e-9 for g1, g2 in zip(gaps, gaps[1:])) and gaps[-1] < gaps[0]

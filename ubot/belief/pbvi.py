@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .abp import Decision
 from .pomdp import POMDP, belief_update
@@ -42,17 +43,34 @@ class AlphaVectors:
         return int(self.actions[int(np.argmax(self.vectors @ b))])
 
     def pruned(self) -> "AlphaVectors":
-        """Drop duplicates and vectors pointwise dominated by another."""
-        V, acts = self.vectors, self.actions
-        _, idx = np.unique(np.round(V, 12), axis=0, return_index=True)
-        V, acts = V[np.sort(idx)], acts[np.sort(idx)]
-        keep = np.ones(len(V), dtype=bool)
-        for i in range(len(V)):
-            others = keep.copy()
-            others[i] = False
-            if others.any() and np.any(np.all(V[others] >= V[i], axis=1)):
+        """Drop duplicates and vectors pointwise dominated by another (compiled)."""
+        V = np.ascontiguousarray(self.vectors, dtype=float)
+        keep = _undominated(V)
+        return AlphaVectors(V[keep], self.actions[keep])
+
+
+@njit(cache=True)
+def _undominated(V):
+    """``keep[i]`` unless some kept ``V[j] >= V[i]`` everywhere (of equal vectors the first is
+    kept); each comparison stops at the first entry that refutes it."""
+    k, S = V.shape
+    keep = np.ones(k, dtype=np.bool_)
+    for i in range(k):
+        for j in range(k):
+            if j == i or not keep[j]:
+                continue
+            dominates, equal = True, True
+            for s in range(S):
+                d = V[j, s] - V[i, s]
+                if d < -1e-12:
+                    dominates = False
+                    break
+                if d > 1e-12:
+                    equal = False
+            if dominates and (not equal or j < i):
                 keep[i] = False
-        return AlphaVectors(V[keep], acts[keep])
+                break
+    return keep
 
 
 def lower_bound_vector(p: POMDP) -> np.ndarray:

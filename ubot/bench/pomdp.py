@@ -6,7 +6,9 @@ the mean discounted reward +- standard error over ``--runs`` simulated runs of
 ``--steps`` steps from the start distribution.  ARcube: ORIENT tasks ('4' on top, '0' in
 front) on one cube (48 aspect nodes + heaven/hell, 10 actions + at_goal), online: success
 rate, actions to goal and planning time per action (PBVI at 10 belief points and horizon
-7, against the thesis's ~55 s), and the HSVI bound gap from the first belief after 2 s.
+7, against the thesis's ~55 s); and, for ``--first-beliefs`` episodes, the time a fresh HSVI
+takes to bring the relative bound gap at the episode's first belief (after the robot's
+first look) under 1% within a 2 s budget, plus the gap from the uniform prior after 2 s.
 Goals: Tiger within 0.1% of 19.37; Hallway within 5% of ~1.0; ARcube PBVI under 0.5 s per
 action, HSVI gap under 1% in 2 s.
 """
@@ -49,9 +51,15 @@ KEYS = {
     "arcube_hsvi_success": "ARcube ORIENT: HSVI success rate",
     "arcube_hsvi_actions": "ARcube ORIENT: HSVI mean actions to the goal",
     "arcube_hsvi_plan_s": "ARcube ORIENT: HSVI median planning time per action [s]",
-    "arcube_hsvi_gap_2s": "ARcube ORIENT: HSVI relative bound gap at the first belief after 2 s",
-    "arcube_hsvi_lower_2s": "ARcube ORIENT: HSVI lower bound at the first belief after 2 s",
-    "arcube_hsvi_upper_2s": "ARcube ORIENT: HSVI upper bound at the first belief after 2 s",
+    "arcube_hsvi_time_to_1pct_median": "ARcube ORIENT: median time for a fresh HSVI to bring the relative bound gap "
+                                       "at an episode's first belief (after the first look) under 1% [s]",
+    "arcube_hsvi_time_to_1pct_max": "ARcube ORIENT: ... the slowest of those first beliefs [s] (2 s = not reached)",
+    "arcube_hsvi_reached_1pct": "ARcube ORIENT: fraction of those first beliefs brought under 1% within 2 s",
+    "arcube_hsvi_gap_2s": "ARcube ORIENT: the largest relative gap left at those first beliefs (2 s budget)",
+    "arcube_hsvi_lower_2s": "ARcube ORIENT: HSVI lower bound at the first episode's first belief",
+    "arcube_hsvi_upper_2s": "ARcube ORIENT: HSVI upper bound at the first episode's first belief",
+    "arcube_hsvi_prior_gap_2s": "ARcube ORIENT: HSVI relative gap after 2 s from the uniform prior (before any look)",
+    "first_beliefs": "ARcube ORIENT: first beliefs the time-to-1% figures are taken over",
     "door_pbvi_s": "Sec. 6.5 door map: PBVI (10 points, horizon 7) decision time at the start [s]",
     "door_pbvi_right": "1 if PBVI's first action is the right one (go and look at the door)",
     "door_hsvi_s": "Sec. 6.5 door map: HSVI decision time at the start [s]",
@@ -70,6 +78,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--steps", type=int, default=251, help="steps per run (default 251)")
     parser.add_argument("--hallway-budget", type=float, default=30.0, help="HSVI time on Hallway [s] (default 30)")
     parser.add_argument("--episodes", type=int, default=20, help="ARcube ORIENT episodes per solver (default 20)")
+    parser.add_argument("--first-beliefs", type=int, default=8,
+                        help="ARcube first beliefs for HSVI's time to a 1%% gap (default 8)")
     parser.add_argument("--shared", default=None, help="folder with Tiger.pomdp and Hallway.pomdp "
                                                        "(default: ../shared/pomdp beside the checkout, or $UBOT_SHARED/pomdp)")
 
@@ -91,8 +101,8 @@ def run(args) -> BenchResult:
     from ..belief.sim import AtgSimulator, orient_episode
     from ..belief.tasks import faces_mask, orient
 
-    if args.runs < 2 or args.steps < 1 or args.episodes < 1:
-        raise ValueError("--runs must be >= 2, --steps and --episodes >= 1")
+    if args.runs < 2 or args.steps < 1 or args.episodes < 1 or args.first_beliefs < 1:
+        raise ValueError("--runs must be >= 2, --steps, --episodes and --first-beliefs >= 1")
     folder = _shared(args)
     figures = {"runs": float(args.runs), "tiger_optimum": 19.3714}
     rows = []
@@ -154,12 +164,25 @@ def run(args) -> BenchResult:
         figures[f"arcube_{name}_plan_s"] = float(np.median([t for o in outs for t in o["planning_times"]]))
         bar.update()
     figures["arcube_pbvi_speedup_vs_thesis"] = 55.0 / figures["arcube_pbvi_plan_s"]
-    rng = np.random.default_rng(0)
-    sim = AtgSimulator(model, 0, int(rng.integers(48)), rng)
-    b = ap.to_state(observation_update(model, uniform_prior(model), sim.observe()))
-    r = HSVI(ap.pomdp, ap.initial, pbvi_seed=ARCUBE_SEED).solve(b, 2.0, 0.01)
-    figures["arcube_hsvi_gap_2s"] = r.gap / max(abs(r.lower), abs(r.upper))
-    figures["arcube_hsvi_lower_2s"], figures["arcube_hsvi_upper_2s"] = r.lower, r.upper
+    # the 2 s goal: a fresh solver from each episode's first belief, stopping at a 1% gap
+    times, gaps = [], []
+    for e in range(args.first_beliefs):
+        rng = np.random.default_rng(e)
+        sim = AtgSimulator(model, 0, int(rng.integers(48)), rng)
+        b = ap.to_state(observation_update(model, uniform_prior(model), sim.observe()))
+        r = HSVI(ap.pomdp, ap.initial, pbvi_seed=ARCUBE_SEED).solve(b, 2.0, 0.01)
+        times.append(r.time)
+        gaps.append(r.relative_gap)
+        if e == 0:
+            figures["arcube_hsvi_lower_2s"], figures["arcube_hsvi_upper_2s"] = r.lower, r.upper
+    r = HSVI(ap.pomdp, ap.initial, pbvi_seed=ARCUBE_SEED).solve(ap.pomdp.b0, 2.0, 0.01)
+    figures.update(arcube_hsvi_time_to_1pct_median=float(np.median(times)), arcube_hsvi_time_to_1pct_max=max(times),
+                   arcube_hsvi_reached_1pct=float(np.mean(np.array(gaps) <= 0.01)), arcube_hsvi_gap_2s=max(gaps),
+                   arcube_hsvi_prior_gap_2s=r.relative_gap, first_beliefs=float(args.first_beliefs))
+    gap_rows = [["ARcube ORIENT", "HSVI", figures["arcube_hsvi_time_to_1pct_median"],
+                 f"to a 1% gap (median of {args.first_beliefs}; slowest {max(times):.2f} s)",
+                 f"largest gap left {100 * max(gaps):.3g}%", "-"],
+                ["ARcube ORIENT", "HSVI", r.time, "from the uniform prior", f"gap {100 * r.relative_gap:.3g}%", "-"]]
     bar.update()
     from ..navigation.env_atg import compile_environment, s3_door_map, start_belief
 
@@ -181,12 +204,16 @@ def run(args) -> BenchResult:
         rows.append(["ARcube ORIENT", name.upper(), figures[f"arcube_{name}_plan_s"], "per action",
                      f"success {100 * figures[f'arcube_{name}_success']:.0f}%, "
                      f"{figures[f'arcube_{name}_actions']:.1f} actions", "-"])
+    rows += gap_rows
     notes = [f"Tiger: PBVI {figures['tiger_pbvi_value']:.4f}, HSVI lower {figures['tiger_hsvi_lower']:.4f} "
              f"(optimum 19.3714; goal within 0.1%)",
              f"Hallway: HSVI {figures['hallway_hsvi_reward_mean']:.3f} +- {figures['hallway_hsvi_reward_se']:.3f}, "
              f"PBVI {figures['hallway_pbvi_reward_mean']:.3f} (goal within 5% of ~1.0)",
              f"ARcube: PBVI {figures['arcube_pbvi_plan_s'] * 1e3:.0f} ms per action "
-             f"({figures['arcube_pbvi_speedup_vs_thesis']:.0f}x the thesis's 55 s; goal < 0.5 s); HSVI gap after 2 s "
-             f"{100 * figures['arcube_hsvi_gap_2s']:.1f}% (goal < 1%)"]
+             f"({figures['arcube_pbvi_speedup_vs_thesis']:.0f}x the thesis's 55 s; goal < 0.5 s); HSVI under a 1% gap "
+             f"at {100 * figures['arcube_hsvi_reached_1pct']:.0f}% of {args.first_beliefs} first beliefs within 2 s "
+             f"(median {figures['arcube_hsvi_time_to_1pct_median']:.2f} s, slowest "
+             f"{figures['arcube_hsvi_time_to_1pct_max']:.2f} s; goal < 1% in < 2 s); from the uniform prior "
+             f"{100 * figures['arcube_hsvi_prior_gap_2s']:.2f}% after 2 s"]
     return BenchResult(["problem", "solver", "time [s]", "points / bounds", "value", "discounted reward"],
                        rows, figures, notes)

@@ -1,0 +1,218 @@
+"""Value-function bounds for point-based POMDP solvers (used by :mod:`ubot.belief.hsvi`).
+
+* :class:`UpperBound`: ``V(b) <= min(max_a f_a . b,  min_i c . b + phi_i(b) (v_i - c . b_i))``,
+  the fast informed bound's vectors ``f_a`` (Hauskrecht 2000) and the sawtooth over stored
+  belief/value points (b_i, v_i) with the FIB's corners ``c_s = max_a f_a(s)`` as its base,
+  ``phi_i(b) = min_{s: b_i(s) > 0} b(s) / b_i(s)`` (Smith & Simmons 2005).  Each is an upper
+  bound, so their minimum is.
+* :class:`LowerBound`: alpha-vectors ``V(b) >= max_k alpha_k . b``, each the value of a
+  conditional plan, with the first action of that plan.
+
+Both grow in place (capacity doubling) since a solver adds one point or vector per backup.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .pbvi import AlphaVectors, _undominated
+from .pomdp import POMDP
+
+__all__ = ["UpperBound", "LowerBound", "fast_informed_bound", "blind_policy_vectors"]
+
+
+def fast_informed_bound(p: POMDP, tol: float = 1e-6, max_iter: int = 10_000) -> np.ndarray:
+    """``Q(a, s)`` of the FIB: ``R + gamma sum_z max_a' sum_s' T O Q(a', s')``, iterated from
+    ``max R / (1 - gamma)``; ``max_a Q[a] . b`` bounds ``V(b)`` from above."""
+    TO = p.T[:, :, :, None] * p.O[:, None, :, :]  # (A, S, S', Z)
+    Q = np.tile((p.R.max() / (1 - p.discount)), (p.n_actions, p.n_states))
+    for _ in range(max_iter):
+        inner = np.einsum("astz,bt->aszb", TO, Q, optimize=True).max(axis=3).sum(axis=2)
+        new = p.R + p.discount * inner
+        if np.max(np.abs(new - Q)) < tol:
+            return new
+        Q = new
+    return Q
+
+
+def blind_policy_vectors(p: POMDP) -> AlphaVectors:
+    """``alpha_a = (I - gamma T_a)^-1 R_a``: the value of always doing a (a lower bound)."""
+    S = p.n_states
+    V = np.array([np.linalg.solve(np.eye(S) - p.discount * p.T[a], p.R[a]) for a in range(p.n_actions)])
+    return AlphaVectors(V, np.arange(p.n_actions))
+
+
+@njit(cache=True)
+def _sawtooth_correction(B, idx, val, drop, order, start):
+    """``min(start_r, min_i phi_i drop_i)`` per row b of B, ``phi_i = min_{s in supp b_i} b(s) / b_i(s)``
+    (``idx``/``val``: each point's support, padded with an index past the last state;
+    ``start <= 0``: the correction another bound already achieves).
+
+    A point can lower the bound by at most its ``drop_i`` (phi <= 1), and scanning its
+    support only shrinks phi, so points that cannot beat the best so far are skipped or
+    left early; ``order`` lists the points by increasing ``drop`` (the most promising first),
+    so once ``drop`` reaches the best correction so far the scan ends.  Each support is
+    stored by decreasing ``b_i(s)``, where the ratio is most likely to be small."""
+    n, S = B.shape
+    out = np.zeros(n)
+    for r in range(n):
+        best = start[r]
+        for k in range(order.shape[0]):
+            i = order[k]
+            d = drop[i]
+            if d >= best:
+                break
+            phi = 1.0
+            for j in range(idx.shape[1]):
+                s = idx[i, j]
+                if s >= S:
+                    break
+                ratio = B[r, s] / val[i, j]
+                if ratio < phi:
+                    phi = ratio
+                    if phi * d >= best:
+                        break
+            if phi * d < best:
+                best = phi * d
+        out[r] = best
+    return out
+
+
+class UpperBound:
+    """The FIB's vectors and sawtooth points; see the module docstring."""
+
+    def __init__(self, fib: np.ndarray):
+        self.fib = np.ascontiguousarray(fib, dtype=float)  # (A, S)
+        self.corner = self.fib.max(axis=0)  # (S,)
+        S = self.fib.shape[1]
+        self._n = 0
+        self._b = np.zeros((16, S))
+        self._v = np.zeros(16)
+        self._drop = np.zeros(16)
+        self._idx = np.full((16, 1), S, dtype=np.int64)
+        self._val = np.ones((16, 1))
+        self._order = np.zeros(0, dtype=np.int64)
+
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def points(self) -> np.ndarray:
+        return self._b[:self._n]
+
+    @property
+    def point_values(self) -> np.ndarray:
+        return self._v[:self._n]
+
+    def fib_values(self, B: np.ndarray) -> np.ndarray:
+        return np.max(np.atleast_2d(B) @ self.fib.T, axis=1)
+
+    def values(self, B: np.ndarray, order: np.ndarray | None = None) -> np.ndarray:
+        """The bound at each row of B (``order``: the points to use, by increasing drop)."""
+        B = np.ascontiguousarray(np.atleast_2d(B), dtype=float)
+        fib = self.fib_values(B)
+        order = self._order if order is None else order
+        if len(order) == 0:
+            return fib
+        cb = B @ self.corner
+        return cb + _sawtooth_correction(B, self._idx, self._val, self._drop, order, fib - cb)
+
+    def value(self, b: np.ndarray) -> float:
+        return float(self.values(b[None, :])[0])
+
+    def add(self, b: np.ndarray, v: float) -> None:
+        """Store the point (b, v): ``v`` must bound ``V(b)`` from above."""
+        S = len(self.corner)
+        if self._n == len(self._b):
+            self._grow(2 * len(self._b), self._idx.shape[1])
+        nz = np.nonzero(b > 0)[0]
+        nz = nz[np.argsort(-b[nz], kind="stable")]
+        if len(nz) > self._idx.shape[1]:
+            self._grow(len(self._b), len(nz))
+        i = self._n
+        self._b[i], self._v[i] = b, v
+        self._drop[i] = v - b @ self.corner
+        self._idx[i], self._val[i] = S, 1.0
+        self._idx[i, :len(nz)], self._val[i, :len(nz)] = nz, b[nz]
+        pos = np.searchsorted(self._drop[self._order], self._drop[i], side="right")
+        self._order = np.insert(self._order, pos, i)
+        self._n += 1
+
+    def _grow(self, rows: int, width: int) -> None:
+        S = len(self.corner)
+        n = self._n
+        b, v, d = np.zeros((rows, S)), np.zeros(rows), np.zeros(rows)
+        idx, val = np.full((rows, width), S, dtype=np.int64), np.ones((rows, width))
+        b[:n], v[:n], d[:n] = self._b[:n], self._v[:n], self._drop[:n]
+        w = self._idx.shape[1]
+        idx[:n, :w], val[:n, :w] = self._idx[:n], self._val[:n]
+        self._b, self._v, self._drop, self._idx, self._val = b, v, d, idx, val
+
+    def prune(self) -> int:
+        """Drop points the others already bound at least as tightly; returns how many."""
+        n = self._n
+        keep = np.ones(n, bool)
+        for i in np.argsort(-self._drop[:n]):  # the weakest points first
+            keep[i] = False
+            others = self._order[keep[self._order]]
+            if len(others) == 0 or self.values(self._b[i][None, :], others)[0] > self._v[i] + 1e-12:
+                keep[i] = True
+        dropped = int(n - keep.sum())
+        if dropped:
+            k = np.nonzero(keep)[0]
+            m = len(k)
+            self._b[:m], self._v[:m], self._drop[:m] = self._b[k], self._v[k], self._drop[k]
+            self._idx[:m], self._val[:m] = self._idx[k], self._val[k]
+            self._n = m
+            self._order = np.argsort(self._drop[:m], kind="stable")
+        return dropped
+
+
+class LowerBound:
+    """Alpha-vectors with their actions, grown in place."""
+
+    def __init__(self, V: AlphaVectors):
+        V = V.pruned()
+        self._n = len(V.vectors)
+        cap = max(16, 2 * self._n)
+        self._V = np.zeros((cap, V.vectors.shape[1]))
+        self._a = np.zeros(cap, dtype=np.int64)
+        self._V[:self._n], self._a[:self._n] = V.vectors, V.actions
+
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def vectors(self) -> AlphaVectors:
+        return AlphaVectors(self._V[:self._n], self._a[:self._n])
+
+    def values(self, B: np.ndarray) -> np.ndarray:
+        return np.max(np.atleast_2d(B) @ self._V[:self._n].T, axis=1)
+
+    def value(self, b: np.ndarray) -> float:
+        return float(np.max(self._V[:self._n] @ b))
+
+    def add(self, alpha: np.ndarray, action: int) -> None:
+        if self._n == len(self._V):
+            V, a = np.zeros((2 * self._n, self._V.shape[1])), np.zeros(2 * self._n, dtype=np.int64)
+            V[:self._n], a[:self._n] = self._V, self._a
+            self._V, self._a = V, a
+        self._V[self._n], self._a[self._n] = alpha, action
+        self._n += 1
+
+    def prune(self, witnesses: np.ndarray | None = None) -> int:
+        """Drop pointwise-dominated vectors and, given ``witnesses`` (beliefs, n x S), vectors
+        that are best at none of them (as SARSOP does: the bound stays valid, and only the
+        vectors that matter where the search has been are kept).  Returns how many went."""
+        V = self._V[:self._n]
+        keep = _undominated(np.ascontiguousarray(V))
+        if witnesses is not None and len(witnesses):
+            best = np.zeros(self._n, bool)
+            best[np.unique(np.argmax(witnesses @ V.T, axis=1))] = True
+            keep &= best
+        k = np.nonzero(keep)[0]
+        dropped = self._n - len(k)
+        self._V[:len(k)], self._a[:len(k)] = V[k], self._a[k]
+        self._n = len(k)
+        return dropped

@@ -147,21 +147,31 @@ class HSVI:
         self._lower.prune(witnesses)
 
     # ------------------------------------------------------------ search
-    def _explore(self, b: np.ndarray, eps: float, t: int, deadline: float | None, target: float) -> None:
+    def _explore(self, b: np.ndarray, eps: float, t: int, deadline: float | None, target: float,
+                 gap: float | None = None) -> None:
         """One trial below ``b`` at depth ``t``; ``target``: the gap at ``b`` that would bring
-        its parent to the parent's target."""
+        its parent to the parent's target (``gap``: b's gap, if the parent has it)."""
         gamma = self.p.discount
         if t >= self.max_depth or (deadline and time.perf_counter() > deadline):
             return
         floor = eps * gamma ** (-t)  # HSVI's test: stop once the gap is under eps gamma^-t
-        if self.upper.value(b) - self._lower.value(b) <= max(target, floor):
+        if gap is None:
+            gap = self.upper.value(b) - self._lower.value(b)
+        if gap <= max(target, floor):
             return
         pz, post = self._successors(b)
         ub = self._posterior_upper(pz, post)
         q = self._q_upper(b, pz, ub)
         a = int(np.argmax(q))
         live = pz[a] > 1e-12
-        gaps = ub[a] - self._lower.values(post[a])  # with the values b's own backup uses
+        # the chosen action's posteriors all get the full bound, as each would give itself: a
+        # child picked for a gap it does not have would stop at once, and the trial repeat
+        ub_a = ub[a]
+        rare = live & (pz[a] < self.sawtooth_min_prob)
+        if rare.any():
+            ub_a[rare] = self.upper.values(post[a, rare])
+            q[a] = min(q[a], float(self.p.R[a] @ b + gamma * (pz[a, live] @ ub_a[live])))
+        gaps = ub_a - self._lower.values(post[a])
         excess = np.where(live, pz[a] * (gaps - floor / gamma), -np.inf)
         z = int(np.argmax(excess))
         if np.isfinite(excess[z]):
@@ -170,9 +180,9 @@ class HSVI:
                 # b reaches its target once gamma sum_z p(z) gap_z does: the share left to z
                 rest = float(pz[a, live] @ gaps[live]) - pz[a, z] * gaps[z]
                 child = (max(target, floor) / gamma - rest) / pz[a, z]
-            self._explore(post[a, z], eps, t + 1, deadline, child)
-            # only the explored action's successors changed: refresh its Q, keep the others
-            ub_a = self._posterior_upper(pz[a], post[a])
+            self._explore(post[a, z], eps, t + 1, deadline, child, float(gaps[z]))
+            # z's subtree changed; its siblings' values are stale but still upper bounds
+            ub_a[z] = self.upper.value(post[a, z])
             q[a] = min(q[a], float(self.p.R[a] @ b + gamma * (pz[a, live] @ ub_a[live])))
         self._update(b, q)
 

@@ -112,20 +112,34 @@ class HSVI:
             post = np.where(pz[..., None] > 0, joint / pz[..., None], 0.0)
         return pz, post
 
-    def _posterior_upper(self, pz: np.ndarray, post: np.ndarray) -> np.ndarray:
-        """Upper bounds on V at the posteriors (any leading shape).  Observations with
-        p(z | b, a) < ``sawtooth_min_prob`` use the FIB alone (looser, still an upper bound)."""
-        S = self.p.n_states
-        flat_p, flat_post = pz.ravel(), post.reshape(-1, S)
-        ub = self.upper.fib_values(flat_post)
-        big = flat_p >= self.sawtooth_min_prob
-        if big.any():
-            ub[big] = self.upper.values(flat_post[big])
-        return ub.reshape(pz.shape)
+    def _upper_q(self, b: np.ndarray, pz: np.ndarray, post: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Upper bounds on Q(b, a) (A,) and on V at the posteriors (A, Z):
+        ``Q(b, a) <= R_a . b + gamma sum_z p(z | b, a) U(b_az)``.
 
-    def _q_upper(self, b: np.ndarray, pz: np.ndarray, ub: np.ndarray) -> np.ndarray:
-        """``Q(b, a) <= R_a . b + gamma sum_z p(z | b, a) U(b_az)`` for every action a."""
-        return self.p.R @ b + self.p.discount * np.sum(np.where(pz > 1e-12, pz * ub, 0.0), axis=1)
+        Lazily: every action first gets the FIB at its posteriors; then, best first, actions
+        get the full bound at the posteriors with ``p(z | b, a) >= sawtooth_min_prob`` until
+        the next action's FIB value cannot beat the best refined one.  Every entry stays an
+        upper bound and the maximum is that of refining them all."""
+        S = self.p.n_states
+        ub = self.upper.fib_values(post.reshape(-1, S)).reshape(pz.shape)
+        q = self._q(b, pz, ub)
+        best = -np.inf
+        for a in np.argsort(-q):
+            if q[a] <= best:
+                break
+            big = pz[a] >= self.sawtooth_min_prob
+            if big.any():
+                ub[a, big] = self.upper.values(post[a, big])
+                q[a] = self._q(b, pz, ub, a)
+            best = max(best, q[a])
+        return q, ub
+
+    def _q(self, b: np.ndarray, pz: np.ndarray, ub: np.ndarray, a: int | None = None):
+        """``R_a . b + gamma sum_z p(z | b, a) ub[a, z]`` for one action or all."""
+        if a is None:
+            return self.p.R @ b + self.p.discount * np.sum(np.where(pz > 1e-12, pz * ub, 0.0), axis=1)
+        live = pz[a] > 1e-12
+        return float(self.p.R[a] @ b + self.p.discount * (pz[a, live] @ ub[a, live]))
 
     def _update(self, b, q_upper: np.ndarray) -> None:
         """Back both bounds up at ``b``; ``q_upper`` holds upper bounds on Q(b, .) (stale
@@ -160,8 +174,7 @@ class HSVI:
         if gap <= max(target, floor):
             return
         pz, post = self._successors(b)
-        ub = self._posterior_upper(pz, post)
-        q = self._q_upper(b, pz, ub)
+        q, ub = self._upper_q(b, pz, post)
         a = int(np.argmax(q))
         live = pz[a] > 1e-12
         # the chosen action's posteriors all get the full bound, as each would give itself: a
@@ -170,7 +183,7 @@ class HSVI:
         rare = live & (pz[a] < self.sawtooth_min_prob)
         if rare.any():
             ub_a[rare] = self.upper.values(post[a, rare])
-            q[a] = min(q[a], float(self.p.R[a] @ b + gamma * (pz[a, live] @ ub_a[live])))
+            q[a] = min(q[a], self._q(b, pz, ub, a))
         gaps = ub_a - self._lower.values(post[a])
         excess = np.where(live, pz[a] * (gaps - floor / gamma), -np.inf)
         z = int(np.argmax(excess))
@@ -183,7 +196,7 @@ class HSVI:
             self._explore(post[a, z], eps, t + 1, deadline, child, float(gaps[z]))
             # z's subtree changed; its siblings' values are stale but still upper bounds
             ub_a[z] = self.upper.value(post[a, z])
-            q[a] = min(q[a], float(self.p.R[a] @ b + gamma * (pz[a, live] @ ub_a[live])))
+            q[a] = min(q[a], self._q(b, pz, ub, a))
         self._update(b, q)
 
     def solve(self, b0: np.ndarray | None = None, time_budget: float = 2.0, target_gap: float = 0.01,

@@ -78,8 +78,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--steps", type=int, default=251, help="steps per run (default 251)")
     parser.add_argument("--hallway-budget", type=float, default=30.0, help="HSVI time on Hallway [s] (default 30)")
     parser.add_argument("--episodes", type=int, default=20, help="ARcube ORIENT episodes per solver (default 20)")
-    parser.add_argument("--first-beliefs", type=int, default=8,
-                        help="ARcube first beliefs for HSVI's time to a 1%% gap (default 8)")
+    parser.add_argument("--first-beliefs", type=int, default=24,
+                        help="ARcube first beliefs for HSVI's time to a 1%% gap (default 24)")
     parser.add_argument("--shared", default=None, help="folder with Tiger.pomdp and Hallway.pomdp "
                                                        "(default: ../shared/pomdp beside the checkout, or $UBOT_SHARED/pomdp)")
 

@@ -58,7 +58,9 @@ KEYS = {
     "arcube_hsvi_gap_2s": "ARcube ORIENT: the largest relative gap left at those first beliefs (2 s budget)",
     "arcube_hsvi_lower_2s": "ARcube ORIENT: HSVI lower bound at the first episode's first belief",
     "arcube_hsvi_upper_2s": "ARcube ORIENT: HSVI upper bound at the first episode's first belief",
-    "arcube_hsvi_prior_gap_2s": "ARcube ORIENT: HSVI relative gap after 2 s from the uniform prior (before any look)",
+    "arcube_hsvi_prior_gap_2s": "ARcube ORIENT: HSVI relative gap from the uniform prior (before any look), "
+                                "stopping at 1% or 2 s",
+    "arcube_hsvi_prior_time_s": "ARcube ORIENT: ... the time that took [s]",
     "first_beliefs": "ARcube ORIENT: first beliefs the time-to-1% figures are taken over",
     "door_pbvi_s": "Sec. 6.5 door map: PBVI (10 points, horizon 7) decision time at the start [s]",
     "door_pbvi_right": "1 if PBVI's first action is the right one (go and look at the door)",
@@ -91,65 +93,105 @@ def _shared(args) -> Path:
 
 
 def run(args) -> BenchResult:
-    from ..belief.arcube import ARCube, compile_arcube_set
-    from ..belief.atg_pomdp import atg_pomdp
-    from ..belief.belief import observation_update, uniform_prior
-    from ..belief.hsvi import HSVI, HsviPlanner
-    from ..belief.pbvi import PBVI, PbviPlanner
-    from ..belief.pomdp import evaluate_policy
-    from ..belief.pomdp_file import read_pomdp
-    from ..belief.sim import AtgSimulator, orient_episode
-    from ..belief.tasks import faces_mask, orient
+    import gc
 
     if args.runs < 2 or args.steps < 1 or args.episodes < 1 or args.first_beliefs < 1:
         raise ValueError("--runs must be >= 2, --steps, --episodes and --first-beliefs >= 1")
     folder = _shared(args)
     figures = {"runs": float(args.runs), "tiger_optimum": 19.3714}
-    rows = []
+    rows: list = []
     bar = tqdm(total=8, desc="bench pomdp", leave=False)
+    # one problem at a time: each one's solvers are released (and collected) before the
+    # next is timed; a 30 s Hallway solver left alive slowed the ARcube figures by ~15%
+    for section in (_tiger, _hallway, _arcube, _door):
+        rows += section(args, folder, figures, bar)
+        gc.collect()
+    bar.close()
+    notes = [f"Tiger: PBVI {figures['tiger_pbvi_value']:.4f}, HSVI lower {figures['tiger_hsvi_lower']:.4f} "
+             f"(optimum 19.3714; goal within 0.1%)",
+             f"Hallway: HSVI {figures['hallway_hsvi_reward_mean']:.3f} +- {figures['hallway_hsvi_reward_se']:.3f}, "
+             f"PBVI {figures['hallway_pbvi_reward_mean']:.3f} (goal within 5% of ~1.0)",
+             f"ARcube: PBVI {figures['arcube_pbvi_plan_s'] * 1e3:.0f} ms per action "
+             f"({figures['arcube_pbvi_speedup_vs_thesis']:.0f}x the thesis's 55 s; goal < 0.5 s); HSVI under a 1% gap "
+             f"at {100 * figures['arcube_hsvi_reached_1pct']:.0f}% of {args.first_beliefs} first beliefs within 2 s "
+             f"(median {figures['arcube_hsvi_time_to_1pct_median']:.2f} s, slowest "
+             f"{figures['arcube_hsvi_time_to_1pct_max']:.2f} s; goal < 1% in < 2 s); from the uniform prior "
+             f"{100 * figures['arcube_hsvi_prior_gap_2s']:.3f}% after {figures['arcube_hsvi_prior_time_s']:.2f} s"]
+    return BenchResult(["problem", "solver", "time [s]", "points / bounds", "value", "discounted reward"],
+                       rows, figures, notes)
 
-    def evaluate(p, policy):
-        return evaluate_policy(p, policy.action, runs=args.runs, steps=args.steps, seed=0)
 
+def _evaluate(args, p, policy):
+    from ..belief.pomdp import evaluate_policy
+
+    return evaluate_policy(p, policy.action, runs=args.runs, steps=args.steps, seed=0)
+
+
+def _tiger(args, folder, figures, bar) -> list:
+    from ..belief.hsvi import HSVI
+    from ..belief.pbvi import PBVI
+    from ..belief.pomdp_file import read_pomdp
+
+    rows = []
     tiger = read_pomdp(folder / "Tiger.pomdp")
     t0 = time.perf_counter()
     V = PBVI(tiger, 20, 150).solve()
     figures["tiger_pbvi_time_s"] = time.perf_counter() - t0
     figures["tiger_pbvi_value"] = V.value(tiger.b0)
-    ev = evaluate(tiger, V)
+    ev = _evaluate(args, tiger, V)
     figures["tiger_pbvi_reward_mean"], figures["tiger_pbvi_reward_se"] = ev.mean, ev.stderr
     rows.append(["Tiger", "PBVI", figures["tiger_pbvi_time_s"], f"{len(V.vectors)} vectors, 20 points",
                  f"V(b0) = {V.value(tiger.b0):.4f}", f"{ev.mean:.3f} +- {ev.stderr:.3f}"])
     bar.update()
     h = HSVI(tiger)
     r = h.solve(time_budget=15.0, target_gap=0.001)
-    ev = evaluate(tiger, h.lower)
+    ev = _evaluate(args, tiger, h.lower)
     figures.update(tiger_hsvi_time_s=r.time, tiger_hsvi_lower=r.lower, tiger_hsvi_upper=r.upper,
                    tiger_hsvi_reward_mean=ev.mean, tiger_hsvi_reward_se=ev.stderr)
     rows.append(["Tiger", "HSVI", r.time, f"[{r.lower:.4f}, {r.upper:.4f}]", f"gap {r.gap:.4f}",
                  f"{ev.mean:.3f} +- {ev.stderr:.3f}"])
     bar.update()
+    return rows
 
+
+def _hallway(args, folder, figures, bar) -> list:
+    from ..belief.hsvi import HSVI
+    from ..belief.pbvi import PBVI
+    from ..belief.pomdp_file import read_pomdp
+
+    rows = []
     hall = read_pomdp(folder / "Hallway.pomdp")
     t0 = time.perf_counter()
     solver = PBVI(hall, 64, 60, time_budget=args.hallway_budget)
     V = solver.solve()
     figures["hallway_pbvi_time_s"] = time.perf_counter() - t0
     figures["hallway_pbvi_points"] = float(len(solver.points))
-    ev = evaluate(hall, V)
+    ev = _evaluate(args, hall, V)
     figures["hallway_pbvi_reward_mean"], figures["hallway_pbvi_reward_se"] = ev.mean, ev.stderr
     rows.append(["Hallway", "PBVI", figures["hallway_pbvi_time_s"], f"{len(solver.points)} points",
                  f"V(b0) = {V.value(hall.b0):.3f}", f"{ev.mean:.3f} +- {ev.stderr:.3f}"])
     bar.update()
     h = HSVI(hall)
     r = h.solve(time_budget=args.hallway_budget, target_gap=0.01)
-    ev = evaluate(hall, h.lower)
+    ev = _evaluate(args, hall, h.lower)
     figures.update(hallway_hsvi_time_s=r.time, hallway_hsvi_lower=r.lower, hallway_hsvi_upper=r.upper,
                    hallway_hsvi_reward_mean=ev.mean, hallway_hsvi_reward_se=ev.stderr)
     rows.append(["Hallway", "HSVI", r.time, f"[{r.lower:.3f}, {r.upper:.3f}]", f"gap {r.gap:.3f}",
                  f"{ev.mean:.3f} +- {ev.stderr:.3f}"])
     bar.update()
+    return rows
 
+
+def _arcube(args, folder, figures, bar) -> list:
+    from ..belief.arcube import ARCube, compile_arcube_set
+    from ..belief.atg_pomdp import atg_pomdp
+    from ..belief.belief import observation_update, uniform_prior
+    from ..belief.hsvi import HSVI, HsviPlanner
+    from ..belief.pbvi import PbviPlanner
+    from ..belief.sim import AtgSimulator, orient_episode
+    from ..belief.tasks import faces_mask, orient
+
+    rows = []
     model = compile_arcube_set([ARCube("cube", tuple(range(6)))])
     ap = atg_pomdp(model, orient(model, faces_mask(model, top=4, front=0)))
     for name, make in (("pbvi", lambda: PbviPlanner(ap.pomdp, 10, 7, initial=ap.initial, to_state=ap.to_state)),
@@ -178,14 +220,27 @@ def run(args) -> BenchResult:
     r = HSVI(ap.pomdp, ap.initial, pbvi_seed=ARCUBE_SEED).solve(ap.pomdp.b0, 2.0, 0.01)
     figures.update(arcube_hsvi_time_to_1pct_median=float(np.median(times)), arcube_hsvi_time_to_1pct_max=max(times),
                    arcube_hsvi_reached_1pct=float(np.mean(np.array(gaps) <= 0.01)), arcube_hsvi_gap_2s=max(gaps),
-                   arcube_hsvi_prior_gap_2s=r.relative_gap, first_beliefs=float(args.first_beliefs))
-    gap_rows = [["ARcube ORIENT", "HSVI", figures["arcube_hsvi_time_to_1pct_median"],
-                 f"to a 1% gap (median of {args.first_beliefs}; slowest {max(times):.2f} s)",
-                 f"largest gap left {100 * max(gaps):.3g}%", "-"],
-                ["ARcube ORIENT", "HSVI", r.time, "from the uniform prior", f"gap {100 * r.relative_gap:.3g}%", "-"]]
+                   arcube_hsvi_prior_gap_2s=r.relative_gap, arcube_hsvi_prior_time_s=r.time,
+                   first_beliefs=float(args.first_beliefs))
     bar.update()
+    for name in ("pbvi", "hsvi"):
+        rows.append(["ARcube ORIENT", name.upper(), figures[f"arcube_{name}_plan_s"], "per action",
+                     f"success {100 * figures[f'arcube_{name}_success']:.0f}%, "
+                     f"{figures[f'arcube_{name}_actions']:.1f} actions", "-"])
+    rows.append(["ARcube ORIENT", "HSVI", figures["arcube_hsvi_time_to_1pct_median"],
+                 f"to a 1% gap (median of {args.first_beliefs}; slowest {max(times):.2f} s)",
+                 f"largest gap left {100 * max(gaps):.3f}%", "-"])
+    rows.append(["ARcube ORIENT", "HSVI", r.time, "from the uniform prior", f"gap {100 * r.relative_gap:.3f}%", "-"])
+    return rows
+
+
+def _door(args, folder, figures, bar) -> list:
+    from ..belief.atg_pomdp import atg_pomdp
+    from ..belief.hsvi import HsviPlanner
+    from ..belief.pbvi import PbviPlanner
     from ..navigation.env_atg import compile_environment, s3_door_map, start_belief
 
+    rows = []
     nav_model, nav_task, prior = compile_environment(s3_door_map(), "B")
     nb = start_belief(nav_model, prior, "A")
     nap = atg_pomdp(nav_model, nav_task, discount=0.99)
@@ -199,21 +254,4 @@ def run(args) -> BenchResult:
     rows.append(["door map (6.5)", "PBVI", dp.planning_time, "10 points, horizon 7", f"first: {dp.action}", "-"])
     rows.append(["door map (6.5)", "HSVI", dh.planning_time, f"gap {hs.last.gap:.3g}", f"first: {dh.action}", "-"])
     bar.update()
-    bar.close()
-    for name in ("pbvi", "hsvi"):
-        rows.append(["ARcube ORIENT", name.upper(), figures[f"arcube_{name}_plan_s"], "per action",
-                     f"success {100 * figures[f'arcube_{name}_success']:.0f}%, "
-                     f"{figures[f'arcube_{name}_actions']:.1f} actions", "-"])
-    rows += gap_rows
-    notes = [f"Tiger: PBVI {figures['tiger_pbvi_value']:.4f}, HSVI lower {figures['tiger_hsvi_lower']:.4f} "
-             f"(optimum 19.3714; goal within 0.1%)",
-             f"Hallway: HSVI {figures['hallway_hsvi_reward_mean']:.3f} +- {figures['hallway_hsvi_reward_se']:.3f}, "
-             f"PBVI {figures['hallway_pbvi_reward_mean']:.3f} (goal within 5% of ~1.0)",
-             f"ARcube: PBVI {figures['arcube_pbvi_plan_s'] * 1e3:.0f} ms per action "
-             f"({figures['arcube_pbvi_speedup_vs_thesis']:.0f}x the thesis's 55 s; goal < 0.5 s); HSVI under a 1% gap "
-             f"at {100 * figures['arcube_hsvi_reached_1pct']:.0f}% of {args.first_beliefs} first beliefs within 2 s "
-             f"(median {figures['arcube_hsvi_time_to_1pct_median']:.2f} s, slowest "
-             f"{figures['arcube_hsvi_time_to_1pct_max']:.2f} s; goal < 1% in < 2 s); from the uniform prior "
-             f"{100 * figures['arcube_hsvi_prior_gap_2s']:.2f}% after 2 s"]
-    return BenchResult(["problem", "solver", "time [s]", "points / bounds", "value", "discounted reward"],
-                       rows, figures, notes)
+    return rows

@@ -263,3 +263,67 @@ def test_hsvi_upper_bound_never_drops_below_a_later_lower_bound(arcube_orient):
         gaps.append(r.gap)
     assert all(u >= r.lower - 1e-9 for u in uppers)
     assert all(g2 <= g1 + 1e-9 for g1, g2 in zip(gaps, gaps[1:])) and gaps[-1] < gaps[0]
+
+
+def test_point_based_planners_update_beliefs_like_the_abp(arcube_orient):
+    """The planner interface shared with the ABP: ``update`` is Eq. 4.8-4.9 over the nodes."""
+    from ubot.belief.belief import bayes_update, observation_update, process_update, uniform_prior
+    from ubot.belief.hsvi import HsviPlanner
+    from ubot.belief.pbvi import PbviPlanner
+
+    model, ap = arcube_orient
+    b = observation_update(model, uniform_prior(model), 3)
+    for planner in (PbviPlanner(ap.pomdp, 10, 7, initial=ap.initial, to_state=ap.to_state, from_state=ap.from_state),
+                    HsviPlanner(ap.pomdp, 0.2, initial=ap.initial, to_state=ap.to_state, from_state=ap.from_state)):
+        for action in ("FLIP", "ORBIT+90"):
+            a = model.actions.index(action)
+            z = int(model.aspect_of_node[np.argmax(process_update(model, b, a))])  # the likeliest aspect
+            expect = bayes_update(model, b, a, z)
+            assert np.allclose(planner.update(b, action, z), expect, atol=1e-12)
+            assert np.allclose(planner.update(b, a, z), expect, atol=1e-12)
+        with pytest.raises(ValueError, match="unknown action 'JUMP'"):
+            planner.update(b, "JUMP", 0)
+    with pytest.raises(ValueError, match="heaven/hell"):
+        ap.from_state(np.eye(ap.pomdp.n_states)[ap.heaven])
+
+
+def test_point_based_planners_honour_vetoes(arcube_orient):
+    from ubot.belief.belief import observation_update, uniform_prior
+    from ubot.belief.pbvi import PbviPlanner
+
+    model, ap = arcube_orient
+    b = observation_update(model, uniform_prior(model), 3)
+    planner = PbviPlanner(ap.pomdp, 10, 7, initial=ap.initial, to_state=ap.to_state)
+    best = planner.plan(b).action
+    vetoed = planner.plan(b, feasible=lambda h, action: action != best)
+    assert vetoed.action != best and vetoed.action in ap.pomdp.actions
+    with pytest.raises(RuntimeError, match="vetoed"):
+        planner.plan(b, feasible=lambda h, action: False)
+
+
+@pytest.mark.parametrize("solver", ["pbvi", "hsvi"])
+def test_point_based_planners_drive_the_decision_system(arcube_orient, solver):
+    """Sec. 5.3.4 in a Drake diagram: the ATG world and the decision system, planning with
+    PBVI or HSVI, until the planner declares the goal; the cube really is oriented then."""
+    from ubot.belief.hsvi import HsviPlanner
+    from ubot.belief.pbvi import PbviPlanner
+    from ubot.diagrams.recognition import MakeBeliefEpisodeDiagram
+    from pydrake.systems.analysis import Simulator
+
+    model, ap = arcube_orient
+    task = orient(model, ap.goal)
+    kw = dict(initial=ap.initial, to_state=ap.to_state, from_state=ap.from_state)
+    planner = PbviPlanner(ap.pomdp, 10, 7, **kw) if solver == "pbvi" else HsviPlanner(ap.pomdp, 0.3, **kw)
+    # beta = 1: only the planner's own at_goal may end the episode
+    diagram, world, decide = MakeBeliefEpisodeDiagram(model, task, planner, {0: 0}, {0: 17}, seed=4, beta=1.0)
+    context = diagram.CreateDefaultContext()
+    simulator = Simulator(diagram, context)
+    log = decide.log(decide.GetMyContextFromRoot(context))
+    while not log.done and context.get_time() < 3000:
+        simulator.AdvanceTo(context.get_time() + 50.0)
+        log = decide.log(decide.GetMyContextFromRoot(context))
+    assert log.done and log.issued.type == "DONE" and log.issued.action == AT_GOAL
+    moves = [c for _, c, _ in log.history if c.type != "DONE"]
+    assert 1 <= len(moves) < 30
+    truth = world.world(world.GetMyContextFromRoot(context)).sims[0].x
+    assert ap.goal[truth], f"declared the goal in node {truth}, which is not one"

@@ -44,6 +44,14 @@ class AtgPomdp:
     def to_state(self, belief_over_x: np.ndarray) -> np.ndarray:
         return np.concatenate([np.asarray(belief_over_x, float), [0.0, 0.0]])
 
+    def from_state(self, belief: np.ndarray) -> np.ndarray:
+        """Back to the aspect nodes; refuses a belief with mass in heaven or hell (the task
+        has ended there)."""
+        end = float(belief[self.model.n:].sum())
+        if end > 1e-9:
+            raise ValueError(f"the belief has {end:.3g} of its mass in heaven/hell: the task has ended")
+        return np.asarray(belief[:self.model.n], float)
+
 
 def atg_pomdp(model: CompiledModel, task: TaskPartition, discount: float = 0.95, b0=None) -> AtgPomdp:
     if task.goal_cell is None:

@@ -43,7 +43,7 @@ import numpy as np
 from .abp import Decision
 from .bounds import LowerBound, UpperBound, blind_policy_vectors, fast_informed_bound
 from .pbvi import AlphaVectors, point_backup
-from .pomdp import POMDP
+from .pomdp import POMDP, PomdpPlanner
 
 __all__ = ["HSVI", "HsviResult", "HsviPlanner", "fast_informed_bound", "blind_policy_vectors"]
 
@@ -226,19 +226,19 @@ class HSVI:
                           len(self._lower), len(self.upper))
 
 
-class HsviPlanner:
+class HsviPlanner(PomdpPlanner):
     """Online HSVI with the ABP's interface; the bounds persist between decisions."""
 
     def __init__(self, p: POMDP, time_budget: float = 2.0, target_gap: float = 0.01, initial=None, to_state=None,
-                 pbvi_seed: tuple[int, int] | None = None):
+                 pbvi_seed: tuple[int, int] | None = None, from_state=None):
+        super().__init__(p, to_state, from_state)
         self.solver = HSVI(p, initial, pbvi_seed=pbvi_seed)
-        self.p, self.time_budget, self.target_gap = p, time_budget, target_gap
-        self.to_state = to_state or (lambda b: b)
+        self.time_budget, self.target_gap = time_budget, target_gap
         self.last: HsviResult | None = None
 
     def plan(self, belief, feasible=None) -> Decision:
         start = time.perf_counter()
         b = self.to_state(belief)
         self.last = self.solver.solve(b, self.time_budget, self.target_gap)
-        a = self.solver.lower.action(b)
+        a = self._choose(b, self.solver.lower, feasible)
         return Decision(None, self.p.actions[a], a, self.last.lower, 0, time.perf_counter() - start)

@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 
 from .abp import Decision
-from .pomdp import POMDP, belief_update
+from .pomdp import POMDP, PomdpPlanner, belief_update
 
 __all__ = ["AlphaVectors", "point_backup", "expand_beliefs", "PBVI", "PbviPlanner", "lower_bound_vector"]
 
@@ -180,15 +180,15 @@ class PBVI:
         return AlphaVectors(np.vstack([V.vectors, self.initial.vectors]), np.concatenate([V.actions, self.initial.actions]))
 
 
-class PbviPlanner:
+class PbviPlanner(PomdpPlanner):
     """Online PBVI with the ABP's interface: each ``plan(b)`` solves from ``b``."""
 
     def __init__(self, p: POMDP, n_points: int = 10, horizon: int = 7, seed: int = 0,
-                 initial: AlphaVectors | None = None, to_state=None):
-        self.p, self.n_points, self.horizon, self.initial = p, n_points, horizon, initial
+                 initial: AlphaVectors | None = None, to_state=None, from_state=None):
+        super().__init__(p, to_state, from_state)
+        self.n_points, self.horizon, self.initial = n_points, horizon, initial
         self.rng_seed = seed
         self._calls = 0
-        self.to_state = to_state or (lambda b: b)  # e.g. ATG belief over X -> POMDP state belief
 
     def plan(self, belief, feasible=None) -> Decision:
         start = time.perf_counter()
@@ -196,5 +196,5 @@ class PbviPlanner:
         solver = PBVI(self.p, self.n_points, self.horizon, seed=self.rng_seed + self._calls, initial=self.initial)
         self._calls += 1
         V = solver.solve(b)
-        a = V.action(b)
+        a = self._choose(b, V, feasible)
         return Decision(None, self.p.actions[a], a, V.value(b), self.horizon, time.perf_counter() - start)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["POMDP", "belief_update", "evaluate_policy", "PolicyEvaluation"]
+__all__ = ["POMDP", "belief_update", "evaluate_policy", "PolicyEvaluation", "PomdpPlanner"]
 
 
 @dataclass
@@ -97,3 +97,51 @@ def evaluate_policy(p: POMDP, act, runs: int = 1000, steps: int = 251, seed: int
         totals[r] = total
     return PolicyEvaluation(float(totals.mean()), float(totals.std(ddof=1) / np.sqrt(runs)) if runs > 1 else 0.0,
                             runs, steps)
+
+
+class PomdpPlanner:
+    """What the point-based planners share with the ABP (Sec. 4.3): ``plan(belief) ->
+    Decision`` and ``update(belief, action, observation) -> belief``.
+
+    ``to_state`` / ``from_state`` map the caller's beliefs to and from the POMDP's states
+    (an ATG task: beliefs over the aspect nodes, without heaven and hell).  Actions and
+    observations are given by index or by name."""
+
+    def __init__(self, p: POMDP, to_state=None, from_state=None):
+        self.p = p
+        self.to_state = to_state or (lambda b: np.asarray(b, float))
+        self.from_state = from_state or (lambda b: b)
+
+    def update(self, belief, action, observation) -> np.ndarray:
+        """Eq. 4.8-4.9 in the POMDP: ``b'(s') ~ O(z | s', a) sum_s T(s' | s, a) b(s)``."""
+        a = self._index(action, self.p.actions, "action")
+        z = self._index(observation, self.p.observations, "observation")
+        return self.from_state(belief_update(self.p, self.to_state(belief), a, z)[0])
+
+    @staticmethod
+    def _index(item, names: list, what: str) -> int:
+        if isinstance(item, (int, np.integer)):
+            if not 0 <= item < len(names):
+                raise ValueError(f"{what} index {item} is out of range 0..{len(names) - 1}")
+            return int(item)
+        if item not in names:
+            raise ValueError(f"unknown {what} {item!r}")
+        return names.index(item)
+
+    def _choose(self, b: np.ndarray, V, feasible) -> int:
+        """The action of V's best vector at b or, if ``feasible(None, action)`` vetoes it, the
+        best feasible action by one-step lookahead on V (``R_a . b + gamma sum_z p(z) V(b_az)``)."""
+        a = V.action(b)
+        if feasible is None or feasible(None, self.p.actions[a]):
+            return a
+        p = self.p
+        joint = (b @ p.T)[:, :, None] * p.O  # (A, S', Z)
+        pz = joint.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            post = np.where(pz[:, None, :] > 0, joint / pz[:, None, :], 0.0)
+        values = V.values(np.transpose(post, (0, 2, 1)).reshape(-1, p.n_states)).reshape(pz.shape)
+        q = p.R @ b + p.discount * np.sum(pz * values, axis=1)
+        for a in np.argsort(-q):
+            if feasible(None, p.actions[a]):
+                return int(a)
+        raise RuntimeError("every action was vetoed as infeasible")

@@ -12,7 +12,8 @@ abstract state.  Ports (all abstract):
 
 It decides only when ``skill_done`` reports the action it last issued: it then applies
 the Bayes update (Eq. 4.8-4.9) with that action and the new observation, and plans the
-next one with any planner that has ``plan(beliefs) -> Decision`` (the ABP, or PBVI).
+next one with any planner that has ``plan(beliefs) -> Decision`` (the ABP, PBVI or HSVI;
+a POMDP planner's ``at_goal`` ends the episode like the task's own success test).
 
 :class:`AtgWorldSystem` is the ATG simulator (:class:`~ubot.belief.sim.AtgSimulator`) as
 a system: it executes each new command, takes the action's cost in seconds of simulated
@@ -27,6 +28,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from ..belief.atg_pomdp import AT_GOAL
 from ..belief.belief import bayes_update, observation_update, uniform_prior
 from ..belief.sim import AtgSimulator
 
@@ -97,8 +99,12 @@ class AbpDecisionSystem(LeafSystem):
         else:
             decision = self._planner.plan(beliefs if len(beliefs) > 1 else beliefs[self._hypotheses[0]])
             h = decision.hypothesis if len(beliefs) > 1 else self._hypotheses[0]
-            new.issued = ActionCommand(status.sequence + 1, decision.action.split("+")[0], decision.action, h,
-                                       self._params_of(h, decision.action, beliefs[h]))
+            if decision.action == AT_GOAL:  # a POMDP planner declares the goal (Sec. 4.4.3)
+                new.issued = ActionCommand(status.sequence + 1, "DONE", AT_GOAL, h)
+                new.done = True
+            else:
+                new.issued = ActionCommand(status.sequence + 1, decision.action.split("+")[0], decision.action, h,
+                                           self._params_of(h, decision.action, beliefs[h]))
             new.history.append((t, new.issued, decision.planning_time))
         state.get_mutable_abstract_state(int(self._log)).set_value(new)
 

@@ -82,9 +82,11 @@ def _sawtooth_correction(B, idx, val, drop, order, start):
 class UpperBound:
     """The FIB's vectors and sawtooth points; see the module docstring."""
 
-    def __init__(self, fib: np.ndarray):
+    def __init__(self, fib: np.ndarray, fib_vectors: bool = True):
         self.fib = np.ascontiguousarray(fib, dtype=float)  # (A, S)
         self.corner = self.fib.max(axis=0)  # (S,)
+        if not fib_vectors:  # the classic HSVI bound: the sawtooth on the corners alone
+            self.fib = self.corner[None, :].copy()
         S = self.fib.shape[1]
         self._n = 0
         self._b = np.zeros((16, S))

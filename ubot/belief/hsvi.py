@@ -11,8 +11,7 @@ Sec. 5.5 suggests beyond PBVI, with SARSOP's target propagation and pruning
   vectors matter on ATG tasks: next to a goal corner with a thin tail of doubt, declaring
   costs ``gamma p(not goal) c_max / (1 - gamma)``, far steeper than the corners' slope, and the
   sawtooth alone generalises a stored point only to beliefs whose every entry is at least
-  ``phi`` times the point's.  On the ARcube ORIENT task the vectors cut the time to a 1%
-  gap from about 19 s to under 2 s.
+  ``phi`` times the point's.
 * Exploration: from ``b0`` follow the action greedy in the upper bound and the observation
   with the largest weighted excess gap ``p(z) (gap(b') - eps gamma^-(t+1))``; update both
   bounds on the way back (only the explored action's Q is re-evaluated: the others' stale
@@ -25,6 +24,11 @@ Sec. 5.5 suggests beyond PBVI, with SARSOP's target propagation and pruning
 * Pruning: pointwise-dominated vectors, and (``witness_pruning``) vectors that are best at
   no stored belief; upper-bound points that the others already bound.
 
+Each can be switched off (``fib_vectors``, ``propagate_targets``, ``witness_pruning``).  On
+the ARcube ORIENT task (six first beliefs and the uniform prior, median / slowest time to
+a 1% gap) all three give 0.56 / 1.7 s; without the FIB's vectors 1.7 / 6.0 s, without
+targets 1.2 / 4.3 s, without witness pruning 0.8 / 3.5 s (``notebooks/pomdp_solvers.ipynb``).
+
 ``solve`` stops when the gap at ``b0`` is under ``target_gap`` (absolute, or relative to
 ``max(|lower|, |upper|)`` if ``relative``) or the time budget is spent, and reports both.
 
@@ -36,7 +40,7 @@ bounds), inside the time budget.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -56,6 +60,7 @@ class HsviResult:
     trials: int
     alpha_vectors: int
     upper_points: int
+    trace: list = field(default_factory=list)  # (seconds into the solve, lower, upper) after each trial
 
     @property
     def gap(self) -> float:
@@ -71,7 +76,7 @@ class HsviResult:
 class HSVI:
     def __init__(self, p: POMDP, initial: AlphaVectors | None = None, max_depth: int = 200, seed: int = 0,
                  sawtooth_min_prob: float = 1e-3, pbvi_seed: tuple[int, int] | None = None,
-                 propagate_targets: bool = True, witness_pruning: bool = True):
+                 propagate_targets: bool = True, witness_pruning: bool = True, fib_vectors: bool = True):
         self.p = p
         self.pbvi_seed, self._seeded = pbvi_seed, pbvi_seed is None
         self._initial = initial
@@ -83,7 +88,7 @@ class HSVI:
         if initial is not None:
             lb = AlphaVectors(np.vstack([lb.vectors, initial.vectors]), np.concatenate([lb.actions, initial.actions]))
         self._lower = LowerBound(lb)
-        self.upper = UpperBound(fast_informed_bound(p))
+        self.upper = UpperBound(fast_informed_bound(p), fib_vectors)
         self._roots: list[np.ndarray] = []
         self.trials = 0
         self._updates = 0
@@ -214,8 +219,10 @@ class HSVI:
                 self._lower.add(alpha, int(a))
             self._lower.prune()
             self._seeded = True
+        trace = []
         while True:
             lo, hi = self.lower_value(b0), self.upper_value(b0)
+            trace.append((time.perf_counter() - start, lo, hi))
             goal = target_gap * max(abs(lo), abs(hi), 1e-9) if relative else target_gap
             if hi - lo <= goal or time.perf_counter() > deadline:
                 break
@@ -223,7 +230,7 @@ class HSVI:
             self.trials += 1
         self._lower.prune()
         return HsviResult(self.lower_value(b0), self.upper_value(b0), time.perf_counter() - start, self.trials,
-                          len(self._lower), len(self.upper))
+                          len(self._lower), len(self.upper), trace)
 
 
 class HsviPlanner(PomdpPlanner):

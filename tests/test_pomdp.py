@@ -327,3 +327,49 @@ def test_point_based_planners_drive_the_decision_system(arcube_orient, solver):
     assert 1 <= len(moves) < 30
     truth = world.world(world.GetMyContextFromRoot(context)).sims[0].x
     assert ap.goal[truth], f"declared the goal in node {truth}, which is not one"
+
+
+def test_bounds_grow_in_place_and_prune_soundly():
+    """Past the initial capacity and support width the stored bounds still match their
+    formulas; pruning never tightens a bound it cannot vouch for."""
+    from ubot.belief.bounds import LowerBound, UpperBound
+
+    rng = np.random.default_rng(5)
+    S = 6
+    fib = rng.uniform(-10, 0, size=(3, S))
+    up = UpperBound(fib)
+    c = up.corner
+    for k in range(40):  # supports of 1..S states, so the padding widens
+        b = np.zeros(S)
+        supp = rng.choice(S, size=1 + k % S, replace=False)
+        b[supp] = rng.dirichlet(np.ones(len(supp)))
+        up.add(b, float(min(b @ c, max(fib @ b))) - rng.uniform(0, 3))
+    B = rng.dirichlet(np.ones(S), size=50)
+
+    def formula(b):
+        best = min(b @ c, max(fib @ b))
+        for bi, vi in zip(up.points, up.point_values):
+            s = bi > 0
+            best = min(best, b @ c + np.min(b[s] / bi[s]) * (vi - bi @ c))
+        return best
+
+    before = up.values(B)
+    assert len(up) == 40 and np.allclose(before, [formula(b) for b in B])
+    kept_points = up.points.copy()
+    dropped = up.prune()
+    assert dropped > 0 and len(up) == 40 - dropped
+    assert np.all(up.values(B) >= before - 1e-12), "pruning may only loosen the bound"
+    assert np.allclose(up.values(B), [formula(b) for b in B])
+    assert set(map(tuple, up.points)) <= set(map(tuple, kept_points))
+
+    V = rng.normal(size=(40, S))
+    V[5] = V[4] - 1.0  # dominated by vector 4
+    low = LowerBound(AlphaVectors(V[:1], np.array([0])))
+    for i in range(1, 40):
+        low.add(V[i], i)
+    assert len(low) == 40 and np.allclose(low.values(B), (B @ V.T).max(axis=1))
+    assert low.prune() >= 1 and 5 not in low.vectors.actions
+    assert np.allclose(low.values(B), (B @ V.T).max(axis=1)), "pointwise dominance loses nothing"
+    low.prune(witnesses=B[:5])
+    assert np.allclose(low.values(B[:5]), (B[:5] @ V.T).max(axis=1)), "the witnesses keep their best vectors"
+    assert np.all(low.values(B) <= (B @ V.T).max(axis=1) + 1e-12)

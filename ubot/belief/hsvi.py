@@ -74,7 +74,7 @@ class HsviResult:
 
 
 class HSVI:
-    def __init__(self, p: POMDP, initial: AlphaVectors | None = None, max_depth: int = 200, seed: int = 0,
+    def __init__(self, p: POMDP, initial: AlphaVectors | None = None, max_depth: int = 200,
                  sawtooth_min_prob: float = 1e-3, pbvi_seed: tuple[int, int] | None = None,
                  propagate_targets: bool = True, witness_pruning: bool = True, fib_vectors: bool = True):
         self.p = p

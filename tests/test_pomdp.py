@@ -373,3 +373,20 @@ def test_bounds_grow_in_place_and_prune_soundly():
     low.prune(witnesses=B[:5])
     assert np.allclose(low.values(B[:5]), (B[:5] @ V.T).max(axis=1)), "the witnesses keep their best vectors"
     assert np.all(low.values(B) <= (B @ V.T).max(axis=1) + 1e-12)
+
+
+def test_hsvi_backup_on_its_successors_is_the_pbvi_backup(arcube_orient):
+    """HSVI backs the lower bound up from the successors it already has; the vector must be
+    the one Eq. 4.19-4.22 (``point_backup``) gives."""
+    from ubot.belief.hsvi import HSVI
+
+    model, ap = arcube_orient
+    h = HSVI(ap.pomdp, ap.initial)
+    h.solve(ap.pomdp.b0, time_budget=0.3)
+    rng = np.random.default_rng(8)
+    for b in rng.dirichlet(np.ones(ap.pomdp.n_states) * 0.3, size=5):
+        pz, post, joint = h._successors(b)
+        assert np.allclose(pz.sum(axis=1), 1.0)
+        alpha, a = h._lower_backup(b, joint)
+        ref = point_backup(ap.pomdp, b[None, :], h.lower)
+        assert a == ref.actions[0] and np.allclose(alpha, ref.vectors[0])

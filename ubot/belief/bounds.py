@@ -189,6 +189,11 @@ class LowerBound:
     def vectors(self) -> AlphaVectors:
         return AlphaVectors(self._V[:self._n], self._a[:self._n])
 
+    @property
+    def matrix(self) -> np.ndarray:
+        """The vectors as rows (a view)."""
+        return self._V[:self._n]
+
     def values(self, B: np.ndarray) -> np.ndarray:
         return np.max(np.atleast_2d(B) @ self._V[:self._n].T, axis=1)
 

@@ -46,7 +46,7 @@ import numpy as np
 
 from .abp import Decision
 from .bounds import LowerBound, UpperBound, blind_policy_vectors, fast_informed_bound
-from .pbvi import AlphaVectors, point_backup
+from .pbvi import AlphaVectors
 from .pomdp import POMDP, PomdpPlanner
 
 __all__ = ["HSVI", "HsviResult", "HsviPlanner", "fast_informed_bound", "blind_policy_vectors"]
@@ -109,13 +109,26 @@ class HSVI:
         return self._lower.value(b)
 
     def _successors(self, b: np.ndarray):
-        """p(z | b, a) (A, Z) and the posteriors (A, Z, S) (zero rows for impossible z)."""
+        """p(z | b, a) (A, Z), the posteriors (A, Z, S) (zero rows for impossible z) and the
+        unnormalised ``b T_a (.) O_a,z`` they come from."""
         p = self.p
-        joint = (b @ p.T)[:, None, :] * self._O_azt  # b T_a (.) O_a,z: (A, Z, S')
+        joint = (b @ p.T)[:, None, :] * self._O_azt  # (A, Z, S')
         pz = joint.sum(axis=2)
         with np.errstate(invalid="ignore", divide="ignore"):
             post = np.where(pz[..., None] > 0, joint / pz[..., None], 0.0)
-        return pz, post
+        return pz, post, joint
+
+    def _lower_backup(self, b: np.ndarray, joint: np.ndarray) -> tuple[np.ndarray, int]:
+        """Eq. 4.19-4.22 at b (as :func:`~ubot.belief.pbvi.point_backup`, on b's successors):
+        for each (a, z) the vector best at ``b T_a (.) O_a,z``, then
+        ``alpha_a = R_a + gamma T_a sum_z O_a,z (.) alpha_{a,z}`` and the best a at b."""
+        p, V = self.p, self._lower.matrix
+        A, Z, S = joint.shape
+        best = np.argmax(joint.reshape(A * Z, S) @ V.T, axis=1).reshape(A, Z)
+        W = np.einsum("azs,azs->as", self._O_azt, V[best])
+        alphas = p.R + p.discount * np.einsum("ast,at->as", p.T, W)
+        a = int(np.argmax(alphas @ b))
+        return alphas[a], a
 
     def _upper_q(self, b: np.ndarray, pz: np.ndarray, post: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Upper bounds on Q(b, a) (A,) and on V at the posteriors (A, Z):
@@ -146,12 +159,12 @@ class HSVI:
         live = pz[a] > 1e-12
         return float(self.p.R[a] @ b + self.p.discount * (pz[a, live] @ ub[a, live]))
 
-    def _update(self, b, q_upper: np.ndarray) -> None:
+    def _update(self, b, joint: np.ndarray, q_upper: np.ndarray) -> None:
         """Back both bounds up at ``b``; ``q_upper`` holds upper bounds on Q(b, .) (stale
         entries are still upper bounds: the bound only ever decreases)."""
-        new = point_backup(self.p, b[None, :], self._lower.vectors)
-        if new.value(b) > self._lower.value(b) + 1e-12:
-            self._lower.add(new.vectors[0], int(new.actions[0]))
+        alpha, a = self._lower_backup(b, joint)
+        if alpha @ b > self._lower.value(b) + 1e-12:
+            self._lower.add(alpha, a)
         v = float(np.max(q_upper))
         if v < self.upper.value(b) - 1e-12:
             self.upper.add(b, v)
@@ -178,7 +191,7 @@ class HSVI:
             gap = self.upper.value(b) - self._lower.value(b)
         if gap <= max(target, floor):
             return
-        pz, post = self._successors(b)
+        pz, post, joint = self._successors(b)
         q, ub = self._upper_q(b, pz, post)
         a = int(np.argmax(q))
         live = pz[a] > 1e-12
@@ -202,7 +215,7 @@ class HSVI:
             # z's subtree changed; its siblings' values are stale but still upper bounds
             ub_a[z] = self.upper.value(post[a, z])
             q[a] = min(q[a], self._q(b, pz, ub, a))
-        self._update(b, q)
+        self._update(b, joint, q)
 
     def solve(self, b0: np.ndarray | None = None, time_budget: float = 2.0, target_gap: float = 0.01,
               relative: bool = True) -> HsviResult:

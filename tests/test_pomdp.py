@@ -390,3 +390,16 @@ def test_hsvi_backup_on_its_successors_is_the_pbvi_backup(arcube_orient):
         alpha, a = h._lower_backup(b, joint)
         ref = point_backup(ap.pomdp, b[None, :], h.lower)
         assert a == ref.actions[0] and np.allclose(alpha, ref.vectors[0])
+
+
+def test_hsvi_refuses_a_start_that_is_no_distribution(tiger):
+    h = HSVI(tiger)
+    for bad, what in (([0.7, 0.7], "sum 1.4"), ([1.5, -0.5], "min -0.5"), ([1.0], r"shape \(1,\)"),
+                      ([np.nan, 1.0], "sum nan")):
+        with pytest.raises(ValueError, match=what):
+            h.solve(np.array(bad), time_budget=0.1)
+    with pytest.raises(ValueError, match="time_budget must be > 0"):
+        h.solve(time_budget=0.0)
+    assert h.trials == 0 and len(h.upper) == 0, "a refused call changes nothing"
+    with pytest.raises(ValueError, match="PBVI.solve: the belief must be a probability vector"):
+        PBVI(tiger, 5, 5).solve(np.array([0.2, 0.2]))

@@ -4,8 +4,8 @@ Sec. 5.5 suggests beyond PBVI, with SARSOP's target propagation and pruning
 
 * Lower bound (:class:`~ubot.belief.bounds.LowerBound`): alpha-vectors, initialised with the
   blind policies (always action a: ``alpha_a = (I - gamma T_a)^-1 R_a``) plus any given
-  vectors (e.g. goal-initialised), improved by point-based backups
-  (:func:`~ubot.belief.pbvi.point_backup`, Eq. 4.19-4.22) at the beliefs the search visits.
+  vectors (e.g. goal-initialised), improved by point-based backups (Eq. 4.19-4.22, as
+  :func:`~ubot.belief.pbvi.point_backup`) at the beliefs the search visits.
 * Upper bound (:class:`~ubot.belief.bounds.UpperBound`): the smaller of the fast informed
   bound's vectors and the sawtooth over visited beliefs (on the FIB's corners).  The
   vectors matter on ATG tasks: next to a goal corner with a thin tail of doubt, declaring
@@ -26,7 +26,7 @@ Sec. 5.5 suggests beyond PBVI, with SARSOP's target propagation and pruning
 
 Each can be switched off (``fib_vectors``, ``propagate_targets``, ``witness_pruning``).  On
 the ARcube ORIENT task (six first beliefs and the uniform prior, median / slowest time to
-a 1% gap) all three give 0.56 / 1.7 s; without the FIB's vectors 1.7 / 6.0 s, without
+a 1% gap) all three give 0.56 / 1.6 s; without the FIB's vectors 1.7 / 6.0 s, without
 targets 1.2 / 4.3 s, without witness pruning 0.8 / 3.5 s (``notebooks/pomdp_solvers.ipynb``).
 
 ``solve`` stops when the gap at ``b0`` is under ``target_gap`` (absolute, or relative to
@@ -47,7 +47,7 @@ import numpy as np
 from .abp import Decision
 from .bounds import LowerBound, UpperBound, blind_policy_vectors, fast_informed_bound
 from .pbvi import AlphaVectors
-from .pomdp import POMDP, PomdpPlanner
+from .pomdp import POMDP, PomdpPlanner, as_belief
 
 __all__ = ["HSVI", "HsviResult", "HsviPlanner", "fast_informed_bound", "blind_policy_vectors"]
 
@@ -219,7 +219,9 @@ class HSVI:
 
     def solve(self, b0: np.ndarray | None = None, time_budget: float = 2.0, target_gap: float = 0.01,
               relative: bool = True) -> HsviResult:
-        b0 = self.p.b0 if b0 is None else np.asarray(b0, float)
+        b0 = self.p.b0 if b0 is None else as_belief(self.p, b0, "HSVI.solve")
+        if not time_budget > 0 or not target_gap >= 0:
+            raise ValueError(f"HSVI.solve: time_budget must be > 0 and target_gap >= 0, got {time_budget}, {target_gap}")
         start = time.perf_counter()
         deadline = start + time_budget
         self._roots.append(b0[None, :])

@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 
 from .abp import Decision
-from .pomdp import POMDP, PomdpPlanner, belief_update
+from .pomdp import POMDP, PomdpPlanner, as_belief, belief_update
 
 __all__ = ["AlphaVectors", "point_backup", "expand_beliefs", "PBVI", "PbviPlanner", "lower_bound_vector"]
 
@@ -156,7 +156,7 @@ class PBVI:
         return V
 
     def solve(self, b0: np.ndarray | None = None) -> AlphaVectors:
-        b0 = self.p.b0 if b0 is None else np.asarray(b0, float)
+        b0 = self.p.b0 if b0 is None else as_belief(self.p, b0, "PBVI.solve")
         start = time.perf_counter()
         B = b0[None, :]
         V = self.initial_vectors()

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["POMDP", "belief_update", "evaluate_policy", "PolicyEvaluation", "PomdpPlanner"]
+__all__ = ["POMDP", "as_belief", "belief_update", "evaluate_policy", "PolicyEvaluation", "PomdpPlanner"]
 
 
 @dataclass
@@ -55,6 +55,15 @@ class POMDP:
     @property
     def n_observations(self) -> int:
         return len(self.observations)
+
+
+def as_belief(p: POMDP, b, who: str) -> np.ndarray:
+    """``b`` as a probability vector over p's states, or a ValueError naming ``who`` and what is wrong."""
+    b = np.asarray(b, float)
+    if b.shape != (p.n_states,) or not np.all(np.isfinite(b)) or b.min() < 0 or abs(b.sum() - 1) > 1e-6:
+        raise ValueError(f"{who}: the belief must be a probability vector over the {p.n_states} states; "
+                         f"got shape {b.shape}, sum {np.sum(b):.6g}, min {np.min(b) if b.size else 'n/a'}")
+    return b
 
 
 def belief_update(p: POMDP, b: np.ndarray, a: int, z: int) -> tuple[np.ndarray, float]:

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
@@ -48,6 +49,19 @@ def test_bench_plant_json_has_documented_keys(tmp_path, capsys):
     assert all(figures[k] > 0 for k in figures if k.endswith("_rtf"))
     table = capsys.readouterr().out
     assert "real-time factor" in table and "prone" in table
+
+
+def test_bench_pomdp_json_has_documented_keys(tmp_path, capsys):
+    from ubot.bench import pomdp as bench_pomdp
+
+    out = tmp_path / "pomdp.json"
+    assert main(["bench", "pomdp", "--runs", "2", "--steps", "20", "--episodes", "1", "--hallway-budget", "0.5",
+                 "--first-beliefs", "1", "--json", str(out)]) == 0
+    figures = json.loads(out.read_text())
+    assert set(figures) == set(bench_pomdp.KEYS)
+    assert all(np.isfinite(v) for v in figures.values())
+    assert figures["tiger_hsvi_lower"] <= figures["tiger_optimum"] + 1e-3 <= figures["tiger_hsvi_upper"] + 2e-3
+    assert "ARcube ORIENT" in capsys.readouterr().out
 
 
 def test_bench_help_documents_json_keys(capsys):

@@ -27,6 +27,7 @@ DESCRIPTION = __doc__
 KEYS = {
     "tiger_pbvi_time_s": "Tiger: PBVI solve time (20 points, 150 backups) [s]",
     "tiger_pbvi_value": "Tiger: PBVI value at the start belief",
+    "tiger_pbvi_points": "Tiger: PBVI belief points",
     "tiger_pbvi_reward_mean": "Tiger: PBVI mean discounted reward over the runs",
     "tiger_pbvi_reward_se": "Tiger: ... its standard error",
     "tiger_hsvi_time_s": "Tiger: HSVI time to a 0.1% gap (or its budget) [s]",
@@ -37,6 +38,7 @@ KEYS = {
     "tiger_optimum": "Tiger: the optimal value for discount 0.95 from the uniform start (19.37)",
     "hallway_pbvi_time_s": "Hallway: PBVI solve time [s]",
     "hallway_pbvi_points": "Hallway: PBVI belief points",
+    "hallway_pbvi_value": "Hallway: PBVI value at the start belief",
     "hallway_pbvi_reward_mean": "Hallway: PBVI mean discounted reward over 251-step runs",
     "hallway_pbvi_reward_se": "Hallway: ... its standard error",
     "hallway_hsvi_time_s": "Hallway: HSVI solve time [s]",
@@ -128,55 +130,39 @@ def _evaluate(args, p, policy):
 
 
 def _tiger(args, folder, figures, bar) -> list:
-    from ..belief.hsvi import HSVI
-    from ..belief.pbvi import PBVI
-    from ..belief.pomdp_file import read_pomdp
-
-    rows = []
-    tiger = read_pomdp(folder / "Tiger.pomdp")
-    t0 = time.perf_counter()
-    V = PBVI(tiger, 20, 150).solve()
-    figures["tiger_pbvi_time_s"] = time.perf_counter() - t0
-    figures["tiger_pbvi_value"] = V.value(tiger.b0)
-    ev = _evaluate(args, tiger, V)
-    figures["tiger_pbvi_reward_mean"], figures["tiger_pbvi_reward_se"] = ev.mean, ev.stderr
-    rows.append(["Tiger", "PBVI", figures["tiger_pbvi_time_s"], f"{len(V.vectors)} vectors, 20 points",
-                 f"V(b0) = {V.value(tiger.b0):.4f}", f"{ev.mean:.3f} +- {ev.stderr:.3f}"])
-    bar.update()
-    h = HSVI(tiger)
-    r = h.solve(time_budget=15.0, target_gap=0.001)
-    ev = _evaluate(args, tiger, h.lower)
-    figures.update(tiger_hsvi_time_s=r.time, tiger_hsvi_lower=r.lower, tiger_hsvi_upper=r.upper,
-                   tiger_hsvi_reward_mean=ev.mean, tiger_hsvi_reward_se=ev.stderr)
-    rows.append(["Tiger", "HSVI", r.time, f"[{r.lower:.4f}, {r.upper:.4f}]", f"gap {r.gap:.4f}",
-                 f"{ev.mean:.3f} +- {ev.stderr:.3f}"])
-    bar.update()
-    return rows
+    return _pbvi_and_hsvi(args, folder / "Tiger.pomdp", "Tiger", figures, bar, pbvi=(20, 150, None),
+                          hsvi=(15.0, 0.001), digits=4)
 
 
 def _hallway(args, folder, figures, bar) -> list:
+    return _pbvi_and_hsvi(args, folder / "Hallway.pomdp", "Hallway", figures, bar,
+                          pbvi=(64, 60, args.hallway_budget), hsvi=(args.hallway_budget, 0.01), digits=3)
+
+
+def _pbvi_and_hsvi(args, path, name, figures, bar, pbvi, hsvi, digits) -> list:
+    """PBVI (points, horizon, time budget) then HSVI (time budget, relative gap) on a file,
+    each evaluated by simulation; figures under ``<name>_pbvi_*`` / ``<name>_hsvi_*``."""
     from ..belief.hsvi import HSVI
     from ..belief.pbvi import PBVI
     from ..belief.pomdp_file import read_pomdp
 
-    rows = []
-    hall = read_pomdp(folder / "Hallway.pomdp")
+    p, key = read_pomdp(path), name.lower()
     t0 = time.perf_counter()
-    solver = PBVI(hall, 64, 60, time_budget=args.hallway_budget)
+    solver = PBVI(p, pbvi[0], pbvi[1], time_budget=pbvi[2])
     V = solver.solve()
-    figures["hallway_pbvi_time_s"] = time.perf_counter() - t0
-    figures["hallway_pbvi_points"] = float(len(solver.points))
-    ev = _evaluate(args, hall, V)
-    figures["hallway_pbvi_reward_mean"], figures["hallway_pbvi_reward_se"] = ev.mean, ev.stderr
-    rows.append(["Hallway", "PBVI", figures["hallway_pbvi_time_s"], f"{len(solver.points)} points",
-                 f"V(b0) = {V.value(hall.b0):.3f}", f"{ev.mean:.3f} +- {ev.stderr:.3f}"])
+    ev = _evaluate(args, p, V)
+    figures.update({f"{key}_pbvi_time_s": time.perf_counter() - t0, f"{key}_pbvi_value": V.value(p.b0),
+                    f"{key}_pbvi_points": float(len(solver.points)), f"{key}_pbvi_reward_mean": ev.mean,
+                    f"{key}_pbvi_reward_se": ev.stderr})
+    rows = [[name, "PBVI", figures[f"{key}_pbvi_time_s"], f"{len(V.vectors)} vectors, {len(solver.points)} points",
+             f"V(b0) = {V.value(p.b0):.{digits}f}", f"{ev.mean:.3f} +- {ev.stderr:.3f}"]]
     bar.update()
-    h = HSVI(hall)
-    r = h.solve(time_budget=args.hallway_budget, target_gap=0.01)
-    ev = _evaluate(args, hall, h.lower)
-    figures.update(hallway_hsvi_time_s=r.time, hallway_hsvi_lower=r.lower, hallway_hsvi_upper=r.upper,
-                   hallway_hsvi_reward_mean=ev.mean, hallway_hsvi_reward_se=ev.stderr)
-    rows.append(["Hallway", "HSVI", r.time, f"[{r.lower:.3f}, {r.upper:.3f}]", f"gap {r.gap:.3f}",
+    h = HSVI(p)
+    r = h.solve(time_budget=hsvi[0], target_gap=hsvi[1])
+    ev = _evaluate(args, p, h.lower)
+    figures.update({f"{key}_hsvi_time_s": r.time, f"{key}_hsvi_lower": r.lower, f"{key}_hsvi_upper": r.upper,
+                    f"{key}_hsvi_reward_mean": ev.mean, f"{key}_hsvi_reward_se": ev.stderr})
+    rows.append([name, "HSVI", r.time, f"[{r.lower:.{digits}f}, {r.upper:.{digits}f}]", f"gap {r.gap:.{digits}f}",
                  f"{ev.mean:.3f} +- {ev.stderr:.3f}"])
     bar.update()
     return rows

@@ -44,20 +44,31 @@ def blind_policy_vectors(p: POMDP) -> AlphaVectors:
 
 
 @njit(cache=True)
-def _sawtooth_correction(B, idx, val, drop, order, start):
-    """``min(start_r, min_i phi_i drop_i)`` per row b of B, ``phi_i = min_{s in supp b_i} b(s) / b_i(s)``
-    (``idx``/``val``: each point's support, padded with an index past the last state;
-    ``start <= 0``: the correction another bound already achieves).
+def _upper_bound(B, fib, corner, idx, val, drop, order):
+    """``min(max_a fib_a . b, c . b + min_i phi_i drop_i)`` per row b of B, with
+    ``phi_i = min_{s in supp b_i} b(s) / b_i(s)`` and ``drop_i = v_i - c . b_i`` (``idx``/``val``:
+    each point's support, padded with an index past the last state).
 
     A point can lower the bound by at most its ``drop_i`` (phi <= 1), and scanning its
     support only shrinks phi, so points that cannot beat the best so far are skipped or
     left early; ``order`` lists the points by increasing ``drop`` (the most promising first),
     so once ``drop`` reaches the best correction so far the scan ends.  Each support is
-    stored by decreasing ``b_i(s)``, where the ratio is most likely to be small."""
+    stored by decreasing ``b_i(s)``, where the ratio is most likely to be small.  The FIB's
+    value is the first "best so far", so only points that beat it are scanned to the end."""
     n, S = B.shape
-    out = np.zeros(n)
+    out = np.empty(n)
     for r in range(n):
-        best = start[r]
+        cb = 0.0
+        for s in range(S):
+            cb += B[r, s] * corner[s]
+        f = -np.inf
+        for a in range(fib.shape[0]):
+            v = 0.0
+            for s in range(S):
+                v += B[r, s] * fib[a, s]
+            if v > f:
+                f = v
+        best = f - cb  # <= 0: the correction the FIB already achieves
         for k in range(order.shape[0]):
             i = order[k]
             d = drop[i]
@@ -75,7 +86,7 @@ def _sawtooth_correction(B, idx, val, drop, order, start):
                         break
             if phi * d < best:
                 best = phi * d
-        out[r] = best
+        out[r] = cb + best
     return out
 
 
@@ -113,12 +124,8 @@ class UpperBound:
     def values(self, B: np.ndarray, order: np.ndarray | None = None) -> np.ndarray:
         """The bound at each row of B (``order``: the points to use, by increasing drop)."""
         B = np.ascontiguousarray(np.atleast_2d(B), dtype=float)
-        fib = self.fib_values(B)
         order = self._order if order is None else order
-        if len(order) == 0:
-            return fib
-        cb = B @ self.corner
-        return cb + _sawtooth_correction(B, self._idx, self._val, self._drop, order, fib - cb)
+        return _upper_bound(B, self.fib, self.corner, self._idx, self._val, self._drop, order)
 
     def value(self, b: np.ndarray) -> float:
         return float(self.values(b[None, :])[0])

@@ -26,8 +26,8 @@ Sec. 5.5 suggests beyond PBVI, with SARSOP's target propagation and pruning
 
 Each can be switched off (``fib_vectors``, ``propagate_targets``, ``witness_pruning``).  On
 the ARcube ORIENT task (six first beliefs and the uniform prior, median / slowest time to
-a 1% gap) all three give 0.56 / 1.6 s; without the FIB's vectors 1.7 / 6.0 s, without
-targets 1.2 / 4.3 s, without witness pruning 0.8 / 3.5 s (``notebooks/pomdp_solvers.ipynb``).
+a 1% gap) all three give 0.44 / 1.3 s; without the FIB's vectors 1.2 / 4.8 s, without
+targets 0.9 / 3.5 s, without witness pruning 0.6 / 2.4 s (``notebooks/pomdp_solvers.ipynb``).
 
 ``solve`` stops when the gap at ``b0`` is under ``target_gap`` (absolute, or relative to
 ``max(|lower|, |upper|)`` if ``relative``) or the time budget is spent, and reports both.

@@ -150,8 +150,9 @@ def _pbvi_and_hsvi(args, path, name, figures, bar, pbvi, hsvi, digits) -> list:
     t0 = time.perf_counter()
     solver = PBVI(p, pbvi[0], pbvi[1], time_budget=pbvi[2])
     V = solver.solve()
+    elapsed = time.perf_counter() - t0
     ev = _evaluate(args, p, V)
-    figures.update({f"{key}_pbvi_time_s": time.perf_counter() - t0, f"{key}_pbvi_value": V.value(p.b0),
+    figures.update({f"{key}_pbvi_time_s": elapsed, f"{key}_pbvi_value": V.value(p.b0),
                     f"{key}_pbvi_points": float(len(solver.points)), f"{key}_pbvi_reward_mean": ev.mean,
                     f"{key}_pbvi_reward_se": ev.stderr})
     rows = [[name, "PBVI", figures[f"{key}_pbvi_time_s"], f"{len(V.vectors)} vectors, {len(solver.points)} points",

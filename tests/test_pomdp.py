@@ -299,6 +299,11 @@ def test_point_based_planners_honour_vetoes(arcube_orient):
     assert vetoed.action != best and vetoed.action in ap.pomdp.actions
     with pytest.raises(RuntimeError, match="vetoed"):
         planner.plan(b, feasible=lambda h, action: False)
+    assert planner.plan({"cube": b}).action in ap.pomdp.actions  # one hypothesis, as the decision system passes it
+    with pytest.raises(ValueError, match="plans for one hypothesis; got 2"):
+        planner.plan({"a": b, "b": b})
+    with pytest.raises(ValueError, match="PbviPlanner: the belief must be a probability vector"):
+        planner.plan(2 * b)
 
 
 @pytest.mark.parametrize("solver", ["pbvi", "hsvi"])

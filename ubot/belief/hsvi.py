@@ -260,7 +260,7 @@ class HsviPlanner(PomdpPlanner):
 
     def plan(self, belief, feasible=None) -> Decision:
         start = time.perf_counter()
-        b = self.to_state(belief)
+        b = self.state_belief(belief)
         self.last = self.solver.solve(b, self.time_budget, self.target_gap)
         a = self._choose(b, self.solver.lower, feasible)
         return Decision(None, self.p.actions[a], a, self.last.lower, 0, time.perf_counter() - start)

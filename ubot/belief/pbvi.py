@@ -192,7 +192,7 @@ class PbviPlanner(PomdpPlanner):
 
     def plan(self, belief, feasible=None) -> Decision:
         start = time.perf_counter()
-        b = self.to_state(belief)
+        b = self.state_belief(belief)
         solver = PBVI(self.p, self.n_points, self.horizon, seed=self.rng_seed + self._calls, initial=self.initial)
         self._calls += 1
         V = solver.solve(b)

@@ -121,11 +121,21 @@ class PomdpPlanner:
         self.to_state = to_state or (lambda b: np.asarray(b, float))
         self.from_state = from_state or (lambda b: b)
 
+    def state_belief(self, belief) -> np.ndarray:
+        """The caller's belief as one over the POMDP's states.  A POMDP holds one world, so a
+        ``{hypothesis: belief}`` mapping must have a single entry."""
+        if isinstance(belief, dict):
+            if len(belief) != 1:
+                raise ValueError(f"a POMDP planner plans for one hypothesis; got {len(belief)} "
+                                 f"({', '.join(map(str, belief))})")
+            belief = next(iter(belief.values()))
+        return as_belief(self.p, self.to_state(belief), type(self).__name__)
+
     def update(self, belief, action, observation) -> np.ndarray:
         """Eq. 4.8-4.9 in the POMDP: ``b'(s') ~ O(z | s', a) sum_s T(s' | s, a) b(s)``."""
         a = self._index(action, self.p.actions, "action")
         z = self._index(observation, self.p.observations, "observation")
-        return self.from_state(belief_update(self.p, self.to_state(belief), a, z)[0])
+        return self.from_state(belief_update(self.p, self.state_belief(belief), a, z)[0])
 
     @staticmethod
     def _index(item, names: list, what: str) -> int:

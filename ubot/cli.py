@@ -62,7 +62,7 @@ def cmd_view(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from .diagrams.visualize import atomic_write_text
+    from .fileio import atomic_write_text
     from .plant.generate import describe
 
     robot = describe(args.variant)

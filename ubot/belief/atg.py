@@ -191,7 +191,7 @@ def _hashable(x):
 
 
 def save_atg(g: nx.MultiDiGraph, path: str | os.PathLike) -> Path:
-    from ..diagrams.visualize import atomic_write_text
+    from ..fileio import atomic_write_text
 
     return atomic_write_text(path, json.dumps(atg_to_json(g)))
 

@@ -307,6 +307,6 @@ def format_pomdp(p: POMDP, comment: str = "") -> str:
 
 
 def write_pomdp(p: POMDP, path: str | os.PathLike, comment: str = "") -> Path:
-    from ..diagrams.visualize import atomic_write_text
+    from ..fileio import atomic_write_text
 
     return atomic_write_text(path, format_pomdp(p, comment))

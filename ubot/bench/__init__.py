@@ -59,7 +59,7 @@ def format_table(columns: list[str], rows: list[list]) -> str:
 
 
 def run_benchmark(args) -> int:
-    from ..diagrams.visualize import atomic_write_text
+    from ..fileio import atomic_write_text
 
     mod = _module(args.bench)
     result: BenchResult = mod.run(args)

@@ -112,7 +112,7 @@ class World:
 
 def save_world(world: World, path: str | os.PathLike, levels: dict | None = None) -> Path:
     """Write ``NAME.pgm`` and ``NAME.json`` (``path`` is the JSON file)."""
-    from ..diagrams.visualize import atomic_write_text
+    from ..fileio import atomic_write_text
 
     path = Path(path)
     combos = sorted({(float(c), bool(f)) for c, f in zip(world.clearance.ravel(), world.flat.ravel())})

@@ -42,7 +42,7 @@ from .compiled import BlockClass, CompiledModel
 __all__ = ["FACE_NORMALS", "VIEW_POSITIONS", "ROTATIONS", "ACTIONS", "ARCube", "n_visually_distinct",
            "canonical_labeling", "distinct_labelings", "arcube_blocks", "arcube_atg", "compile_arcube_set",
            "make_model_set", "named_model_set", "NAMED_SETS", "node_name", "EDGE_LENGTH", "N_NODES",
-           "action_parameters"]
+           "action_parameters", "aspect_features", "aspect_key", "TAG_SIGMA"]
 
 EDGE_LENGTH = 0.2  # m
 TAG_SIGMA = 0.005  # m, tag position standard deviation in the aspect geometry
@@ -203,7 +203,8 @@ def aspect_key(labeling: tuple, n: int) -> str:
     return f"3:{t[0]}-{t[1]}-{t[2]}"
 
 
-def _aspect_features(cube: ARCube, n: int) -> list[Feature]:
+def aspect_features(cube: ARCube, n: int) -> list[Feature]:
+    """The aspect geometry of node ``n`` (Fig. 4.5): its tags with cube-frame positions and covariances."""
     r, view = divmod(n, 2)
     positions = ("top", "front") if view == 0 else ("top", "front", "right")
     cov = tuple(tuple(row) for row in (TAG_SIGMA**2 * np.eye(3)).tolist())
@@ -240,7 +241,7 @@ def arcube_atg(cube: ARCube):
     faces = _faces_table()
     for n in range(N_NODES):
         r = n // 2
-        add_aspect_node(g, node_name(n), aspect_key(cube.labeling, n), _aspect_features(cube, n),
+        add_aspect_node(g, node_name(n), aspect_key(cube.labeling, n), aspect_features(cube, n),
                         faces={p: int(cube.labeling[faces[r, i]]) for i, p in enumerate(POSITION_NAMES)},
                         view="square" if n % 2 == 0 else "diagonal")
     T, cost = arcube_blocks(cube.mass_face)

@@ -67,8 +67,11 @@ def atg_pomdp(model: CompiledModel, task: TaskPartition, discount: float = 0.95,
     T[A, np.nonzero(goal)[0], n] = 1.0
     T[A, np.nonzero(~goal)[0], n + 1] = 1.0
     O = np.zeros((A + 1, S, Z + 1))
-    lik = np.full((n, Z), model.p_other)
-    lik[np.arange(n), model.aspect_of_node] = model.p_match
+    if model.confusion is not None:
+        lik = model.confusion[model.aspect_of_node].copy()
+    else:
+        lik = np.full((n, Z), model.p_other)
+        lik[np.arange(n), model.aspect_of_node] = model.p_match
     O[:, :n, :Z] = lik
     O[:, n:, Z] = 1.0
     c_max = float(model.cost_of.max())

@@ -9,7 +9,11 @@ dense ``|X| x |X|`` matrix is ever stored.
 
 Observations are aspects (Sec. 4.2.3.3).  With ``eps`` the probability of seeing the
 wrong aspect, ``p(z | x) = 1 - eps`` if ``z`` is ``x``'s aspect and ``eps / (|Z| - 1)``
-for each other aspect of the model set.
+for each other aspect of the model set.  A measured confusion matrix (``confusion``, rows the
+true aspect, columns the reported one; :mod:`ubot.belief.observation_model` reads it from the
+perception benchmark's file) replaces it in the belief update; planners that use the
+two-number form (``p_match``, ``p_other``: the ABP's grouped expectation) then take its
+mass-weighted mean diagonal and spread the rest evenly.
 
 An action that an ATG does not offer at a node leaves that node where it is (identity
 row), so every action label of the set is defined everywhere.
@@ -53,6 +57,7 @@ class CompiledModel:
     node_table: dict = field(default_factory=dict)  # vectorised node attributes, e.g. "faces"
     class_of_object: np.ndarray | None = None
     atgs: list | None = None
+    confusion: np.ndarray | None = None  # (|Z|, |Z|) P(z | true aspect), or None: the eps model
 
     def __post_init__(self):
         self.n = int(self.node_offset[-1])
@@ -65,6 +70,8 @@ class CompiledModel:
         nz = len(self.aspect_keys)
         self.p_match = 1.0 - self.eps if nz > 1 else 1.0
         self.p_other = self.eps / (nz - 1) if nz > 1 else 0.0
+        if self.confusion is not None:
+            self.set_confusion(self.confusion)
         cost = np.zeros((len(self.actions), self.n))
         avail = np.zeros((len(self.actions), self.n), dtype=bool)
         for c in self.classes:
@@ -122,8 +129,24 @@ class CompiledModel:
     def nodes_with_aspect(self, z: int) -> np.ndarray:
         return self._by_aspect[self._aspect_start[z]:self._aspect_start[z + 1]]
 
+    def set_confusion(self, confusion: np.ndarray) -> None:
+        """Use a measured ``P(z | true aspect)`` (rows sum to one) as the observation model."""
+        nz = len(self.aspect_keys)
+        c = np.asarray(confusion, dtype=float)
+        if c.shape != (nz, nz) or not np.all(np.isfinite(c)) or (c < 0).any():
+            raise ValueError(f"confusion matrix of shape {c.shape}: a finite non-negative ({nz}, {nz}) matrix is needed")
+        bad = np.nonzero(np.abs(c.sum(axis=1) - 1.0) > 1e-9)[0]
+        if bad.size:
+            raise ValueError(f"confusion row {self.aspect_keys[bad[0]]!r} sums to {c[bad[0]].sum():.6g}, not 1")
+        self.confusion = c
+        weight = np.bincount(self.aspect_of_node, minlength=nz).astype(float)
+        self.p_match = float(weight @ np.diag(c) / weight.sum())
+        self.p_other = (1.0 - self.p_match) / (nz - 1) if nz > 1 else 0.0
+
     def likelihood(self, z: int) -> np.ndarray:
         """``p(z | x)`` for every aspect node (the observation model above)."""
+        if self.confusion is not None:
+            return self.confusion[self.aspect_of_node, int(z)]
         lik = np.full(self.n, self.p_other)
         lik[self.nodes_with_aspect(z)] = self.p_match
         return lik

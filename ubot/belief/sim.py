@@ -44,9 +44,12 @@ class AtgSimulator:
         return (self.x - self._class.start) % self._class.size
 
     def observe(self) -> int:
-        """An aspect index: the node's own with probability 1 - eps, else any other one."""
+        """An aspect index: the node's own with probability 1 - eps, else any other one (or drawn from
+        the model's measured confusion row)."""
         m = self.model
         true = int(m.aspect_of_node[self.x])
+        if m.confusion is not None:
+            return int(self.rng.choice(len(m.aspect_keys), p=m.confusion[true]))
         if len(m.aspect_keys) == 1 or self.rng.random() >= m.eps:
             return true
         other = int(self.rng.integers(len(m.aspect_keys) - 1))

@@ -9,6 +9,9 @@ exports:
 * outputs ``NAME.state``, ``NAME.net_actuation`` (torques applied, PD included) and the sensor ports of :class:`~ubot.plant.sensors.UbotSensors`
   (``NAME.imu_orientation``, ``NAME.imu_angular_velocity``, ``NAME.wheel_encoders``,
   ``NAME.joint_encoders``, ``NAME.sea_torques``, ``NAME.wrist_wrenches``),
+* with ``StationConfig.camera``: the head camera of :mod:`ubot.perception.camera` on every robot,
+  ``NAME.camera_rgb`` (ImageRgba8U), ``NAME.camera_depth`` (ImageDepth32F with the Xtion-like
+  noise), ``NAME.camera_label`` and ``NAME.camera_pose`` (X_WC),
 * ``contact_results`` and ``body_poses`` of the plant, the scene graph's ``query_object``, and the plant's
   ``applied_spatial_force`` input (pushes; may be left unconnected).
 """
@@ -26,7 +29,7 @@ from pydrake.systems.framework import DiagramBuilder
 from ..plant.build import AddBoxObstacle, AddGround, AddUbot, UbotModel, plant_config, set_pd_gains
 from ..plant.sensors import UbotSensors
 
-__all__ = ["RobotConfig", "BoxObstacle", "StationConfig", "UbotStation", "MakeUbotStation"]
+__all__ = ["RobotConfig", "BoxObstacle", "CubeConfig", "StationConfig", "UbotStation", "MakeUbotStation"]
 
 
 @dataclass
@@ -63,12 +66,26 @@ class BoxObstacle:
 
 
 @dataclass
+class CubeConfig:
+    """An ARcube (:mod:`ubot.perception.arcube_body`) as a free body, at ``pose`` =
+    [x, y, z, roll, pitch, yaw] in the default context."""
+
+    cube: object  # ubot.belief.arcube.ARCube
+    pose: tuple[float, ...] = (1.0, 0.0, 0.1, 0.0, 0.0, 0.0)
+    mass: object | None = None  # CubeMass; None: the variant the ATG model describes
+    name: str | None = None
+
+
+@dataclass
 class StationConfig:
     robots: list[RobotConfig] = field(default_factory=lambda: [RobotConfig()])
     time_step: float = 1e-3
     ground_friction: float = 1.0
     sensors: bool = True
     obstacles: list[BoxObstacle] = field(default_factory=list)
+    cubes: list[CubeConfig] = field(default_factory=list)
+    camera: bool = False  # the head camera (rendered: ~0.1-0.5 s a frame, evaluated only when asked)
+    camera_seed: int = 0  # depth noise seed
 
 
 @dataclass
@@ -79,6 +96,7 @@ class UbotStation:
     models: dict[str, UbotModel]
     sensors: dict[str, UbotSensors]
     visualizer: MeshcatVisualizer | None = None
+    cubes: list = field(default_factory=list)  # ArcubeBody per StationConfig.cubes entry
 
 
 def MakeUbotStation(config: StationConfig | None = None, meshcat: Meshcat | None = None) -> UbotStation:
@@ -123,6 +141,7 @@ def MakeUbotStation(config: StationConfig | None = None, meshcat: Meshcat | None
     for ob in config.obstacles:
         ob.validate()
         AddBoxObstacle(plant, ob, config.ground_friction)
+    cube_bodies = _add_cubes(plant, config.cubes, config.ground_friction)
     plant.Finalize()
 
     sensors: dict[str, UbotSensors] = {}
@@ -138,6 +157,8 @@ def MakeUbotStation(config: StationConfig | None = None, meshcat: Meshcat | None
                 port = s.get_output_port(i)
                 builder.ExportOutput(port, f"{name}.{port.get_name()}")
             sensors[name] = s
+    if config.camera:
+        _add_head_cameras(builder, plant, scene_graph, models, config.camera_seed)
     builder.ExportInput(plant.get_applied_spatial_force_input_port(), "applied_spatial_force")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
@@ -148,7 +169,44 @@ def MakeUbotStation(config: StationConfig | None = None, meshcat: Meshcat | None
             builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration, prefix="ubot"))
     diagram = builder.Build()
     diagram.set_name("ubot_station")
-    return UbotStation(diagram, plant, scene_graph, models, sensors, visualizer)
+    return UbotStation(diagram, plant, scene_graph, models, sensors, visualizer, cube_bodies)
+
+
+def _add_cubes(plant, cubes: list[CubeConfig], friction: float) -> list:
+    from ..perception.arcube_body import AddArcube
+
+    out = []
+    for i, cc in enumerate(cubes):
+        pose = np.asarray(cc.pose, float)
+        if pose.shape != (6,) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"StationConfig.cubes[{i}].pose = {list(cc.pose)}: [x, y, z, roll, pitch, yaw] expected")
+        body = AddArcube(plant, cc.cube, cc.name or f"cube{i}_{cc.cube.name}", cc.mass, friction=min(friction, 2.0),
+                         label=20 + i)
+        plant.SetDefaultFloatingBaseBodyPose(body.body, RigidTransform(RollPitchYaw(*pose[3:]), pose[:3]))
+        out.append(body)
+    return out
+
+
+def _add_head_cameras(builder, plant, scene_graph, models, seed: int) -> None:
+    from ..perception.camera import DepthNoise, MakeHeadCamera, add_renderer
+    from ..perception.system import FramePoseFromBodyPoses
+
+    renderer = add_renderer(scene_graph)
+    for k, (name, model) in enumerate(models.items()):
+        frame = plant.GetFrameByName("camera", model.instance)
+        body = frame.body()
+        X_BC = frame.GetFixedPoseInBodyFrame()
+        sensor = builder.AddNamedSystem(f"{name}.camera", MakeHeadCamera(plant.GetBodyFrameIdOrThrow(body.index()),
+                                                                         X_BC, renderer=renderer))
+        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+        noise = builder.AddNamedSystem(f"{name}.depth_noise", DepthNoise(seed=seed + k))
+        builder.Connect(sensor.depth_image_32F_output_port(), noise.get_input_port())
+        pose = builder.AddNamedSystem(f"{name}.camera_pose", FramePoseFromBodyPoses(body.index(), X_BC))
+        builder.Connect(plant.get_body_poses_output_port(), pose.get_input_port())
+        builder.ExportOutput(sensor.color_image_output_port(), f"{name}.camera_rgb")
+        builder.ExportOutput(noise.get_output_port(), f"{name}.camera_depth")
+        builder.ExportOutput(sensor.label_image_output_port(), f"{name}.camera_label")
+        builder.ExportOutput(pose.get_output_port(), f"{name}.camera_pose")
 
 
 def hold_inputs(station: UbotStation, context, targets: dict[str, np.ndarray] | None = None) -> None:

@@ -42,11 +42,11 @@ from .features import FeatureError, TagFeature, validate_features
 __all__ = ["AspectModel", "AspectLibrary", "AspectDetection", "aspect_hough", "segment_features", "detect_aspects",
            "visible_faces", "VISIBLE_DEG", "INVISIBLE_DEG", "CIRCLE_SAMPLES", "VOXEL"]
 
-CIRCLE_SAMPLES = 90
+CIRCLE_SAMPLES = 180
 VOXEL = 0.005  # m
 PEAK_RADIUS = 0.015  # m: a pair supports a peak with its best vote within this radius
 FIT_SIGMA = 0.01  # m: Kabsch residual scale
-GRAVITY_SIGMA_DEG = 8.0
+GRAVITY_SIGMA_DEG = 10.0
 VISIBLE_DEG = 60.0  # a face at less incidence shows its tag
 INVISIBLE_DEG = 88.0  # a face at more incidence does not (sub-pixel ArUco found tags at up to ~85 deg)
 
@@ -153,6 +153,33 @@ def _kabsch(model: np.ndarray, scene: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return R, t, float(np.sqrt((res**2).sum(axis=1).mean()))
 
 
+def _refine(model_pts: np.ndarray, scene_pts: np.ndarray, centre: np.ndarray, up) -> tuple[np.ndarray, np.ndarray, float]:
+    """Least-squares pose of the model on its inliers (the voted centre only picks the branch).
+
+    Wahba's problem (``scipy``'s ``align_vectors``) on the features' offsets from their centroid,
+    plus, with gravity known, the model axis that the vote put closest to vertical aligned
+    with ``up``; then t = p_mean - R m_mean.  Two features without gravity leave a rotation
+    about their axis free: the voted centre is kept as a third point (Kabsch).
+    """
+    from scipy.spatial.transform import Rotation
+
+    if up is None:
+        if len(model_pts) == 2:
+            return _kabsch(np.vstack([model_pts, np.zeros(3)]), np.vstack([scene_pts, centre]))
+        return _kabsch(model_pts, scene_pts)
+    R0, _, _ = _kabsch(np.vstack([model_pts, np.zeros(3)]), np.vstack([scene_pts, centre]))
+    k = int(np.argmax(np.abs(R0.T @ up)))
+    axis = np.zeros(3)
+    axis[k] = np.sign((R0.T @ up)[k])
+    mc, sc = model_pts.mean(axis=0), scene_pts.mean(axis=0)
+    a = np.vstack([scene_pts - sc, 0.1 * up])
+    b = np.vstack([model_pts - mc, 0.1 * axis])
+    R = Rotation.align_vectors(a, b)[0].as_matrix()
+    tvec = sc - R @ mc
+    res = scene_pts - (model_pts @ R.T + tvec)
+    return R, tvec, float(np.sqrt((res**2).sum(axis=1).mean()))
+
+
 def visible_faces(position, rotation, camera=np.zeros(3), edge: float = EDGE_LENGTH) -> np.ndarray:
     """Incidence angle [deg] of each cube face (0-5, cube frame ``rotation``) as seen from ``camera``;
     180 for faces turned away."""
@@ -165,7 +192,7 @@ def visible_faces(position, rotation, camera=np.zeros(3), edge: float = EDGE_LEN
 
 
 def aspect_hough(features: list[TagFeature], library: AspectLibrary, up=None, camera=np.zeros(3),
-                 min_score: float = 0.5, verify: bool = True) -> list[AspectDetection]:
+                 min_score: float = 0.3, verify: bool = True) -> list[AspectDetection]:
     """Algorithm 1 on one object hypothesis's features (distinct tag ids).
 
     Args:
@@ -290,16 +317,15 @@ def _best_aspect(feats, library, up, camera, min_score, verify) -> AspectDetecti
             support += wv[best]
             if wv[best] > 0.2:
                 inlier_pairs.append(int(pi))
-                pts.append((xv[best], wv[best]))
+                # sub-sample peak: the pair's votes near the peak, weighted
+                pts.append(((xv[sel] * wv[sel, None]).sum(axis=0) / wv[sel].sum(), wv[best]))
         if not inlier_pairs:
             continue
         x = sum(p * wt for p, wt in pts) / sum(wt for _, wt in pts)
         explained = sorted({int(ids[i]) for pi in inlier_pairs for i in pairs[pi]})
         model = library.models[k]
         idx = [model.ids.index(t) for t in explained]
-        scene_pts = np.vstack([P[[list(ids).index(t) for t in explained]], x])
-        model_pts = np.vstack([model.means[idx], np.zeros(3)])
-        Rk, tk, rms = _kabsch(model_pts, scene_pts)
+        Rk, tk, rms = _refine(model.means[idx], P[[list(ids).index(t) for t in explained]], x, up)
         s = (support / model.n_pairs) * (len(explained) / len(feats)) * np.exp(-0.5 * (rms / FIT_SIGMA) ** 2)
         hyps.append((s, k, tuple(explained), tk, Rk))
     if not hyps:
@@ -330,7 +356,7 @@ def _best_aspect(feats, library, up, camera, min_score, verify) -> AspectDetecti
 
 
 def detect_aspects(features: list[TagFeature], library: AspectLibrary, up=None, camera=np.zeros(3),
-                   min_score: float = 0.5) -> list[AspectDetection]:
+                   min_score: float = 0.3) -> list[AspectDetection]:
     """A whole view: segment into object hypotheses, then Algorithm 1 on each."""
     out = []
     for segment in segment_features(features, library.edge):

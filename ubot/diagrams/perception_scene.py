@@ -26,7 +26,7 @@ from ..perception.camera import XTION, CameraModel, DepthNoise, MakeHeadCamera, 
 from ..plant.build import AddGround, AddUbot, plant_config
 from ..plant.postures import apply_posture, posture
 
-__all__ = ["head_camera_pose", "PerceptionScene", "MakePerceptionScene", "OCCLUDER_LABEL", "PERCEPTION_TILT"]
+__all__ = ["draw_camera_frustum", "head_camera_pose", "PerceptionScene", "MakePerceptionScene", "OCCLUDER_LABEL", "PERCEPTION_TILT"]
 
 OCCLUDER_LABEL = 7
 #: head lower tilt for looking at cubes 0.5-1.5 m ahead [rad] (down is positive): the optical axis
@@ -95,9 +95,10 @@ class PerceptionScene:
 
 def MakePerceptionScene(cubes: list[ARCube], lights=((1.0, 0.3, -1.0),), occluder: bool = False,
                         seed: int = 0, X_WC: RigidTransform | None = None,
-                        masses: list[CubeMass] | None = None) -> PerceptionScene:
+                        masses: list[CubeMass] | None = None, meshcat=None) -> PerceptionScene:
     """Floor, ``cubes`` (parked out of sight until posed), the head camera; one renderer and
-    camera per entry of ``lights`` (world directions of a directional light)."""
+    camera per entry of ``lights`` (world directions of a directional light).  With ``meshcat``,
+    a ``MeshcatVisualizer`` shows the scene and :func:`draw_camera_frustum` the camera."""
     if not cubes:
         raise ValueError("MakePerceptionScene: no cubes")
     if not lights:
@@ -135,6 +136,26 @@ def MakePerceptionScene(cubes: list[ARCube], lights=((1.0, 0.3, -1.0),), occlude
     small = CameraModel(160, 120)
     label_cam = builder.AddNamedSystem("label_camera", MakeHeadCamera(world, X_WC, small, "vtk0"))
     builder.Connect(scene_graph.get_query_output_port(), label_cam.query_object_input_port())
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
+                                       MeshcatVisualizerParams(role=Role.kIllustration, prefix="scene"))
+        draw_camera_frustum(meshcat, X_WC, XTION)
     diagram = builder.Build()
     return PerceptionScene(diagram, plant, scene_graph, bodies, occ_body, cams, noises, label_cam, X_WC,
                            lights=[np.asarray(d, float) for d in lights])
+
+
+def draw_camera_frustum(meshcat, X_WC: RigidTransform, camera: CameraModel = XTION, depth: float = 1.8,
+                        path: str = "camera_frustum") -> None:
+    """The camera's field of view as line segments in MeshCat, out to ``depth`` metres."""
+    from pydrake.geometry import Rgba
+
+    hx, hy = np.tan(np.radians(camera.fov_deg[0]) / 2), np.tan(np.radians(camera.fov_deg[1]) / 2)
+    corners_C = depth * np.array([[-hx, -hy, 1], [hx, -hy, 1], [hx, hy, 1], [-hx, hy, 1]])
+    o = X_WC.translation()
+    c = np.array([X_WC.multiply(p) for p in corners_C])
+    start = np.column_stack([o, o, o, o, c[0], c[1], c[2], c[3]])
+    end = np.column_stack([c[0], c[1], c[2], c[3], c[1], c[2], c[3], c[0]])
+    meshcat.SetLineSegments(path, np.asfortranarray(start), np.asfortranarray(end), 2.0, Rgba(0.9, 0.2, 0.2, 1.0))

@@ -42,7 +42,7 @@ from .compiled import BlockClass, CompiledModel
 __all__ = ["FACE_NORMALS", "VIEW_POSITIONS", "ROTATIONS", "ACTIONS", "ARCube", "n_visually_distinct",
            "canonical_labeling", "distinct_labelings", "arcube_blocks", "arcube_atg", "compile_arcube_set",
            "make_model_set", "named_model_set", "NAMED_SETS", "node_name", "EDGE_LENGTH", "N_NODES",
-           "action_parameters", "aspect_features", "aspect_key", "TAG_SIGMA"]
+           "action_parameters", "aspect_features", "aspect_key", "TAG_SIGMA", "view_rotation", "node_of_view"]
 
 EDGE_LENGTH = 0.2  # m
 TAG_SIGMA = 0.005  # m, tag position standard deviation in the aspect geometry
@@ -345,3 +345,34 @@ def named_model_set(size: int, seed: int = 0) -> list[ARCube]:
     if size not in NAMED_SETS:
         raise ValueError(f"no named model set of size {size}; named sizes: {sorted(NAMED_SETS)}")
     return make_model_set(*NAMED_SETS[size], seed=seed)
+
+
+# ------------------------------------------------------------------ nodes from poses
+_RZ45 = np.array([[np.cos(np.pi / 4), -np.sin(np.pi / 4), 0], [np.sin(np.pi / 4), np.cos(np.pi / 4), 0], [0, 0, 1]])
+
+
+def view_rotation(R_WO: np.ndarray, p_WO: np.ndarray, p_WR: np.ndarray) -> np.ndarray:
+    """R_VO: the cube frame in the view frame of a robot at ``p_WR`` (x from the cube towards the
+    robot, horizontal; z up; y = z x x, the robot's right as it faces the cube)."""
+    d = np.asarray(p_WR, float)[:2] - np.asarray(p_WO, float)[:2]
+    if np.linalg.norm(d) < 1e-9:
+        raise ValueError("view_rotation: the robot stands on the cube's centre")
+    x = np.array([d[0], d[1], 0.0]) / np.linalg.norm(d)
+    z = np.array([0.0, 0.0, 1.0])
+    R_WV = np.column_stack([x, np.cross(z, x), z])
+    return R_WV.T @ np.asarray(R_WO, float)
+
+
+def node_of_view(R_VO: np.ndarray) -> tuple[int, float]:
+    """The aspect node (Sec. 5.2.2) whose view best matches the cube orientation ``R_VO``, and
+    the angle [rad] between them: square nodes (R, sq) expect R_VO = R; diagonal nodes expect
+    the view after a +45 deg orbit, R_VO = Rz(-45 deg) R."""
+    R_VO = np.asarray(R_VO, float)
+    best, err = -1, np.inf
+    for r, R in enumerate(ROTATIONS):
+        for view, M in ((0, R), (1, _RZ45.T @ R)):
+            c = (np.trace(M.T @ R_VO) - 1) / 2
+            a = float(np.arccos(np.clip(c, -1.0, 1.0)))
+            if a < err:
+                best, err = node_index(r, view), a
+    return best, err

@@ -5,7 +5,10 @@ on the floor, 0.5-1.5 m in front of the head camera (uBot-6 balancing, head tilt
 random yaw, one of --lights random light directions; rendered by Drake's VTK engine at
 640 x 480 with Xtion-like depth noise; tags detected with OpenCV (AprilTag 36h11); aspects
 by Algorithm 1.  Ground truth from the cube's pose (faces seen at < 60 deg incidence show
-their tag, > 75 deg do not, between either).  Then --occluded-views views per occlusion level
+their tag, > 88 deg do not, between either; the strict figure takes the faces below 67.5 deg).
+The camera is posed kinematically where the head puts it when tilted 0.86 rad down (the head's
+motor could not hold that tilt while balancing; what a view shows depends only on the camera's
+position relative to the cube).  Then --occluded-views views per occlusion level
 with a box hiding 10%, 30% and 50% of the cube's pixels.  Goals: >= 98% correct at <= 1.2 m
 unoccluded; wrong aspects (not "no aspect") <= 1% at every occlusion level; detection + Hough
 <= 30 ms median per frame (render time reported apart).  --observation-model FILE writes the
@@ -30,7 +33,9 @@ KEYS = {
     "accuracy_unoccluded_near": "fraction correct, unoccluded, <= 1.2 m (goal >= 0.98)",
     "accuracy_unoccluded_all": "fraction correct, unoccluded, all distances",
     "no_aspect_rate_unoccluded": "fraction 'no aspect' where an aspect was expected, unoccluded",
-    "borderline_rate": "fraction of unoccluded views with a face at 60-75 deg (either answer accepted)",
+    "borderline_rate": "fraction of unoccluded views with a face at 60-88 deg (either answer accepted)",
+    "accuracy_strict_unoccluded": "fraction reporting exactly the aspect of the faces seen at < 67.5 deg (the "
+                                  "confusion matrix's diagonal), unoccluded",
     "position_error_median_mm": "median error of the voted cube centre, unoccluded views with an aspect [mm]",
     "detect_hough_median_ms": "tag detection + Algorithm 1 per 640 x 480 frame, median [ms] (goal <= 30)",
     "detect_hough_p95_ms": "... 95th percentile [ms]",
@@ -99,6 +104,8 @@ def run(args) -> BenchResult:
     figures["no_aspect_rate_unoccluded"] = rate(clear, "no_aspect")
     figures["borderline_rate"] = float(np.mean([o.none_ok and bool(o.acceptable) or len(o.acceptable) > 1
                                                 for o in clear]))
+    keys, counts = confusion_counts(library, scene, clear)
+    figures["accuracy_strict_unoccluded"] = float(np.trace(counts[:, :-1]) / max(1, counts.sum()))
     errs = [o.position_error for o in clear if np.isfinite(o.position_error)]
     figures["position_error_median_mm"] = 1e3 * float(np.median(errs)) if errs else 0.0
     for lo, hi in BANDS:
@@ -137,7 +144,6 @@ def run(args) -> BenchResult:
         notes.append(f"  wrong: {o.reported} for {sorted(o.acceptable)} at {o.spec.distance:.2f} m, "
                      f"yaw {np.degrees(o.spec.yaw):.0f} deg, {o.spec.occlusion:.0%} occluded")
     if args.observation_model:
-        keys, counts = confusion_counts(library, scene, clear)
         path = write_observation_model(args.observation_model, keys, counts,
                                        provenance={"command": f"ubot bench perception --views {args.views} "
                                                               f"--lights {args.lights} --seed {args.seed}",

@@ -303,7 +303,7 @@ def _best_aspect(feats, library, up, camera, min_score, verify) -> AspectDetecti
     uniq, inv = np.unique(keys, axis=0, return_inverse=True)
     tally = np.bincount(inv.ravel(), weights=flat_w[keep])
     best_cells = np.argsort(tally)[::-1][:24]
-    hyps = []
+    hyps, pre = [], []
     kv, wv, pv, xv = flat_k[keep], flat_w[keep], flat_pair[keep], flat_votes[keep]
     for c in best_cells:
         k = int(uniq[c, 0])
@@ -324,13 +324,21 @@ def _best_aspect(feats, library, up, camera, min_score, verify) -> AspectDetecti
         x = sum(p * wt for p, wt in pts) / sum(wt for _, wt in pts)
         explained = sorted({int(ids[i]) for pi in inlier_pairs for i in pairs[pi]})
         model = library.models[k]
+        pre.append(((support / model.n_pairs) * (len(explained) / len(feats)), k, tuple(explained), x))
+    if not pre:
+        return None
+    # branch and bound: the fit factor is <= 1, so a candidate whose score before the fit does not
+    # beat the best fitted score cannot win; the winner is the one refining them all would give
+    pre.sort(key=lambda h: -h[0])
+    for s0, k, explained, x in pre:
+        if hyps and s0 <= hyps[0][0]:
+            hyps.append((s0, k, explained, x, None))  # an upper bound, for the runner-up list
+            continue
+        model = library.models[k]
         idx = [model.ids.index(t) for t in explained]
         Rk, tk, rms = _refine(model.means[idx], P[[list(ids).index(t) for t in explained]], x, up)
-        s = (support / model.n_pairs) * (len(explained) / len(feats)) * np.exp(-0.5 * (rms / FIT_SIGMA) ** 2)
-        hyps.append((s, k, tuple(explained), tk, Rk))
-    if not hyps:
-        return None
-    hyps.sort(key=lambda h: -h[0])
+        hyps.append((s0 * np.exp(-0.5 * (rms / FIT_SIGMA) ** 2), k, explained, tk, Rk))
+        hyps.sort(key=lambda h: -h[0])
     s, k, explained, pos, rot = hyps[0]
     cands = []
     for h in hyps[1:]:

@@ -47,3 +47,57 @@ def test_orbit_90_lands_in_its_bin_seen_by_the_camera_while_balancing():
     # the camera saw the aspects of the start and end nodes
     assert out.camera_aspect_before == aspect_key(cube.labeling, out.node_before)
     assert out.camera_aspect_after == aspect_key(cube.labeling, out.node_after)
+
+
+# ------------------------------------------------------------------ learned tables
+def test_learned_orbit_rows_replace_the_hand_built_ones(tmp_path):
+    from ubot.belief.arcube import ACTIONS, arcube_blocks, compile_arcube_set
+    from ubot.belief.learned import read_learned, write_learned
+
+    counts = {"ORBIT+90": {"d=+0": 3, "d=+1": 9}}  # the physics overshoots more often than the hand-built 0.15
+    path = write_learned(tmp_path / "t.json", counts, {"ORBIT+90": 11.5}, prior_weight=2.0,
+                         provenance={"command": "test"})
+    learned = read_learned(path)
+    row = learned.rows["ORBIT+90"]
+    assert abs(row["d=+1"] - (9 + 2 * 0.15) / 14) < 1e-12 and abs(sum(row.values()) - 1) < 1e-12
+    model = compile_arcube_set(CUBES, learned=learned)
+    a = ACTIONS.index("ORBIT+90")
+    T_hand, cost_hand = arcube_blocks(None)
+    T = model.classes[0].blocks
+    n = 0
+    assert abs(T[a, n].max() - max(row.values())) < 1e-12 and abs(T_hand[a, n].max() - 0.6) < 1e-12
+    assert model.classes[0].cost[a, n] == 11.5 and cost_hand[a, n] == 40.0  # the measured duration is the cost
+    other = ACTIONS.index("ORBIT+45")
+    assert np.array_equal(T[other], T_hand[other])  # rows not learned stay hand-built
+
+
+def test_learned_table_errors_name_action_and_outcome(tmp_path):
+    import json
+
+    from ubot.belief.learned import LearnedTableError, read_learned
+
+    def write(doc):
+        p = tmp_path / "bad.json"
+        p.write_text(json.dumps(doc))
+        return p
+
+    base = {"format": "ubot-learned-arcube/1", "actions": {"ORBIT+90": {"outcomes": {"d=+0": 0.7, "d=+1": 0.2}}}}
+    with pytest.raises(LearnedTableError, match=r"ORBIT\+90: outcome probabilities sum to 0.9"):
+        read_learned(write(base))
+    base["actions"]["ORBIT+90"]["outcomes"] = {"d=+0": 0.5, "sideways": 0.5}
+    with pytest.raises(LearnedTableError, match="unknown outcome 'sideways'"):
+        read_learned(write(base))
+    base["actions"] = {"TELEPORT": {"outcomes": {"d=+0": 1.0}}}
+    with pytest.raises(LearnedTableError, match="'TELEPORT' is not learnable"):
+        read_learned(write(base))
+
+
+def test_orbit_offset_reads_the_landing_bin():
+    from ubot.diagrams.skill_trials import orbit_offset
+
+    start = 0
+    table = _outcomes(start, "ORBIT+90", None)
+    likely = max(table, key=table.get)
+    assert orbit_offset(start, likely, 2) == 0
+    one_more = max(_outcomes(start, "ORBIT+135", None).items(), key=lambda kv: kv[1])[0]
+    assert orbit_offset(start, one_more, 2) == 1

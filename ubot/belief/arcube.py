@@ -139,13 +139,14 @@ class ARCube:
 
 
 # ------------------------------------------------------------------ transitions
-def _outcomes(n: int, action: str, mass_face: int | None) -> dict[int, float]:
+def _outcomes(n: int, action: str, mass_face: int | None, orbit_d: dict[int, float] | None = None) -> dict[int, float]:
+    """Outcome distribution of ``action`` at node ``n``; ``orbit_d`` replaces :data:`ORBIT_D` (a learned row)."""
     r, view = divmod(n, 2)
     R = ROTATIONS[r]
     if action.startswith("ORBIT"):
         k = int(action.split("+")[1]) // 45
         out: dict[int, float] = {}
-        for d, p in ORBIT_D.items():
+        for d, p in (ORBIT_D if orbit_d is None else orbit_d).items():
             t = view + k + d
             q, v2 = t // 2, t % 2
             R2 = np.linalg.matrix_power(RZ_MINUS, q % 4) @ R
@@ -178,14 +179,19 @@ def _outcomes(n: int, action: str, mass_face: int | None) -> dict[int, float]:
 
 
 @lru_cache(maxsize=None)
-def arcube_blocks(mass_face: int | None) -> tuple[np.ndarray, np.ndarray]:
-    """(T, cost): T[a] the 48 x 48 row-stochastic matrix of action a; cost[a] per node."""
+def arcube_blocks(mass_face: int | None, learned: tuple = ()) -> tuple[np.ndarray, np.ndarray]:
+    """(T, cost): T[a] the 48 x 48 row-stochastic matrix of action a; cost[a] per node.
+
+    ``learned``: ``LearnedTables.key()`` of :mod:`ubot.belief.learned`, the rows learned from
+    the physics in place of the hand-built ones (and their measured mean durations as costs)."""
+    rows = {action: (dict(dist), cost) for action, dist, cost in learned}
     T = np.zeros((len(ACTIONS), N_NODES, N_NODES))
     for a, action in enumerate(ACTIONS):
+        orbit_d = rows[action][0] if action in rows and action.startswith("ORBIT") else None
         for n in range(N_NODES):
-            for m, p in _outcomes(n, action, mass_face).items():
+            for m, p in _outcomes(n, action, mass_face, orbit_d).items():
                 T[a, n, m] += p
-    cost = np.array([[COSTS[a]] * N_NODES for a in ACTIONS])
+    cost = np.array([[rows[a][1] if a in rows and rows[a][1] is not None else COSTS[a]] * N_NODES for a in ACTIONS])
     T.setflags(write=False)
     return T, cost
 
@@ -254,8 +260,11 @@ def arcube_atg(cube: ARCube):
     return g
 
 
-def compile_arcube_set(cubes: list[ARCube], eps: float = 0.01) -> CompiledModel:
-    """Compile directly (no graphs): one 48 x 48 block per action and mass class."""
+def compile_arcube_set(cubes: list[ARCube], eps: float = 0.01, learned=None) -> CompiledModel:
+    """Compile directly (no graphs): one 48 x 48 block per action and mass class.
+
+    ``learned``: a :class:`ubot.belief.learned.LearnedTables` whose rows replace the hand-built ones."""
+    learned_key = () if learned is None else learned.key()
     classes_order = sorted({c.mass_face for c in cubes}, key=lambda m: -1 if m is None else m)
     by_class = {m: [c for c in cubes if c.mass_face == m] for m in classes_order}
     ordered = [c for m in classes_order for c in by_class[m]]
@@ -284,7 +293,7 @@ def compile_arcube_set(cubes: list[ARCube], eps: float = 0.01) -> CompiledModel:
     uniq, inverse = np.unique(key_grid, return_inverse=True)
     classes, start = [], 0
     for m in classes_order:
-        T, cost = arcube_blocks(m)
+        T, cost = arcube_blocks(m, learned_key)
         count = len(by_class[m])
         classes.append(BlockClass(start, count, N_NODES, T, np.ones((len(ACTIONS), N_NODES), bool), cost))
         start += count * N_NODES

@@ -1,0 +1,59 @@
+"""Seeded skill trials: each a pure function of (config, seed) returning a small record, so that
+learning runs can be spread over a distributed engine (``ubot sweep transitions``) as easily as
+run in a loop (``ubot learn-transitions``).
+
+ORBIT trial: a random cube of the |M| = 30 set, 1.1-1.3 m ahead of a balancing uBot-6, turned so
+that the robot starts at a square or a diagonal node (+-12 deg of jitter), floor friction
+0.6-1.2; ORBIT+45k is executed in the contact simulation (theta = 45k deg wrapped into
+[-180, 180)).  The outcome is the landing bin relative to the commanded one, d in -3..+4 (45 deg
+steps; "unmodelled" if the cube's node is not on the orbit's circle of bins, e.g. if it was
+knocked over), from the ground-truth poses; the camera's aspects before and after are
+recorded beside it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..belief.arcube import _outcomes, aspect_key, named_model_set, node_index, ROTATIONS
+from .skills import MakeSkillScene, SkillSceneConfig, run_orbit
+
+__all__ = ["orbit_trial", "orbit_offset", "ORBIT_TRIAL_KEYS"]
+
+ORBIT_TRIAL_KEYS = ("k", "view")
+
+
+def orbit_offset(start: int, end: int, k: int) -> int | None:
+    """The bin offset d (-3..+4) with which ORBIT+45k took node ``start`` to ``end``, or None."""
+    for d in range(-3, 5):
+        table = {m for m, p in _outcomes(start, f"ORBIT+{45 * k}", None, {d: 1.0}).items() if p > 0}
+        if end in table:
+            return d
+    return None
+
+
+def orbit_trial(config: dict, seed: int) -> dict:
+    """``config``: {"k": 1..7, "view": "square" | "diagonal"}; returns the trial's record."""
+    k, view = int(config["k"]), str(config["view"])
+    if not 1 <= k <= 7 or view not in ("square", "diagonal"):
+        raise ValueError(f"orbit_trial: config {config} needs k in 1..7 and view 'square' or 'diagonal'")
+    rng = np.random.default_rng(seed)
+    cubes = named_model_set(30)
+    cube = cubes[int(rng.integers(len(cubes)))]
+    yaw = math.radians(90 * int(rng.integers(4)) + (45 if view == "diagonal" else 0) + rng.uniform(-12, 12))
+    cfg = SkillSceneConfig(cube, distance=float(rng.uniform(1.1, 1.3)), cube_yaw=yaw,
+                           friction=float(rng.uniform(0.6, 1.2)), library_cubes=cubes, perception_period=1.0)
+    theta = math.remainder(math.radians(45 * k), 2 * math.pi)
+    if theta >= math.pi - 1e-9:
+        theta -= 2 * math.pi
+    out = run_orbit(MakeSkillScene(cfg), theta)
+    d = orbit_offset(out.node_before, out.node_after, k) if out.ok else None
+    return {"skill": f"ORBIT+{45 * k}", "k": k, "view": view, "seed": int(seed), "cube": cube.name,
+            "status": out.status, "ok": out.ok, "duration_s": round(out.duration, 4), "wall_s": round(out.wall_time, 3),
+            "node_before": out.node_before, "node_after": out.node_after, "offset": d,
+            "node_error_deg": round(out.node_error_deg, 3), "max_pitch_error_deg": round(out.max_pitch_error_deg, 3),
+            "aspect_after_truth": aspect_key(cube.labeling, out.node_after),
+            "aspect_before_camera": out.camera_aspect_before, "aspect_after_camera": out.camera_aspect_after,
+            "friction": round(cfg.friction, 4), "distance": round(cfg.distance, 4)}

@@ -36,10 +36,10 @@ OCCLUDER_LABEL = 7
 #: 0.8 N m, above the lower tilt motor's 0.6 N m (Table 3.2).  What a view shows depends on the
 #: camera's position relative to the cube, not on its tilt, so the measured rates carry over.
 PERCEPTION_TILT = 0.86
-#: a lower tilt the head motor holds while balancing (0.33 N m of its 0.6 N m with the coupled
+#: a lower tilt the head motor holds while balancing (0.40 N m of its 0.6 N m with the coupled
 #: slide's load; at 0.5 rad, 0.47 N m, it sagged to the joint limit within 0.6 s in the contact
-#: simulation): the camera looks 11 deg down and sees a cube's front tag from ~1.0 m on
-HOLD_TILT = 0.35
+#: simulation; its PD sags a further 2 deg under the load): the camera looks ~16 deg down
+HOLD_TILT = 0.4
 
 
 def head_camera_pose(variant: str = "ubot6", tilt: float = PERCEPTION_TILT) -> RigidTransform:

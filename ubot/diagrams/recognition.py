@@ -30,9 +30,12 @@ class BeliefEpisode:
 
 
 def MakeBeliefEpisodeDiagram(model, task, planner, objects: dict, starts: dict, seed: int = 0,
-                             max_actions: int = 30, beta: float = 0.95):
+                             max_actions: int = 30, beta: float = 0.95, world=None):
+    """``world``: any system with an ``action`` input and ``observation`` / ``skill_done`` outputs
+    (default: an :class:`AtgWorldSystem` on ``objects`` and ``starts``; the physical world of
+    :mod:`ubot.diagrams.physical_world` drops in the same way)."""
     builder = DiagramBuilder()
-    world = builder.AddNamedSystem("world", AtgWorldSystem(model, objects, starts, seed))
+    world = builder.AddNamedSystem("world", world if world is not None else AtgWorldSystem(model, objects, starts, seed))
     params_of = None
     if hasattr(model, "cubes"):  # ARcube sets: object-frame parameters at the most likely node
         from ..belief.arcube import action_parameters

@@ -50,6 +50,7 @@ class SkillSceneConfig:
     cube: ARCube
     distance: float = 1.2  # m, robot axle to cube centre, the cube straight ahead (the head camera sees it from ~1.0 m)
     cube_yaw: float = 0.0  # rad, world
+    cube_bearing: float = 0.0  # rad, direction of the cube from the robot (0: straight ahead)
     friction: float = 1.0  # floor
     perception_period: float = 0.5  # s
     library_cubes: list | None = None  # the model set the camera pipeline matches against (default: the cube)
@@ -58,8 +59,9 @@ class SkillSceneConfig:
     def validate(self) -> None:
         if not (math.isfinite(self.distance) and 0.45 <= self.distance <= 2.0):
             raise ValueError(f"SkillSceneConfig.distance = {self.distance} m must be in [0.45, 2]")
-        if not math.isfinite(self.cube_yaw):
-            raise ValueError(f"SkillSceneConfig.cube_yaw = {self.cube_yaw} must be finite")
+        if not (math.isfinite(self.cube_yaw) and math.isfinite(self.cube_bearing)):
+            raise ValueError(f"SkillSceneConfig.cube_yaw = {self.cube_yaw}, cube_bearing = {self.cube_bearing}: "
+                             "must be finite")
         if not (math.isfinite(self.friction) and 0.1 <= self.friction <= 2.0):
             raise ValueError(f"SkillSceneConfig.friction = {self.friction} must be in [0.1, 2]")
 
@@ -87,7 +89,8 @@ def _perception_posture(model):
 def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
     config.validate()
     c = config.cube
-    cube_pose = (config.distance, 0.0, c.edge / 2, 0.0, 0.0, config.cube_yaw)
+    b = config.cube_bearing
+    cube_pose = (config.distance * math.cos(b), config.distance * math.sin(b), c.edge / 2, 0.0, 0.0, config.cube_yaw)
     station = MakeUbotStation(StationConfig(robots=[RobotConfig("ubot6", name="ubot")], ground_friction=config.friction,
                                             cubes=[CubeConfig(c, cube_pose)], camera=config.camera), meshcat)
     builder = DiagramBuilder()
@@ -114,6 +117,8 @@ def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
         builder.Connect(sd.GetOutputPort("ubot.camera_rgb"), perception.GetInputPort("color_image"))
         builder.Connect(sd.GetOutputPort("ubot.camera_depth"), perception.GetInputPort("depth_image"))
         builder.Connect(sd.GetOutputPort("ubot.camera_pose"), perception.GetInputPort("camera_pose"))
+    if perception is not None:
+        builder.ExportOutput(perception.GetOutputPort("observations"), "observations")
     builder.ExportInput(orbit.GetInputPort("request"), "orbit_request")
     builder.ExportOutput(orbit.GetOutputPort("status"), "orbit_status")
     builder.ExportOutput(estimator.GetOutputPort("planar_state"), "planar_state")

@@ -10,7 +10,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -35,6 +35,7 @@ class ArcubeObservation:
     score: float
     reason: str
     time: float
+    camera_position: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))  # p_WC of the frame
 
 
 def perceive(rgb, depth, X_WC: RigidTransform, library: AspectLibrary, camera: CameraModel = XTION,
@@ -46,7 +47,7 @@ def perceive(rgb, depth, X_WC: RigidTransform, library: AspectLibrary, camera: C
     out = []
     for d in dets:
         X_CO = RigidTransform(_proper(d.rotation), d.position)
-        out.append(ArcubeObservation(d.key, d.ids, X_WC @ X_CO, d.score, d.reason, time))
+        out.append(ArcubeObservation(d.key, d.ids, X_WC @ X_CO, d.score, d.reason, time, X_WC.translation().copy()))
     return out
 
 

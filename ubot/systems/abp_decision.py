@@ -3,7 +3,9 @@
 :class:`AbpDecisionSystem` holds the belief over aspect nodes per hypothesis in its
 abstract state.  Ports (all abstract):
 
-* input ``observation``: ``{hypothesis: aspect index}``, the latest observation,
+* input ``observation``: ``{hypothesis: aspect index}``, the latest observation (``None``: no
+  aspect was seen, e.g. the camera found fewer than two tags; the belief then takes the
+  action's process update only),
 * input ``skill_done``: a :class:`SkillStatus` -- the sequence number of the last skill
   that finished,
 * output ``action``: the chosen :class:`ActionCommand` (type, object-frame parameters,
@@ -29,7 +31,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from ..belief.atg_pomdp import AT_GOAL
-from ..belief.belief import bayes_update, observation_update, uniform_prior
+from ..belief.belief import bayes_update, observation_update, process_update, uniform_prior
 from ..belief.sim import AtgSimulator
 
 __all__ = ["ActionCommand", "SkillStatus", "AbpDecisionSystem", "AtgWorldSystem", "DecisionLog"]
@@ -86,11 +88,15 @@ class AbpDecisionSystem(LeafSystem):
         beliefs = dict(log.beliefs)
         if status.sequence == 0:  # the first observation, before any action (uniform prior)
             for h in beliefs:
-                beliefs[h] = observation_update(self._model, beliefs[h], z[h])
+                if z.get(h) is not None:  # None: the camera saw no aspect; nothing to update
+                    beliefs[h] = observation_update(self._model, beliefs[h], z[h])
         else:
             cmd = log.issued
             h = cmd.hypothesis
-            beliefs[h] = bayes_update(self._model, beliefs[h], cmd.action, z[h])
+            if z.get(h) is None:  # no aspect seen: the action's process update only (Eq. 4.6)
+                beliefs[h] = process_update(self._model, beliefs[h], cmd.action)
+            else:
+                beliefs[h] = bayes_update(self._model, beliefs[h], cmd.action, z[h])
         new = DecisionLog(beliefs, status.sequence, log.issued, list(log.history), False)
         t = context.get_time()
         if self._task.succeeded(beliefs, self._beta) or len(new.history) >= self._max_actions:

@@ -1,0 +1,182 @@
+"""The belief planner in front of the physics (Sec. 5.3.2; issue 14): a world for
+:class:`~ubot.systems.abp_decision.AbpDecisionSystem` made of the contact simulation.
+
+``MakePhysicalArcubeWorld`` wraps the skill scene (balancing uBot-6, an ARcube free body, the
+head camera and Algorithm 1) and the :class:`~ubot.systems.skill_executive.SkillExecutive`
+behind the ports of :class:`~ubot.systems.abp_decision.AtgWorldSystem` (``action`` in,
+``observation`` and ``skill_done`` out), so ``MakeBeliefEpisodeDiagram`` takes either world and
+the planner code does not change.  Observations come from the camera; the ground truth (the
+cube's aspect node from the poses) is logged beside them by :func:`run_physical_recognition`,
+never fed to the planner.
+
+Only ORBIT is built in physics so far: the planner is restricted to it by the ABP's veto
+(Algorithm 2, lines 21-23).  Orbiting reveals views, not dynamics, so eccentric twins of a
+cube stay indistinguishable; the episode reports that plainly rather than hiding it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, EventStatus
+
+from ..belief.arcube import ARCube, aspect_key, compile_arcube_set, node_name, node_of_view, view_rotation
+from ..belief.belief import object_belief
+from ..belief.tasks import entropy, recognition
+from ..systems.skill_executive import BUILT_SKILLS, SkillExecutive
+from .balancing import FALL_PITCH
+from .recognition import MakeBeliefEpisodeDiagram
+from .skills import MakeSkillScene, SkillScene, SkillSceneConfig, _perception_posture
+
+__all__ = ["PhysicalWorld", "MakePhysicalArcubeWorld", "BuiltSkillsPlanner", "PhysicalEpisode", "EpisodeStep",
+           "run_physical_recognition"]
+
+
+@dataclass
+class PhysicalWorld:
+    diagram: object
+    scene: SkillScene
+    executive: SkillExecutive
+
+
+def MakePhysicalArcubeWorld(model, config: SkillSceneConfig, hypothesis=0, meshcat=None) -> PhysicalWorld:
+    scene = MakeSkillScene(config, meshcat)
+    builder = DiagramBuilder()
+    sd = builder.AddNamedSystem("skill_scene", scene.diagram)
+    executive = builder.AddNamedSystem("executive", SkillExecutive(model, hypothesis, radius=config.distance))
+    builder.Connect(executive.GetOutputPort("orbit_request"), sd.GetInputPort("orbit_request"))
+    builder.Connect(sd.GetOutputPort("orbit_status"), executive.GetInputPort("orbit_status"))
+    builder.Connect(sd.GetOutputPort("observations"), executive.GetInputPort("observations"))
+    builder.ExportInput(executive.GetInputPort("action"), "action")
+    builder.ExportOutput(executive.GetOutputPort("observation"), "observation")
+    builder.ExportOutput(executive.GetOutputPort("skill_done"), "skill_done")
+    builder.ExportOutput(sd.GetOutputPort("planar_state"), "planar_state")
+    builder.ExportOutput(sd.GetOutputPort("pitch_setpoint"), "pitch_setpoint")
+    diagram = builder.Build()
+    diagram.set_name("physical_arcube_world")
+    return PhysicalWorld(diagram, scene, executive)
+
+
+class BuiltSkillsPlanner:
+    """A planner restricted to the skills the physical world has (``feasible`` veto)."""
+
+    def __init__(self, planner, built=BUILT_SKILLS):
+        self.planner, self.built = planner, tuple(built)
+
+    def plan(self, beliefs):
+        return self.planner.plan(beliefs, feasible=lambda h, action: action.split("+")[0] in self.built)
+
+
+@dataclass
+class EpisodeStep:
+    sequence: int
+    action: str
+    camera_aspect: str | None  # what the planner was given (None: no aspect)
+    true_node: str  # from the poses, logged only
+    true_aspect: str
+    object_belief: float  # of the true object, after the update
+    entropy: float  # over objects [nats]
+    sim_time: float
+
+
+@dataclass
+class PhysicalEpisode:
+    cube: str
+    steps: list = field(default_factory=list)
+    reason: str = ""  # why it ended: task done, action limit, robot fell, skill failed, timeout
+    sim_time: float = 0.0
+    wall_time: float = 0.0
+    success: bool = False  # the true object most probable at the end (Table 5.3's criterion)
+
+
+def _true_node(world: PhysicalWorld, context) -> int:
+    scene = world.scene
+    plant = scene.station.plant
+    pc = plant.GetMyContextFromRoot(context)
+    X_WO = plant.EvalBodyPoseInWorld(pc, scene.station.cubes[0].body)
+    X_WB = plant.EvalBodyPoseInWorld(pc, scene.model.base)
+    return node_of_view(view_rotation(X_WO.rotation().matrix(), X_WO.translation(), X_WB.translation()))[0]
+
+
+def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory, max_actions: int = 8,
+                             beta: float = 0.95, distance: float = 1.2, cube_yaw: float = 0.0, cube_bearing: float = 0.0,
+                             max_time: float = 600.0, learned=None, observation=None, meshcat=None,
+                             progress=None) -> PhysicalEpisode:
+    """One recognition episode (Sec. 5.3.2) in the contact simulation.
+
+    ``planner_factory(model, task)`` builds the planner (e.g. ``ActiveBeliefPlanner``); it is
+    restricted to the built skills.  ``learned`` / ``observation``: learned transition tables
+    and a measured confusion matrix for the planning model.
+    """
+    model = compile_arcube_set(cubes, learned=learned)
+    if observation is not None:
+        model.set_confusion(observation)
+    task = recognition(model)
+    world = MakePhysicalArcubeWorld(model, SkillSceneConfig(cube, distance=distance, cube_yaw=cube_yaw,
+                                                            cube_bearing=cube_bearing, library_cubes=cubes), 0, meshcat)
+    planner = BuiltSkillsPlanner(planner_factory(model, task))
+    diagram, _, decide = MakeBeliefEpisodeDiagram(model, task, planner, {0: cube.name}, {}, max_actions=max_actions,
+                                                  beta=beta, world=world.diagram)
+    context = diagram.CreateDefaultContext()
+    scene = world.scene
+    apply = _perception_posture(scene.model)
+    from ..plant.postures import apply_posture
+
+    apply_posture(scene.model, scene.station.plant.GetMyMutableContextFromRoot(context), apply)
+    simulator = Simulator(diagram, context)
+    wd = world.diagram
+
+    def monitor(root):
+        wc = wd.GetMyContextFromRoot(root)
+        s = wd.GetOutputPort("planar_state").Eval(wc)
+        sp = wd.GetOutputPort("pitch_setpoint").Eval(wc)
+        if abs(s[1] - sp[0]) > FALL_PITCH:
+            return EventStatus.ReachedTermination(diagram, "robot fell")
+        return EventStatus.DidNothing()
+
+    simulator.set_monitor(monitor)
+    truth = model.object_index(cube.name)
+    episode = PhysicalEpisode(cube.name)
+    dctx, ectx = decide.GetMyContextFromRoot(context), world.executive.GetMyContextFromRoot(context)
+    seen, start = 0, time.perf_counter()
+    while True:
+        result = simulator.AdvanceTo(context.get_time() + 0.5)
+        log, ex = decide.log(dctx), world.executive.log(ectx)
+        if len(ex.history) > seen:  # a skill finished and the camera looked: log it beside the truth
+            for seq, action, _, _, key in ex.history[seen:]:
+                node = _true_node(world, context)
+                ob = object_belief(model, log.beliefs[0]) if log.processed >= seq else None
+                episode.steps.append(EpisodeStep(seq, action, key, node_name(node), aspect_key(cube.labeling, node),
+                                                 math.nan if ob is None else float(ob[truth]),
+                                                 math.nan if ob is None else float(entropy(ob)), context.get_time()))
+                if progress is not None:
+                    progress(episode.steps[-1])
+            seen = len(ex.history)
+        for step in episode.steps:  # the decision system applies an update a period after the observation
+            if math.isnan(step.object_belief) and log.processed >= step.sequence:
+                ob = object_belief(model, log.beliefs[0])
+                step.object_belief, step.entropy = float(ob[truth]), float(entropy(ob))
+        if result.reason() == result.ReturnReason.kReachedTerminationCondition:
+            episode.reason = "robot fell"
+            break
+        if ex.failed:
+            episode.reason = ex.failed
+            break
+        if log.done:
+            succeeded = task.succeeded(log.beliefs, beta)
+            episode.reason = "task done (object belief > beta)" if succeeded else f"action limit ({max_actions})"
+            break
+        if context.get_time() > max_time:
+            episode.reason = "timeout"
+            break
+    ob = object_belief(model, decide.log(dctx).beliefs[0])
+    for step in episode.steps:
+        if math.isnan(step.object_belief):
+            step.object_belief, step.entropy = float(ob[truth]), float(entropy(ob))
+    episode.sim_time, episode.wall_time = context.get_time(), time.perf_counter() - start
+    episode.success = bool(np.argmax(ob) == truth) and episode.reason not in ("robot fell",)
+    return episode

@@ -1,0 +1,125 @@
+"""The skill executive: the decision system's commands in, the robot's skills and the camera's
+observations out (Sec. 5.2.1, 5.3.2), with the ports of
+:class:`~ubot.systems.abp_decision.AtgWorldSystem` so a planner cannot tell the two worlds apart.
+
+Inputs: ``action`` (:class:`~ubot.systems.abp_decision.ActionCommand`), ``orbit_status``
+(:class:`~ubot.systems.orbit.SkillStatus`), ``observations`` (the perception system's list of
+:class:`~ubot.perception.system.ArcubeObservation`).  Outputs: ``orbit_request``
+(:class:`~ubot.systems.orbit.OrbitRequest`), ``observation`` (``{hypothesis: aspect index or
+None}``) and ``skill_done`` (:class:`~ubot.systems.abp_decision.SkillStatus`).
+
+A command starts its skill; when the skill reports done, the executive waits for the first
+camera frame taken after that moment and publishes its aspect as the observation, then
+the skill as done.  The orbit radius is the horizontal distance from the camera to the cube
+the camera last located, plus the camera's 6 cm lead over the axle.  Skills not built yet
+(PUSH, LIFT, FLIP) end the episode with ``failed`` set, never with an invented outcome.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from .abp_decision import ActionCommand, SkillStatus as DoneStatus
+from .orbit import OrbitRequest, SkillStatus as OrbitStatus
+
+__all__ = ["SkillExecutive", "ExecutiveLog", "BUILT_SKILLS", "orbit_angle"]
+
+BUILT_SKILLS = ("ORBIT",)
+CAMERA_LEAD = 0.06  # m, camera ahead of the wheel axle
+
+
+def orbit_angle(action: str) -> float:
+    """ORBIT+45k -> theta in [-pi, pi)."""
+    k = int(action.split("+")[1])
+    theta = math.remainder(math.radians(k), 2 * math.pi)
+    return theta - 2 * math.pi if theta >= math.pi - 1e-9 else theta
+
+
+@dataclass
+class ExecutiveLog:
+    executing: ActionCommand = field(default_factory=ActionCommand)
+    finished: int = -1  # last sequence whose observation is published (-1: not even the first view, so the
+    #: decision system, which waits for sequence 0, does not update on an empty observation)
+    skill_end: float = math.nan  # when the executing skill reported done
+    observation: dict = field(default_factory=dict)
+    radius: float = 1.2
+    failed: str = ""
+    history: list = field(default_factory=list)  # (sequence, action, t_start, t_end, camera aspect key)
+
+
+class SkillExecutive(LeafSystem):
+    def __init__(self, model, hypothesis=0, period: float = 0.05, radius: float = 1.2):
+        super().__init__()
+        self._model, self._h = model, hypothesis
+        self._action = self.DeclareAbstractInputPort("action", AbstractValue.Make(ActionCommand()))
+        self._orbit = self.DeclareAbstractInputPort("orbit_status", AbstractValue.Make(OrbitStatus()))
+        self._obs = self.DeclareAbstractInputPort("observations", AbstractValue.Make([]))
+        self._log = self.DeclareAbstractState(AbstractValue.Make(ExecutiveLog(radius=radius)))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
+        held = {self.abstract_state_ticket(self._log)}
+        self.DeclareAbstractOutputPort("orbit_request", lambda: AbstractValue.Make(OrbitRequest()), self._request,
+                                       prerequisites_of_calc=held)
+        self.DeclareAbstractOutputPort("observation", lambda: AbstractValue.Make({}),
+                                       lambda c, o: o.set_value(dict(self.log(c).observation)),
+                                       prerequisites_of_calc=held)
+        self.DeclareAbstractOutputPort("skill_done", lambda: AbstractValue.Make(DoneStatus()),
+                                       lambda c, o: o.set_value(DoneStatus(self.log(c).finished)),
+                                       prerequisites_of_calc=held)
+
+    def log(self, context) -> ExecutiveLog:
+        return context.get_abstract_state(int(self._log)).get_value()
+
+    def _aspect(self, frames, log: ExecutiveLog) -> tuple[int | None, str | None]:
+        keys = [o for o in frames if o.key is not None]
+        if not keys:
+            return None, None
+        o = max(keys, key=lambda o: o.score)
+        d = o.X_WO.translation()[:2] - o.camera_position[:2]
+        if np.all(np.isfinite(d)):
+            log.radius = float(np.linalg.norm(d) + CAMERA_LEAD)
+        try:
+            return self._model.aspect_index(o.key), o.key
+        except KeyError:  # an aspect no model of the set has: no observation
+            return None, o.key
+
+    def _update(self, context, state) -> None:
+        log = replace(self.log(context))
+        log.history = list(log.history)
+        t = context.get_time()
+        frames = self._obs.Eval(context)
+        frame_time = frames[0].time if frames else -math.inf
+        cmd: ActionCommand = self._action.Eval(context)
+        changed = False
+        if log.finished < 0 and frames:  # the first view, before any action
+            z, key = self._aspect(frames, log)
+            log.observation, log.finished, changed = {self._h: z}, 0, True
+            log.history.append((0, "VIEW", t, t, key))
+        elif cmd.sequence > log.executing.sequence and cmd.type not in ("NONE", "DONE") and log.finished >= 0:
+            if cmd.type not in BUILT_SKILLS:
+                log.failed = f"skill {cmd.type} is not built in the physical world"
+            log.executing, log.skill_end, changed = cmd, math.nan, True
+        if log.executing.sequence > log.finished and not log.failed:
+            st: OrbitStatus = self._orbit.Eval(context)
+            if st.id == log.executing.sequence and st.done and math.isnan(log.skill_end):
+                log.skill_end, changed = st.t_end, True
+            if not math.isnan(log.skill_end) and frame_time > log.skill_end:
+                z, key = self._aspect(frames, log)
+                log.observation = {self._h: z}
+                log.finished = log.executing.sequence
+                log.history.append((log.executing.sequence, log.executing.action, st.t_start, st.t_end, key))
+                changed = True
+        if changed:
+            state.get_mutable_abstract_state(int(self._log)).set_value(log)
+
+    def _request(self, context, output) -> None:
+        log = self.log(context)
+        cmd = log.executing
+        if cmd.type == "ORBIT" and not log.failed:
+            output.set_value(OrbitRequest(cmd.sequence, orbit_angle(cmd.action), log.radius))
+        else:
+            output.set_value(OrbitRequest())

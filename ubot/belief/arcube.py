@@ -109,17 +109,20 @@ def n_visually_distinct(n_tags: int) -> int:
     return math.comb(n_tags, 6) * 5 * math.factorial(3)
 
 
+#: _FACE_SOURCE[r][j]: the face whose tag lands on face j when the cube is rotated by R_r
+_FACE_SOURCE = tuple(tuple(int(np.argsort([_FACE_INDEX[tuple(R @ n)] for n in FACE_NORMALS])[j]) for j in range(6))
+                     for R in ROTATIONS)
+
+
 def _rotate_labeling(labeling: tuple, r: int) -> tuple:
     """Labeling after rotating the cube by R: the tag on face i moves to face R n_i."""
-    out = [None] * 6
-    for i, tag in enumerate(labeling):
-        out[_FACE_INDEX[tuple(ROTATIONS[r] @ FACE_NORMALS[i])]] = tag
-    return tuple(out)
+    return tuple(labeling[i] for i in _FACE_SOURCE[r])
 
 
 def canonical_labeling(labeling) -> tuple:
     """The lexicographically least rotation of a face labeling: equal for cubes that look alike."""
-    return min(_rotate_labeling(tuple(labeling), r) for r in range(24))
+    labeling = tuple(labeling)
+    return min(tuple(labeling[i] for i in src) for src in _FACE_SOURCE)
 
 
 def distinct_labelings(tags) -> list[tuple]:
@@ -261,33 +264,37 @@ def compile_arcube_set(cubes: list[ARCube], eps: float = 0.01) -> CompiledModel:
     names = [c.name for c in ordered]
     if len(set(names)) != len(names):
         raise ValueError("compile_arcube_set: duplicate cube names")
-    labels = np.array([c.labeling for c in ordered])  # (n_obj, 6)
+    labels = np.array([c.labeling for c in ordered], dtype=np.int64)  # (n_obj, 6)
     faces = _faces_table()  # (24, 6)
-    # aspect key per (object, node), vectorised over objects
-    keys = []
-    for n in range(N_NODES):
-        r, view = divmod(n, 2)
-        top, front, right = (labels[:, faces[r, POSITION_NAMES.index(p)]] for p in ("top", "front", "right"))
-        if view == 0:
-            lo, hi = np.minimum(top, front), np.maximum(top, front)
-            keys.append(np.char.add(np.char.add(np.char.add("2:", lo.astype(str)), "-"), hi.astype(str)))
-        else:
-            trip = np.stack([top, front, right], axis=1)
-            shift = np.argmin(trip, axis=1)
-            rolled = np.stack([trip[np.arange(len(trip)), (shift + j) % 3] for j in range(3)], axis=1)
-            s = np.char.add("3:", rolled[:, 0].astype(str))
-            for j in (1, 2):
-                s = np.char.add(np.char.add(s, "-"), rolled[:, j].astype(str))
-            keys.append(s)
-    key_grid = np.stack(keys, axis=1).ravel()  # (n_obj * 48,)
-    uniq, inverse = np.unique(key_grid, return_inverse=True)
+    # aspect per (object, node) as an integer code, vectorised over objects: a two-tag aspect
+    # lo * K + hi, a three-tag one K^2 + (t0 K + t1) K + t2 (rolled so that t0 is least)
+    K = int(labels.max()) + 1
+    top, front, right = (labels[:, faces[:, POSITION_NAMES.index(p)]] for p in ("top", "front", "right"))  # (n_obj, 24)
+    codes = np.empty((len(ordered), 24, 2), dtype=np.int64)  # node 2 r + view
+    codes[:, :, 0] = np.minimum(top, front) * K + np.maximum(top, front)
+    trip = np.stack([top, front, right], axis=2)
+    shift = np.argmin(trip, axis=2)[:, :, None]
+    t0, t1, t2 = (np.take_along_axis(trip, (shift + j) % 3, axis=2)[:, :, 0] for j in range(3))
+    codes[:, :, 1] = K * K + (t0 * K + t1) * K + t2
+    present = np.flatnonzero(np.bincount(codes.ravel(), minlength=K * K * (K + 1)))  # the codes that occur
+    lookup = np.zeros(K * K * (K + 1), dtype=np.int64)
+    lookup[present] = np.arange(len(present))
+    ucodes, inverse = present, lookup[codes.ravel()]
+    # aspect indices follow the keys' string order (as they always have: the simulator draws wrong
+    # observations by index, so the order is part of every seeded result)
+    ukeys = [f"2:{c // K}-{c % K}" if c < K * K else f"3:{(c - K * K) // (K * K)}-{(c - K * K) // K % K}-{c % K}"
+             for c in ucodes.tolist()]
+    order = sorted(range(len(ukeys)), key=ukeys.__getitem__)
+    rank = np.empty(len(order), dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    uniq, inverse = [ukeys[i] for i in order], rank[inverse]
     classes, start = [], 0
     for m in classes_order:
         T, cost = arcube_blocks(m)
         count = len(by_class[m])
         classes.append(BlockClass(start, count, N_NODES, T, np.ones((len(ACTIONS), N_NODES), bool), cost))
         start += count * N_NODES
-    node_faces = labels[:, faces[np.arange(N_NODES) // 2]].reshape(len(ordered) * N_NODES, 6)  # tag per position
+    node_faces = labels.astype(np.int32)[:, faces[np.arange(N_NODES) // 2]].reshape(-1, 6)  # tag per position
     model = CompiledModel(names, np.arange(len(ordered) + 1) * N_NODES, list(uniq), inverse.astype(np.int64),
                           list(ACTIONS), classes, eps=eps,
                           node_table={"faces": node_faces, "positions": POSITION_NAMES},
@@ -307,7 +314,8 @@ def action_parameters(model: CompiledModel, belief: np.ndarray, action: str) -> 
 
 # ------------------------------------------------------------------ model sets
 #: |M| -> (visually unique cubes, eccentric variants); |M| = 30 with 16 unique is Sec. 5.4's set
-NAMED_SETS = {30: (16, 14), 60: (30, 30), 120: (60, 60), 1000: (500, 500), 10000: (5000, 5000)}
+NAMED_SETS = {30: (16, 14), 60: (30, 30), 120: (60, 60), 1000: (500, 500), 10000: (5000, 5000),
+              100000: (50000, 50000)}
 
 
 def make_model_set(n_unique: int, n_eccentric: int, seed: int = 0, n_tags: int | None = None) -> list[ARCube]:

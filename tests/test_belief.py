@@ -93,6 +93,22 @@ def test_model_sets_are_reproducible():
         make_model_set(2, 13)
 
 
+def test_model_set_and_compilation_are_those_of_earlier_releases():
+    """Table 5.1 is seeded: the |M| = 120 set, its aspect keys and their order (the simulator draws
+    wrong observations by index) are pinned to what the string-based compiler of earlier releases
+    produced, so faster construction cannot change a published figure."""
+    import hashlib
+
+    def digest(x):
+        return hashlib.sha256(x if isinstance(x, bytes) else repr(x).encode()).hexdigest()[:16]
+
+    cubes = named_model_set(120)
+    assert digest([(c.name, c.labeling, c.mass_face) for c in cubes]) == "f3f6654421cd5e1a"
+    m = compile_arcube_set(cubes)
+    assert m.aspect_keys == sorted(m.aspect_keys) and digest([str(k) for k in m.aspect_keys]) == "db68086e7d98f645"
+    assert digest(m.aspect_of_node.astype(np.int64).tobytes()) == "2b6bb8452d4b590b"
+
+
 # ------------------------------------------------------------------ ATG files
 def _tiny_atg():
     g = make_atg("box")
@@ -232,6 +248,109 @@ def test_grouped_gains_equal_ungrouped_algorithm_2(small):
             else:
                 tau += b_bar[x] * m_now
         assert grouped[a] == pytest.approx(m_now - tau, abs=1e-9)
+
+
+def _same_decision(fast, ref, b, what):
+    """The structured kernel's gains equal the reference's, so their best actions agree (up to exact ties)."""
+    gf, gr = fast.gains(b), ref.gains(b)
+    assert gf == pytest.approx(gr, rel=1e-9, abs=1e-9), what
+    best = int(np.argmax(gf))
+    assert gr[best] >= gr.max() - 1e-9, f"{what}: structured picks {best}, reference {int(np.argmax(gr))}"
+    return int(np.argmax(gr)) == best
+
+
+def _random_beliefs(m, rng, k):
+    """Dense and sparse random beliefs, ones with exact zeros, whole objects, and filtered ones."""
+    out = [uniform_prior(m)]
+    for i in range(k):
+        kind = i % 4
+        if kind == 0:
+            b = rng.random(m.n) ** rng.choice([1, 4, 12])
+        elif kind == 1:  # a few objects carry everything
+            b = np.zeros(m.n)
+            for o in rng.choice(m.n_objects, size=min(3, m.n_objects), replace=False):
+                sl = m.nodes_of(int(o))
+                b[sl] = rng.random(sl.stop - sl.start) * (rng.random() < 0.5 or 1e-6)
+        elif kind == 2:  # equal rows for many objects, as after observations from the uniform prior
+            b = observation_update(m, uniform_prior(m), int(rng.integers(len(m.aspect_keys))))
+        else:
+            sim = AtgSimulator(m, int(rng.integers(m.n_objects)), 0, rng)
+            b = observation_update(m, uniform_prior(m), sim.observe())
+            for _ in range(int(rng.integers(1, 6))):
+                a = int(rng.integers(len(m.actions)))
+                sim.step(a)
+                b = bayes_update(m, b, a, sim.observe())
+        if b.sum() == 0:
+            b[0] = 1.0
+        out.append(b / b.sum())
+    return out
+
+
+def test_structured_kernel_decides_as_the_reference_on_random_beliefs():
+    """Issue 17: the structured ABP kernel (row groups, aspect families, entropy by aspect) against
+    the reference kernel, on ARcube sets with all seven mass classes and on eps = 0."""
+    strict = 0
+    for size, eps in ((30, 0.01), (120, 0.01), (60, 0.0)):
+        m = compile_arcube_set(named_model_set(size), eps=eps)
+        assert [len(f.members) for f in m.families] == [c.count for c in m.classes]  # one 20-block family each
+        assert all(f.n_blocks == 20 for f in m.families) and len(m.family_shapes) == 1
+        task = recognition(m)
+        fast = ActiveBeliefPlanner(m, task, AbpConfig(kernel="structured"))
+        ref = ActiveBeliefPlanner(m, task, AbpConfig(kernel="reference"))
+        assert fast.structured and not ref.structured
+        for i, b in enumerate(_random_beliefs(m, np.random.default_rng(size), 40)):
+            strict += _same_decision(fast, ref, b, f"|M| = {size}, eps = {eps}, belief {i}")
+    assert strict >= 110  # nearly all without even a tie
+
+
+def _generic_model(rng, n_objects=9, n_nodes=5, keys=("k0", "k1", "k2", "k3")):
+    """ATGs with repeated aspects inside an object (several block layouts per class) and two
+    transition structures (two classes, objects interleaved)."""
+    atgs = []
+    templates = [rng.dirichlet(np.ones(n_nodes), size=(2, n_nodes)) for _ in range(2)]
+    f = [{"type": "t", "id": 1, "mean": [0, 0, 0], "cov": np.eye(3).tolist()}]
+    for o in range(n_objects):
+        g = make_atg(f"obj{o}")
+        for n in range(n_nodes):
+            add_aspect_node(g, n, str(rng.choice(keys)), f)
+        T = templates[o % 2]
+        for a, name in enumerate(("A", "B")):
+            for n in range(n_nodes):
+                p = np.round(T[a, n], 6)
+                p[-1] = 1.0 - p[:-1].sum()
+                for v in range(n_nodes):
+                    add_outcome(g, n, name, name, {}, v, float(p[v]), 1.0 + a)
+        atgs.append(g)
+    return compile_atgs(atgs, eps=0.2)
+
+
+def test_structured_kernel_on_generic_atgs_with_several_layouts():
+    rng = np.random.default_rng(7)
+    m = _generic_model(rng)
+    assert len(m.classes) == 2 and len(m.families) > len(m.classes)  # layouts split the classes
+    for f in m.families:  # a family's objects see one aspect per block, distinct between blocks
+        asp = m.aspect_of_node[m.classes[f.cls].start:m.classes[f.cls].stop].reshape(-1, 5)[f.members]
+        assert (asp == f.labels[:, f.block_of_node]).all()
+        assert all(len(set(row)) == f.n_blocks for row in f.labels)
+    task = recognition(m)
+    fast = ActiveBeliefPlanner(m, task, AbpConfig(kernel="structured"))
+    ref = ActiveBeliefPlanner(m, task, AbpConfig(kernel="reference"))
+    for i, b in enumerate(_random_beliefs(m, rng, 40)):
+        _same_decision(fast, ref, b, f"generic belief {i}")
+    # tasks the structured kernel does not cover run the reference
+    assert not ActiveBeliefPlanner(m, localization(m), AbpConfig(kernel="structured")).structured
+
+
+def test_structured_kernel_leaves_table_5_1_decisions_unchanged():
+    """Same seeds, same trials: every decision of the ABP episodes is the reference's."""
+    model = compile_arcube_set(named_model_set(60))
+    task = recognition(model)
+    for i in range(4):
+        obj, start = (13 * i) % 60, (7 * i) % 48
+        runs = [run_recognition_episode(model, ActiveBeliefPlanner(model, task, AbpConfig(kernel=k)), obj, start,
+                                        np.random.default_rng(i), keep_trace=True) for k in ("structured", "reference")]
+        assert runs[0].actions == runs[1].actions and runs[0].action_time == runs[1].action_time
+        assert np.array_equal(np.array(runs[0].trace), np.array(runs[1].trace))
 
 
 def test_veto_returns_next_best_and_cost_weighting_changes_choice(small):

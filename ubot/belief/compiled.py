@@ -13,17 +13,25 @@ for each other aspect of the model set.
 
 An action that an ATG does not offer at a node leaves that node where it is (identity
 row), so every action label of the set is defined everywhere.
+
+Aspect families (:attr:`CompiledModel.families`): within a class, the objects whose aspects
+split their ``size`` nodes into the same blocks (nodes of one block share an aspect, nodes
+of different blocks do not).  An object's likelihood ``p(z | x)`` is then constant on each
+block, and only *which* aspect each block shows differs between the family's objects.  All
+ARcubes of a mass class form one family of 20 blocks: an aspect is fixed by the edge (two
+square nodes) or the corner (three diagonal nodes) facing the robot, whatever the tags.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from .atg import ATGError, action_table, validate_atg
 
-__all__ = ["BlockClass", "CompiledModel", "compile_atgs"]
+__all__ = ["BlockClass", "AspectFamily", "FamilyShape", "CompiledModel", "compile_atgs"]
 
 
 @dataclass
@@ -38,6 +46,47 @@ class BlockClass:
     @property
     def stop(self) -> int:
         return self.start + self.count * self.size
+
+
+@dataclass
+class AspectFamily:
+    """Objects of one class whose aspects partition their nodes into the same blocks."""
+
+    cls: int  # index into CompiledModel.classes
+    members: np.ndarray  # (k,) object positions within the class, ascending
+    block_of_node: np.ndarray  # (size,) local node -> block index in 0..n_blocks-1
+    labels: np.ndarray  # (k, n_blocks) the aspect index that each member shows on each block
+
+    @property
+    def n_blocks(self) -> int:
+        return self.labels.shape[1]
+
+    @cached_property
+    def indicator(self) -> np.ndarray:
+        """(size, n_blocks): 1 where a node lies in a block."""
+        G = np.zeros((len(self.block_of_node), self.n_blocks))
+        G[np.arange(len(self.block_of_node)), self.block_of_node] = 1.0
+        return G
+
+
+@dataclass
+class FamilyShape:
+    """Aspect families with one node count and one block partition (all ARcubes: one shape),
+    laid out for the ABP's structured kernel (:mod:`ubot.belief.abp`)."""
+
+    size: int
+    G: np.ndarray  # (size, n_blocks) block indicator
+    T: list  # per family: (size, n_actions * size), the class's action matrices side by side
+    TG: list  # per family: (size, n_blocks * n_actions), column (g, a) = T_a @ G[:, g]
+    start: int | None  # first node when the objects are contiguous in X, in family order ...
+    nodes: np.ndarray | None  # ... else (k, size) their nodes
+    family: np.ndarray  # (k,) family of each object (0..len(T) - 1)
+    labels: np.ndarray  # (k, n_blocks) aspect shown on each block
+    static: object  # scipy.sparse (n_aspects, len(T) * n_blocks): members per (aspect; family, block)
+
+    @property
+    def n_blocks(self) -> int:
+        return self.G.shape[1]
 
 
 @dataclass
@@ -65,16 +114,77 @@ class CompiledModel:
         nz = len(self.aspect_keys)
         self.p_match = 1.0 - self.eps if nz > 1 else 1.0
         self.p_other = self.eps / (nz - 1) if nz > 1 else 0.0
+        # nodes grouped by aspect: nodes_with_aspect(z) without scanning X
+        small = self.aspect_of_node.astype(np.int16) if nz < 2**15 else self.aspect_of_node  # radix sort
+        self._by_aspect = np.argsort(small, kind="stable")
+        self._aspect_start = np.searchsorted(self.aspect_of_node[self._by_aspect], np.arange(nz + 1))
+
+    # ------------------------------------------------- per-node tables (built on first use)
+    @cached_property
+    def cost_of(self) -> np.ndarray:
+        """(n_actions, |X|) expected cost [s] of each action at each node."""
         cost = np.zeros((len(self.actions), self.n))
-        avail = np.zeros((len(self.actions), self.n), dtype=bool)
         for c in self.classes:
             cost[:, c.start:c.stop] = np.tile(c.cost, (1, c.count))
+        return cost
+
+    @cached_property
+    def available(self) -> np.ndarray:
+        """(n_actions, |X|) whether the node's ATG offers the action."""
+        avail = np.zeros((len(self.actions), self.n), dtype=bool)
+        for c in self.classes:
             avail[:, c.start:c.stop] = np.tile(c.available, (1, c.count))
-        self.cost_of = cost
-        self.available = avail
-        # nodes grouped by aspect: nodes_with_aspect(z) without scanning X
-        self._by_aspect = np.argsort(self.aspect_of_node, kind="stable")
-        self._aspect_start = np.searchsorted(self.aspect_of_node[self._by_aspect], np.arange(nz + 1))
+        return avail
+
+    @cached_property
+    def families(self) -> list[AspectFamily]:
+        """The aspect families of every class (see the module docstring), class by class."""
+        out = []
+        for ci, c in enumerate(self.classes):
+            asp = self.aspect_of_node[c.start:c.stop].reshape(c.count, c.size)
+            left = np.arange(c.count)
+            while len(left):
+                # the partition of the first remaining object: block of each node, first node of each block
+                row = asp[left[0]]
+                heads, block_of_node = np.unique(row, return_index=True, return_inverse=True)[1:]
+                block_of_node = block_of_node.ravel()
+                order = np.argsort(heads)  # blocks numbered by their first node
+                heads, block_of_node = heads[order], np.argsort(order)[block_of_node]
+                # the remaining objects with the same partition: equal within each block, distinct between blocks
+                sub = asp[left]
+                labels = sub[:, heads]
+                same = (sub == labels[:, block_of_node]).all(axis=1)
+                ordered = np.sort(labels, axis=1)
+                same &= (ordered[:, 1:] != ordered[:, :-1]).all(axis=1)
+                out.append(AspectFamily(ci, left[same], block_of_node.astype(np.int64), labels[same]))
+                left = left[~same]
+        return out
+
+    @cached_property
+    def family_shapes(self) -> list[FamilyShape]:
+        """The families grouped by node count and block partition (see :class:`FamilyShape`)."""
+        from scipy.sparse import csr_matrix, hstack
+
+        grouped: dict = {}
+        for f in self.families:
+            grouped.setdefault((len(f.block_of_node), f.block_of_node.tobytes()), []).append(f)
+        out = []
+        for (size, _), fams in grouped.items():
+            first_node = np.concatenate([self.classes[f.cls].start + size * f.members for f in fams])
+            T, TG, counts = [], [], []
+            for f in fams:
+                c = self.classes[f.cls]
+                T.append(np.ascontiguousarray(c.blocks.transpose(1, 0, 2).reshape(size, -1)))
+                TG.append(np.ascontiguousarray((c.blocks @ f.indicator).transpose(1, 2, 0).reshape(size, -1)))
+                g = np.broadcast_to(np.arange(f.n_blocks), f.labels.shape)
+                counts.append(csr_matrix((np.ones(f.labels.size), (f.labels.ravel(), g.ravel())),
+                                         shape=(len(self.aspect_keys), f.n_blocks)))
+            contiguous = bool(np.array_equal(first_node, first_node[0] + size * np.arange(len(first_node))))
+            out.append(FamilyShape(size, fams[0].indicator, T, TG, int(first_node[0]) if contiguous else None,
+                                   None if contiguous else first_node[:, None] + np.arange(size),
+                                   np.repeat(np.arange(len(fams)), [len(f.members) for f in fams]),
+                                   np.concatenate([f.labels for f in fams]), hstack(counts, format="csr")))
+        return out
 
     # --------------------------------------------------------------- lookup
     @property

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from ubot.navigation.astar import plan_lattice
-from ubot.navigation.heuristic import heuristic_table
+from ubot.navigation.astar import cost_to_go, plan_lattice
+from ubot.navigation.heuristic import grid_move_costs, heading_heuristic_table, heuristic_table
 from ubot.navigation.lattice import (BALANCING, PRONE, Primitive, PrimitiveError, PrimitiveSet, make_primitives,
                                      validate_primitives)
 from ubot.navigation.scenarios import GOAL, START, scenario
@@ -78,37 +78,50 @@ def test_astar_is_optimal_against_exhaustive_search():
     w = _small_world()
     start, goal = (0.6, 0.6, 0.0), (3.0, 1.8)
     a = plan_lattice(w, start, goal, primitives=PRIMS)
+    flat = plan_lattice(w, start, goal, primitives=PRIMS, heuristic="2d")
     d = plan_lattice(w, start, goal, primitives=PRIMS, use_heuristic=False)
     assert a.found and d.found
-    assert a.cost == pytest.approx(d.cost)
-    assert a.expansions < d.expansions
+    assert a.cost == pytest.approx(d.cost) and flat.cost == pytest.approx(d.cost)
+    assert a.expansions <= flat.expansions < d.expansions
     assert a.transitions == 2, "the bar at x = 2.2 m is passed scooting"
 
 
-def test_heuristic_is_admissible_on_sampled_states():
+@pytest.mark.parametrize("goal_posture", [BALANCING, PRONE])
+def test_heuristics_are_admissible_at_every_state(goal_posture):
+    """Issue 17: the 2-D table and the heading-aware table (its max with the free-space table)
+    against the exact lattice cost-to-go of every state of a small world (a Dijkstra backwards
+    over the whole lattice), for a goal in either posture."""
     w = _small_world()
-    goal = (3.0, 1.8)
-    H = heuristic_table(w, PRIMS, w.cell(*goal))
-    rng = np.random.default_rng(0)
-    checked = 0
-    for p, name in ((BALANCING, "balancing"), (PRONE, "prone")):
-        free = np.argwhere(~w.obstacles(name))
-        for k in range(6):
-            y, x = free[rng.integers(len(free))]
-            true = plan_lattice(w, (x * 0.04, y * 0.04, rng.uniform(0, 2 * math.pi)), goal, start_posture=p,
-                                primitives=PRIMS, use_heuristic=False)
-            if true.found:
-                assert H[p, y, x] <= true.cost + 1e-9, (name, x, y)
-                checked += 1
-    assert checked >= 8
+    goal = (3.0, 1.8) if goal_posture == BALANCING else (1.8, 1.8)
+    exact = cost_to_go(w, goal, goal_posture, PRIMS)
+    reachable = np.isfinite(exact)
+    assert reachable.sum() > 50_000
+    flat = heuristic_table(w, PRIMS, w.cell(*goal), goal_posture)
+    heading = heading_heuristic_table(w, PRIMS, w.cell(*goal), goal_posture, flat)
+    for name, table in (("2-D", np.broadcast_to(flat[..., None], exact.shape)), ("heading", heading)):
+        excess = np.full(exact.shape, -np.inf)
+        np.subtract(table, exact, out=excess, where=reachable)
+        worst = np.unravel_index(np.argmax(excess), excess.shape)
+        assert excess.max() <= 1e-9, f"{name} table overestimates by {excess.max():.3g} s at {worst}"
+    # the headings add information: facing away from the goal costs more than the 2-D table says
+    assert (heading > flat[..., None] + 0.5).sum() > 1000
+    # and tight where they should be: a free cell next to the goal square costs one move
+    gx, gy = w.cell(*goal)
+    near = [(y, x) for y, x in ((gy, gx + 2), (gy, gx - 2), (gy + 2, gx), (gy - 2, gx)) if np.isfinite(flat[goal_posture, y, x])]
+    assert near and all(flat[goal_posture, y, x] == pytest.approx(grid_move_costs(PRIMS, goal_posture)[(1, 0)])
+                        for y, x in near)
 
 
 def test_paths_never_cross_obstacles_and_scenarios_transitions():
     expected = {"S1": 0, "S2": 2, "S3": 4}  # Sec. 6.2.1
+    # expansions with the gauge-costed, goal-square 2-D table and the free-space table (issue 17;
+    # the former table expanded 199,223 / 162,970 / 1,021,312 for the same optimal costs)
+    most = {"S1": 90_000, "S2": 55_000, "S3": 1_100_000}
     for name, transitions in expected.items():
         w = scenario(name)
         plan = plan_lattice(w, START, GOAL, primitives=PRIMS)
         assert plan.found and plan.transitions == transitions, (name, plan.transitions)
+        assert plan.expansions <= most[name], (name, plan.expansions)
         for (p, x, y, h), move in zip(plan.states, plan.moves):
             if move == "transition":
                 assert not w.obstacles("balancing")[y, x] and not w.obstacles("prone")[y, x]

@@ -2,7 +2,9 @@
 the planners on the environment ATGs with a door (Sec. 6.5).
 
 For each scenario: A*'s search time, expansions, path cost and transitions against
-Table 6.2 (0.21 s / 7,327; 0.51 s / 22,850; 192.73 s / 4,798,315), and HA*'s time,
+Table 6.2 (0.21 s / 7,327; 0.51 s / 22,850; 192.73 s / 4,798,315; A* runs with the
+heading-aware heuristic of ``ubot.navigation.heuristic``, whose free-space table is built
+once per primitive set and timed apart), and HA*'s time,
 abstract expansions, local searches and path cost against Table 6.3 (1.82 s / 28,
 6.54 s / 73, 13.01 s / 144) and against the optimal A* cost.  Then the door map (13
 places, 2 ATGs): HA* on the ATG, the ABP-style expectimax, PBVI and HSVI -- their first
@@ -45,6 +47,7 @@ KEYS.update({
     "atg_pbvi_first_is_look": "1 if PBVI's first action heads to look at the door",
     "atg_hsvi_s": "door map: HSVI decision time [s]",
     "atg_hsvi_first_is_look": "1 if HSVI's first action heads to look at the door",
+    "astar_free_space_table_s": "A*'s free-space heading table, built once per primitive set (not in the A* times) [s]",
 })
 
 
@@ -68,14 +71,18 @@ def run(args) -> BenchResult:
     from ..navigation.env_atg import (NavigationPlanner, atg_path, compile_environment, door_episode,
                                       environment_atgs, s3_door_map, start_belief)
     from ..navigation.hastar import plan_hierarchical
+    from ..navigation.heuristic import free_space_table
     from ..navigation.lattice import make_primitives
     from ..navigation.scenarios import GOAL, START, scenario
 
     ps = make_primitives()
     packed = PackedPrimitives(ps)
     plan_lattice(scenario("S1"), START, GOAL, primitives=ps, max_expansions=10)  # compile the numba core
+    t0 = time.perf_counter()
+    free_space_table(make_primitives())  # timed on a fresh set (compiled): the searches reuse ps's, cached
+    free_table_s = time.perf_counter() - t0
     plan_hierarchical(scenario("S1"), START, GOAL, packed=packed)
-    figures, rows = {}, []
+    figures, rows = {"astar_free_space_table_s": free_table_s}, []
     if args.repeats < 1:
         raise ValueError(f"--repeats = {args.repeats} must be >= 1")
 

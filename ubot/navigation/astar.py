@@ -17,11 +17,12 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .heuristic import heuristic_table
+from .heuristic import free_space_table, heuristic_table
 from .lattice import BALANCING, N_HEADINGS, POSTURE_NAMES, TRANSITION_COST, PrimitiveSet, make_primitives
 from .world import World
 
-__all__ = ["LatticePlan", "plan_lattice", "pack_primitives", "local_search", "PackedPrimitives"]
+__all__ = ["LatticePlan", "plan_lattice", "pack_primitives", "local_search", "PackedPrimitives", "cost_to_go",
+           "reversed_primitives"]
 
 
 def pack_primitives(ps: PrimitiveSet):
@@ -83,13 +84,25 @@ def _pop(heap_f, heap_s, size):
     return f, s, size
 
 
+@njit(cache=True, inline="always")
+def _h(htab, lut, lut_x0, lut_y0, lut_nx, lut_ny, p, y, x, h):
+    v = htab[p, y, x]
+    ly, lx = y - lut_y0, x - lut_x0
+    if 0 <= ly < lut_ny and 0 <= lx < lut_nx:
+        v = max(v, lut[p, ly, lx, h])
+    return v
+
+
 @njit(cache=True)
 def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost,
-            max_expansions, f_bound=np.inf, prim_posture=-1, goal_tol=1, goal_free=np.zeros((0, 0), np.uint8)):
+            max_expansions, f_bound=np.inf, prim_posture=-1, goal_tol=1, goal_free=np.zeros((0, 0), np.uint8),
+            lut=np.zeros((0, 0, 0, 36)), lut_x0=0, lut_y0=0):
     """A*; with ``prim_posture >= 0`` the search is single-posture: occ/htab have one layer
-    (index 0) and that posture's primitives are used."""
+    (index 0) and that posture's primitives are used.  The heuristic is ``htab[p, y, x]``, or its
+    max with ``lut[p, y - lut_y0, x - lut_x0, heading]`` inside the window of a free-space table."""
     P, ny, nx = occ.shape
     H = 36
+    lut_ny, lut_nx = lut.shape[1], lut.shape[2]
     n = P * ny * nx * H
     g = np.full(n, np.inf)
     closed = np.zeros(n, dtype=np.uint8)
@@ -102,7 +115,8 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
     sx = (start // H) % nx
     sy = (start // (H * nx)) % ny
     sp = start // (H * nx * ny)
-    heap_f, heap_s, size = _push(heap_f, heap_s, size, htab[sp, sy, sx], start)
+    heap_f, heap_s, size = _push(heap_f, heap_s, size, _h(htab, lut, lut_x0, lut_y0, lut_nx, lut_ny, sp, sy, sx,
+                                                      start % H), start)
     expansions = 0
     found = -1
     while size > 0:
@@ -138,12 +152,13 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
             h2 = (h + pdh[j]) % H
             s2 = ((p * ny + y2) * nx + x2) * H + h2
             g2 = gs + pcost[j]
-            if g2 < g[s2] and g2 + htab[p, y2, x2] <= f_bound:
+            h_2 = _h(htab, lut, lut_x0, lut_y0, lut_nx, lut_ny, p, y2, x2, h2)
+            if g2 < g[s2] and g2 + h_2 <= f_bound:
                 closed[s2] = 0  # re-open: the lattice heuristic is admissible, not exactly consistent
                 g[s2] = g2
                 parent[s2] = s
                 how[s2] = j
-                heap_f, heap_s, size = _push(heap_f, heap_s, size, g2 + htab[p, y2, x2], s2)
+                heap_f, heap_s, size = _push(heap_f, heap_s, size, g2 + h_2, s2)
         q = 1 - p
         if prim_posture < 0 and tcost[p] < np.inf and not occ[q, y, x]:
             s2 = ((q * ny + y) * nx + x) * H + h
@@ -153,8 +168,95 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
                 g[s2] = g2
                 parent[s2] = s
                 how[s2] = -2
-                heap_f, heap_s, size = _push(heap_f, heap_s, size, g2 + htab[q, y, x], s2)
+                heap_f, heap_s, size = _push(heap_f, heap_s, size, g2 + _h(htab, lut, lut_x0, lut_y0, lut_nx, lut_ny,
+                                                                           q, y, x, h), s2)
     return found, expansions, g, parent, how, closed
+
+
+def reversed_primitives(offset: np.ndarray, pdh: np.ndarray):
+    """Packed primitives indexed by (posture, *end* heading), for searches backwards from a goal:
+    (order, reverse offsets, start heading of each primitive)."""
+    H = N_HEADINGS
+    slot = np.repeat(np.arange(2 * H), np.diff(offset))  # posture * H + start heading, per primitive
+    start_heading = slot % H
+    end = (slot // H) * H + (start_heading + pdh) % H
+    order = np.argsort(end, kind="stable")
+    return order.astype(np.int64), np.searchsorted(end[order], np.arange(2 * H + 1)).astype(np.int64), \
+        start_heading.astype(np.int64)
+
+
+@njit(cache=True)
+def _backward_costs(occ, goal_x, goal_y, goal_p, goal_tol, order, roff, h0of, pdx, pdy, pcost, cell_off, cdx, cdy,
+                    tcost, check_cells):
+    """Dijkstra backwards from the goal square (free cells within ``goal_tol`` of the goal cell,
+    posture ``goal_p``, any heading) over the lattice of ``occ`` (2, ny, nx), both postures and
+    the transitions: (2, ny, nx, 36) exact costs-to-go.  With ``check_cells`` false only a
+    primitive's end points must lie in the grid (the free-space table's window)."""
+    H = 36
+    P, ny, nx = occ.shape
+    n = P * ny * nx * H
+    g = np.full(n, np.inf)
+    closed = np.zeros(n, dtype=np.uint8)
+    heap_f = np.empty(1 << 16)
+    heap_s = np.empty(1 << 16, dtype=np.int64)
+    size = 0
+    for y in range(max(0, goal_y - goal_tol), min(ny, goal_y + goal_tol + 1)):
+        for x in range(max(0, goal_x - goal_tol), min(nx, goal_x + goal_tol + 1)):
+            if occ[goal_p, y, x]:
+                continue
+            for h in range(H):
+                s = ((goal_p * ny + y) * nx + x) * H + h
+                g[s] = 0.0
+                heap_f, heap_s, size = _push(heap_f, heap_s, size, 0.0, s)
+    while size > 0:
+        f, s, size = _pop(heap_f, heap_s, size)
+        if closed[s]:
+            continue
+        closed[s] = 1
+        h = s % H
+        x = (s // H) % nx
+        y = (s // (H * nx)) % ny
+        p = s // (H * nx * ny)
+        for k in range(roff[p * H + h], roff[p * H + h + 1]):  # primitives ending at this heading
+            j = order[k]
+            xs, ys = x - pdx[j], y - pdy[j]
+            if xs < 0 or ys < 0 or xs >= nx or ys >= ny:
+                continue
+            ok = True
+            if check_cells:
+                for c in range(cell_off[j], cell_off[j + 1]):
+                    cx, cy = xs + cdx[c], ys + cdy[c]
+                    if cx < 0 or cy < 0 or cx >= nx or cy >= ny or occ[p, cy, cx]:
+                        ok = False
+                        break
+            if not ok:
+                continue
+            s2 = ((p * ny + ys) * nx + xs) * H + h0of[j]
+            if f + pcost[j] < g[s2]:
+                g[s2] = f + pcost[j]
+                heap_f, heap_s, size = _push(heap_f, heap_s, size, g[s2], s2)
+        q = 1 - p  # reached from the other posture by a transition q -> p, where both fit
+        if not occ[q, y, x]:
+            s2 = ((q * ny + y) * nx + x) * H + h
+            if f + tcost[q] < g[s2]:
+                g[s2] = f + tcost[q]
+                heap_f, heap_s, size = _push(heap_f, heap_s, size, g[s2], s2)
+    return g.reshape(P, ny, nx, H)
+
+
+def cost_to_go(world: World, goal: tuple[float, float], goal_posture: int = BALANCING,
+               primitives: PrimitiveSet | None = None, goal_tol: int = 1) -> np.ndarray:
+    """(2, ny, nx, 36) exact lattice cost [s] from every state to the goal (inf: unreachable),
+    by a Dijkstra backwards over the whole lattice: the reference the heuristics are checked
+    against (a whole search, so no heuristic)."""
+    ps = primitives or make_primitives(world.resolution)
+    occ = np.stack([world.obstacles("balancing"), world.obstacles("prone")]).astype(np.uint8)
+    gx, gy = world.cell(goal[0], goal[1])
+    offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(ps)
+    order, roff, h0of = reversed_primitives(offset, pdh)
+    tcost = np.array([TRANSITION_COST[(0, 1)], TRANSITION_COST[(1, 0)]])
+    return _backward_costs(occ, gx, gy, goal_posture, goal_tol, order, roff, h0of, pdx, pdy, pcost, cell_off, cdx,
+                           cdy, tcost, True)
 
 
 @dataclass
@@ -177,9 +279,13 @@ class LatticePlan:
 def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[float, float],
                  start_posture: int = BALANCING, goal_posture: int = BALANCING,
                  primitives: PrimitiveSet | None = None, max_expansions: int = 50_000_000,
-                 use_heuristic: bool = True) -> LatticePlan:
+                 use_heuristic: bool = True, heuristic: str = "heading") -> LatticePlan:
     """A* on the state lattice from ``start`` = (x, y, heading rad) to the ``goal`` cell
-    (``use_heuristic=False``: Dijkstra, the exhaustive reference)."""
+    (``use_heuristic=False``: Dijkstra, the exhaustive reference).  ``heuristic``: "heading"
+    (the 2-D table and the free-space table per heading, :mod:`.heuristic`) or "2d" (the 2-D
+    table alone)."""
+    if heuristic not in ("heading", "2d"):
+        raise ValueError(f"heuristic = {heuristic!r} must be 'heading' or '2d'")
     ps = primitives or make_primitives(world.resolution)
     occ = np.stack([world.obstacles("balancing"), world.obstacles("prone")]).astype(np.uint8)
     sx, sy = world.cell(start[0], start[1])
@@ -195,6 +301,10 @@ def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[fl
     h0 = int(round(start[2] / (2 * math.pi / N_HEADINGS))) % N_HEADINGS
     t0 = time.perf_counter()
     htab = heuristic_table(world, ps, (gx, gy), goal_posture)
+    lut, lut_x0, lut_y0 = np.zeros((0, 0, 0, N_HEADINGS)), 0, 0
+    if heuristic == "heading" and use_heuristic:
+        lut = free_space_table(ps, goal_posture)
+        lut_x0, lut_y0 = gx - (lut.shape[2] // 2), gy - (lut.shape[1] // 2)
     t_h = time.perf_counter() - t0
     htab = np.where(np.isfinite(htab), htab, 1e18) if use_heuristic else np.zeros_like(htab)
     offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, prims = pack_primitives(ps)
@@ -202,7 +312,8 @@ def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[fl
     start_state = ((start_posture * ny + sy) * nx + sx) * N_HEADINGS + h0
     t0 = time.perf_counter()
     found, expansions, g, parent, how, closed = _search(occ, htab, start_state, gx, gy, goal_posture, offset, pdx,
-                                                        pdy, pdh, pcost, cell_off, cdx, cdy, tcost, max_expansions)
+                                                        pdy, pdh, pcost, cell_off, cdx, cdy, tcost, max_expansions,
+                                                        np.inf, -1, 1, np.zeros((0, 0), np.uint8), lut, lut_x0, lut_y0)
     t_s = time.perf_counter() - t0
     expanded = closed.reshape(2, ny, nx, N_HEADINGS).any(axis=3)
     if found < 0:

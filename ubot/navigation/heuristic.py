@@ -2,12 +2,39 @@
 
 Dijkstra backwards from the goal over the relaxed, holonomic state space (x, y,
 posture): 16-connected moves (the 8 neighbours and the 8 knight moves) within each
-posture's obstacle map cost the posture's cheapest cost per metre times the Euclidean
-step, divided by the worst ratio of 16-connected to straight-line distance,
-``1 / cos(atan(1/2) / 2) = 1.0275`` (any-angle lattice paths can be shorter than grid
-paths); the posture transitions cost exactly what they cost in the search.
-``scipy.sparse.csgraph.dijkstra`` does the search.  (An 8-connected grid needs 1.0824,
-which also scaled the transitions: the looser bound expanded 3-30x more states.)
+posture's obstacle map, and the posture transitions at exactly what they cost in the
+search.  ``scipy.sparse.csgraph.dijkstra`` does the search; it starts from every cell of
+the goal square, since a plan ends anywhere within one cell of the goal.
+
+A move m costs the *gauge* of the posture's primitives at m (:func:`grid_move_costs`):
+``L(v) = min sum_j a_j c_j`` over ``a_j >= 0`` with ``sum_j a_j d_j = v``, the cheapest way to make the
+displacement v from the primitives' displacements d_j and costs c_j, headings ignored.  Every
+primitive costs at least L of its displacement, and L is convex and positively homogeneous,
+so a path of primitives costs at least L of the sum of their displacements.  For these
+primitives L is linear between neighbouring grid directions (the extreme points of the
+displacement-per-cost polygon lie on the 0, 45, 90 ... degree rays; the function checks
+that and otherwise scales the moves down by the worst ratio it finds), and each cone
+between neighbouring moves is unimodular, so every integer displacement is an integer
+sum of its cone's two moves costing exactly L: the grid bound is as tight as the
+relaxation allows.  Against the former rate -- the single cheapest cost per metre, set by
+the backward 0.1 m step that snaps to a 0.113 m diagonal, divided by the 16-connected
+detour factor 1.0275 -- moves along the axes cost 9% more (1.875 s/m balancing, 1.5 s/m
+prone: the forward 0.32 m step) and knight moves 14% more.
+
+Two faults of the former table are gone: it searched from the goal cell only and so
+overestimated next to the goal square (by up to 0.1 s, at 0.07% of the S1 states), and
+it is now checked against the exact lattice cost-to-go at every state of a small world
+(``tests/test_navigation.py``).
+
+The table ignores headings: a balancing robot facing away must turn in place (0.58 s per
+20 degrees), a scooting one cannot turn in place at all.  :func:`heading_heuristic_table`
+takes the maximum with a *free-space* table (as SBPL's and Nav2 Smac's lattice planners do):
+the exact cost-to-goal of the obstacle-free lattice over (posture, dx, dy, heading) within
+``W`` cells of the goal, found once per primitive set by a Dijkstra backwards from the goal
+square (:func:`free_space_table`).  Obstacles only remove paths, so it is a lower bound in
+any world, except that it counts only paths that stay in its window: a path that leaves
+the window (``|q|_inf > W`` at some state q) travels at least ``2W + 1 - |D|_inf`` cells at the
+fastest rate of any primitive, and the table is capped by that.
 """
 
 from __future__ import annotations
@@ -18,27 +45,66 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from .lattice import BALANCING, PRONE, TRANSITION_COST, PrimitiveSet
+from .lattice import BALANCING, N_HEADINGS, PRONE, TRANSITION_COST, PrimitiveSet
 from .world import World
 
-__all__ = ["heuristic_table", "GRID_OVER_EUCLID", "MOVES"]
+__all__ = ["heuristic_table", "heading_heuristic_table", "free_space_table", "grid_move_costs", "FREE_SPACE_WINDOW",
+           "GRID_OVER_EUCLID", "MOVES"]
 
 #: the 16-connected grid moves (one of each +- pair)
 MOVES = ((0, 1), (1, 0), (1, 1), (1, -1), (1, 2), (2, 1), (1, -2), (2, -1))
-#: worst detour of a 16-connected grid path against the straight line: the widest angle
-#: between neighbouring move directions is atan(1/2) = 26.6 degrees
+#: worst detour of a 16-connected grid path against the straight line (the widest angle
+#: between neighbouring move directions is atan(1/2) = 26.6 degrees); no longer used by the
+#: table, whose moves cost the gauge
 GRID_OVER_EUCLID = 1.0 / math.cos(math.atan(0.5) / 2)
+#: half-width [cells] of the free-space table's window (2.4 m at 4 cm)
+FREE_SPACE_WINDOW = 60
+
+
+def _gauge(D: np.ndarray, C: np.ndarray, v: np.ndarray) -> float:
+    """L(v): the cheapest nonnegative combination of displacements D (k, 2) with costs C that
+    makes v; an optimal basic solution of this two-row LP uses at most two of them."""
+    det = D[:, None, 0] * D[None, :, 1] - D[:, None, 1] * D[None, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = (v[0] * D[None, :, 1] - v[1] * D[None, :, 0]) / det
+        b = (D[:, None, 0] * v[1] - D[:, None, 1] * v[0]) / det
+        pair = np.where((np.abs(det) > 1e-12) & (a >= -1e-12) & (b >= -1e-12), a * C[:, None] + b * C[None, :], np.inf)
+        along = np.abs(D[:, 0] * v[1] - D[:, 1] * v[0]) < 1e-12
+        single = np.where(along & (D @ v > 0), C * np.linalg.norm(v) / np.linalg.norm(D, axis=1), np.inf)
+    return float(min(pair.min(), single.min()))
+
+
+def grid_move_costs(primitives: PrimitiveSet, posture: int) -> dict:
+    """{(dx, dy): cost [s]} of the 16 grid moves for the posture: the primitives' gauge (module
+    docstring), scaled down by the worst ratio of a two-move path to the gauge between
+    neighbouring moves (1 for these primitives); cached on the primitive set."""
+    cache = primitives.__dict__.setdefault("_grid_move_costs", {})
+    if posture not in cache:
+        best: dict = {}
+        for p in primitives.primitives:
+            if p.posture == posture and (p.dx or p.dy):
+                best[(p.dx, p.dy)] = min(best.get((p.dx, p.dy), math.inf), p.cost)
+        D, C = np.array(list(best), dtype=float), np.array(list(best.values()))
+        moves = sorted({m for dy, dx in MOVES for m in ((dx, dy), (-dx, -dy))}, key=lambda m: math.atan2(m[1], m[0]))
+        L = {m: _gauge(D, C, np.array(m, dtype=float)) for m in moves}
+        worst = 1.0
+        for m1, m2 in zip(moves, moves[1:] + moves[:1]):
+            for t in np.linspace(0.0, 1.0, 65)[1:-1]:
+                v = t * np.array(m1, dtype=float) + (1 - t) * np.array(m2, dtype=float)
+                worst = max(worst, (t * L[m1] + (1 - t) * L[m2]) / _gauge(D, C, v))
+        cache[posture] = {m: c / worst for m, c in L.items()}
+    return cache[posture]
 
 
 def heuristic_table(world: World, primitives: PrimitiveSet, goal_cell: tuple[int, int],
-                    goal_posture: int = BALANCING) -> np.ndarray:
+                    goal_posture: int = BALANCING, goal_tol: int = 1) -> np.ndarray:
     """(2, ny, nx) cost-to-goal lower bounds [s] (inf where the goal is unreachable)."""
     ny, nx = world.shape
     free = [~world.obstacles("balancing"), ~world.obstacles("prone")]
     n_cells = ny * nx
     rows, cols, vals = [], [], []
     for p in (BALANCING, PRONE):
-        rate = primitives.min_cost_per_metre(p) * world.resolution
+        move_cost = grid_move_costs(primitives, p)
         ys, xs = np.nonzero(free[p])
         for dy, dx in MOVES:
             y2, x2 = ys + dy, xs + dx
@@ -46,10 +112,9 @@ def heuristic_table(world: World, primitives: PrimitiveSet, goal_cell: tuple[int
             ok = np.zeros_like(inside)
             ok[inside] = free[p][y2[inside], x2[inside]]
             src, dst = ys[ok] * nx + xs[ok], y2[ok] * nx + x2[ok]
-            w = np.full(len(src), rate * math.hypot(dx, dy) / GRID_OVER_EUCLID)
             rows += [src + p * n_cells, dst + p * n_cells]
             cols += [dst + p * n_cells, src + p * n_cells]
-            vals += [w, w]
+            vals += [np.full(len(src), move_cost[(dx, dy)]), np.full(len(src), move_cost[(-dx, -dy)])]
     both = (free[0] & free[1]).ravel()
     cells = np.nonzero(both)[0]
     for (p, q), cost in TRANSITION_COST.items():
@@ -59,7 +124,50 @@ def heuristic_table(world: World, primitives: PrimitiveSet, goal_cell: tuple[int
     graph = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                        shape=(2 * n_cells, 2 * n_cells)).tocsr()
     gx, gy = goal_cell
-    goal = goal_posture * n_cells + gy * nx + gx
+    # a plan ends anywhere within one cell of the goal: every free cell of that square is a source
+    square = [(y, x) for y in range(gy - goal_tol, gy + goal_tol + 1) for x in range(gx - goal_tol, gx + goal_tol + 1)
+              if 0 <= y < ny and 0 <= x < nx and free[goal_posture][y, x]]
+    goals = [goal_posture * n_cells + y * nx + x for y, x in square] or [goal_posture * n_cells + gy * nx + gx]
     # cost-to-goal = distance from the goal in the reversed graph
-    dist = dijkstra(graph.T.tocsr(), directed=True, indices=goal)
+    dist = dijkstra(graph.T.tocsr(), directed=True, indices=goals, min_only=True)
     return dist.reshape(2, ny, nx)
+
+
+def free_space_table(primitives: PrimitiveSet, goal_posture: int = BALANCING, window: int = FREE_SPACE_WINDOW,
+                     goal_tol: int = 1) -> np.ndarray:
+    """(2, 2W + 1, 2W + 1, 36) lower bounds [s] on the cost from (posture, goal + (dx - W, dy - W),
+    heading) to the goal square in any world (see the module docstring); cached on the primitive set."""
+    from .astar import _backward_costs, pack_primitives, reversed_primitives
+
+    cache = primitives.__dict__.setdefault("_free_space", {})
+    key = (goal_posture, window, goal_tol)
+    if key not in cache:
+        offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(primitives)
+        order, roff, h0of = reversed_primitives(offset, pdh)
+        tcost = np.array([TRANSITION_COST[(BALANCING, PRONE)], TRANSITION_COST[(PRONE, BALANCING)]])
+        empty = np.zeros((2, 2 * window + 1, 2 * window + 1), dtype=np.uint8)
+        table = _backward_costs(empty, window, window, goal_posture, goal_tol, order, roff, h0of, pdx, pdy, pcost,
+                                cell_off, cdx, cdy, tcost, False)
+        fastest = min(primitives.min_cost_per_metre(p) for p in (BALANCING, PRONE)) * primitives.resolution
+        d = np.arange(2 * window + 1) - window
+        cheb = np.maximum(np.abs(d)[:, None], np.abs(d)[None, :])
+        leave = fastest * (2 * window + 1 - cheb)  # the cheapest path through a state outside the window
+        cache[key] = np.minimum(table, leave[None, :, :, None])
+    return cache[key]
+
+
+def heading_heuristic_table(world: World, primitives: PrimitiveSet, goal_cell: tuple[int, int],
+                            goal_posture: int = BALANCING, table: np.ndarray | None = None,
+                            window: int = FREE_SPACE_WINDOW) -> np.ndarray:
+    """(2, ny, nx, 36) cost-to-goal lower bounds [s]: the max of :func:`heuristic_table` (``table``
+    if given) and :func:`free_space_table` around the goal."""
+    if table is None:
+        table = heuristic_table(world, primitives, goal_cell, goal_posture)
+    out = np.repeat(table[..., None], N_HEADINGS, axis=3)
+    free = free_space_table(primitives, goal_posture, window)
+    ny, nx = world.shape
+    gx, gy = goal_cell
+    x0, x1, y0, y1 = max(0, gx - window), min(nx, gx + window + 1), max(0, gy - window), min(ny, gy + window + 1)
+    sub = free[:, y0 - gy + window:y1 - gy + window, x0 - gx + window:x1 - gx + window]
+    np.maximum(out[:, y0:y1, x0:x1], sub, out=out[:, y0:y1, x0:x1])
+    return out

@@ -303,6 +303,16 @@ def test_structured_kernel_decides_as_the_reference_on_random_beliefs():
     assert strict >= 110  # nearly all without even a tie
 
 
+def test_structured_kernel_at_the_leaves_of_a_deeper_search():
+    m = compile_arcube_set(named_model_set(30))
+    task = recognition(m)
+    rng = np.random.default_rng(3)
+    for b in _random_beliefs(m, rng, 6)[1:]:
+        deep = [ActiveBeliefPlanner(m, task, AbpConfig(depth=2, kernel=k, node_budget=10**7)).gains(b, 2)
+                for k in ("structured", "reference")]
+        assert deep[0] == pytest.approx(deep[1], rel=1e-9, abs=1e-9)
+
+
 def _generic_model(rng, n_objects=9, n_nodes=5, keys=("k0", "k1", "k2", "k3")):
     """ATGs with repeated aspects inside an object (several block layouts per class) and two
     transition structures (two classes, objects interleaved)."""

@@ -49,14 +49,10 @@ from .lattice import BALANCING, N_HEADINGS, PRONE, TRANSITION_COST, PrimitiveSet
 from .world import World
 
 __all__ = ["heuristic_table", "heading_heuristic_table", "free_space_table", "grid_move_costs", "FREE_SPACE_WINDOW",
-           "GRID_OVER_EUCLID", "MOVES"]
+           "MOVES"]
 
 #: the 16-connected grid moves (one of each +- pair)
 MOVES = ((0, 1), (1, 0), (1, 1), (1, -1), (1, 2), (2, 1), (1, -2), (2, -1))
-#: worst detour of a 16-connected grid path against the straight line (the widest angle
-#: between neighbouring move directions is atan(1/2) = 26.6 degrees); no longer used by the
-#: table, whose moves cost the gauge
-GRID_OVER_EUCLID = 1.0 / math.cos(math.atan(0.5) / 2)
 #: half-width [cells] of the free-space table's window (2.4 m at 4 cm)
 FREE_SPACE_WINDOW = 60
 
@@ -160,7 +156,8 @@ def heading_heuristic_table(world: World, primitives: PrimitiveSet, goal_cell: t
                             goal_posture: int = BALANCING, table: np.ndarray | None = None,
                             window: int = FREE_SPACE_WINDOW) -> np.ndarray:
     """(2, ny, nx, 36) cost-to-goal lower bounds [s]: the max of :func:`heuristic_table` (``table``
-    if given) and :func:`free_space_table` around the goal."""
+    if given) and :func:`free_space_table` around the goal -- the heuristic that
+    :func:`~ubot.navigation.astar.plan_lattice` evaluates state by state, as one array."""
     if table is None:
         table = heuristic_table(world, primitives, goal_cell, goal_posture)
     out = np.repeat(table[..., None], N_HEADINGS, axis=3)

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from ubot.belief.arcube import _outcomes, aspect_key, named_model_set, node_name
+from ubot.belief.arcube import aspect_key, named_model_set, node_name, outcome_distribution
 from ubot.systems.orbit import orbit_phases
 
 CUBES = named_model_set(30)
@@ -32,7 +32,7 @@ def test_orbit_90_lands_in_its_bin_seen_by_the_camera_while_balancing():
     scene = MakeSkillScene(SkillSceneConfig(cube, library_cubes=CUBES))
     out = run_orbit(scene, math.pi / 2)
     assert out.ok, out.status
-    expected = _outcomes(out.node_before, "ORBIT+90", None)
+    expected = outcome_distribution(out.node_before, "ORBIT+90", None)
     assert out.node_after == max(expected, key=expected.get), (node_name(out.node_before), node_name(out.node_after))
     assert out.node_error_deg < 10
     # the robot went a quarter circle about the cube and faces it (poses from the plant)
@@ -96,8 +96,8 @@ def test_orbit_offset_reads_the_landing_bin():
     from ubot.diagrams.skill_trials import orbit_offset
 
     start = 0
-    table = _outcomes(start, "ORBIT+90", None)
+    table = outcome_distribution(start, "ORBIT+90", None)
     likely = max(table, key=table.get)
     assert orbit_offset(start, likely, 2) == 0
-    one_more = max(_outcomes(start, "ORBIT+135", None).items(), key=lambda kv: kv[1])[0]
+    one_more = max(outcome_distribution(start, "ORBIT+135", None).items(), key=lambda kv: kv[1])[0]
     assert orbit_offset(start, one_more, 2) == 1

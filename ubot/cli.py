@@ -252,9 +252,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--friction", type=float, default=1.0, help="floor friction coefficient (default 1.0)")
     t.add_argument("--html", metavar="FILE", help="record to a standalone MeshCat page")
     t.set_defaults(func=cmd_simulate_postures)
-    from .cli_skills import add_learn_parser, add_simulate_skill_parser
+    from .cli_skills import add_learn_parser, add_simulate_recognition_parser, add_simulate_skill_parser
 
     add_simulate_skill_parser(scen)
+    add_simulate_recognition_parser(scen)
     add_learn_parser(sub)
 
     from .bench import add_bench_parsers

@@ -7,7 +7,7 @@ import math
 import sys
 import time
 
-__all__ = ["add_simulate_skill_parser", "add_learn_parser"]
+__all__ = ["add_simulate_skill_parser", "add_simulate_recognition_parser", "add_learn_parser"]
 
 LEARN_DEFAULT_OUT = "ubot/belief/data/learned_arcube.json"
 
@@ -117,6 +117,77 @@ def add_simulate_skill_parser(scen) -> None:
     s.add_argument("--cube-yaw", type=_finite, default=0.0, metavar="DEG", help="cube yaw [deg] (default 0)")
     s.add_argument("--html", metavar="FILE", help="record to a standalone MeshCat page")
     s.set_defaults(func=cmd_simulate_skill)
+
+
+def cmd_simulate_recognition(args) -> int:
+    from pathlib import Path
+
+    from .belief.abp import ActiveBeliefPlanner
+    from .belief.arcube import named_model_set
+    from .diagrams.physical_world import run_physical_recognition
+    from .diagrams.rollout_plot import plot_rollout
+    from .diagrams.visualize import start_meshcat, write_static_html
+    from .fileio import atomic_write_bytes
+
+    if not 1 <= args.max_actions <= 30:
+        print(f"ubot simulate recognition: --max-actions = {args.max_actions} must be in 1..30", file=sys.stderr)
+        return 2
+    cubes = named_model_set(30)
+    names = {c.name: c for c in cubes}
+    if args.cube not in names:
+        print(f"ubot simulate recognition: --cube {args.cube!r} is not in the |M| = 30 set", file=sys.stderr)
+        return 2
+    learned = observation = None
+    if args.learned:
+        from .belief.learned import read_learned
+
+        learned = read_learned(args.learned)
+    for out in (args.html, args.plot):
+        if out:
+            Path(out).resolve().parent.mkdir(parents=True, exist_ok=True)
+    if args.measured_observations:
+        from .belief.arcube import compile_arcube_set
+        from .belief.observation_model import confusion_for_model, read_observation_model
+
+        doc = read_observation_model(Path(__file__).parent / "perception" / "data" / "observation_model_m30.json")
+        observation = confusion_for_model(doc, compile_arcube_set(cubes).aspect_keys)
+    meshcat = start_meshcat(camera=((-1.5, -2.5, 2.2), (0.6, 0.0, 0.2))) if args.html else None
+
+    def show(step):
+        print(f"  {step.sequence:2d} {step.action:<10} camera {str(step.camera_aspect):<9} truth {step.true_node} "
+              f"({step.true_aspect})  t = {step.sim_time:6.1f} s", flush=True)
+
+    print(f"recognition of {args.cube} (|M| = 30, ABP restricted to the skills built in physics):")
+    world_meshcat = meshcat
+    ep = run_physical_recognition(names[args.cube], cubes, lambda m, task: ActiveBeliefPlanner(m, task),
+                                  max_actions=args.max_actions, learned=learned, observation=observation,
+                                  meshcat=world_meshcat, progress=show)
+    print(f"ended: {ep.reason}; {len(ep.steps) - 1} actions, {ep.sim_time:.1f} s simulated, {ep.wall_time:.0f} s wall")
+    for s in ep.steps:
+        print(f"  after {s.action:<10} belief in {args.cube}: {s.object_belief:.3f}, entropy {s.entropy:.3f}")
+    print("identified" if ep.success else "not identified", "(the true object most probable at the end)")
+    if args.plot:
+        png = plot_rollout({"ABP (physics)": [(s.object_belief, s.entropy) for s in ep.steps]},
+                           f"{args.cube}: recognition in the contact simulation")
+        print(f"wrote {atomic_write_bytes(args.plot, png)}")
+    if args.html:
+        print(f"wrote {write_static_html(meshcat, args.html)}")
+    return 0 if ep.reason not in ("robot fell",) and not ep.reason.startswith("skill") else 1
+
+
+def add_simulate_recognition_parser(scen) -> None:
+    s = scen.add_parser("recognition", help="an ABP recognition episode in the contact simulation (Sec. 5.3.2)",
+                        description="The ABP chooses skills, uBot-6 executes them in physics, the head camera's "
+                                    "aspects update the belief; prints each step beside the ground truth. Exit 1 "
+                                    "if the robot falls or a skill fails.")
+    s.add_argument("--cube", default="o_0", help="the true cube, of the |M| = 30 set (default o_0)")
+    s.add_argument("--max-actions", type=int, default=6, help="action limit (default 6)")
+    s.add_argument("--learned", metavar="FILE", help="plan with learned transition tables (ubot learn-transitions)")
+    s.add_argument("--measured-observations", action="store_true",
+                   help="update the belief with the measured confusion matrix instead of eps = 0.01")
+    s.add_argument("--plot", metavar="PNG", help="write the belief roll-out (Fig. 5.4 style)")
+    s.add_argument("--html", metavar="FILE", help="record to a standalone MeshCat page")
+    s.set_defaults(func=cmd_simulate_recognition)
 
 
 def add_learn_parser(sub) -> None:

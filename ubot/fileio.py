@@ -7,7 +7,7 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_write_text", "atomic_write_bytes"]
+__all__ = ["atomic_write_text", "atomic_write_bytes", "read_json_document"]
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
@@ -35,3 +35,20 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             os.unlink(tmp)
         raise
     return path
+
+
+def read_json_document(path: str | os.PathLike, fmt: str, error: type[Exception] = ValueError) -> dict:
+    """Read a JSON object whose ``"format"`` field is ``fmt``; ``error`` (named with the file)
+    for an unreadable file, bad JSON (with its line) or another format."""
+    import json
+
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as e:
+        raise error(f"{path}: cannot read ({e})") from None
+    except json.JSONDecodeError as e:
+        raise error(f"{path}: not JSON ({e.msg} at line {e.lineno})") from None
+    if not isinstance(doc, dict) or doc.get("format") != fmt:
+        raise error(f"{path}: field 'format' must be {fmt!r}")
+    return doc

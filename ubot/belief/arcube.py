@@ -42,7 +42,8 @@ from .compiled import BlockClass, CompiledModel
 __all__ = ["FACE_NORMALS", "VIEW_POSITIONS", "ROTATIONS", "ACTIONS", "ARCube", "n_visually_distinct",
            "canonical_labeling", "distinct_labelings", "arcube_blocks", "arcube_atg", "compile_arcube_set",
            "make_model_set", "named_model_set", "NAMED_SETS", "node_name", "EDGE_LENGTH", "N_NODES",
-           "action_parameters", "aspect_features", "aspect_key", "TAG_SIGMA", "view_rotation", "node_of_view"]
+           "action_parameters", "aspect_features", "aspect_key", "TAG_SIGMA", "view_rotation", "node_of_view",
+           "outcome_distribution"]
 
 EDGE_LENGTH = 0.2  # m
 TAG_SIGMA = 0.005  # m, tag position standard deviation in the aspect geometry
@@ -142,7 +143,7 @@ class ARCube:
 
 
 # ------------------------------------------------------------------ transitions
-def _outcomes(n: int, action: str, mass_face: int | None, orbit_d: dict[int, float] | None = None) -> dict[int, float]:
+def outcome_distribution(n: int, action: str, mass_face: int | None, orbit_d: dict[int, float] | None = None) -> dict[int, float]:
     """Outcome distribution of ``action`` at node ``n``; ``orbit_d`` replaces :data:`ORBIT_D` (a learned row)."""
     r, view = divmod(n, 2)
     R = ROTATIONS[r]
@@ -192,7 +193,7 @@ def arcube_blocks(mass_face: int | None, learned: tuple = ()) -> tuple[np.ndarra
     for a, action in enumerate(ACTIONS):
         orbit_d = rows[action][0] if action in rows and action.startswith("ORBIT") else None
         for n in range(N_NODES):
-            for m, p in _outcomes(n, action, mass_face, orbit_d).items():
+            for m, p in outcome_distribution(n, action, mass_face, orbit_d).items():
                 T[a, n, m] += p
     cost = np.array([[rows[a][1] if a in rows and rows[a][1] is not None else COSTS[a]] * N_NODES for a in ACTIONS])
     T.setflags(write=False)

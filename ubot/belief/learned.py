@@ -21,7 +21,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..fileio import atomic_write_text
+from ..fileio import atomic_write_text, read_json_document
 from .arcube import ACTIONS, ORBIT_D
 
 __all__ = ["LearnedTables", "LearnedTableError", "FORMAT", "orbit_label", "read_learned", "write_learned",
@@ -83,14 +83,7 @@ def write_learned(path: str | os.PathLike, counts: dict, durations: dict, prior_
 
 def read_learned(path: str | os.PathLike) -> LearnedTables:
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError) as e:
-        raise LearnedTableError(f"{path}: cannot read ({e})") from None
-    except json.JSONDecodeError as e:
-        raise LearnedTableError(f"{path}: not JSON ({e.msg} at line {e.lineno})") from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise LearnedTableError(f"{path}: field 'format' must be {FORMAT!r}")
+    doc = read_json_document(path, FORMAT, LearnedTableError)
     actions = doc.get("actions")
     if not isinstance(actions, dict) or not actions:
         raise LearnedTableError(f"{path}: field 'actions' must map action names to rows")

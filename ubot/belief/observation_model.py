@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..fileio import atomic_write_text
+from ..fileio import atomic_write_text, read_json_document
 
 __all__ = ["ObservationModelError", "FORMAT", "write_observation_model", "read_observation_model",
            "confusion_for_model", "eps_confusion"]
@@ -54,14 +54,7 @@ def write_observation_model(path: str | os.PathLike, keys: list[str], counts: np
 def read_observation_model(path: str | os.PathLike) -> dict:
     """Read and validate; returns ``{"aspects", "counts", "prior_eps", "pseudo_count", "provenance"}``."""
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError) as e:
-        raise ObservationModelError(f"{path}: cannot read ({e})") from None
-    except json.JSONDecodeError as e:
-        raise ObservationModelError(f"{path}: not JSON ({e.msg} at line {e.lineno})") from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise ObservationModelError(f"{path}: field 'format' must be {FORMAT!r}")
+    doc = read_json_document(path, FORMAT, ObservationModelError)
     keys = doc.get("aspects")
     if not isinstance(keys, list) or not keys or not all(isinstance(k, str) for k in keys):
         raise ObservationModelError(f"{path}: field 'aspects' must be a non-empty list of aspect keys")

@@ -22,7 +22,8 @@ from ..perception.hough import INVISIBLE_DEG, VISIBLE_DEG, visible_faces
 from ..perception.truth import acceptable_aspects, face_set_key
 from .perception_scene import PerceptionScene
 
-__all__ = ["ViewSpec", "ViewOutcome", "sample_view", "run_view", "confusion_counts", "DISTANCE_RANGE"]
+__all__ = ["ViewSpec", "ViewOutcome", "sample_view", "run_view", "confusion_counts", "perception_trial",
+           "DISTANCE_RANGE"]
 
 DISTANCE_RANGE = (0.5, 1.5)
 
@@ -152,3 +153,42 @@ def confusion_counts(library: AspectLibrary, scene: PerceptionScene, outcomes: l
         col = index.get(o.reported, len(keys)) if o.reported is not None else len(keys)
         counts[index[true], col] += 1
     return keys, counts
+
+
+_SCENES: dict = {}
+
+
+def perception_trial(config: dict, seed: int) -> dict:
+    """One seeded view as a pure function of (config, seed) for sweeps: ``config`` holds
+    ``occlusion`` (fraction, default 0) and ``lights`` (light directions drawn from ``light_seed``,
+    default 8 from seed 0).  The scene is built once per worker process and reused (building
+    it does not depend on the trial)."""
+    from ..belief.arcube import named_model_set
+    from .perception_scene import MakePerceptionScene
+
+    occlusion = float(config.get("occlusion", 0.0))
+    n_lights, light_seed = int(config.get("lights", 8)), int(config.get("light_seed", 0))
+    if not 0.0 <= occlusion < 0.9 or not 1 <= n_lights <= 32:
+        raise ValueError(f"perception_trial: config {config}: occlusion in [0, 0.9) and lights in 1..32")
+    key = (n_lights, light_seed)
+    if key not in _SCENES:
+        rng = np.random.default_rng(light_seed)
+        lights = []
+        for _ in range(n_lights):
+            az, el = rng.uniform(-np.pi, np.pi), np.radians(rng.uniform(25, 80))
+            lights.append(-np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]))
+        cubes = named_model_set(30, seed=0)
+        scene = MakePerceptionScene(cubes, lights=lights, occluder=True, seed=light_seed)
+        _SCENES[key] = (scene, AspectLibrary.from_cubes(cubes), scene.diagram.CreateDefaultContext())
+    scene, library, context = _SCENES[key]
+    rng = np.random.default_rng(seed)
+    spec = sample_view(rng, len(scene.cubes), n_lights, occlusion)
+    context.SetTime(float(seed % 1_000_000) * 1e-3)  # the depth noise of this trial, whatever ran before
+    o = run_view(scene, library, context, spec)
+    return {"seed": int(seed), "occlusion": occlusion, "cube": scene.cubes[spec.cube].cube.name,
+            "distance": round(spec.distance, 4), "yaw": round(spec.yaw, 4), "light": spec.light,
+            "reported": o.reported, "acceptable": sorted(o.acceptable), "none_ok": o.none_ok, "outcome": o.outcome,
+            "occluded_fraction": round(o.occluded_fraction, 4),
+            "position_error_mm": None if not np.isfinite(o.position_error) else round(1e3 * o.position_error, 3),
+            "n_tags": o.n_tags, "detect_ms": round(o.detect_ms, 3), "hough_ms": round(o.hough_ms, 3),
+            "render_ms": round(o.render_ms, 3)}

@@ -30,7 +30,7 @@ from ..belief.tasks import entropy, recognition
 from ..systems.skill_executive import BUILT_SKILLS, SkillExecutive
 from .balancing import FALL_PITCH
 from .recognition import MakeBeliefEpisodeDiagram
-from .skills import MakeSkillScene, SkillScene, SkillSceneConfig, _perception_posture
+from .skills import MakeSkillScene, SkillScene, SkillSceneConfig, skill_posture
 
 __all__ = ["PhysicalWorld", "MakePhysicalArcubeWorld", "BuiltSkillsPlanner", "PhysicalEpisode", "EpisodeStep",
            "run_physical_recognition"]
@@ -123,7 +123,7 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
                                                   beta=beta, world=world.diagram)
     context = diagram.CreateDefaultContext()
     scene = world.scene
-    apply = _perception_posture(scene.model)
+    apply = skill_posture(scene.model)
     from ..plant.postures import apply_posture
 
     apply_posture(scene.model, scene.station.plant.GetMyMutableContextFromRoot(context), apply)
@@ -139,6 +139,9 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
         return EventStatus.DidNothing()
 
     simulator.set_monitor(monitor)
+    vis = scene.station.visualizer
+    if vis is not None:
+        vis.StartRecording(set_transforms_while_recording=False)
     truth = model.object_index(cube.name)
     episode = PhysicalEpisode(cube.name)
     dctx, ectx = decide.GetMyContextFromRoot(context), world.executive.GetMyContextFromRoot(context)
@@ -177,6 +180,9 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
     for step in episode.steps:
         if math.isnan(step.object_belief):
             step.object_belief, step.entropy = float(ob[truth]), float(entropy(ob))
+    if vis is not None:
+        vis.StopRecording()
+        vis.PublishRecording()
     episode.sim_time, episode.wall_time = context.get_time(), time.perf_counter() - start
     episode.success = bool(np.argmax(ob) == truth) and episode.reason not in ("robot fell",)
     return episode

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from ..belief.arcube import _outcomes, aspect_key, named_model_set, node_index, ROTATIONS
+from ..belief.arcube import aspect_key, named_model_set, outcome_distribution
 from .skills import MakeSkillScene, SkillSceneConfig, run_orbit
 
 __all__ = ["orbit_trial", "orbit_offset", "ORBIT_TRIAL_KEYS"]
@@ -28,7 +28,7 @@ ORBIT_TRIAL_KEYS = ("k", "view")
 def orbit_offset(start: int, end: int, k: int) -> int | None:
     """The bin offset d (-3..+4) with which ORBIT+45k took node ``start`` to ``end``, or None."""
     for d in range(-3, 5):
-        table = {m for m, p in _outcomes(start, f"ORBIT+{45 * k}", None, {d: 1.0}).items() if p > 0}
+        table = {m for m, p in outcome_distribution(start, f"ORBIT+{45 * k}", None, {d: 1.0}).items() if p > 0}
         if end in table:
             return d
     return None

@@ -42,7 +42,7 @@ from .balancing import FALL_PITCH, AddBalanceSensing, ConnectWheelTorques
 from .perception_scene import HOLD_TILT
 from .station import CubeConfig, MakeUbotStation, RobotConfig, StationConfig, pd_targets
 
-__all__ = ["SkillSceneConfig", "SkillScene", "MakeSkillScene", "SkillOutcome", "run_orbit"]
+__all__ = ["SkillSceneConfig", "SkillScene", "MakeSkillScene", "SkillOutcome", "run_orbit", "skill_posture"]
 
 
 @dataclass
@@ -79,7 +79,8 @@ class SkillScene:
     joints: dict = field(default_factory=dict)
 
 
-def _perception_posture(model):
+def skill_posture(model):
+    """Balancing with the head tilted down by :data:`HOLD_TILT` (its coupled slide following)."""
     p = posture(model, "balancing")
     joints = dict(p.joints, head_lower_tilt=HOLD_TILT)
     joints["head_slide"] = HEAD_SLIDE_PER_RAD * HOLD_TILT
@@ -97,7 +98,7 @@ def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
     builder.AddNamedSystem("station", station.diagram)
     sd, plant, model = station.diagram, station.plant, station.models["ubot"]
     scratch = plant.CreateDefaultContext()
-    p = _perception_posture(model)
+    p = skill_posture(model)
     apply_posture(model, scratch, p)
     estimator, compensator, joints = AddBalanceSensing(builder, station, "ubot", scratch)
     controller = builder.AddNamedSystem("controller", LqrBalancer(model.spec.joint("left_wheel").continuous_torque))
@@ -175,7 +176,7 @@ def run_orbit(scene: SkillScene, theta: float, settle: float = 0.6, timeout: flo
     diagram, plant = scene.diagram, scene.station.plant
     if context is None:
         context = diagram.CreateDefaultContext()
-        apply_posture(scene.model, plant.GetMyMutableContextFromRoot(context), _perception_posture(scene.model))
+        apply_posture(scene.model, plant.GetMyMutableContextFromRoot(context), skill_posture(scene.model))
     radius = scene.config.distance
     request_port = diagram.GetInputPort("orbit_request")
     request_port.FixValue(context, OrbitRequest(0, 0.0, radius))

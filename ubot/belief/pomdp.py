@@ -27,10 +27,20 @@ class POMDP:
 
     def __post_init__(self):
         A, S, Z = len(self.actions), len(self.states), len(self.observations)
+        self.b0 = np.asarray(self.b0, dtype=float)
+        if self.b0.shape != (S,):
+            raise ValueError(f"POMDP start distribution has shape {self.b0.shape}; expected ({S},)")
         if self.T.shape != (A, S, S) or self.O.shape != (A, S, Z) or self.R.shape != (A, S):
             raise ValueError(f"POMDP arrays have shapes T{self.T.shape} O{self.O.shape} R{self.R.shape}; "
                              f"expected T({A},{S},{S}) O({A},{S},{Z}) R({A},{S})")
+        for name, M in (("T", self.T), ("O", self.O), ("R", self.R), ("b0", self.b0)):
+            if not np.all(np.isfinite(M)):
+                raise ValueError(f"POMDP {name} contains NaN or infinity")
         for name, M in (("T", self.T), ("O", self.O)):
+            if (M < 0).any():
+                a, s, k = np.argwhere(M < 0)[0]
+                raise ValueError(f"POMDP {name}[{self.actions[a]}, {self.states[s]}] has a negative entry "
+                                 f"{M[a, s, k]:.6g} at column {k}")
             rows = M.sum(axis=2)
             bad = np.argwhere(np.abs(rows - 1) > 1e-4)
             if len(bad):

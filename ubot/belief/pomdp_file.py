@@ -8,11 +8,24 @@ including ``identity`` and ``uniform``.  ``R: a : s : s' : o v`` entries may dep
 the end state and the observation; they are folded into the expected reward
 ``R[a, s] = sum_{s', z} T O R``.  With ``values: cost`` the values are negated.
 
-Anything malformed raises :class:`PomdpParseError` naming the file, the line and the token.
+Validation: every number must be finite (``1e400`` is refused), every probability in
+[0, 1] (refused at its token), every T and O row given and summing to one, the start
+distribution non-empty, the discount in [0, 1], names unique and each preamble keyword
+given once.  Anything malformed raises :class:`PomdpParseError` naming the file, the line
+and the token.
+
+Size limits (checked *before* anything is allocated): at most :data:`MAX_SET_SIZE`
+states, actions or observations each, and at most :data:`MAX_DENSE_CELLS` cells in the
+dense ``T (A x S x S)`` and ``O (A x S x Z)`` arrays together (480 MB of float64).  The
+four-index reward ``R(a, s, s', z)`` is never stored densely: it is kept on the coarse
+grid of the indices the ``R:`` entries name (every index never named on an axis shares
+one cell), at most :data:`MAX_REWARD_CELLS` cells, so a ``* : * : * : *`` default plus
+per-state rewards costs a few kilobytes however many observations there are.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from pathlib import Path
@@ -21,9 +34,17 @@ import numpy as np
 
 from .pomdp import POMDP
 
-__all__ = ["PomdpParseError", "read_pomdp", "parse_pomdp", "write_pomdp", "format_pomdp"]
+__all__ = ["PomdpParseError", "read_pomdp", "parse_pomdp", "write_pomdp", "format_pomdp",
+           "MAX_SET_SIZE", "MAX_DENSE_CELLS", "MAX_REWARD_CELLS"]
 
 KEYWORDS = {"discount", "values", "states", "actions", "observations", "start", "T", "O", "R"}
+#: Most states, actions or observations a file may declare.
+MAX_SET_SIZE = 20_000
+#: Most cells of the dense T and O arrays together (A*S*S + A*S*Z), 480 MB of float64.
+MAX_DENSE_CELLS = 60_000_000
+#: Most cells of the reward grid over the indices that R: entries name.
+MAX_REWARD_CELLS = 20_000_000
+_PROB_TOL = 1e-9
 
 
 class PomdpParseError(ValueError):
@@ -40,8 +61,15 @@ def _tokens(text: str):
     return out
 
 
+_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+_COUNT = re.compile(r"\d+")
+
+
 def _is_number(tok: str) -> bool:
-    return re.fullmatch(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?", tok) is not None
+    return _NUMBER.fullmatch(tok) is not None
+
+
+ALL = slice(None)
 
 
 class _Parser:
@@ -50,6 +78,7 @@ class _Parser:
         self.i = 0
         self.source = source
         self.names: dict[str, list] = {}
+        self.lookup: dict[str, dict] = {}
 
     # ------------------------------------------------------------ primitives
     def peek(self, k: int = 0):
@@ -78,35 +107,54 @@ class _Parser:
         tok = self.next()
         if not _is_number(tok[0]):
             self.error("expected a number", tok)
-        return float(tok[0])
+        v = float(tok[0])
+        if not math.isfinite(v):
+            self.error("number is not finite (beyond the float range)", tok)
+        return v
 
     def numbers(self, n: int) -> np.ndarray:
         return np.array([self.number() for _ in range(n)])
 
-    def index(self, kind: str, wildcard: bool = True) -> list[int]:
+    def probability(self) -> float:
+        p = self.number()
+        if not -_PROB_TOL <= p <= 1 + _PROB_TOL:
+            self.error(f"probability {p:.6g} is outside [0, 1]", self.toks[self.i - 1])
+        return min(max(p, 0.0), 1.0)
+
+    def probabilities(self, n: int) -> np.ndarray:
+        return np.array([self.probability() for _ in range(n)])
+
+    def index(self, kind: str, wildcard: bool = True):
+        """``ALL`` for ``*``, else the index of a name or number of ``kind``."""
         tok = self.next()
         names = self.names[kind]
         if tok[0] == "*" and wildcard:
-            return list(range(len(names)))
-        if tok[0] in names:
-            return [names.index(tok[0])]
-        if re.fullmatch(r"\d+", tok[0]):
+            return ALL
+        k = self.lookup[kind].get(tok[0])
+        if k is not None:
+            return k
+        if _COUNT.fullmatch(tok[0]):
             k = int(tok[0])
             if k < len(names):
-                return [k]
+                return k
             self.error(f"{kind[:-1]} index {k} out of range (there are {len(names)})", tok)
         self.error(f"unknown {kind[:-1]}", tok)
 
     # ------------------------------------------------------------ grammar
-    def parse(self) -> POMDP:
-        discount, sign, start = None, 1.0, None
+    def preamble(self):
+        discount, sign, seen = None, 1.0, set()
         while self.peek()[0] != "<end of file>" and self.peek()[0] not in ("T", "O", "R", "start"):
             tok = self.next()
             if tok[0] not in KEYWORDS:
                 self.error("expected a preamble keyword (discount, values, states, actions, observations)", tok)
+            if tok[0] in seen:
+                self.error(f"'{tok[0]}:' is given twice", tok)
+            seen.add(tok[0])
             self.expect(":")
             if tok[0] == "discount":
                 discount = self.number()
+                if not 0.0 <= discount <= 1.0:
+                    self.error(f"discount {discount:.6g} must be in [0, 1]", self.toks[self.i - 1])
             elif tok[0] == "values":
                 v = self.next()
                 if v[0] not in ("reward", "cost"):
@@ -114,52 +162,84 @@ class _Parser:
                 sign = 1.0 if v[0] == "reward" else -1.0
             else:
                 kind = tok[0]
-                if _is_number(self.peek()[0]) and re.fullmatch(r"\d+", self.peek()[0]):
-                    n = int(self.next()[0])
+                if _COUNT.fullmatch(self.peek()[0]):
+                    count_tok = self.next()
+                    if len(count_tok[0]) > 12 or int(count_tok[0]) > MAX_SET_SIZE:
+                        self.error(f"{kind} count {count_tok[0]} exceeds the reader's limit of {MAX_SET_SIZE}",
+                                   count_tok)
+                    n = int(count_tok[0])
                     if n < 1:
-                        self.error(f"{kind} needs at least one", self.toks[self.i - 1])
+                        self.error(f"{kind} needs at least one", count_tok)
                     self.names[kind] = [str(k) for k in range(n)]
                 else:
                     names = []
                     while self.peek()[0] != "<end of file>" and not self.at_keyword():
-                        names.append(self.next()[0])
+                        name = self.next()
+                        if name[0] in (":", "*") or _is_number(name[0]):
+                            self.error(f"{kind[:-1]} name must not be ':', '*' or a number", name)
+                        names.append(name[0])
+                        if len(names) > MAX_SET_SIZE:
+                            self.error(f"more than {MAX_SET_SIZE} {kind} (the reader's limit)", name)
                     if not names:
                         self.error(f"{kind} needs a count or names")
                     if len(set(names)) != len(names):
-                        self.error(f"duplicate {kind[:-1]} names")
+                        dup = next(n for n in names if names.count(n) > 1)
+                        self.error(f"duplicate {kind[:-1]} name {dup!r}", self.toks[self.i - 1])
                     self.names[kind] = names
+                self.lookup[kind] = {n: k for k, n in enumerate(self.names[kind])}
         for kind in ("states", "actions", "observations"):
             if kind not in self.names:
                 self.error(f"missing '{kind}:' in the preamble")
         if discount is None:
             self.error("missing 'discount:' in the preamble")
+        return discount, sign
+
+    def parse(self) -> POMDP:
+        discount, sign = self.preamble()
         S, A, Z = (len(self.names[k]) for k in ("states", "actions", "observations"))
-        T = np.full((A, S, S), np.nan)
-        O = np.full((A, S, Z), np.nan)
-        R4 = np.zeros((A, S, S, Z))
+        cells = A * S * S + A * S * Z
+        if cells > MAX_DENSE_CELLS:
+            self.error(f"{S} states x {A} actions x {Z} observations need {cells:,} dense T and O cells; "
+                       f"the reader's limit is {MAX_DENSE_CELLS:,}", self.toks[self.i - 1])
+        T, O = np.zeros((A, S, S)), np.zeros((A, S, Z))
+        given = {"T": np.zeros((A, S), bool), "O": np.zeros((A, S), bool)}
+        self.rewards: list = []
+        start = None
         while self.peek()[0] != "<end of file>":
             tok = self.next()
             if tok[0] == "start":
+                if start is not None:
+                    self.error("'start:' is given twice", tok)
                 start = self.start(S)
-            elif tok[0] in ("T", "O", "R"):
+            elif tok[0] == "T":
                 self.expect(":")
-                getattr(self, f"entry_{tok[0]}")(T if tok[0] == "T" else O if tok[0] == "O" else R4)
+                self._probability_entry(T, given["T"], "states", "states", allow_identity=True)
+            elif tok[0] == "O":
+                self.expect(":")
+                self._probability_entry(O, given["O"], "states", "observations", allow_identity=False)
+            elif tok[0] == "R":
+                self.expect(":")
+                self.entry_R(tok)
             else:
                 self.error("expected T:, O:, R: or start:", tok)
+        end = (self.toks[-1][1], "<end of file>")
         for name, M in (("T", T), ("O", O)):
-            if np.isnan(M).any():
-                a, s, _ = np.argwhere(np.isnan(M))[0]
-                raise PomdpParseError(self.source, self.toks[-1][1], "<end of file>",
-                                      f"{name} for action {self.names['actions'][a]!r}, state "
+            missing = np.argwhere(~given[name])
+            if len(missing):
+                a, s = missing[0]
+                raise PomdpParseError(self.source, *end, f"{name} for action {self.names['actions'][a]!r}, state "
                                       f"{self.names['states'][s]!r} is never given")
             rows = M.sum(axis=2)
             bad = np.argwhere(np.abs(rows - 1) > 1e-4)
             if len(bad):
                 a, s = bad[0]
-                raise PomdpParseError(self.source, self.toks[-1][1], "<end of file>",
-                                      f"{name} row for action {self.names['actions'][a]!r}, state "
+                raise PomdpParseError(self.source, *end, f"{name} row for action {self.names['actions'][a]!r}, state "
                                       f"{self.names['states'][s]!r} sums to {rows[a, s]:.6g}, not 1")
-        R = sign * np.einsum("ast,atz,astz->as", T, O, R4)
+        R = sign * self.expected_reward(T, O)
+        if not np.all(np.isfinite(R)):
+            a, s = np.argwhere(~np.isfinite(R))[0]
+            raise PomdpParseError(self.source, *end, f"expected reward for action {self.names['actions'][a]!r}, "
+                                  f"state {self.names['states'][s]!r} overflows the float range")
         b0 = np.full(S, 1.0 / S) if start is None else start
         return POMDP(self.names["states"], self.names["actions"], self.names["observations"], T, O, R, discount, b0)
 
@@ -170,26 +250,28 @@ class _Parser:
         self.expect(":")
         if mode == "vector":
             if _is_number(self.peek()[0]) and not (self.peek(1)[0] == ":"):
-                b = self.numbers(S)
-                if abs(b.sum() - 1) > 1e-4 or (b < 0).any():
+                b = self.probabilities(S)
+                if abs(b.sum() - 1) > 1e-4:
                     self.error(f"start distribution sums to {b.sum():.6g}, not 1", self.toks[self.i - 1])
                 return b
             if self.peek()[0] == "uniform":
                 self.next()
                 return np.full(S, 1.0 / S)
-            k = self.index("states", wildcard=False)[0]
+            k = self.index("states", wildcard=False)
             b = np.zeros(S)
             b[k] = 1.0
             return b
         chosen = set()
         while self.peek()[0] != "<end of file>" and not self.at_keyword():
-            chosen.update(self.index("states", wildcard=False))
+            chosen.add(self.index("states", wildcard=False))
         if not chosen:
             self.error(f"start {mode} needs at least one state")
         mask = np.zeros(S, dtype=bool)
         mask[list(chosen)] = True
         if mode == "exclude":
             mask = ~mask
+            if not mask.any():
+                self.error("start exclude leaves no state to start in", self.toks[self.i - 1])
         return mask / mask.sum()
 
     def _matrix(self, rows: int, cols: int, allow_identity: bool) -> np.ndarray:
@@ -202,57 +284,109 @@ class _Parser:
                 self.error("'identity' is only for T matrices")
             self.next()
             return np.eye(rows)
-        return self.numbers(rows * cols).reshape(rows, cols)
+        return self.probabilities(rows * cols).reshape(rows, cols)
 
     def _row(self, cols: int) -> np.ndarray:
         if self.peek()[0] == "uniform":
             self.next()
             return np.full(cols, 1.0 / cols)
-        return self.numbers(cols)
+        return self.probabilities(cols)
 
-    def _probability_entry(self, M, row_kind: str, col_kind: str, allow_identity: bool) -> None:
+    def _probability_entry(self, M, given, row_kind: str, col_kind: str, allow_identity: bool) -> None:
         """``a`` + matrix | ``a : row`` + vector | ``a : row : col p`` into M[a, row, col];
         a partial row starts from zeros."""
         rows, cols = M.shape[1], M.shape[2]
         a = self.index("actions")
         if self.peek()[0] != ":":
-            M[np.ix_(a, range(rows), range(cols))] = self._matrix(rows, cols, allow_identity)
+            M[a] = self._matrix(rows, cols, allow_identity)
+            given[a] = True
             return
         self.next()
         r = self.index(row_kind)
         if self.peek()[0] != ":":
-            M[np.ix_(a, r, range(cols))] = self._row(cols)
+            M[a, r] = self._row(cols)
+            given[a, r] = True
             return
         self.next()
         c = self.index(col_kind)
-        p = self.number()
-        sub = M[np.ix_(a, r, range(cols))]
-        sub = np.where(np.isnan(sub), 0.0, sub)
-        sub[:, :, c] = p
-        M[np.ix_(a, r, range(cols))] = sub
+        M[a, r, c] = self.probability()
+        given[a, r] = True
 
-    def entry_T(self, T):
-        self._probability_entry(T, "states", "states", allow_identity=True)
-
-    def entry_O(self, O):
-        self._probability_entry(O, "states", "observations", allow_identity=False)
-
-    def entry_R(self, R4):
-        S, Z = R4.shape[1], R4.shape[3]
+    def entry_R(self, keyword) -> None:
+        """Record ``R: a : s : s' : z`` (values a number, a Z vector or an S x Z matrix)."""
+        S, Z = len(self.names["states"]), len(self.names["observations"])
         a = self.index("actions")
         self.expect(":")
         s = self.index("states")
         if self.peek()[0] != ":":
-            R4[np.ix_(a, s, range(S), range(Z))] = self.numbers(S * Z).reshape(S, Z)
+            self.rewards.append((a, s, ALL, ALL, self.numbers(S * Z).reshape(S, Z), keyword))
             return
         self.next()
         s2 = self.index("states")
         if self.peek()[0] != ":":
-            R4[np.ix_(a, s, s2, range(Z))] = self.numbers(Z)
+            self.rewards.append((a, s, s2, ALL, self.numbers(Z), keyword))
             return
         self.next()
         z = self.index("observations")
-        R4[np.ix_(a, s, s2, z)] = self.number()
+        self.rewards.append((a, s, s2, z, self.number(), keyword))
+
+    def expected_reward(self, T: np.ndarray, O: np.ndarray) -> np.ndarray:
+        """``R[a, s] = sum_{s', z} T[a, s, s'] O[a, s', z] R(a, s, s', z)``, the last entry
+        covering a point winning.  R(a, s, s', z) lives on a grid whose cells are the indices
+        some entry names on each axis plus one cell for all the others."""
+        A, S, _ = T.shape
+        Z = O.shape[2]
+        sizes = (A, S, S, Z)
+        named = [set(), set(), set(), set()]
+        for entry in self.rewards:
+            vals = entry[4]
+            for ax in range(4):
+                if entry[ax] is not ALL:
+                    named[ax].add(entry[ax])
+            if np.ndim(vals) == 2:  # an S x Z matrix over (s', z)
+                named[2].update(range(S))
+                named[3].update(range(Z))
+            elif np.ndim(vals) == 1:  # a Z vector over z
+                named[3].update(range(Z))
+        cls = []
+        for ax in range(4):
+            c = np.zeros(sizes[ax], dtype=np.intp)
+            for k, i in enumerate(sorted(named[ax]), 1):
+                c[i] = k
+            cls.append(c)
+        shape = tuple(len(n) + 1 for n in named)
+        cells = math.prod(shape)
+        if cells > MAX_REWARD_CELLS:
+            tok = self.rewards[-1][5]
+            self.error(f"the R: entries name so many distinct (a, s, s', z) that their grid needs {cells:,} cells; "
+                       f"the reader's limit is {MAX_REWARD_CELLS:,}", tok)
+        G = np.zeros(shape)
+        for a, s, s2, z, vals, _ in self.rewards:
+            ia = ALL if a is ALL else cls[0][a]
+            i_s = ALL if s is ALL else cls[1][s]
+            if np.ndim(vals) == 2:
+                sub = G[ia, i_s]
+                sub[..., cls[2][:, None], cls[3][None, :]] = vals
+                G[ia, i_s] = sub
+            elif np.ndim(vals) == 1:
+                i2 = ALL if s2 is ALL else cls[2][s2]
+                G[ia, i_s, i2, cls[3]] = vals
+            else:
+                G[ia, i_s, ALL if s2 is ALL else cls[2][s2], ALL if z is ALL else cls[3][z]] = vals
+        R = np.zeros((A, S))
+        onehot_z = np.zeros((Z, shape[3]))
+        onehot_z[np.arange(Z), cls[3]] = 1.0
+        chunk = max(1, 4_000_000 // max(1, S * shape[3]))
+        for a in range(A):
+            Oc = O[a] @ onehot_z  # (S', Cz): probability of each z-cell after arriving in s'
+            Ga = G[cls[0][a]]  # (Cs, Cs2, Cz)
+            W = np.empty((shape[1], S))
+            for k0 in range(0, shape[1], chunk):
+                W[k0:k0 + chunk] = np.einsum("ksc,sc->ks", Ga[k0:k0 + chunk][:, cls[2], :], Oc)
+            for r0 in range(0, S, 1024):
+                rows = slice(r0, r0 + 1024)
+                R[a, rows] = np.einsum("ij,ij->i", T[a, rows], W[cls[1][rows]])
+        return R
 
 
 def parse_pomdp(text: str, source: str = "<string>") -> POMDP:

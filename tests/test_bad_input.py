@@ -1,0 +1,137 @@
+"""Every bad input of issue 19 as a regression test: refused with the project's own error,
+naming the place (file:line and token, JSON path, field), before anything is built."""
+
+import numpy as np
+import pytest
+
+from ubot.belief import pomdp_file
+from ubot.belief.pomdp_file import PomdpParseError, parse_pomdp, read_pomdp
+
+TIGER = """discount: 0.95
+values: reward
+states: tiger-left tiger-right
+actions: listen open-left open-right
+observations: tiger-left tiger-right
+start: uniform
+T: listen
+identity
+T: open-left
+uniform
+T: open-right
+uniform
+O: listen
+0.85 0.15
+0.15 0.85
+O: open-left
+uniform
+O: open-right
+uniform
+R: listen : * : * : * -1
+R: open-left : tiger-left : * : * -100
+R: open-left : tiger-right : * : * 10
+R: open-right : tiger-left : * : * 10
+R: open-right : tiger-right : * : * -100
+"""
+
+
+def _bad(text, tmp_path, line, token, match):
+    path = tmp_path / "bad.pomdp"
+    path.write_text(text)
+    with pytest.raises(PomdpParseError, match=match) as err:
+        read_pomdp(path)
+    assert (err.value.line, err.value.token) == (line, token), str(err.value)
+    assert str(err.value).startswith(f"{path}:{line}:")
+
+
+# ------------------------------------------------------------------ .pomdp
+def test_tiger_text_reads_as_the_tiger_problem():
+    p = parse_pomdp(TIGER)
+    assert np.allclose(p.R, [[-1, -1], [-100, 10], [10, -100]]) and np.allclose(p.b0, 0.5)
+
+
+def test_negative_observation_probability_is_refused_at_its_token(tmp_path):
+    _bad(TIGER.replace("0.85 0.15\n", "1.35 -0.35\n"), tmp_path, 14, "1.35", "outside")
+
+
+def test_negative_entry_is_refused_even_when_the_row_sums_to_one(tmp_path):
+    text = TIGER + "O: listen : tiger-left : tiger-left 1.2\nO: listen : tiger-left : tiger-right -0.2\n"
+    _bad(text, tmp_path, 25, "1.2", r"probability 1.2 is outside \[0, 1\]")
+
+
+def test_overflowing_reward_is_refused(tmp_path):
+    _bad(TIGER.replace("R: listen : * : * : * -1", "R: listen : * : * : * 1e400"), tmp_path, 20, "1e400", "not finite")
+
+
+def test_start_exclude_of_every_state_is_refused(tmp_path):
+    text = TIGER.replace("start: uniform", "start exclude: tiger-left tiger-right")
+    _bad(text, tmp_path, 6, "tiger-right", "no state to start in")
+
+
+def test_huge_state_count_is_refused_at_once(tmp_path):
+    text = "discount: 0.9\nstates: 999999999999\nactions: 1\nobservations: 1\n"
+    _bad(text, tmp_path, 2, "999999999999", "limit")
+
+
+def test_huge_observation_count_is_refused_before_allocating(tmp_path, monkeypatch):
+    text = "discount: 0.9\nstates: 2\nactions: 3\nobservations: 100000\n"
+    _bad(text, tmp_path, 4, "100000", "exceeds the reader's limit")
+
+
+def test_dense_size_limit_names_the_sizes(tmp_path):
+    text = "discount: 0.9\nstates: 9000\nactions: 1000\nobservations: 2\nT: * identity\n"
+    _bad(text, tmp_path, 4, "2", "9000 states x 1000 actions x 2 observations")
+
+
+@pytest.mark.parametrize("text, line, token, match", [
+    ("discount: 1.5\nstates: 2\nactions: 1\nobservations: 1\n", 1, "1.5", "discount"),
+    ("discount: 0.9\ndiscount: 0.8\nstates: 2\n", 2, "discount", "twice"),
+    ("discount: 0.9\nstates: a a\nactions: 1\nobservations: 1\n", 2, "a", "duplicate state name 'a'"),
+    ("discount: 0.9\nstates: 2\nactions: 1\nobservations: 1\nstart: 0.5 -0.5\n", 5, "-0.5", "outside"),
+    ("discount: 0.9\nstates: 2\nactions: 1\nobservations: 1\nstart: 0.5 0.6\n", 5, "0.6", "sums to 1.1"),
+    ("discount: 0.9\nstates: 2\nactions: 1\nobservations: 1\nT: 0 : 0 : 0 nan\n", 5, "nan", "expected a number"),
+])
+def test_preamble_and_start_errors_name_line_and_token(tmp_path, text, line, token, match):
+    _bad(text, tmp_path, line, token, match)
+
+
+def _tag_like(S=870, A=5, Z=30, seed=0):
+    """A file the size of the literature's Tag problem: 4 successors per (a, s), one
+    observation per state, a default reward and a goal reward every 31 states."""
+    rng = np.random.default_rng(seed)
+    lines = ["discount: 0.95", f"states: {S}", f"actions: {A}", f"observations: {Z}", "start: uniform"]
+    for a in range(A):
+        for s in range(S):
+            p = np.round(rng.dirichlet(np.ones(4)), 6)
+            p[-1] = 1 - p[:-1].sum()
+            lines += [f"T: {a} : {s} : {t} {q:.6f}" for t, q in zip(rng.choice(S, 4, replace=False), p)]
+    lines += [f"O: * : {s} : {s % Z} 1.0" for s in range(S)]
+    lines.append("R: * : * : * : * -1")
+    lines += [f"R: {A - 1} : {s} : * : * 10" for s in range(0, S, 31)]
+    return "\n".join(lines) + "\n"
+
+
+def test_a_tag_sized_file_keeps_rewards_on_a_small_grid(monkeypatch):
+    """870 x 5 x 30: a dense R(a, s, s', z) would be 113 million cells (908 MB); the
+    reader's reward grid must stay tiny (measured read time: ubot bench fuzz)."""
+    monkeypatch.setattr(pomdp_file, "MAX_REWARD_CELLS", 10_000)
+    p = parse_pomdp(_tag_like())
+    assert p.R.shape == (5, 870) and np.allclose(p.R[:4], -1)
+    assert np.allclose(p.R[4, ::31], 10) and p.R[4, 1] == pytest.approx(-1)
+    assert np.allclose(p.T.sum(axis=2), 1)
+
+
+def test_end_state_and_observation_rewards_are_weighted_by_t_and_o():
+    text = ("discount: 0.9\nstates: 2\nactions: 1\nobservations: 2\nT: 0\n0.25 0.75\n0.5 0.5\n"
+            "O: 0\n0.9 0.1\n0.2 0.8\nR: * : * : * : * 1\nR: 0 : 0 : 1 : 1 5\nR: 0 : 1 : 0 0 2\n")
+    p = parse_pomdp(text)
+    # state 0: 1 everywhere but (s'=1, z=1) -> 5: 1 + 0.75 * 0.8 * 4
+    # state 1: (s'=0, z) = (0, 2): 0.5 * (0.9 * 0 + 0.1 * 2) + 0.5 * 1
+    assert p.R[0, 0] == pytest.approx(1 + 0.75 * 0.8 * 4)
+    assert p.R[0, 1] == pytest.approx(0.5 * 0.1 * 2 + 0.5)
+
+
+def test_reward_grid_limit_is_a_parse_error(monkeypatch):
+    monkeypatch.setattr(pomdp_file, "MAX_REWARD_CELLS", 8)
+    text = TIGER + "R: listen : tiger-left : tiger-right : tiger-left 3\n"
+    with pytest.raises(PomdpParseError, match="grid needs"):
+        parse_pomdp(text)

@@ -135,3 +135,71 @@ def test_reward_grid_limit_is_a_parse_error(monkeypatch):
     text = TIGER + "R: listen : tiger-left : tiger-right : tiger-left 3\n"
     with pytest.raises(PomdpParseError, match="grid needs"):
         parse_pomdp(text)
+
+
+# ------------------------------------------------------------------ ATG JSON
+import json  # noqa: E402
+
+from ubot.belief.atg import ATGError, add_aspect_node, add_outcome, atg_to_json, load_atg, make_atg  # noqa: E402
+from ubot.belief.compiled import compile_atgs  # noqa: E402
+
+
+def _atg_json():
+    g = make_atg("box")
+    f = [{"type": "artag", "id": 1, "mean": [0, 0, 0.1], "cov": np.eye(3).tolist()}]
+    for n in ("a", "b", "c"):
+        add_aspect_node(g, n, f"asp-{n}", f)
+    add_outcome(g, "a", "PUSH", "PUSH", {}, "b", 0.7, 3.0)
+    add_outcome(g, "a", "PUSH", "PUSH", {}, "c", 0.3, 3.0)
+    return atg_to_json(g)
+
+
+def _load(tmp_path, data, text=None):
+    path = tmp_path / "atg.json"
+    path.write_text(text if text is not None else json.dumps(data))
+    return load_atg(path)
+
+
+def test_networkx_older_links_key_is_read(tmp_path):
+    data = _atg_json()
+    data["links"] = data.pop("edges")
+    g = _load(tmp_path, data)
+    assert g.number_of_edges() == 2 and compile_atgs([g]).n == 3
+
+
+def _nest(depth):
+    v = {}
+    for _ in range(depth):
+        v = {"x": v}
+    return v
+
+
+@pytest.mark.parametrize("mutate, match", [
+    (lambda d: d["edges"][0].update(probability="1.0"), r"\$\.edges\[0\]\.probability: ATG 'box' node 'a' "
+                                                        r"action 'PUSH': field 'probability' = '1.0'"),
+    (lambda d: d["edges"][0].update(probability=True), r"edges\[0\]\.probability"),
+    (lambda d: d["edges"][0].update(action={"name": "PUSH"}), r"edges\[0\]\.action: ATG 'box' node 'a'"),
+    (lambda d: d["edges"][0].update(params=_nest(200)), r"nested deeper than"),
+    (lambda d: d["edges"][0].update(params=[1]), r"edges\[0\]\.params"),
+    (lambda d: d["nodes"][0]["aspect"].update(key=["front"]), r"nodes\[0\]\.aspect\.key: ATG 'box' node 'a'"),
+    (lambda d: d["nodes"][0]["aspect"].update(features={"a": 1}), r"nodes\[0\]\.aspect\.features"),
+    (lambda d: d["nodes"][0]["aspect"]["features"][0].update(mean=[0, [1], 0]), r"features\[0\]\.mean"),
+    (lambda d: d["nodes"][0]["aspect"]["features"][0].update(cov=[[1, 0], [0, 1]]), r"features\[0\]\.cov"),
+    (lambda d: d["nodes"].append(3), r"nodes\[3\]: ATG 'box': a node must be an object"),
+    (lambda d: d["nodes"][1].update(id="a"), r"nodes\[1\]\.id: ATG 'box': duplicate node id 'a'"),
+    (lambda d: d["nodes"][1].update(id={"x": 1}), r"nodes\[1\]\.id"),
+    (lambda d: d["edges"].append("x"), r"edges\[2\]: ATG 'box': an edge must be an object"),
+    (lambda d: d.update(graph=[1]), r"graph\.object"),
+    (lambda d: d.update(links=[]), r"both 'edges' and 'links'"),
+])
+def test_bad_atg_json_names_its_path(tmp_path, mutate, match):
+    data = _atg_json()
+    mutate(data)
+    with pytest.raises(ATGError, match=match) as err:
+        _load(tmp_path, data)
+    assert str(err.value).startswith(str(tmp_path / "atg.json"))
+
+
+def test_deep_json_text_is_refused_cleanly(tmp_path):
+    with pytest.raises(ATGError, match="nested deeper"):
+        _load(tmp_path, None, text="[" * 100_000 + "]" * 100_000)

@@ -203,3 +203,65 @@ def test_bad_atg_json_names_its_path(tmp_path, mutate, match):
 def test_deep_json_text_is_refused_cleanly(tmp_path):
     with pytest.raises(ATGError, match="nested deeper"):
         _load(tmp_path, None, text="[" * 100_000 + "]" * 100_000)
+
+
+# ------------------------------------------------------------------ world maps
+from ubot.navigation.world import World, WorldFileError, load_world, save_world  # noqa: E402
+
+
+def _world_files(tmp_path):
+    clearance = np.full((6, 8), np.inf)
+    clearance[2, 3] = 0.0
+    flat = np.ones((6, 8), bool)
+    flat[4, 4] = False
+    path = save_world(World(clearance, flat, 0.04, (1.0, -2.0), "m"), tmp_path / "m.json")
+    return path, json.loads(path.read_text())
+
+
+def test_world_roundtrip_keeps_origin_and_flatness(tmp_path):
+    path, _ = _world_files(tmp_path)
+    w = load_world(path)
+    assert w.origin == (1.0, -2.0) and w.flat.sum() == 47 and w.clearance[2, 3] == 0
+
+
+@pytest.mark.parametrize("mutate, match", [
+    (lambda d: d.update(levels=list(d["levels"].values())), r"field 'levels' must be an object"),
+    (lambda d: next(iter(d["levels"].values())).update(flat="false"), r"field 'flat' = 'false' must be true or false"),
+    (lambda d: d.update(resolution=float("inf")), r"field 'resolution' = inf must be a finite number > 0"),
+    (lambda d: d.update(resolution=True), r"field 'resolution' = True"),
+    (lambda d: d.update(origin=[1.0]), r"field 'origin' = \[1.0\] must be \[x, y\]"),
+    (lambda d: d.update(origin=[1.0, float("nan")]), r"field 'origin'"),
+    (lambda d: next(iter(d["levels"].values())).update(clearance="tall"), r"field 'clearance' = 'tall'"),
+    (lambda d: next(iter(d["levels"].values())).update(clearance=float("inf")), r"field 'clearance' = inf"),
+    (lambda d: d["levels"].update({"256": {"clearance": 0}}), r"level key '256' is not a grey value"),
+    (lambda d: d["levels"].update({"x": {"clearance": 0}}), r"level key 'x'"),
+    (lambda d: d["levels"].update({"9": 3}), r"level 9: must be an object"),
+    (lambda d: d.update(image=7), r"field 'image' = 7"),
+    (lambda d: d.update(image="missing.pgm"), r"field 'image': cannot read"),
+    (lambda d: d.update(name=["m"]), r"field 'name'"),
+])
+def test_bad_world_legend_names_file_and_field(tmp_path, mutate, match):
+    path, legend = _world_files(tmp_path)
+    mutate(legend)
+    path.write_text(json.dumps(legend))
+    with pytest.raises(WorldFileError, match=match) as err:
+        load_world(path)
+    assert str(err.value).startswith(str(path))
+
+
+@pytest.mark.parametrize("pgm, match", [
+    (b"P5\n0 0\n255\n", r"0 x 0 pixels"),
+    (b"P5\n-3 3\n255\n" + bytes(9), r"field 'width' = '-3'"),
+    (b"P5\n3 3.5\n255\n" + bytes(9), r"field 'height' = '3.5'"),
+    (b"P5\n3 3\n65535\n" + bytes(18), r"maxval 65535"),
+    (b"P5\n3 # no end", r"comment runs to the end"),
+    (b"P5\n3 3", r"truncated PGM header \(found 3 of 4"),
+    (b"P5\n99999 99999\n255\n", r"limit"),
+    (b"P5\n3 3\n255", r"one whitespace byte"),
+])
+def test_bad_pgm_headers_name_the_image_file(tmp_path, pgm, match):
+    path, _ = _world_files(tmp_path)
+    (tmp_path / "m.pgm").write_bytes(pgm)
+    with pytest.raises(WorldFileError, match=match) as err:
+        load_world(path)
+    assert str(tmp_path / "m.pgm") in str(err.value)

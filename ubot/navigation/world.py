@@ -80,8 +80,12 @@ class World:
                              "must be 2D grids of one shape")
         if np.isnan(self.clearance).any() or (self.clearance < 0).any():
             raise ValueError(f"world '{self.name}': clearance must be >= 0 (inf for open space), no NaN")
-        if not self.resolution > 0:
-            raise ValueError(f"world '{self.name}': resolution {self.resolution} must be > 0")
+        if not (math.isfinite(self.resolution) and self.resolution > 0):
+            raise ValueError(f"world '{self.name}': resolution {self.resolution} must be finite and > 0")
+        if len(self.origin) != 2 or not all(math.isfinite(v) for v in self.origin):
+            raise ValueError(f"world '{self.name}': origin {self.origin} must be two finite numbers")
+        if self.clearance.size == 0:
+            raise ValueError(f"world '{self.name}': the grid is empty")
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -133,69 +137,121 @@ def save_world(world: World, path: str | os.PathLike, levels: dict | None = None
     return atomic_write_text(path, json.dumps(legend, indent=1))
 
 
-def _read_pgm(path: Path) -> np.ndarray:
-    data = path.read_bytes()
+#: Largest image a world file may have (cells), checked before the pixels are read.
+MAX_CELLS = 50_000_000
+
+
+def _read_pgm(path: Path, where: str) -> np.ndarray:
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise WorldFileError(f"{where}: field 'image': cannot read {path} ({exc.strerror or exc})") from None
     parts, pos = [], 0
     while len(parts) < 4:
         while pos < len(data) and data[pos:pos + 1].isspace():
             pos += 1
         if data[pos:pos + 1] == b"#":
-            pos = data.index(b"\n", pos) + 1
+            nl = data.find(b"\n", pos)
+            if nl < 0:
+                raise WorldFileError(f"{path}: truncated PGM header (a comment runs to the end of the file)")
+            pos = nl + 1
             continue
         end = pos
         while end < len(data) and not data[end:end + 1].isspace():
             end += 1
         if end == pos:
-            raise WorldFileError(f"{path}: truncated PGM header")
+            raise WorldFileError(f"{path}: truncated PGM header (found {len(parts)} of 4 fields)")
         parts.append(data[pos:end].decode("ascii", "replace"))
         pos = end
     if parts[0] != "P5":
         raise WorldFileError(f"{path}: not a binary PGM (magic {parts[0]!r}, expected 'P5')")
-    try:
-        nx, ny, maxval = int(parts[1]), int(parts[2]), int(parts[3])
-    except ValueError:
-        raise WorldFileError(f"{path}: PGM header fields must be integers, got {parts[1:]}") from None
+    names = ("width", "height", "maxval")
+    for name, text in zip(names, parts[1:]):
+        if not text.isdigit() or not text.isascii() or len(text) > 9:
+            raise WorldFileError(f"{path}: PGM header field '{name}' = {text!r} must be a positive integer")
+    nx, ny, maxval = (int(t) for t in parts[1:])
+    if nx < 1 or ny < 1:
+        raise WorldFileError(f"{path}: PGM header says {nx} x {ny} pixels; a world needs at least 1 x 1")
+    if nx * ny > MAX_CELLS:
+        raise WorldFileError(f"{path}: PGM header says {nx} x {ny} = {nx * ny:,} pixels; the limit is {MAX_CELLS:,}")
     if maxval != 255:
         raise WorldFileError(f"{path}: PGM maxval {maxval}; only 8-bit (255) images are supported")
+    if pos >= len(data) or not data[pos:pos + 1].isspace():
+        raise WorldFileError(f"{path}: PGM header must end with one whitespace byte before the pixels")
     pixels = data[pos + 1:]
     if len(pixels) != nx * ny:
         raise WorldFileError(f"{path}: PGM has {len(pixels)} pixel bytes, header says {nx} x {ny} = {nx * ny}")
     return np.flipud(np.frombuffer(pixels, dtype=np.uint8).reshape(ny, nx))
 
 
+def _real(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
 def load_world(path: str | os.PathLike) -> World:
-    """Read a world from its JSON legend (and the PGM image it names)."""
+    """Read a world from its JSON legend (and the PGM image it names); every error names
+    the file and the field."""
     path = Path(path)
     try:
         legend = json.loads(path.read_text())
+    except OSError as exc:
+        raise WorldFileError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise WorldFileError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except json.JSONDecodeError as exc:
         raise WorldFileError(f"{path}: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise WorldFileError(f"{path}: not valid JSON (nested too deeply)") from None
+    if not isinstance(legend, dict):
+        raise WorldFileError(f"{path}: expected a JSON object, got {type(legend).__name__}")
     for fld in ("image", "resolution", "levels"):
         if fld not in legend:
             raise WorldFileError(f"{path}: missing field '{fld}'")
     res = legend["resolution"]
-    if not isinstance(res, (int, float)) or not res > 0:
-        raise WorldFileError(f"{path}: field 'resolution' = {res!r} must be a number > 0")
-    image = _read_pgm(path.parent / legend["image"])
-    clearance = np.zeros(image.shape)
-    flat = np.ones(image.shape, dtype=bool)
-    seen = set(np.unique(image).tolist())
-    for key, level in legend["levels"].items():
-        try:
-            g = int(key)
-        except ValueError:
-            raise WorldFileError(f"{path}: level key {key!r} is not a grey value 0-255") from None
+    if not _real(res) or not res > 0:
+        raise WorldFileError(f"{path}: field 'resolution' = {res!r} must be a finite number > 0")
+    origin = legend.get("origin", [0.0, 0.0])
+    if not (isinstance(origin, list) and len(origin) == 2 and all(_real(v) for v in origin)):
+        raise WorldFileError(f"{path}: field 'origin' = {origin!r} must be [x, y], two finite numbers")
+    name = legend.get("name", path.stem)
+    if not isinstance(name, str):
+        raise WorldFileError(f"{path}: field 'name' = {name!r} must be a string")
+    image_name = legend["image"]
+    if not isinstance(image_name, str) or not image_name:
+        raise WorldFileError(f"{path}: field 'image' = {image_name!r} must be a file name")
+    levels = legend["levels"]
+    if not isinstance(levels, dict):
+        raise WorldFileError(f"{path}: field 'levels' must be an object mapping grey values to "
+                             f"{{'clearance': ..., 'flat': ...}}, got {type(levels).__name__}")
+    parsed = {}
+    for key, level in levels.items():
+        if not (key.isdigit() and key.isascii() and len(key) <= 3 and int(key) <= 255):
+            raise WorldFileError(f"{path}: level key {key!r} is not a grey value 0-255")
+        g = int(key)
+        if g in parsed:
+            raise WorldFileError(f"{path}: level {key}: grey value {g} given twice")
+        if not isinstance(level, dict):
+            raise WorldFileError(f"{path}: level {key}: must be an object, got {level!r}")
         if "clearance" not in level:
             raise WorldFileError(f"{path}: level {key}: missing field 'clearance'")
         c = level["clearance"]
-        c = math.inf if c is None else c
-        if not isinstance(c, (int, float)) or math.isnan(c) or c < 0:
-            raise WorldFileError(f"{path}: level {key}: field 'clearance' = {level['clearance']!r} must be >= 0 or null")
+        if not (c is None or (_real(c) and c >= 0)):
+            raise WorldFileError(f"{path}: level {key}: field 'clearance' = {c!r} must be a finite number >= 0 "
+                                 "or null (unlimited)")
+        f = level.get("flat", True)
+        if not isinstance(f, bool):
+            raise WorldFileError(f"{path}: level {key}: field 'flat' = {f!r} must be true or false")
+        parsed[g] = (math.inf if c is None else float(c), f)
+    image = _read_pgm(path.parent / image_name, str(path))
+    clearance = np.zeros(image.shape)
+    flat = np.ones(image.shape, dtype=bool)
+    seen = set(np.unique(image).tolist())
+    for g, (c, f) in parsed.items():
         clearance[image == g] = c
-        flat[image == g] = bool(level.get("flat", True))
+        flat[image == g] = f
         seen.discard(g)
     if seen:
         g = min(seen)
         iy, ix = np.argwhere(image == g)[0]
         raise WorldFileError(f"{path}: grey level {g} (first at cell x={ix}, y={iy}) is not in the legend")
-    return World(clearance, flat, float(res), tuple(legend.get("origin", (0.0, 0.0))), legend.get("name", path.stem))
+    return World(clearance, flat, float(res), (float(origin[0]), float(origin[1])), name)

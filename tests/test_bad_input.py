@@ -265,3 +265,86 @@ def test_bad_pgm_headers_name_the_image_file(tmp_path, pgm, match):
     with pytest.raises(WorldFileError, match=match) as err:
         load_world(path)
     assert str(tmp_path / "m.pgm") in str(err.value)
+
+
+# ------------------------------------------------------------------ plant specs
+import dataclasses  # noqa: E402
+
+from ubot.plant.generate import check_description, describe  # noqa: E402
+from ubot.plant.specs import RobotSpec, SpecError, get_spec  # noqa: E402
+
+
+def _spec(base="ubot6", body=None, joints=None, **kw):
+    s = get_spec(base)
+    b = dataclasses.replace(s.body, **(body or {}))
+    j = dict(s.joints)
+    if isinstance(joints, dict):
+        j.update(joints)
+    elif joints is not None:
+        j = joints
+    args = dict(variant=s.variant, body=b, joints=j, head_joints=s.head_joints, seas=s.seas)
+    args.update(kw)
+    return RobotSpec(**args)
+
+
+def test_thin_body_fails_in_derived_geometry_not_in_drake():
+    spec = _spec(body={"depth": 0.025})  # passes the field checks ...
+    with pytest.raises(SpecError, match=r"robot 'ubot6' link 'base' geometry 'base_lower_visual': "
+                                        r"derived field 'size'"):
+        describe(spec)  # ... but its lower base box would be -3.5 cm deep
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(body={"mass": True}), r"field 'mass' = True is invalid: must be a finite number > 0"),
+    (dict(body={"height": "0.9"}), r"field 'height' = '0.9'"),
+    (dict(body={"width": float("inf")}), r"field 'width' = inf"),
+    (dict(variant="ubot8"), r"spec 'ubot8': field 'variant' = 'ubot8' is invalid"),
+    (dict(variant=None), r"field 'variant' = None"),
+    (dict(joints={"torso": dataclasses.replace(get_spec("ubot6").joints["torso"], range_deg=(0, "x"))}),
+     r"joint 'torso': field 'range_deg'"),
+    (dict(joints={"torso": dataclasses.replace(get_spec("ubot6").joints["torso"], range_deg=5)}),
+     r"joint 'torso': field 'range_deg' = 5"),
+    (dict(joints={"torso": dataclasses.replace(get_spec("ubot6").joints["torso"], max_speed_deg=False)}),
+     r"joint 'torso': field 'max_speed_deg' = False"),
+    (dict(joints=None, head_joints=("head_pan",)), r"field 'head_joints' = 'head_pan'"),
+    (dict(joints=[1, 2]), r"field 'joints' = 'list'"),
+])
+def test_bad_spec_fields_are_refused_at_validation(kw, match):
+    with pytest.raises(SpecError, match=match):
+        _spec(**kw)
+
+
+def test_missing_joint_is_refused_at_validation_not_with_a_key_error():
+    s = get_spec("ubot7")
+    joints = {k: v for k, v in s.joints.items() if k != "head_pan"}
+    with pytest.raises(SpecError, match=r"field 'joints' = \['head_pan'\]"):
+        RobotSpec("ubot7", s.body, joints, ("head_lower_tilt",), s.seas)
+
+
+def test_mass_split_failure_is_a_spec_error():
+    with pytest.raises(SpecError, match="field 'arm_length'"):
+        describe(_spec(body={"arm_length": 0.4}))
+
+
+def test_derived_inertia_checks_catch_what_the_fields_cannot():
+    d = describe("ubot6")
+    link = d.links[0]
+    link.inertial = dataclasses.replace(link.inertial, inertia=(1.0, 0.1, 0.1))
+    with pytest.raises(SpecError, match=r"link 'base': derived field 'inertia' .* triangle inequality"):
+        check_description(d)
+    link.inertial = dataclasses.replace(link.inertial, inertia=(1.0, float("inf"), 0.1))
+    with pytest.raises(SpecError, match=r"finite and > 0"):
+        check_description(d)
+
+
+def test_sdformat_warnings_are_errors(monkeypatch):
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from ubot.plant import build
+    from ubot.plant.description import Box
+
+    d = describe("ubot6")
+    d.links[0].visuals[0] = dataclasses.replace(d.links[0].visuals[0], shape=Box((-0.1, 0.2, 0.2)))
+    monkeypatch.setattr(build, "describe", lambda spec: d)  # skip describe's own checks
+    with pytest.raises(SpecError, match=r"SDFormat parser warned: .*negative"):
+        build.AddUbot(MultibodyPlant(0.001), "ubot6")

@@ -39,6 +39,31 @@ class _NoDeformableHalfSpaceWarning(logging.Filter):
 logging.getLogger("drake").addFilter(_NoDeformableHalfSpaceWarning())
 
 
+class _SdformatWarningsAsErrors(logging.Handler):
+    """libsdformat reports some problems (a negative box size, replaced by a 1 m cube) only
+    as a logged warning that strict parsing does not catch; while the robot is parsed,
+    any such warning becomes a :class:`~ubot.plant.specs.SpecError`."""
+
+    def __init__(self, robot: str):
+        super().__init__(logging.WARNING)
+        self.robot, self.messages = robot, []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if "SDFormat" in record.getMessage():
+            self.messages.append(record.getMessage())
+
+    def __enter__(self):
+        logging.getLogger("drake").addHandler(self)
+        return self
+
+    def __exit__(self, *exc):
+        logging.getLogger("drake").removeHandler(self)
+        if self.messages and exc[0] is None:
+            from .specs import SpecError
+
+            raise SpecError(f"robot '{self.robot}': the SDFormat parser warned: {self.messages[0]}")
+
+
 def plant_config(time_step: float = 1e-3) -> MultibodyPlantConfig:
     """``MultibodyPlantConfig`` with every field that matters set explicitly."""
     return MultibodyPlantConfig(
@@ -150,7 +175,8 @@ def AddUbot(plant: MultibodyPlant, variant: str | RobotSpec = "ubot6", name: str
         description.name = name
     parser = Parser(plant)
     parser.SetStrictParsing()
-    (instance,) = parser.AddModelsFromString(description.to_sdf(), "sdf")
+    with _SdformatWarningsAsErrors(description.name):
+        (instance,) = parser.AddModelsFromString(description.to_sdf(), "sdf")
     actuated = [j.name for j in description.joints if j.effort > 0]
     return UbotModel(plant, instance, spec, layout_for(spec), actuated_joints=actuated,
                      sea_joints=sorted(spec.seas))

@@ -33,6 +33,8 @@ __all__ = [
     "get_spec",
     "SEA_MAX_DEFLECTION_DEG",
     "SEA_SENSOR_LEVELS",
+    "VARIANT_NAMES",
+    "required_joints",
 ]
 
 
@@ -45,8 +47,13 @@ def _require(ok: bool, where: str, fld: str, value, why: str) -> None:
         raise SpecError(f"{where}: field '{fld}' = {value!r} is invalid: {why}")
 
 
+def _is_number(value) -> bool:
+    """A real number; ``True`` and ``"0.5"`` are not."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def _finite_positive(where: str, fld: str, value: float) -> None:
-    _require(isinstance(value, (int, float)) and math.isfinite(value) and value > 0,
+    _require(_is_number(value) and math.isfinite(value) and value > 0,
              where, fld, value, "must be a finite number > 0")
 
 
@@ -83,10 +90,15 @@ class JointSpec:
     range_deg: tuple[float, float] | None
 
     def validate(self, where: str) -> None:
+        _require(isinstance(self.name, str) and self.name != "", where, "name", self.name,
+                 "a joint name must be a non-empty string")
         where = f"{where} joint '{self.name}'"
         _finite_positive(where, "continuous_torque", self.continuous_torque)
         _finite_positive(where, "max_speed_deg", self.max_speed_deg)
         if self.range_deg is not None:
+            _require(isinstance(self.range_deg, (tuple, list)) and len(self.range_deg) == 2
+                     and all(_is_number(v) for v in self.range_deg), where, "range_deg", self.range_deg,
+                     "must be None (continuous) or two numbers (lower, upper) in degrees")
             lo, hi = self.range_deg
             _require(math.isfinite(lo) and math.isfinite(hi), where, "range_deg",
                      self.range_deg, "bounds must be finite (use None for continuous)")
@@ -134,7 +146,8 @@ class SeaSpec:
         _finite_positive(where, "max_deflection", self.max_deflection)
         _finite_positive(where, "rotor_inertia", self.rotor_inertia)
         _finite_positive(where, "gear_ratio", self.gear_ratio)
-        _require(isinstance(self.sensor_levels, int) and self.sensor_levels >= 2, where,
+        _require(isinstance(self.sensor_levels, int) and not isinstance(self.sensor_levels, bool)
+                 and self.sensor_levels >= 2, where,
                  "sensor_levels", self.sensor_levels, "must be an integer >= 2")
 
     @property
@@ -158,20 +171,36 @@ class RobotSpec:
     seas: Mapping[str, SeaSpec] = field(default_factory=dict)
 
     def __post_init__(self):
+        for fld in ("joints", "seas"):
+            _require(isinstance(getattr(self, fld), Mapping), f"spec {self.variant!r}", fld,
+                     type(getattr(self, fld)).__name__, "must be a mapping of names to specs")
         object.__setattr__(self, "joints", MappingProxyType(dict(self.joints)))
         object.__setattr__(self, "seas", MappingProxyType(dict(self.seas)))
         self.validate()
 
     def validate(self) -> None:
+        """Types, ranges and cross-references of every field.  The geometry and inertias
+        derived from them are checked when the robot is described
+        (:func:`ubot.plant.generate.describe`)."""
         where = f"spec '{self.variant}'"
+        _require(isinstance(self.body, BodySpec), where, "body", type(self.body).__name__, "must be a BodySpec")
         self.body.validate(where)
         for key, joint in self.joints.items():
+            _require(isinstance(joint, JointSpec), where, "joints", key, "must map to a JointSpec")
             _require(key == joint.name, where, "joints", key, f"key differs from name '{joint.name}'")
             joint.validate(where)
+        _require(self.variant in VARIANT_NAMES, where, "variant", self.variant,
+                 f"the kinematic structure is known for {', '.join(VARIANT_NAMES)} only")
+        missing = sorted(set(required_joints(self.variant)) - set(self.joints))
+        _require(not missing, where, "joints", missing, "the robot's structure needs these joints")
+        _require(isinstance(self.head_joints, tuple), where, "head_joints", self.head_joints, "must be a tuple")
         for name in self.head_joints:
-            _require(name in self.joints, where, "head_joints", name, "not in the joint table")
+            _require(isinstance(name, str) and name in self.joints, where, "head_joints", name,
+                     "not in the joint table")
         for key, sea in self.seas.items():
+            _require(isinstance(sea, SeaSpec), where, "seas", key, "must map to a SeaSpec")
             _require(key in self.joints, where, "seas", key, "an SEA needs a joint of that name")
+            _require(sea.joint == key, where, "seas", key, f"key differs from the SEA's joint '{sea.joint}'")
             sea.validate(where)
 
     def joint(self, name: str) -> JointSpec:
@@ -184,6 +213,15 @@ class RobotSpec:
 
 SIDES = ("left", "right")
 ARM_JOINTS = ("shoulder_roll", "shoulder_pitch", "shoulder_yaw", "elbow")
+#: The variants whose kinematic structure :mod:`ubot.plant.generate` knows.
+VARIANT_NAMES = ("ubot6", "ubot7")
+
+
+def required_joints(variant: str) -> tuple[str, ...]:
+    """The joints :func:`ubot.plant.generate.describe` builds for ``variant``."""
+    head = ("head_lower_tilt",) if variant == "ubot6" else ("head_lower_tilt", "head_pan", "head_upper_tilt")
+    arms = tuple(f"{s}_{j}" for s in SIDES for j in ARM_JOINTS)
+    return (*(f"{s}_wheel" for s in SIDES), "torso", *head, *arms)
 
 #: Table 3.1, uBot-6 and uBot-7 columns.
 TABLE_3_1: Mapping[str, BodySpec] = MappingProxyType({

@@ -348,3 +348,41 @@ def test_sdformat_warnings_are_errors(monkeypatch):
     monkeypatch.setattr(build, "describe", lambda spec: d)  # skip describe's own checks
     with pytest.raises(SpecError, match=r"SDFormat parser warned: .*negative"):
         build.AddUbot(MultibodyPlant(0.001), "ubot6")
+
+
+# ------------------------------------------------------------------ belief API
+from ubot.belief.belief import (BeliefError, UnknownNameError, bayes_update, observation_update,  # noqa: E402
+                                process_update)
+
+
+@pytest.fixture(scope="module")
+def tiny_model():
+    from ubot.belief.atg import atg_from_json
+
+    return compile_atgs([atg_from_json(_atg_json())], eps=0.1)
+
+
+@pytest.mark.parametrize("action, match", [
+    (-1, r"action index -1 is out of range 0\.\.0"),
+    (1, r"action index 1 is out of range"),
+    (3.9, r"action 3\.9 must be an action name or an integer index, not float"),
+    (2.7, r"not float"),
+    (True, r"action True .* not bool"),
+    (None, r"not NoneType"),
+])
+def test_bad_action_indices_are_refused(tiny_model, action, match):
+    with pytest.raises(BeliefError, match=match):
+        process_update(tiny_model, np.full(3, 1 / 3), action)
+
+
+def test_unknown_names_raise_the_beliefs_own_error(tiny_model):
+    b = np.full(3, 1 / 3)
+    with pytest.raises(UnknownNameError, match="unknown action 'LIFT'"):
+        process_update(tiny_model, b, "LIFT")
+    with pytest.raises(UnknownNameError, match="'no-such' is not an aspect"):
+        observation_update(tiny_model, b, "no-such")
+    with pytest.raises(BeliefError, match=r"observation 1\.5 must be"):
+        observation_update(tiny_model, b, 1.5)
+    with pytest.raises(BeliefError, match=r"on_zero = 'ignore'; choose one of \('raise', 'reset'\)"):
+        bayes_update(tiny_model, b, "PUSH", "asp-b", on_zero="ignore")
+    assert bayes_update(tiny_model, b, 0, 1).sum() == pytest.approx(1.0)

@@ -18,7 +18,7 @@ import numpy as np
 
 from .compiled import CompiledModel
 
-__all__ = ["ZeroLikelihoodError", "BeliefError", "uniform_prior", "check_belief", "process_update",
+__all__ = ["ZeroLikelihoodError", "BeliefError", "UnknownNameError", "uniform_prior", "check_belief", "process_update",
            "observation_update", "bayes_update", "HypothesisBeliefs", "object_belief"]
 
 SUM_TOL = 1e-9
@@ -30,6 +30,13 @@ class BeliefError(ValueError):
 
 class ZeroLikelihoodError(BeliefError):
     """No aspect node explains the observation: the Bayes normaliser is zero."""
+
+
+class UnknownNameError(BeliefError, KeyError):
+    """An action or observation name the model set does not have (still a ``KeyError``
+    for callers that look names up)."""
+
+    __str__ = BaseException.__str__
 
 
 def uniform_prior(model: CompiledModel) -> np.ndarray:
@@ -50,9 +57,40 @@ def check_belief(b: np.ndarray, n: int | None = None, what: str = "belief") -> n
     return b
 
 
+ON_ZERO_MODES = ("raise", "reset")
+
+
+def _action_index(model: CompiledModel, action) -> int:
+    """An action name or an index 0..|A|-1 (no negative indexing, no floats, no booleans)."""
+    if isinstance(action, str):
+        try:
+            return model.action_index(action)
+        except KeyError:
+            raise UnknownNameError(f"unknown action {action!r}; the model set has {model.actions}") from None
+    if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
+        raise BeliefError(f"action {action!r} must be an action name or an integer index, "
+                          f"not {type(action).__name__}")
+    if not 0 <= action < len(model.actions):
+        raise BeliefError(f"action index {action} is out of range 0..{len(model.actions) - 1}")
+    return int(action)
+
+
+def _observation_index(model: CompiledModel, z) -> int:
+    if isinstance(z, str):
+        try:
+            return model.aspect_index(z)
+        except KeyError:
+            raise UnknownNameError(f"observation {z!r} is not an aspect of any model in the set") from None
+    if isinstance(z, (bool, np.bool_)) or not isinstance(z, (int, np.integer)):
+        raise BeliefError(f"observation {z!r} must be an aspect key or an integer index, not {type(z).__name__}")
+    if not 0 <= z < len(model.aspect_keys):
+        raise ZeroLikelihoodError(f"observation index {z} is not an aspect of the model set")
+    return int(z)
+
+
 def process_update(model: CompiledModel, b: np.ndarray, action: int | str) -> np.ndarray:
     """Eq. 4.6 (Eq. 4.8 per hypothesis)."""
-    a = model.action_index(action) if isinstance(action, str) else int(action)
+    a = _action_index(model, action)
     out = model.predict(check_belief(b, model.n), a)
     return out / out.sum()  # rows are stochastic: this only removes round-off
 
@@ -60,9 +98,9 @@ def process_update(model: CompiledModel, b: np.ndarray, action: int | str) -> np
 def observation_update(model: CompiledModel, b_bar: np.ndarray, z: int | str, on_zero: str = "raise",
                        prior: np.ndarray | None = None) -> np.ndarray:
     """Eq. 4.7 (Eq. 4.9 per hypothesis): ``eta p(z | x) bel_bar(x)``."""
-    zi = model.aspect_index(z) if isinstance(z, str) else int(z)
-    if not 0 <= zi < len(model.aspect_keys):
-        raise ZeroLikelihoodError(f"observation index {zi} is not an aspect of the model set")
+    if on_zero not in ON_ZERO_MODES:
+        raise BeliefError(f"on_zero = {on_zero!r}; choose one of {ON_ZERO_MODES}")
+    zi = _observation_index(model, z)
     post = model.likelihood(zi) * check_belief(b_bar, model.n, "predicted belief")
     eta = post.sum()
     if not eta > 0.0:

@@ -149,6 +149,8 @@ class PomdpPlanner:
 
     @staticmethod
     def _index(item, names: list, what: str) -> int:
+        if isinstance(item, (bool, np.bool_)):
+            raise ValueError(f"{what} {item!r} must be a name or an integer index, not a boolean")
         if isinstance(item, (int, np.integer)):
             if not 0 <= item < len(names):
                 raise ValueError(f"{what} index {item} is out of range 0..{len(names) - 1}")

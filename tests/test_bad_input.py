@@ -386,3 +386,55 @@ def test_unknown_names_raise_the_beliefs_own_error(tiny_model):
     with pytest.raises(BeliefError, match=r"on_zero = 'ignore'; choose one of \('raise', 'reset'\)"):
         bayes_update(tiny_model, b, "PUSH", "asp-b", on_zero="ignore")
     assert bayes_update(tiny_model, b, 0, 1).sum() == pytest.approx(1.0)
+
+
+# ------------------------------------------------------------------ pushes and commands
+from ubot.diagrams.balancing import BalanceScenario, PushSource  # noqa: E402
+
+
+def _impulse(pushes, dt=1e-3, t_end=0.01):
+    from pydrake.multibody.tree import BodyIndex
+
+    src = PushSource(BodyIndex(1), [0.0, 0.0, 0.3], pushes, time_step=dt)
+    ctx = src.CreateDefaultContext()
+    total = 0.0
+    for k in range(int(round(t_end / dt))):
+        ctx.SetTime(k * dt)
+        total += src.get_output_port().Eval(ctx)[0].F_Bq_W.translational()[0] * dt
+    return total
+
+
+@pytest.mark.parametrize("push", [(0.002, 600.0, 1e-4), (0.00235, 600.0, 1e-4), (0.0021, 50.0, 0.0042)])
+def test_short_and_off_grid_pushes_keep_their_impulse(push):
+    """A 0.1 ms push used to be stretched to a full 1 ms step (10x the impulse), or
+    dropped between two step times."""
+    assert _impulse([push]) == pytest.approx(push[1] * push[2], rel=1e-9)
+
+
+def test_push_on_the_grid_is_unchanged():
+    from pydrake.multibody.tree import BodyIndex
+
+    src = PushSource(BodyIndex(1), [0.0, 0.0, 0.3], [(0.1, 60.0, 0.1)], time_step=1e-3)
+    ctx = src.CreateDefaultContext()
+    ctx.SetTime(0.15)
+    assert src.get_output_port().Eval(ctx)[0].F_Bq_W.translational()[0] == pytest.approx(60.0)
+    ctx.SetTime(0.2005)
+    assert src.get_output_port().Eval(ctx)[0].F_Bq_W.translational()[0] == 0.0
+
+
+def test_saturated_commands_are_reported():
+    sc = BalanceScenario(commands=[(0.0, 0.0, 0.0), (0.5, 100.0, 0.0), (1.0, 0.5, -9.0)])
+    notes = sc.saturated_commands()
+    assert len(notes) == 2 and "100 m/s at t = 0.5 s exceeds 1.2 m/s" in notes[0] and "-4.1 rad/s" in notes[1]
+    assert BalanceScenario(commands=[(0.0, 1.2, 4.1)]).saturated_commands() == []
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(pushes=[(0.5, float("nan"), 0.1)]), "finite force"),
+    (dict(pushes=[(float("inf"), 10.0, 0.1)]), "finite time"),
+    (dict(commands=[(0.0, float("nan"), 0.0)]), "must be finite"),
+    (dict(initial_tilt_deg=float("nan")), "initial_tilt_deg"),
+])
+def test_balance_scenario_refuses_non_finite_values(kw, match):
+    with pytest.raises(ValueError, match=match):
+        BalanceScenario(**kw).validate()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,7 +30,7 @@ from pydrake.systems.primitives import LogVectorOutput, MatrixGain, TrajectorySo
 from pydrake.trajectories import PiecewisePolynomial
 
 from ..plant.postures import apply_posture, posture
-from ..systems.balancer import BalanceWeights, LqrBalancer
+from ..systems.balancer import OMEGA_MAX, V_MAX, BalanceWeights, LqrBalancer
 from ..systems.com_compensator import ComCompensator
 from ..systems.estimation import BalanceEstimator
 from .station import MakeUbotStation, RobotConfig, StationConfig, pd_targets
@@ -75,23 +76,52 @@ class BalanceScenario:
             raise ValueError(f"BalanceScenario.commands = {self.commands!r}: (t, v, omega) rows with "
                              "increasing t starting at 0")
         for t, f, d in self.pushes:
-            if not (d > 0 and math.isfinite(f)):
-                raise ValueError(f"BalanceScenario.pushes: push ({t}, {f}, {d}) needs a finite force "
-                                 "and a duration > 0")
+            if not (math.isfinite(d) and d > 0 and math.isfinite(f) and math.isfinite(t) and t >= 0):
+                raise ValueError(f"BalanceScenario.pushes: push ({t}, {f}, {d}) needs a finite time >= 0, "
+                                 "a finite force and a finite duration > 0")
+        for row in self.commands:
+            if not all(math.isfinite(x) for x in row):
+                raise ValueError(f"BalanceScenario.commands: row {row!r} must be finite")
+        if not math.isfinite(self.initial_tilt_deg) or abs(self.initial_tilt_deg) >= 90:
+            raise ValueError(f"BalanceScenario.initial_tilt_deg = {self.initial_tilt_deg!r} must be finite "
+                             "and within (-90, 90)")
+
+    def saturated_commands(self) -> list[str]:
+        """One line per command beyond the balancer's clamp (Sec. 3.3.1's 1.2 m/s, 4.1 rad/s)."""
+        out = []
+        for t, v, w in self.commands:
+            if abs(v) > V_MAX:
+                out.append(f"speed command {v:g} m/s at t = {t:g} s exceeds {V_MAX} m/s (Sec. 3.3.1); "
+                           f"the balancer clamps it to {math.copysign(V_MAX, v):g} m/s")
+            if abs(w) > OMEGA_MAX:
+                out.append(f"turn command {w:g} rad/s at t = {t:g} s exceeds {OMEGA_MAX} rad/s (Sec. 3.3.1); "
+                           f"the balancer clamps it to {math.copysign(OMEGA_MAX, w):g} rad/s")
+        return out
 
 
 class PushSource(LeafSystem):
-    """Pushes as ``ExternallyAppliedSpatialForce``s on the base at a point of it (world +x)."""
+    """Pushes as ``ExternallyAppliedSpatialForce``s on the base at a point of it (world +x).
 
-    def __init__(self, body_index, point_in_body, pushes):
+    The discrete plant samples this force once per step of ``time_step`` and holds it
+    for the step, so the output at ``t`` is each push's *mean* force over ``[t, t +
+    time_step)``: a push shorter than a step, or off the step grid, is applied as the
+    same impulse ``force * duration`` spread over the step(s) it overlaps (a 0.1 ms push
+    of 600 N becomes 60 N for 1 ms), never stretched to a whole step nor dropped.
+    ``time_step = 0`` gives the pointwise force (continuous plants)."""
+
+    def __init__(self, body_index, point_in_body, pushes, time_step: float = 0.0):
         super().__init__()
         self._body, self._point, self._pushes = body_index, np.asarray(point_in_body, float), list(pushes)
+        self._dt = float(time_step)
         self.DeclareAbstractOutputPort("forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
                                        self._calc)
 
     def _calc(self, context, output) -> None:
         t = context.get_time()
-        force = sum(f for t0, f, d in self._pushes if t0 <= t < t0 + d)
+        if self._dt > 0:
+            force = sum(f * max(0.0, min(t + self._dt, t0 + d) - max(t, t0)) for t0, f, d in self._pushes) / self._dt
+        else:
+            force = sum(f for t0, f, d in self._pushes if t0 <= t < t0 + d)
         applied = ExternallyAppliedSpatialForce()
         applied.body_index = self._body
         applied.p_BoBq_B = self._point
@@ -218,7 +248,8 @@ def MakeBalancingDiagram(scenario: BalanceScenario, meshcat=None) -> BalancingDi
         com = plant.CalcCenterOfMassPositionInWorld(scratch, [model.instance])
         X_WB = plant.EvalBodyPoseInWorld(scratch, model.base)
         point_B = X_WB.inverse() @ np.array([0.0, 0.0, com[2]])  # on the body axis, at COM height
-        push = builder.AddNamedSystem("pushes", PushSource(model.base.index(), point_B, scenario.pushes))
+        push = builder.AddNamedSystem("pushes", PushSource(model.base.index(), point_B, scenario.pushes,
+                                                           plant.time_step()))
         builder.Connect(push.get_output_port(), sd.GetInputPort("applied_spatial_force"))
 
     builder.ExportOutput(estimator.GetOutputPort("planar_state"), "ubot.planar_state")
@@ -287,7 +318,10 @@ class BalanceResult:
 
 
 def simulate_balance(scenario: BalanceScenario, meshcat=None, record: bool = False) -> BalanceResult:
-    """Build, initialise (balancing posture, optional tilt) and simulate ``scenario``."""
+    """Build, initialise (balancing posture, optional tilt) and simulate ``scenario``.
+    A command beyond the balancer's clamp is reported with a ``UserWarning``."""
+    for message in scenario.saturated_commands():
+        warnings.warn(message, UserWarning, stacklevel=2)
     bd = MakeBalancingDiagram(scenario, meshcat)
     model, plant = bd.model, bd.station.plant
     context = bd.diagram.CreateDefaultContext()

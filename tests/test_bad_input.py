@@ -438,3 +438,76 @@ def test_saturated_commands_are_reported():
 def test_balance_scenario_refuses_non_finite_values(kw, match):
     with pytest.raises(ValueError, match=match):
         BalanceScenario(**kw).validate()
+
+
+# ------------------------------------------------------------------ command line
+from ubot.cli import main  # noqa: E402
+
+BAD_COMMAND_LINES = [
+    ["simulate", "balance", "--speed", "nan@0.5"],
+    ["simulate", "balance", "--turn", "0.5@inf"],
+    ["simulate", "balance", "--turn", "inf@0.5"],
+    ["simulate", "balance", "--speed", "0.5@-1"],
+    ["simulate", "balance", "--tilt", "nan"],
+    ["simulate", "balance", "--tilt", "95"],
+    ["simulate", "balance", "--duration", "inf"],
+    ["simulate", "balance", "--push", "60N@nan"],
+    ["simulate", "balance", "--push", "1e400N@1s"],
+    ["simulate", "balance", "--push", "60N@1s/0"],
+    ["simulate", "balance", "--push", "60N@1.2.3s"],
+    ["simulate", "postures", "--friction", "-1"],
+    ["simulate", "postures", "--friction", "nan"],
+    ["simulate", "postures", "--body-height", "-0.3"],
+    ["view", "--port", "-1"],
+    ["view", "--port", "99999"],
+    ["view", "--simulate", "-5"],
+    ["view", "--simulate", "nan"],
+    ["view", "--duration", "inf"],
+    ["demo", "--serve", "nan"],
+    ["bench", "navigation", "--repeats", "0"],
+    ["bench", "plant", "--json", "/proc/no/such/dir/x.json"],
+    ["export", "-o", "/etc/hostname/x.sdf"],
+]
+
+
+@pytest.mark.parametrize("argv", BAD_COMMAND_LINES, ids=" ".join)
+def test_bad_command_lines_exit_2_with_one_line(argv, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "error:" in err and "Traceback" not in err, err
+
+
+def test_unwritable_html_is_refused_before_simulating(tmp_path, capsys, monkeypatch):
+    import ubot.diagrams.balancing as balancing
+
+    monkeypatch.setattr(balancing, "simulate_balance", lambda *a, **k: pytest.fail("simulated"))
+    (tmp_path / "file").write_text("")
+    assert main(["simulate", "balance", "--html", str(tmp_path / "file" / "page.html")]) == 2
+    assert "is not a directory" in capsys.readouterr().err
+
+
+def test_negative_push_and_speed_are_values_not_options():
+    from ubot.cli import build_parser
+
+    args = build_parser().parse_args(["simulate", "balance", "--push", "-10000N@1s", "--speed", "-0.5@1"])
+    assert args.push == [(1.0, -10000.0, 0.1)] and args.speed == [(1.0, -0.5)]
+
+
+def test_internal_errors_exit_3_with_one_line_and_a_traceback_only_with_debug(capsys, monkeypatch):
+    import ubot.plant.generate as generate
+
+    def boom(*a, **k):
+        raise RuntimeError("boom\nsecond line")
+
+    monkeypatch.setattr(generate, "describe", boom)
+    assert main(["export", "-o", "/tmp/ubot-never-written.sdf"]) == 3
+    err = capsys.readouterr().err
+    assert err.strip() == ("ubot export: internal error: RuntimeError: boom (rerun with --debug for the traceback)")
+    assert main(["export", "-o", "/tmp/ubot-never-written.sdf", "--debug"]) == 3
+    assert "Traceback" in capsys.readouterr().err
+
+
+def test_exit_codes_are_documented_in_help(capsys):
+    assert main(["--help"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "exit status: 0 ok; 1 the robot fell / the scenario failed; 2 bad usage" in out and "3 an internal" in out

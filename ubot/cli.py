@@ -3,13 +3,26 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
 
+from .argtypes import NEGATIVE_VALUE, finite_float, output_file, port
 from .plant.specs import VARIANTS
 
-__all__ = ["main"]
+__all__ = ["main", "EXIT_CODES"]
+
+#: Exit status of every command (also in ``ubot --help``).
+EXIT_CODES = {0: "ok", 1: "the robot fell / the scenario failed", 2: "bad usage: a bad option value or input file",
+              3: "an internal error (the traceback only with --debug)"}
+
+
+class _Parser(argparse.ArgumentParser):
+    """Bad usage is one line (no usage block) and exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
 def _variant(parser: argparse.ArgumentParser, default: str = "ubot6") -> None:
@@ -74,22 +87,35 @@ def cmd_export(args) -> int:
 
 
 def parse_push(text: str) -> tuple[float, float, float]:
-    """'60N@1s' or '60N@1s/0.2s' -> (t, force, duration); units optional."""
+    """'60N@1s' or '60N@1s/0.2s' -> (t, force, duration); units optional.  Force, time and
+    duration must be finite, the time >= 0 and the duration > 0 (a push shorter than the
+    1 ms step is applied as the same impulse over one step)."""
     import re
 
-    m = re.fullmatch(r"\s*(-?[0-9.]+)\s*N?\s*@\s*([0-9.]+)\s*s?\s*(?:/\s*([0-9.]+)\s*s?)?\s*", text)
+    num = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+    m = re.fullmatch(rf"\s*({num})\s*N?\s*@\s*({num})\s*s?\s*(?:/\s*({num})\s*s?)?\s*", text)
     if not m:
         raise argparse.ArgumentTypeError(f"push {text!r}: write FORCE@TIME, e.g. 60N@1s (or 60N@1s/0.1s)")
-    return float(m.group(2)), float(m.group(1)), float(m.group(3) or 0.1)
+    force, t, d = float(m.group(1)), float(m.group(2)), float(m.group(3) or 0.1)
+    if not all(math.isfinite(x) for x in (force, t, d)):
+        raise argparse.ArgumentTypeError(f"push {text!r}: force, time and duration must be finite")
+    if t < 0 or d <= 0:
+        raise argparse.ArgumentTypeError(f"push {text!r}: the time must be >= 0 s and the duration > 0 s")
+    return t, force, d
 
 
 def parse_at(text: str) -> tuple[float, float]:
-    """'0.5@1' -> (t, value)."""
+    """'0.5@1' -> (t, value); both finite, t >= 0 (no time means from t = 0)."""
+    value, _, t = text.partition("@")
     try:
-        value, _, t = text.partition("@")
-        return float(t or 0.0), float(value)
+        t, value = float(t or 0.0), float(value)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r}: write VALUE@TIME, e.g. 0.5@1") from None
+    if not (math.isfinite(t) and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"{text!r}: value and time must be finite numbers")
+    if t < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: the time {t:g} s must be >= 0")
+    return t, value
 
 
 def cmd_simulate_balance(args) -> int:
@@ -172,10 +198,13 @@ def cmd_bench(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="ubot",
         description="uBot-6 / uBot-7 in Drake: models, simulation, MeshCat views and benchmarks "
-                    "(after Ruiken 2017, Belief-Space Planning for Resourceful Manipulation and Mobility).")
+                    "(after Ruiken 2017, Belief-Space Planning for Resourceful Manipulation and Mobility).",
+        epilog="exit status: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items()) + ".")
+    parser.add_argument("--debug", action="store_true",
+                        help="on an internal error print the traceback (may also follow the subcommand)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     p = sub.add_parser("demo", help="the main job: uBot-6 scoots under a table (Fig. 6.1), as MeshCat pages",
@@ -186,11 +215,12 @@ def build_parser() -> argparse.ArgumentParser:
                                    "Beside it: postures.html (both robots in every named posture) and "
                                    "balance.html (uBot-7 balancing through a push). Exit 1 if the robot "
                                    "falls, misses a posture or touches the table.")
-    p.add_argument("--out", default="out/demo.html", help="page to write (default: out/demo.html)")
-    p.add_argument("--serve", type=float, default=0.0, metavar="SECONDS",
+    p.add_argument("--out", type=output_file, default="out/demo.html",
+                   help="page to write (default: out/demo.html)")
+    p.add_argument("--serve", type=finite_float(0.0, what="--serve"), default=0.0, metavar="SECONDS",
                    help="also keep the live MeshCat server up this long")
     p.add_argument("--only-main", action="store_true", help="skip the posture-tour and balancing pages")
-    p.add_argument("--table-height", type=float, default=None, metavar="M",
+    p.add_argument("--table-height", type=finite_float(what="--table-height"), default=None, metavar="M",
                    help="height of the table top [m] (default 0.50; lower it to see the demo refuse)")
     p.set_defaults(func=cmd_demo)
 
@@ -201,13 +231,13 @@ def build_parser() -> argparse.ArgumentParser:
                                    "or with --html write a standalone page instead.")
     _variant(p)
     p.add_argument("--posture", choices=POSTURES, default="balancing", help="named posture (Sec. 3.2)")
-    p.add_argument("--body-height", type=float, default=None, metavar="H",
-                   help="body height H [m] for the elbow stances (Eq. 3.1)")
-    p.add_argument("--simulate", type=float, default=0.0, metavar="SECONDS",
+    p.add_argument("--body-height", type=finite_float(0.0, lo_open=True, what="--body-height"), default=None,
+                   metavar="H", help="body height H [m] for the elbow stances (Eq. 3.1)")
+    p.add_argument("--simulate", type=finite_float(0.0, what="--simulate"), default=0.0, metavar="SECONDS",
                    help="simulate this long with the posture held by the joint PD (a recording)")
-    p.add_argument("--html", metavar="FILE", help="write a standalone page instead of serving")
-    p.add_argument("--port", type=int, default=None, help="MeshCat port (default: any free port)")
-    p.add_argument("--duration", type=float, default=0.0, metavar="SECONDS",
+    p.add_argument("--html", type=output_file, metavar="FILE", help="write a standalone page instead of serving")
+    p.add_argument("--port", type=port, default=None, help="MeshCat port 1..65535 (default: any free port)")
+    p.add_argument("--duration", type=finite_float(0.0, what="--duration"), default=0.0, metavar="SECONDS",
                    help="serve this long, then exit (default: until Ctrl-C)")
     p.set_defaults(func=cmd_view)
 
@@ -216,7 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "SDFormat carries the SEA springs; URDF has no joint springs.")
     _variant(p)
     p.add_argument("--format", choices=("urdf", "sdf"), default="sdf", help="file format (default: sdf)")
-    p.add_argument("-o", "--output", required=True, metavar="FILE", help="file to write")
+    p.add_argument("-o", "--output", type=output_file, required=True, metavar="FILE", help="file to write")
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("simulate", help="run a scenario in the full contact simulation",
@@ -226,15 +256,18 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Balance, drive, turn, swing the arms or take pushes; exit 1 if the robot falls.")
     _variant(b)
     b.add_argument("--controller", choices=("lqr", "mpc"), default="lqr", help="balancer (default: lqr)")
-    b.add_argument("--duration", type=float, default=4.0, help="simulated seconds (default 4)")
+    b._negative_number_matcher = NEGATIVE_VALUE  # --push -60N@1s and --speed -0.5@1 are values
+    b.add_argument("--duration", type=finite_float(0.0, 3600.0, lo_open=True, what="--duration"), default=4.0,
+                   help="simulated seconds, (0, 3600] (default 4)")
     b.add_argument("--push", type=parse_push, action="append", metavar="F@T",
                    help="push of F newtons at T seconds at the COM height, e.g. 60N@1s (repeatable)")
     b.add_argument("--speed", type=parse_at, action="append", metavar="V@T", help="forward speed V m/s from T s")
     b.add_argument("--turn", type=parse_at, action="append", metavar="W@T", help="yaw rate W rad/s from T s")
-    b.add_argument("--tilt", type=float, default=0.0, metavar="DEG", help="initial tilt [deg]")
+    b.add_argument("--tilt", type=finite_float(-90.0, 90.0, lo_open=True, hi_open=True, what="--tilt"),
+                   default=0.0, metavar="DEG", help="initial tilt [deg], within (-90, 90)")
     b.add_argument("--arms", action="store_true", help="swing both arms forward-horizontal at 0.5-1.5 s")
     b.add_argument("--no-compensator", action="store_true", help="hold the initial COM set-point")
-    b.add_argument("--html", metavar="FILE", help="record to a standalone MeshCat page")
+    b.add_argument("--html", type=output_file, metavar="FILE", help="record to a standalone MeshCat page")
     b.set_defaults(func=cmd_simulate_balance)
     from .plant.postures import POSTURES as _POSTURES
 
@@ -247,10 +280,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--through", nargs="+", choices=_POSTURES, metavar="POSTURE",
                    default=["balancing", "four_point_hand", "prone", "four_point_elbow"],
                    help="postures to pass through (default: balancing four_point_hand prone four_point_elbow)")
-    t.add_argument("--body-height", type=float, default=None, metavar="H",
-                   help="elbow-stance body height H [m] (Eq. 3.1; default 0.30)")
-    t.add_argument("--friction", type=float, default=1.0, help="floor friction coefficient (default 1.0)")
-    t.add_argument("--html", metavar="FILE", help="record to a standalone MeshCat page")
+    t.add_argument("--body-height", type=finite_float(0.0, lo_open=True, what="--body-height"), default=None,
+                   metavar="H", help="elbow-stance body height H [m] (Eq. 3.1; default 0.30)")
+    t.add_argument("--friction", type=finite_float(0.0, 10.0, lo_open=True, what="--friction"), default=1.0,
+                   help="floor friction coefficient, (0, 10] (default 1.0)")
+    t.add_argument("--html", type=output_file, metavar="FILE", help="record to a standalone MeshCat page")
     t.set_defaults(func=cmd_simulate_postures)
 
     from .bench import add_bench_parsers
@@ -264,13 +298,35 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; the exit status is one of :data:`EXIT_CODES`."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)  # bad usage: one line on stderr, status 2
+    except SystemExit as exc:  # --help (0) or bad usage (2), returned so that main() is callable
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         return int(args.func(args) or 0)
     except (ValueError, OSError) as exc:
+        if debug:
+            import traceback
+
+            traceback.print_exc()
         print(f"ubot {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        return 130
+    except Exception as exc:  # an internal error: one line, the traceback only with --debug
+        if debug:
+            import traceback
+
+            traceback.print_exc()
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        print(f"ubot {args.command}: internal error: {type(exc).__name__}: {first}"
+              + ("" if debug else " (rerun with --debug for the traceback)"), file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

@@ -12,6 +12,8 @@ import json
 import math
 from dataclasses import dataclass, field
 
+from ..argtypes import output_file
+
 __all__ = ["BENCHMARKS", "BenchResult", "add_bench_parsers", "run_benchmark", "format_table"]
 
 #: name -> module under ubot.bench
@@ -39,7 +41,8 @@ def add_bench_parsers(parser: argparse.ArgumentParser) -> None:
         p = sub.add_parser(name, help=mod.DESCRIPTION.splitlines()[0],
                            description=mod.DESCRIPTION, epilog=f"JSON keys (--json FILE):\n{keys}",
                            formatter_class=argparse.RawDescriptionHelpFormatter)
-        p.add_argument("--json", metavar="FILE", help="also write the figures as one flat JSON object")
+        p.add_argument("--json", type=output_file, metavar="FILE",
+                       help="also write the figures as one flat JSON object")
         mod.add_arguments(p)
 
 

@@ -16,6 +16,7 @@ import time
 
 from tqdm import tqdm
 
+from ..argtypes import positive_int
 from . import BenchResult
 
 DESCRIPTION = __doc__
@@ -56,7 +57,7 @@ def optional_keys(args) -> set:
 def add_arguments(parser) -> None:
     parser.add_argument("--scenarios", nargs="+", default=["S1", "S2", "S3"], choices=["S1", "S2", "S3"],
                         help="which scenarios (default all; the JSON then has only their keys)")
-    parser.add_argument("--repeats", type=int, default=3,
+    parser.add_argument("--repeats", type=positive_int, default=3,
                         help="time each planner this many times and report the median (default 3)")
 
 

@@ -79,8 +79,11 @@ def describe(variant_or_spec: str | RobotSpec) -> RobotDescription:
         _head_ubot7(robot, spec, lay)
     for side in SIDES:
         _arm(robot, spec, lay, side)
-    robot.validate()
     check_description(robot)
+    try:
+        robot.validate()
+    except ValueError as exc:
+        raise SpecError(str(exc)) from None
     return robot
 
 

@@ -50,8 +50,13 @@ class POMDP:
             raise ValueError(f"POMDP discount {self.discount} must be in [0, 1]")
         if abs(self.b0.sum() - 1) > 1e-4 or (self.b0 < 0).any():
             raise ValueError("POMDP start distribution must be a probability vector")
-        self.T = self.T / self.T.sum(axis=2, keepdims=True)
-        self.O = self.O / self.O.sum(axis=2, keepdims=True)
+        # rows within 1e-4 of one are renormalised (a copy, so the caller's arrays are never
+        # changed); rows already exact to round-off are kept as they are (no second big array)
+        for name in ("T", "O"):
+            M = getattr(self, name)
+            sums = M.sum(axis=2, keepdims=True)
+            if np.abs(sums - 1).max() > 1e-12:
+                setattr(self, name, M / sums)
         self.b0 = self.b0 / self.b0.sum()
 
     @property

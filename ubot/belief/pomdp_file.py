@@ -235,6 +235,7 @@ class _Parser:
                 a, s = bad[0]
                 raise PomdpParseError(self.source, *end, f"{name} row for action {self.names['actions'][a]!r}, state "
                                       f"{self.names['states'][s]!r} sums to {rows[a, s]:.6g}, not 1")
+            M /= rows[:, :, None]  # in place: the reader owns M, so the model need not copy it
         R = sign * self.expected_reward(T, O)
         if not np.all(np.isfinite(R)):
             a, s = np.argwhere(~np.isfinite(R))[0]

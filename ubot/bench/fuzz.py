@@ -28,6 +28,7 @@ import io
 import json
 import math
 import random
+import resource
 import signal
 import tempfile
 import time
@@ -51,6 +52,7 @@ KEYS.update({
     "cli_command_lines": "bad command lines tried",
     "pomdp_tag_read_s": "time to read a generated 870 x 5 x 30 .pomdp file (median of 3) [s]",
     "examples_per_format": "mutations per format",
+    "peak_rss_mib": "peak resident memory of the whole run (imports included) [MiB]; goal under 1024",
 })
 
 
@@ -670,11 +672,13 @@ def run(args) -> BenchResult:
 
     figures = {f"{f}_{o}": counts[f][o] for f in FORMATS for o in OUTCOMES}
     figures.update(cli_tracebacks=len(cli_bad), cli_command_lines=len(BAD_COMMAND_LINES),
-                   pomdp_tag_read_s=float(np.median(times)), examples_per_format=n)
+                   pomdp_tag_read_s=float(np.median(times)), examples_per_format=n,
+                   peak_rss_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
     rows = [[f, *(counts[f][o] for o in OUTCOMES)] for f in FORMATS]
     notes = [f"cli: {len(cli_bad)} of {len(BAD_COMMAND_LINES)} bad command lines not refused cleanly"
              + "".join(f"\n  ubot {' '.join(a)}" for a in cli_bad[:args.show]),
-             f"870 x 5 x 30 .pomdp read in {np.median(times):.3f} s (median of 3)"]
+             f"870 x 5 x 30 .pomdp read in {np.median(times):.3f} s (median of 3); "
+             f"peak memory {figures['peak_rss_mib']:.0f} MiB"]
     for (fmt, outcome), items in sorted(examples.items()):
         notes.append(f"{fmt} {outcome} ({len(items)}), e.g.:" + "".join(f"\n  {d[:300]}" for d in items[:args.show]))
     return BenchResult(["format", *OUTCOMES], rows, figures, notes)

@@ -511,3 +511,10 @@ def test_exit_codes_are_documented_in_help(capsys):
     assert main(["--help"]) == 0
     out = " ".join(capsys.readouterr().out.split())
     assert "exit status: 0 ok; 1 the robot fell / the scenario failed; 2 bad usage" in out and "3 an internal" in out
+
+
+@pytest.mark.parametrize("kw", [dict(duration=2.0, pushes=[(3.0, 60.0, 0.1)]),
+                                dict(duration=2.0, commands=[(0.0, 0.0, 0.0), (2.5, 0.5, 0.0)])])
+def test_pushes_and_commands_after_the_end_are_refused(kw):
+    with pytest.raises(ValueError, match="after the run ends"):
+        BalanceScenario(**kw).validate()

@@ -82,6 +82,13 @@ class BalanceScenario:
         for row in self.commands:
             if not all(math.isfinite(x) for x in row):
                 raise ValueError(f"BalanceScenario.commands: row {row!r} must be finite")
+            if row[0] >= self.duration and row[0] > 0:
+                raise ValueError(f"BalanceScenario.commands: the command at t = {row[0]:g} s starts after the "
+                                 f"run ends ({self.duration:g} s); it would never be applied")
+        for t, f, d in self.pushes:
+            if t >= self.duration:
+                raise ValueError(f"BalanceScenario.pushes: the push at t = {t:g} s starts after the run ends "
+                                 f"({self.duration:g} s); it would never be applied")
         if not math.isfinite(self.initial_tilt_deg) or abs(self.initial_tilt_deg) >= 90:
             raise ValueError(f"BalanceScenario.initial_tilt_deg = {self.initial_tilt_deg!r} must be finite "
                              "and within (-90, 90)")

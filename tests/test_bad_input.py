@@ -518,3 +518,17 @@ def test_exit_codes_are_documented_in_help(capsys):
 def test_pushes_and_commands_after_the_end_are_refused(kw):
     with pytest.raises(ValueError, match="after the run ends"):
         BalanceScenario(**kw).validate()
+
+
+def test_a_port_in_use_is_bad_usage_not_an_internal_error(capsys):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        busy = s.getsockname()[1]
+        if busy < 1024:
+            pytest.skip("the OS gave a privileged port")
+        code = main(["view", "--port", str(busy), "--duration", "0"])
+    err = capsys.readouterr().err
+    assert code == 2 and f"--port {busy}: MeshCat could not open it" in err, err

@@ -60,8 +60,8 @@ def port(text: str) -> int:
         n = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"port {text!r} is not an integer") from None
-    if not 1 <= n <= 65535:
-        raise argparse.ArgumentTypeError(f"port {n} must be within 1..65535")
+    if not 1024 <= n <= 65535:  # MeshCat refuses (aborts on) privileged ports
+        raise argparse.ArgumentTypeError(f"port {n} must be within 1024..65535")
     return n
 
 

@@ -46,7 +46,10 @@ def cmd_view(args) -> int:
     from .diagrams.visualize import start_meshcat, write_static_html
     from .plant.postures import apply_posture, posture
 
-    meshcat = start_meshcat(args.port)
+    try:
+        meshcat = start_meshcat(args.port)
+    except RuntimeError as exc:
+        raise OSError(f"--port {args.port}: MeshCat could not open it (already in use?): {exc}") from None
     station = MakeUbotStation(StationConfig(robots=[RobotConfig(args.variant)], sensors=False), meshcat)
     model = station.models[args.variant]
     context = station.diagram.CreateDefaultContext()
@@ -236,7 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--simulate", type=finite_float(0.0, what="--simulate"), default=0.0, metavar="SECONDS",
                    help="simulate this long with the posture held by the joint PD (a recording)")
     p.add_argument("--html", type=output_file, metavar="FILE", help="write a standalone page instead of serving")
-    p.add_argument("--port", type=port, default=None, help="MeshCat port 1..65535 (default: any free port)")
+    p.add_argument("--port", type=port, default=None, help="MeshCat port 1024..65535 (default: any free port)")
     p.add_argument("--duration", type=finite_float(0.0, what="--duration"), default=0.0, metavar="SECONDS",
                    help="serve this long, then exit (default: until Ctrl-C)")
     p.set_defaults(func=cmd_view)

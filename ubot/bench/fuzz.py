@@ -543,7 +543,7 @@ BAD_COMMAND_LINES = [
     *[["simulate", "postures", "--friction", v] for v in ("-1", "0", "nan", "inf")],
     *[["simulate", "postures", "--body-height", v] for v in ("-0.3", "nan")],
     ["simulate", "postures", "--through", "balancing", "flying"],
-    *[["view", "--port", v] for v in ("-1", "0", "99999", "x", "1.5")],
+    *[["view", "--port", v] for v in ("-1", "0", "1", "80", "99999", "x", "1.5")],
     *[["view", "--simulate", v] for v in ("-5", "nan", "inf")],
     *[["view", "--duration", v] for v in ("-1", "inf")],
     ["view", "--body-height", "nan"],

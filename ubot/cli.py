@@ -162,6 +162,11 @@ def cmd_simulate_postures(args) -> int:
     if len(names) < 2:
         print("ubot simulate postures: --through needs at least two postures", file=sys.stderr)
         return 2
+    repeated = next((a for a, b in zip(names, names[1:]) if a == b), None)
+    if repeated:
+        print(f"ubot simulate postures: --through names {repeated} twice in a row (no transition between them)",
+              file=sys.stderr)
+        return 2
     import networkx as nx
 
     from .plant.posture_graph import TABLE_3_3

@@ -163,6 +163,10 @@ def mutate_pomdp(text: str, rng: random.Random) -> str:
             lines.insert(k, lines[rng.randrange(len(lines))])
         elif kind < 0.9:
             lines.insert(k, rng.choice(_POMDP_LINES))
+        elif kind < 0.95 and lines:
+            line = lines[k]
+            j = rng.randrange(len(line) + 1)
+            lines[k] = line[:j] + rng.choice(":*#.-+e\t\x00\u00e9 0123456789") + line[j + 1:]
         elif lines:
             cut = rng.randrange(len(text))
             return text[:cut]
@@ -543,6 +547,8 @@ BAD_COMMAND_LINES = [
     *[["simulate", "postures", "--friction", v] for v in ("-1", "0", "nan", "inf")],
     *[["simulate", "postures", "--body-height", v] for v in ("-0.3", "nan")],
     ["simulate", "postures", "--through", "balancing", "flying"],
+    ["simulate", "postures", "--through", "prone", "prone"],
+    ["simulate", "postures", "--through", "prone"],
     *[["view", "--port", v] for v in ("-1", "0", "1", "80", "99999", "x", "1.5")],
     *[["view", "--simulate", v] for v in ("-5", "nan", "inf")],
     *[["view", "--duration", v] for v in ("-1", "inf")],

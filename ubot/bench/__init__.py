@@ -18,7 +18,8 @@ __all__ = ["BENCHMARKS", "BenchResult", "add_bench_parsers", "run_benchmark", "f
 
 #: name -> module under ubot.bench
 BENCHMARKS = {"plant": "ubot.bench.plant", "balance": "ubot.bench.balance", "abp": "ubot.bench.abp", "pomdp": "ubot.bench.pomdp",
-              "navigation": "ubot.bench.navigation", "postures": "ubot.bench.postures", "fuzz": "ubot.bench.fuzz"}
+              "navigation": "ubot.bench.navigation", "postures": "ubot.bench.postures",
+              "fuzz": "ubot.bench.fuzz"}
 
 
 @dataclass

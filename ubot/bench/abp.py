@@ -16,6 +16,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from ..argtypes import positive_int
 from . import BenchResult
 
 DESCRIPTION = __doc__
@@ -40,8 +41,9 @@ KEYS["plan_120_vs_thesis_mean"] = "thesis mean planning time at |M| = 120 (0.5 s
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--trials", type=int, default=30, help="Table 5.1 trials per |M| and method (default 30)")
-    parser.add_argument("--decisions", type=int, default=20, help="first-observation decisions timed per |M|")
+    parser.add_argument("--trials", type=positive_int, default=30,
+                        help="Table 5.1 trials per |M| and method (default 30)")
+    parser.add_argument("--decisions", type=positive_int, default=20, help="first-observation decisions timed per |M|")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
 
 

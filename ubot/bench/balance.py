@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from tqdm import tqdm
 
+from ..argtypes import finite_float
 from . import BenchResult
 
 DESCRIPTION = __doc__
@@ -32,8 +33,10 @@ for _v in VARIANTS:
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--push-max", type=float, default=1000.0, help="upper end of the push bisection [N]")
-    parser.add_argument("--push-tol", type=float, default=2.0, help="bisection tolerance [N]")
+    parser.add_argument("--push-max", type=finite_float(0.0, lo_open=True, what="--push-max"), default=1000.0,
+                        help="upper end of the push bisection [N]")
+    parser.add_argument("--push-tol", type=finite_float(0.0, lo_open=True, what="--push-tol"), default=2.0,
+                        help="bisection tolerance [N]")
 
 
 def run(args) -> BenchResult:

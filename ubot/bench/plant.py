@@ -12,6 +12,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from ..argtypes import finite_float
 from . import BenchResult
 
 DESCRIPTION = __doc__
@@ -27,7 +28,8 @@ KEYS["duration_s"] = "simulated time per run [s]"
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
+    parser.add_argument("--duration", type=finite_float(0.0, lo_open=True, what="--duration"), default=10.0,
+                        help="simulated seconds per run (default 10)")
 
 
 def simulate_scenario(variant: str, scenario: str, duration: float) -> dict:

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from ..argtypes import finite_float, positive_int
 from . import BenchResult
 
 DESCRIPTION = __doc__
@@ -78,11 +79,13 @@ ARCUBE_SEED = (30, 20)
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--runs", type=int, default=1000, help="simulated runs per evaluation (default 1000)")
-    parser.add_argument("--steps", type=int, default=251, help="steps per run (default 251)")
-    parser.add_argument("--hallway-budget", type=float, default=30.0, help="HSVI time on Hallway [s] (default 30)")
-    parser.add_argument("--episodes", type=int, default=20, help="ARcube ORIENT episodes per solver (default 20)")
-    parser.add_argument("--first-beliefs", type=int, default=24,
+    parser.add_argument("--runs", type=positive_int, default=1000, help="simulated runs per evaluation (default 1000)")
+    parser.add_argument("--steps", type=positive_int, default=251, help="steps per run (default 251)")
+    parser.add_argument("--hallway-budget", type=finite_float(0.0, lo_open=True, what="--hallway-budget"), default=30.0,
+                        help="HSVI time on Hallway [s] (default 30)")
+    parser.add_argument("--episodes", type=positive_int, default=20,
+                        help="ARcube ORIENT episodes per solver (default 20)")
+    parser.add_argument("--first-beliefs", type=positive_int, default=24,
                         help="ARcube first beliefs for HSVI's time to a 1%% gap (default 24)")
     parser.add_argument("--shared", default=None, help="folder with Tiger.pomdp and Hallway.pomdp "
                                                        "(default: ../shared/pomdp beside the checkout, or $UBOT_SHARED/pomdp)")

@@ -18,6 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..plant.posture_graph import TABLE_3_3
+from ..argtypes import finite_float
 from . import BenchResult
 
 DESCRIPTION = __doc__
@@ -51,7 +52,8 @@ KEYS.update({
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--scoot-distance", type=float, default=2.0, help="straight scoot length [m] (default 2)")
+    parser.add_argument("--scoot-distance", type=finite_float(0.0, lo_open=True, what="--scoot-distance"), default=2.0,
+                        help="straight scoot length [m] (default 2)")
 
 
 def _heading(plant, model, state) -> float:

@@ -532,3 +532,9 @@ def test_a_port_in_use_is_bad_usage_not_an_internal_error(capsys):
         code = main(["view", "--port", str(busy), "--duration", "0"])
     err = capsys.readouterr().err
     assert code == 2 and f"--port {busy}: MeshCat could not open it" in err, err
+
+
+@pytest.mark.parametrize("variant", ["ubot8", None, ["ubot6"], 6])
+def test_get_spec_refuses_unknown_variants_with_a_spec_error(variant):
+    with pytest.raises(SpecError, match="unknown variant"):
+        get_spec(variant)

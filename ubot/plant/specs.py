@@ -297,5 +297,5 @@ def get_spec(variant: str) -> RobotSpec:
     """The :class:`RobotSpec` for ``"ubot6"`` or ``"ubot7"``."""
     try:
         return VARIANTS[variant]
-    except KeyError:
+    except (KeyError, TypeError):
         raise SpecError(f"unknown variant {variant!r}; choose one of {sorted(VARIANTS)}") from None

@@ -140,3 +140,38 @@ def test_the_checkers_catch_invalid_models():
 def test_every_bad_command_line_is_refused_cleanly():
     bad = [a for a in fuzz.BAD_COMMAND_LINES if not fuzz.cli_refuses_cleanly(a)]
     assert not bad, bad
+
+
+@settings(max_examples=60, deadline=2000, derandomize=True, database=None)
+@given(rng=SEEDS)
+def test_reward_grid_equals_the_dense_four_index_reward(rng):
+    """The reader keeps R(a, s, s', z) on the grid of named indices; random R: entries in
+    every form (wildcards, names, vectors, matrices, overrides) must give exactly what the
+    dense array with the entries applied in order gives."""
+    p = fuzz.random_pomdp(rng)
+    A, S, Z = p.n_actions, p.n_states, p.n_observations
+    text = format_pomdp(p).split("\nR:")[0]  # T, O, start; our own R: entries follow
+    dense = np.zeros((A, S, S, Z))
+    lines = []
+    pick = lambda n, names: ("*", slice(None)) if rng.random() < 0.4 else (lambda k: (str(names[k]), k))(rng.randrange(n))  # noqa: E731
+    for _ in range(rng.randint(0, 8)):
+        (ta, ia), (ts, i_s) = pick(A, p.actions), pick(S, p.states)
+        form = rng.choice(("value", "vector", "matrix"))
+        if form == "matrix":
+            M = np.round(np.array([[rng.uniform(-9, 9) for _ in range(Z)] for _ in range(S)]), 3)
+            lines.append(f"R: {ta} : {ts}\n" + "\n".join(" ".join(map(str, row)) for row in M))
+            dense[ia, i_s] = M
+            continue
+        t2, i2 = pick(S, p.states)
+        if form == "vector":
+            v = np.round([rng.uniform(-9, 9) for _ in range(Z)], 3)
+            lines.append(f"R: {ta} : {ts} : {t2} " + " ".join(map(str, v)))
+            dense[ia, i_s, i2] = v
+            continue
+        tz, iz = pick(Z, p.observations)
+        v = round(rng.uniform(-9, 9), 3)
+        lines.append(f"R: {ta} : {ts} : {t2} : {tz} {v}")
+        dense[ia, i_s, i2, iz] = v
+    back = parse_pomdp(text + "\n" + "\n".join(lines) + "\n")
+    expected = np.einsum("ast,atz,astz->as", back.T, back.O, dense)
+    assert np.allclose(back.R, expected, atol=1e-9), (lines, back.R, expected)

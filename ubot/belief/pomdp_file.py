@@ -365,13 +365,12 @@ class _Parser:
         for a, s, s2, z, vals, _ in self.rewards:
             ia = ALL if a is ALL else cls[0][a]
             i_s = ALL if s is ALL else cls[1][s]
+            # basic indexing first (a view), then the index arrays, which must not be mixed with
+            # integers across a slice (numpy would move their axis to the front)
             if np.ndim(vals) == 2:
-                sub = G[ia, i_s]
-                sub[..., cls[2][:, None], cls[3][None, :]] = vals
-                G[ia, i_s] = sub
+                G[ia, i_s][..., cls[2][:, None], cls[3][None, :]] = vals
             elif np.ndim(vals) == 1:
-                i2 = ALL if s2 is ALL else cls[2][s2]
-                G[ia, i_s, i2, cls[3]] = vals
+                G[ia, i_s, ALL if s2 is ALL else cls[2][s2]][..., cls[3]] = vals
             else:
                 G[ia, i_s, ALL if s2 is ALL else cls[2][s2], ALL if z is ALL else cls[3][z]] = vals
         R = np.zeros((A, S))

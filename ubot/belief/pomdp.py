@@ -27,10 +27,20 @@ class POMDP:
 
     def __post_init__(self):
         A, S, Z = len(self.actions), len(self.states), len(self.observations)
+        self.b0 = np.asarray(self.b0, dtype=float)
+        if self.b0.shape != (S,):
+            raise ValueError(f"POMDP start distribution has shape {self.b0.shape}; expected ({S},)")
         if self.T.shape != (A, S, S) or self.O.shape != (A, S, Z) or self.R.shape != (A, S):
             raise ValueError(f"POMDP arrays have shapes T{self.T.shape} O{self.O.shape} R{self.R.shape}; "
                              f"expected T({A},{S},{S}) O({A},{S},{Z}) R({A},{S})")
+        for name, M in (("T", self.T), ("O", self.O), ("R", self.R), ("b0", self.b0)):
+            if not np.all(np.isfinite(M)):
+                raise ValueError(f"POMDP {name} contains NaN or infinity")
         for name, M in (("T", self.T), ("O", self.O)):
+            if (M < 0).any():
+                a, s, k = np.argwhere(M < 0)[0]
+                raise ValueError(f"POMDP {name}[{self.actions[a]}, {self.states[s]}] has a negative entry "
+                                 f"{M[a, s, k]:.6g} at column {k}")
             rows = M.sum(axis=2)
             bad = np.argwhere(np.abs(rows - 1) > 1e-4)
             if len(bad):
@@ -40,8 +50,13 @@ class POMDP:
             raise ValueError(f"POMDP discount {self.discount} must be in [0, 1]")
         if abs(self.b0.sum() - 1) > 1e-4 or (self.b0 < 0).any():
             raise ValueError("POMDP start distribution must be a probability vector")
-        self.T = self.T / self.T.sum(axis=2, keepdims=True)
-        self.O = self.O / self.O.sum(axis=2, keepdims=True)
+        # rows within 1e-4 of one are renormalised (a copy, so the caller's arrays are never
+        # changed); rows already exact to round-off are kept as they are (no second big array)
+        for name in ("T", "O"):
+            M = getattr(self, name)
+            sums = M.sum(axis=2, keepdims=True)
+            if np.abs(sums - 1).max() > 1e-12:
+                setattr(self, name, M / sums)
         self.b0 = self.b0 / self.b0.sum()
 
     @property
@@ -139,6 +154,8 @@ class PomdpPlanner:
 
     @staticmethod
     def _index(item, names: list, what: str) -> int:
+        if isinstance(item, (bool, np.bool_)):
+            raise ValueError(f"{what} {item!r} must be a name or an integer index, not a boolean")
         if isinstance(item, (int, np.integer)):
             if not 0 <= item < len(names):
                 raise ValueError(f"{what} index {item} is out of range 0..{len(names) - 1}")

@@ -12,13 +12,16 @@ import json
 import math
 from dataclasses import dataclass, field
 
+from ..argtypes import output_file
+
 __all__ = ["BENCHMARKS", "BenchResult", "add_bench_parsers", "run_benchmark", "format_table"]
 
 #: name -> module under ubot.bench
 BENCHMARKS = {"plant": "ubot.bench.plant", "balance": "ubot.bench.balance", "abp": "ubot.bench.abp", "pomdp": "ubot.bench.pomdp",
               "navigation": "ubot.bench.navigation", "postures": "ubot.bench.postures",
               "perception": "ubot.bench.perception",
-              "skills": "ubot.bench.skills"}
+              "skills": "ubot.bench.skills",
+              "fuzz": "ubot.bench.fuzz"}
 
 
 @dataclass
@@ -41,7 +44,8 @@ def add_bench_parsers(parser: argparse.ArgumentParser) -> None:
         p = sub.add_parser(name, help=mod.DESCRIPTION.splitlines()[0],
                            description=mod.DESCRIPTION, epilog=f"JSON keys (--json FILE):\n{keys}",
                            formatter_class=argparse.RawDescriptionHelpFormatter)
-        p.add_argument("--json", metavar="FILE", help="also write the figures as one flat JSON object")
+        p.add_argument("--json", type=output_file, metavar="FILE",
+                       help="also write the figures as one flat JSON object")
         mod.add_arguments(p)
 
 

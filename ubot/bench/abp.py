@@ -22,6 +22,7 @@ import tracemalloc
 import numpy as np
 from tqdm import tqdm
 
+from ..argtypes import positive_int
 from . import BenchResult
 
 DESCRIPTION = __doc__
@@ -50,8 +51,9 @@ KEYS["rss_peak_mib"] = "the bench process's peak resident memory, models include
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--trials", type=int, default=30, help="Table 5.1 trials per |M| and method (default 30)")
-    parser.add_argument("--decisions", type=int, default=20, help="first-observation decisions timed per |M|")
+    parser.add_argument("--trials", type=positive_int, default=30,
+                        help="Table 5.1 trials per |M| and method (default 30)")
+    parser.add_argument("--decisions", type=positive_int, default=20, help="first-observation decisions timed per |M|")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--reference-max", type=int, default=10000,
                         help="time the reference kernel too for |M| up to this (default 10000)")

@@ -51,6 +51,7 @@ def MakePhysicalArcubeWorld(model, config: SkillSceneConfig, hypothesis=0, meshc
     builder.Connect(executive.GetOutputPort("orbit_request"), sd.GetInputPort("orbit_request"))
     builder.Connect(sd.GetOutputPort("orbit_status"), executive.GetInputPort("orbit_status"))
     builder.Connect(sd.GetOutputPort("observations"), executive.GetInputPort("observations"))
+    builder.Connect(sd.GetOutputPort("frame_time"), executive.GetInputPort("frame_time"))
     builder.ExportInput(executive.GetInputPort("action"), "action")
     builder.ExportOutput(executive.GetOutputPort("observation"), "observation")
     builder.ExportOutput(executive.GetOutputPort("skill_done"), "skill_done")

@@ -120,6 +120,7 @@ def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
         builder.Connect(sd.GetOutputPort("ubot.camera_pose"), perception.GetInputPort("camera_pose"))
     if perception is not None:
         builder.ExportOutput(perception.GetOutputPort("observations"), "observations")
+        builder.ExportOutput(perception.GetOutputPort("frame_time"), "frame_time")
     builder.ExportInput(orbit.GetInputPort("request"), "orbit_request")
     builder.ExportOutput(orbit.GetOutputPort("status"), "orbit_status")
     builder.ExportOutput(estimator.GetOutputPort("planar_state"), "planar_state")

@@ -62,8 +62,10 @@ class ArcubePerception(LeafSystem):
     """Detect ARcube aspects every ``period`` seconds.
 
     Inputs: ``color_image`` (ImageRgba8U), ``depth_image`` (ImageDepth32F, metres),
-    ``camera_pose`` (RigidTransform X_WC).  Output: ``observations`` (list of
-    :class:`ArcubeObservation`, the latest frame's; empty before the first).
+    ``camera_pose`` (RigidTransform X_WC).  Outputs: ``observations`` (list of
+    :class:`ArcubeObservation`, the latest frame's; empty before the first or when nothing is
+    seen) and ``frame_time`` (1: when that frame was taken; -1 before the first), so that a
+    consumer can tell "a new frame saw nothing" from "no new frame yet".
     """
 
     def __init__(self, library: AspectLibrary, period: float = 0.5, camera: CameraModel = XTION):
@@ -74,19 +76,24 @@ class ArcubePerception(LeafSystem):
         self._color = self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U(camera.width, camera.height)))
         self._depth = self.DeclareAbstractInputPort("depth_image", AbstractValue.Make(ImageDepth32F(camera.width, camera.height)))
         self._pose = self.DeclareAbstractInputPort("camera_pose", AbstractValue.Make(RigidTransform()))
-        self._state = self.DeclareAbstractState(AbstractValue.Make([]))
+        self._state = self.DeclareAbstractState(AbstractValue.Make((-1.0, [])))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
+        held = {self.abstract_state_ticket(self._state)}
         self.DeclareAbstractOutputPort("observations", lambda: AbstractValue.Make([]), self._output,
-                                       prerequisites_of_calc={self.abstract_state_ticket(self._state)})
+                                       prerequisites_of_calc=held)
+        self.DeclareVectorOutputPort("frame_time", 1, self._output_time, prerequisites_of_calc=held)
 
     def _update(self, context, state):
         rgb = self._color.Eval(context).data[:, :, :3]
         depth = self._depth.Eval(context).data[:, :, 0]
         obs = perceive(rgb, depth, self._pose.Eval(context), self._library, self._camera, context.get_time())
-        state.get_mutable_abstract_state(int(self._state)).set_value(obs)
+        state.get_mutable_abstract_state(int(self._state)).set_value((context.get_time(), obs))
 
     def _output(self, context, output):
-        output.set_value(list(context.get_abstract_state(int(self._state)).get_value()))
+        output.set_value(list(context.get_abstract_state(int(self._state)).get_value()[1]))
+
+    def _output_time(self, context, output):
+        output.SetAtIndex(0, context.get_abstract_state(int(self._state)).get_value()[0])
 
 
 class FramePoseFromBodyPoses(LeafSystem):

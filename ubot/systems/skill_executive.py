@@ -4,7 +4,7 @@ observations out (Sec. 5.2.1, 5.3.2), with the ports of
 
 Inputs: ``action`` (:class:`~ubot.systems.abp_decision.ActionCommand`), ``orbit_status``
 (:class:`~ubot.systems.orbit.SkillStatus`), ``observations`` (the perception system's list of
-:class:`~ubot.perception.system.ArcubeObservation`).  Outputs: ``orbit_request``
+:class:`~ubot.perception.system.ArcubeObservation`) and ``frame_time`` (when that frame was taken).  Outputs: ``orbit_request``
 (:class:`~ubot.systems.orbit.OrbitRequest`), ``observation`` (``{hypothesis: aspect index or
 None}``) and ``skill_done`` (:class:`~ubot.systems.abp_decision.SkillStatus`).
 
@@ -59,6 +59,7 @@ class SkillExecutive(LeafSystem):
         self._action = self.DeclareAbstractInputPort("action", AbstractValue.Make(ActionCommand()))
         self._orbit = self.DeclareAbstractInputPort("orbit_status", AbstractValue.Make(OrbitStatus()))
         self._obs = self.DeclareAbstractInputPort("observations", AbstractValue.Make([]))
+        self._frame_time = self.DeclareVectorInputPort("frame_time", 1)
         self._log = self.DeclareAbstractState(AbstractValue.Make(ExecutiveLog(radius=radius)))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
         held = {self.abstract_state_ticket(self._log)}
@@ -92,10 +93,10 @@ class SkillExecutive(LeafSystem):
         log.history = list(log.history)
         t = context.get_time()
         frames = self._obs.Eval(context)
-        frame_time = frames[0].time if frames else -math.inf
+        frame_time = float(self._frame_time.Eval(context)[0])  # -1 before the first frame
         cmd: ActionCommand = self._action.Eval(context)
         changed = False
-        if log.finished < 0 and frames:  # the first view, before any action
+        if log.finished < 0 and frame_time >= 0:  # the first view, before any action
             z, key = self._aspect(frames, log)
             log.observation, log.finished, changed = {self._h: z}, 0, True
             log.history.append((0, "VIEW", t, t, key))

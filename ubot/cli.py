@@ -171,6 +171,18 @@ def cmd_bench(args) -> int:
     return run_benchmark(args)
 
 
+def cmd_sweep(args) -> int:
+    from .sweep.command import cmd_sweep as run
+
+    return run(args)
+
+
+def cmd_plot(args) -> int:
+    from .sweep.command import cmd_plot as run
+
+    return run(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ubot",
@@ -260,6 +272,19 @@ def build_parser() -> argparse.ArgumentParser:
                                    "same figures as one flat JSON object.")
     add_bench_parsers(p)
     p.set_defaults(func=cmd_bench)
+
+    from .sweep.command import add_plot_parsers, add_sweep_parsers
+
+    p = sub.add_parser("sweep", help="seeded trials on Dask into a resumable results file; 'ubot sweep NAME --help'",
+                       description="Run a sweep's trials (its parameter grid x --trials seeds) on a local Dask "
+                                   "cluster, a remote scheduler or serially; rows are appended to "
+                                   "OUT/NAME.jsonl and a re-run runs only the missing trials.")
+    add_sweep_parsers(p)
+    p.set_defaults(func=cmd_sweep)
+    p = sub.add_parser("plot", help="figures from a sweep's results file",
+                       description="Turn a results file of 'ubot sweep NAME' into its figure (PNG, SVG or PDF).")
+    add_plot_parsers(p)
+    p.set_defaults(func=cmd_plot)
     return parser
 
 

@@ -17,6 +17,7 @@ FORBIDDEN = {
     "navigation": {"systems", "diagrams", "bench", "cli", "demo", "perception", "sweep"},
     "systems": {"diagrams", "bench", "cli", "demo", "sweep"},
     "diagrams": {"bench", "cli", "demo", "sweep"},
+    "sweep": {"bench", "cli", "demo"},
 }
 
 

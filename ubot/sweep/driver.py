@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,7 +26,7 @@ from .results import Recovery, ResultsFile
 from .spec import TrialSpec
 from .worker import run_chunk, warm, worker_sources
 
-__all__ = ["run_sweep", "SweepReport", "local_client", "check_workers"]
+__all__ = ["run_sweep", "SweepReport", "local_client", "check_workers", "task_key"]
 
 
 @dataclass
@@ -84,6 +85,11 @@ def check_workers(client) -> int:
         raise RuntimeError(f"Dask workers run other ubot sources than this driver ({mine}): {bad}; install the "
                            "same ubot on every worker (see the README's 'Sweeps on a Dask cluster')")
     return len(info)
+
+
+def task_key(sweep: str, first_trial: str, tag: str) -> str:
+    """The Dask key of a chunk: ``sweep|<its first trial's key>|<tag of this run>``."""
+    return f"{sweep}|{first_trial}|{tag}"
 
 
 def _chunks(specs: list[TrialSpec], size: int) -> list[list[dict]]:
@@ -173,7 +179,9 @@ def run_sweep(name: str, specs: list[TrialSpec], path: str | os.PathLike, *, wor
                 report.workers = f"{n} Dask worker{'s' * (n != 1)}" + (f" at {scheduler}" if scheduler else "")
                 if warm_up:
                     client.run(warm, name, configs)
-                futures = client.map(run_chunk, [name] * len(chunks), chunks, pure=False)
+                tag = uuid.uuid4().hex[:8]
+                futures = client.map(run_chunk, [name] * len(chunks), chunks, pure=False,
+                                     key=[task_key(name, c[0]["key"], tag) for c in chunks])
                 index = {f.key: c for f, c in zip(futures, chunks)}
                 for fut in as_completed(futures):
                     if fut.status == "error":

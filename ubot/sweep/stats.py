@@ -61,7 +61,9 @@ def _loglik(x, y, f50, scale):
 
 def logistic_f50(force, survived, level: float = 0.95, grid: int = 401) -> LogisticFit:
     """Fit the decreasing logistic; the interval is every f50 whose profile log-likelihood
-    (maximised over the scale) is within chi2(1, level) / 2 of the best."""
+    (maximised over the scale) is within chi2(1, level) / 2 of the best.  When the data
+    separate (all survive below some force, none above), the likelihood is flat over the
+    gap and the estimate is its middle."""
     x = np.asarray(force, dtype=float)
     y = np.asarray(survived, dtype=bool)
     if x.size < 2 or x.size != y.size:
@@ -84,5 +86,9 @@ def logistic_f50(force, survived, level: float = 0.95, grid: int = 401) -> Logis
                            method="bounded", options={"xatol": 1e-3})
     f50 = float(best.x)
     ll, scale = profile(f50)
+    flat = f_grid[prof >= max(ll, prof[k]) - 1e-6]
+    if flat.size >= 3:  # separated data: every f50 in the gap fits perfectly; report its middle
+        f50 = float(0.5 * (flat.min() + flat.max()))
+        ll, scale = profile(f50)
     inside = f_grid[prof >= ll - chi2.ppf(level, 1) / 2]
     return LogisticFit(f50, scale, float(min(inside.min(), f50)), float(max(inside.max(), f50)), ll, int(x.size))

@@ -16,7 +16,8 @@ __all__ = ["BENCHMARKS", "BenchResult", "add_bench_parsers", "run_benchmark", "f
 
 #: name -> module under ubot.bench
 BENCHMARKS = {"plant": "ubot.bench.plant", "balance": "ubot.bench.balance", "abp": "ubot.bench.abp", "pomdp": "ubot.bench.pomdp",
-              "navigation": "ubot.bench.navigation", "postures": "ubot.bench.postures"}
+              "navigation": "ubot.bench.navigation", "postures": "ubot.bench.postures",
+              "sweep": "ubot.bench.sweep"}
 
 
 @dataclass

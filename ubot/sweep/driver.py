@@ -183,13 +183,17 @@ def run_sweep(name: str, specs: list[TrialSpec], path: str | os.PathLike, *, wor
                 futures = client.map(run_chunk, [name] * len(chunks), chunks, pure=False,
                                      key=[task_key(name, c[0]["key"], tag) for c in chunks])
                 index = {f.key: c for f, c in zip(futures, chunks)}
-                for fut in as_completed(futures):
-                    if fut.status == "error":
-                        exc = fut.exception()
-                        take([{"key": s["key"], "error": f"{type(exc).__name__}: {exc}"} for s in index[fut.key]])
-                    else:
-                        take(fut.result())
-                    fut.release()
+                # every task finished so far is fetched in one gather, not one round trip each
+                for batch in as_completed(futures).batches():
+                    got = client.gather({f.key: f for f in batch if f.status != "error"}, errors="skip")
+                    for fut in batch:
+                        if fut.key in got:
+                            take(got[fut.key])
+                        else:  # e.g. KilledWorker: the chunk's workers kept dying
+                            exc = fut.exception()
+                            take([{"key": s["key"], "error": f"{type(exc).__name__}: {exc}"}
+                                  for s in index[fut.key]])
+                        fut.release()
         finally:
             bar.close()
             if isinstance(own, tuple):

@@ -1,0 +1,123 @@
+"""Sweep throughput: the ``table51`` sweep serially, on 1 and on 2 local Dask workers.
+
+Each run (median of ``--repeats``, interleaved with serial runs) writes its rows to a fresh results file (flushed and fsynced per row, as in
+``ubot sweep``) after the model sets are compiled in every process, so the figures are
+trial throughput, not start-up.  ``identical_records`` is 1 if the three runs' stable
+fields (key, config, seed, record) agree bit for bit.  Scheduler overhead per trial =
+(1-worker wall time - serial wall time) / trials.  Goal: >= 1.7x with 2 workers on
+2 cores; on a machine shared with other jobs the speedup is bounded by the idle cores,
+so the 1-minute load average is reported beside it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from . import BenchResult
+
+DESCRIPTION = __doc__
+KEYS = {
+    "trials": "trials per run (|M| in 30, 60, 120 x random/ABP x --trials)",
+    "chunk": "trials per Dask task",
+    "trials_per_s_serial": "serial path (this process) [trials/s]",
+    "trials_per_s_1_worker": "1 local Dask worker [trials/s]",
+    "trials_per_s_2_workers": "2 local Dask workers [trials/s]",
+    "trials_per_s_2_workers_chunk_1": "2 workers, one trial per task [trials/s]",
+    "speedup_2_workers": "2 workers / serial throughput (goal >= 1.7)",
+    "speedup_2_vs_1_worker": "2 workers / 1 worker throughput",
+    "scaling_efficiency": "2-worker throughput / (2 x 1-worker throughput)",
+    "overhead_ms_per_trial": "(1-worker wall - serial wall) / trials [ms]",
+    "trial_mean_ms": "mean wall time of one trial where it ran, serial [ms]",
+    "cluster_start_s": "LocalCluster(2 workers) + Client start-up, workers registered [s]",
+    "repeats": "runs of each path (figures: the median wall time)",
+    "identical_records": "1 if serial, 1-worker and 2-worker records are bit-identical",
+    "load_1min_before": "1-minute load average before the runs (other jobs on the machine)",
+    "load_1min_after": "1-minute load average after the runs",
+    "cpu_count": "CPUs of this machine",
+}
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--trials", type=int, default=40, help="trials per (|M|, method) (default 40: 240 in all)")
+    parser.add_argument("--chunk", type=int, default=None, help="trials per Dask task (default: the sweep's)")
+    parser.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
+    parser.add_argument("--repeats", type=int, default=3, help="runs of each path; the median wall time counts "
+                                                               "(default 3)")
+
+
+def run(args) -> BenchResult:
+    from ..sweep import read_rows, run_sweep, specs_for, stable
+    from ..sweep import table51
+    from ..sweep.driver import local_client
+    from ..sweep.worker import warm
+
+    if args.trials < 1 or args.repeats < 1:
+        raise ValueError(f"--trials ({args.trials}) and --repeats ({args.repeats}) must be >= 1")
+    ns = argparse.Namespace(trials=args.trials, seed=args.seed, sizes=list(table51.SIZES),
+                            methods=list(table51.METHODS), max_actions=30, model_seed=0)
+    specs = specs_for("table51", ns)
+    configs = table51.configs(ns)
+    chunk = int(args.chunk or table51.CHUNK)
+    n = len(specs)
+    figures = {"trials": float(n), "chunk": float(chunk), "repeats": float(args.repeats), "cpu_count": float(os.cpu_count() or 1),
+               "load_1min_before": os.getloadavg()[0]}
+    walls, stables = {}, {}
+    with tempfile.TemporaryDirectory(prefix="ubot-bench-sweep-") as tmp:
+        def once(label, rep, **kw):
+            path = Path(tmp) / f"{label}-{rep}.jsonl"
+            start = time.perf_counter()
+            report = run_sweep("table51", specs, path, progress=False, chunk=kw.pop("chunk_", chunk), **kw)
+            walls.setdefault(label, []).append(time.perf_counter() - start)
+            if not report.complete or report.failed:
+                raise RuntimeError(f"bench sweep: the {label} run did not complete: {report.summary()}")
+            rows = read_rows(path)
+            stables.setdefault(label, []).append({r["key"]: stable(r) for r in rows})
+            return rows
+
+        table51.warm(configs)
+        trial_ms = []
+        for w in (1, 2):  # one cluster at a time; the serial runs interleaved with its runs
+            start = time.perf_counter()
+            client, cluster = local_client(w)
+            try:
+                client.wait_for_workers(w, timeout=120)
+                if w == 2:
+                    figures["cluster_start_s"] = time.perf_counter() - start
+                client.run(warm, "table51", configs)
+                for rep in range(args.repeats):  # a burst of other load hits every path alike
+                    serial_rows = once("serial", f"{w}-{rep}", workers=0)
+                    trial_ms.append(1e3 * sum(r["wall_s"] for r in serial_rows) / n)
+                    once(f"{w}_worker", rep, client=client)
+                    if w == 2:
+                        once("2_worker_chunk_1", rep, client=client, chunk_=1)
+            finally:
+                client.close()
+                cluster.close()
+    figures["trial_mean_ms"] = statistics.median(trial_ms)
+    walls = {k: statistics.median(v) for k, v in walls.items()}
+    figures["load_1min_after"] = os.getloadavg()[0]
+    figures["trials_per_s_serial"] = n / walls["serial"]
+    figures["trials_per_s_1_worker"] = n / walls["1_worker"]
+    figures["trials_per_s_2_workers"] = n / walls["2_worker"]
+    figures["trials_per_s_2_workers_chunk_1"] = n / walls["2_worker_chunk_1"]
+    figures["speedup_2_workers"] = figures["trials_per_s_2_workers"] / figures["trials_per_s_serial"]
+    figures["speedup_2_vs_1_worker"] = figures["trials_per_s_2_workers"] / figures["trials_per_s_1_worker"]
+    figures["scaling_efficiency"] = figures["speedup_2_vs_1_worker"] / 2
+    figures["overhead_ms_per_trial"] = 1e3 * (walls["1_worker"] - walls["serial"]) / n
+    ref = stables["serial"][0]
+    same = {k: all(x == ref for x in v) for k, v in stables.items()}
+    figures["identical_records"] = float(all(same.values()))
+    rows = [[label.replace("_", " "), walls[label], n / walls[label],
+             (n / walls[label]) / figures["trials_per_s_serial"], "yes" if same[label] else "NO"]
+            for label in ("serial", "1_worker", "2_worker", "2_worker_chunk_1")]
+    notes = [f"speedup with 2 workers: {figures['speedup_2_workers']:.2f}x over serial (goal >= 1.7), "
+             f"{figures['speedup_2_vs_1_worker']:.2f}x over 1 worker; scheduler overhead "
+             f"{figures['overhead_ms_per_trial']:.2f} ms per trial at {chunk} trials per task; "
+             f"load average {figures['load_1min_before']:.2f} -> {figures['load_1min_after']:.2f} "
+             f"on {figures['cpu_count']:.0f} CPUs (other jobs take cores from the workers)"]
+    return BenchResult(["run", "wall [s]", "trials/s", "vs serial", "records = serial"], rows, figures, notes)

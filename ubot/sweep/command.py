@@ -47,8 +47,12 @@ def cmd_sweep(args) -> int:
     workers = 0 if args.serial else args.workers
     if args.serial and args.scheduler:
         raise ValueError("--serial and --scheduler exclude each other")
-    report = run_sweep(args.sweep, specs, path, workers=workers, scheduler=args.scheduler, chunk=args.chunk,
-                       progress=not args.no_progress)
+    try:
+        report = run_sweep(args.sweep, specs, path, workers=workers, scheduler=args.scheduler, chunk=args.chunk,
+                           progress=not args.no_progress)
+    except RuntimeError as exc:  # workers that cannot run these sources, a scheduler that cannot be reached
+        print(f"ubot sweep {args.sweep}: error: {exc}", file=sys.stderr)
+        return 2
     print(report.summary())
     print(f"plot it: ubot plot {args.sweep} --results {path}")
     return 0 if report.complete else 1

@@ -22,7 +22,7 @@ CHUNK = 1  # ~2 s trials
 SEED_FIELDS = ()
 VARIANTS = ("ubot6", "ubot7")
 CONTROLLERS = ("lqr", "mpc")
-FORCES = tuple(float(f) for f in range(50, 651, 50))
+FORCES = (100.0, 150.0, 200.0, 250.0, 300.0, 350.0, 400.0, 500.0, 600.0)  # [N], around all four thresholds
 T_PUSH = (0.3, 0.8)  # [s]
 TILT_DEG = (-2.0, 2.0)
 
@@ -32,7 +32,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--controllers", nargs="+", choices=CONTROLLERS, default=list(CONTROLLERS),
                         help="balancers")
     parser.add_argument("--forces", type=float, nargs="+", default=list(FORCES), metavar="N",
-                        help="push forces [N] (default: 50 100 ... 650)")
+                        help="push forces [N] (default: 100 150 ... 400 500 600)")
     parser.add_argument("--push-duration", type=float, default=0.1, metavar="S", help="push length [s] (0.1)")
     parser.add_argument("--recover", type=float, default=2.0, metavar="S",
                         help="simulated time after the push [s] (default 2)")

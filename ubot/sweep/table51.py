@@ -142,17 +142,18 @@ def plot(rows: list[dict], path) -> dict:
             if k == "actions":
                 th = [(x, THESIS_ACTIONS[(s, m)]) for x, s in zip(xs, sizes) if (s, m) in THESIS_ACTIONS]
                 if th:
-                    ax.plot(*zip(*th), "kD", ms=5, label="thesis" if j == len(methods) - 1 else None)
+                    ax.plot(*zip(*th), "kD", ms=5, label="thesis Table 5.1 (mean)" if j == len(methods) - 1 else None)
         ax.set_xticks(range(len(sizes)), [f"|M| = {s}" for s in sizes])
         ax.set_title(label, fontsize=10)
         if k in ("object_belief", "accuracy"):
             ax.set_ylim(0, 1.05)
         ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(fontsize=8, loc="upper left")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=9, frameon=False)
     n = sorted({r["n"] for r in table})
     fig.suptitle(f"Table 5.1: symbolic recognition, {n[0] if len(n) == 1 else f'{n[0]}-{n[-1]}'} episodes per bar "
                  "(mean, 95% bootstrap CI; accuracy: Wilson 95%)", fontsize=11)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     save_figure(fig, path)
     plt.close(fig)
     return {"cells": len(table)}

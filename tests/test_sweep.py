@@ -238,3 +238,27 @@ def test_a_push_survival_trial_is_a_pure_function_of_config_and_seed():
     assert a["survived"] and 0.3 <= a["t_push"] <= 0.8 and -2 <= a["tilt_deg"] <= 2
     heavy = push_survival.trial({**config, "force": 600.0}, 12345)
     assert not heavy["survived"] and heavy["t_push"] == a["t_push"], "same seed, same draws, other force"
+
+
+def test_push_survival_curves_and_plot_from_rows(tmp_path):
+    """Synthetic rows (no simulation): the curve counts per force, the fit brackets the
+    step, a case that never falls has no 50% force, and the figure is written."""
+    from ubot.sweep import push_survival
+
+    def row(controller, force, i, survived):
+        return {"key": f"{controller}/{force}/{i}", "sweep": "push-survival", "trial": i, "seed": i,
+                "config": {"variant": "ubot7", "controller": controller, "force": force, "push_duration": 0.1,
+                           "recover": 2.0},
+                "record": {"survived": survived, "max_pitch_error_deg": 1.0, "t_push": 0.5, "tilt_deg": 0.0,
+                           "max_raw_torque_Nm": None}}
+
+    rows = [row("lqr", f, i, f < 300 or (f == 300 and i < 5)) for f in (200.0, 300.0, 400.0) for i in range(10)]
+    rows += [row("mpc", f, i, True) for f in (200.0, 300.0) for i in range(10)]
+    c = push_survival.curves(rows)
+    assert c[("ubot7", "lqr")]["k"] == [10, 5, 0] and c[("ubot7", "lqr")]["n"] == [10, 10, 10]
+    fit = c[("ubot7", "lqr")]["fit"]
+    assert 200 < fit.lo < fit.f50 < fit.hi < 400 and abs(fit.f50 - 300) < 20, fit
+    assert c[("ubot7", "mpc")]["fit"] is None, "a case that never fell has no 50% force inside the sweep"
+    figures = push_survival.plot(rows, tmp_path / "ps.png")
+    assert (tmp_path / "ps.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert set(figures) == {"ubot7_lqr_f50_N"}

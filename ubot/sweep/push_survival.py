@@ -72,7 +72,8 @@ def trial(config: dict, seed: int) -> dict:
 
 
 def curves(rows: list[dict]) -> dict:
-    """(variant, controller) -> {"force": [...], "n": [...], "k": [...] survived, "fit": LogisticFit | None}."""
+    """(variant, controller) -> {"force": [...], "n": [...], "k": [...] survived, "fit": LogisticFit or None
+    when every trial survived or every trial fell (the 50% force is outside the forces swept)}."""
     from .stats import logistic_f50
 
     cells: dict = {}
@@ -85,7 +86,8 @@ def curves(rows: list[dict]) -> dict:
         forces = sorted(by_force)
         xs = [f for f in forces for _ in by_force[f]]
         ys = [s for f in forces for s in by_force[f]]
-        fit = logistic_f50(xs, ys) if len(forces) >= 2 else None
+        # a 50% force needs both outcomes in the data; otherwise it lies outside the swept forces
+        fit = logistic_f50(xs, ys) if len(forces) >= 2 and 0 < sum(ys) < len(ys) else None
         out[case] = {"force": forces, "n": [len(by_force[f]) for f in forces],
                      "k": [sum(by_force[f]) for f in forces], "fit": fit}
     return out
@@ -106,7 +108,8 @@ def plot(rows: list[dict], path) -> dict:
         raise ValueError("push-survival plot: the results file has no rows")
     variants = [v for v in VARIANTS if any(c[0] == v for c in data)]
     colours = {"lqr": "#d62728", "mpc": "#1f77b4"}
-    fig, axes = plt.subplots(1, len(variants), figsize=(6.2 * len(variants), 4.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(variants), figsize=(6.2 * len(variants), 4.4), squeeze=False,
+                             layout="constrained")
     figures = {}
     for ax, v in zip(axes[0], variants):
         for c in CONTROLLERS:
@@ -128,15 +131,17 @@ def plot(rows: list[dict], path) -> dict:
                             color=colours[c], capsize=4, ms=5,
                             label=f"{label} 50%: {fit.f50:.0f} N [{fit.lo:.0f}, {fit.hi:.0f}]")
                 figures[f"{v}_{c}_f50_N"] = fit.f50
-        ax.set_title(f"{'uBot-6' if v == 'ubot6' else 'uBot-7'}: 0.1 s forward push at the COM height", fontsize=10)
+        pushes = sorted({r["config"]["push_duration"] for r in rows if r["config"]["variant"] == v})
+        ax.set_title(f"{'uBot-6' if v == 'ubot6' else 'uBot-7'}: {'/'.join(f'{d:g}' for d in pushes)} s forward "
+                     "push at the COM height", fontsize=10)
         ax.set_xlabel("push force [N]")
         ax.set_ylabel("survival probability")
         ax.set_ylim(-0.03, 1.03)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="lower left")
-    fig.suptitle("Push survival (Wilson 95% bands; dashed: logistic fit; squares: force at 50% survival, "
-                 "profile-likelihood 95% CI)", fontsize=10)
-    fig.tight_layout()
+        ax.legend(fontsize=8, loc="upper right")
+    fig.suptitle("Push survival: fraction of seeded trials survived (Wilson 95% bands)\n"
+                 "dashed: logistic fit; squares: its force at 50% survival with a profile-likelihood 95% CI",
+                 fontsize=10)
     save_figure(fig, path)
     plt.close(fig)
     return figures

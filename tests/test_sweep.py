@@ -262,3 +262,16 @@ def test_push_survival_curves_and_plot_from_rows(tmp_path):
     figures = push_survival.plot(rows, tmp_path / "ps.png")
     assert (tmp_path / "ps.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert set(figures) == {"ubot7_lqr_f50_N"}
+
+
+@pytest.mark.parametrize("command", ["sweep", "plot"])
+def test_every_sweep_has_its_help(command, capsys):
+    from ubot.cli import build_parser
+    from ubot.sweep import SWEEPS
+
+    for name in SWEEPS:
+        with pytest.raises(SystemExit) as exit_:
+            build_parser().parse_args([command, name, "--help"])
+        assert exit_.value.code == 0
+        out = capsys.readouterr().out
+        assert ("--workers" in out and "--scheduler" in out) if command == "sweep" else "--results" in out, out

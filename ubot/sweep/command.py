@@ -14,11 +14,17 @@ __all__ = ["add_sweep_parsers", "add_plot_parsers", "cmd_sweep", "cmd_plot", "DE
 DEFAULT_OUT = "out/sweeps"
 
 
+def _help(doc: str) -> str:
+    """A docstring's first sentence as argparse help (which %-formats it)."""
+    first = " ".join(doc.strip().split("\n\n")[0].split())
+    return first.split(". ")[0].rstrip(".").replace("%", "%%")
+
+
 def add_sweep_parsers(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="sweep", metavar="NAME", required=True)
     for name in SWEEPS:
         mod = sweep_module(name)
-        p = sub.add_parser(name, help=mod.DESCRIPTION.strip().splitlines()[0], description=mod.DESCRIPTION,
+        p = sub.add_parser(name, help=_help(mod.DESCRIPTION), description=mod.DESCRIPTION,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
         p.add_argument("--workers", type=int, default=None, metavar="N",
                        help=f"local Dask worker processes (default: the CPU count, {os.cpu_count()}); "
@@ -62,11 +68,11 @@ def add_plot_parsers(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="plot", metavar="NAME", required=True)
     for name in SWEEPS:
         mod = sweep_module(name)
-        p = sub.add_parser(name, help=(mod.plot.__doc__ or name).strip().splitlines()[0])
+        p = sub.add_parser(name, help=_help(mod.plot.__doc__ or name), description=mod.plot.__doc__)
         p.add_argument("--results", default=f"{DEFAULT_OUT}/{name}.jsonl", metavar="FILE",
                        help=f"results file (default {DEFAULT_OUT}/{name}.jsonl)")
         p.add_argument("-o", "--output", default=None, metavar="OUT.png|svg",
-                       help=f"figure to write (default: the results file's name with .png)")
+                       help="figure to write (default: the results file's name with .png)")
         p.add_argument("--seed", type=int, default=None, help="only the rows of this root seed")
 
 

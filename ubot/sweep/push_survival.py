@@ -108,7 +108,7 @@ def plot(rows: list[dict], path) -> dict:
         raise ValueError("push-survival plot: the results file has no rows")
     variants = [v for v in VARIANTS if any(c[0] == v for c in data)]
     colours = {"lqr": "#d62728", "mpc": "#1f77b4"}
-    fig, axes = plt.subplots(1, len(variants), figsize=(6.2 * len(variants), 4.4), squeeze=False,
+    fig, axes = plt.subplots(1, len(variants), figsize=(6.2 * len(variants), 5.0), squeeze=False,
                              layout="constrained")
     figures = {}
     for ax, v in zip(axes[0], variants):
@@ -138,7 +138,7 @@ def plot(rows: list[dict], path) -> dict:
         ax.set_ylabel("survival probability")
         ax.set_ylim(-0.03, 1.03)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
+        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
     fig.suptitle("Push survival: fraction of seeded trials survived (Wilson 95% bands)\n"
                  "dashed: logistic fit; squares: its force at 50% survival with a profile-likelihood 95% CI",
                  fontsize=10)

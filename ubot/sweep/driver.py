@@ -59,12 +59,13 @@ class SweepReport:
 
 
 def local_client(n_workers: int):
-    """``Client(LocalCluster(n_workers, threads_per_worker=1, processes=True))`` on
-    loopback with no dashboard; returns ``(client, cluster)``."""
+    """``Client(LocalCluster(n_workers, threads_per_worker=1, processes=True))``, all on
+    loopback; returns ``(client, cluster)``."""
     from distributed import Client, LocalCluster
 
+    # the scheduler's HTTP status server on a free loopback port (not 8787, which another cluster may hold)
     cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=None)
+                           dashboard_address="127.0.0.1:0")
     try:
         return Client(cluster), cluster
     except BaseException:

@@ -4,7 +4,8 @@ Each run (median of ``--repeats``, interleaved with serial runs) writes its rows
 ``ubot sweep``) after the model sets are compiled in every process, so the figures are
 trial throughput, not start-up.  ``identical_records`` is 1 if the three runs' stable
 fields (key, config, seed, record) agree bit for bit.  Scheduler overhead per trial =
-(1-worker wall time - serial wall time) / trials.  Goal: >= 1.7x with 2 workers on
+(1-worker wall time - the trials' own wall times) / trials, beside the same for the serial
+path (the results file's write and fsync alone).  Goal: >= 1.7x with 2 workers on
 2 cores; on a machine shared with other jobs the speedup is bounded by the idle cores,
 so the 1-minute load average is reported beside it.
 """
@@ -31,7 +32,10 @@ KEYS = {
     "speedup_2_workers": "2 workers / serial throughput (goal >= 1.7)",
     "speedup_2_vs_1_worker": "2 workers / 1 worker throughput",
     "scaling_efficiency": "2-worker throughput / (2 x 1-worker throughput)",
-    "overhead_ms_per_trial": "(1-worker wall - serial wall) / trials [ms]",
+    "overhead_ms_per_trial": "1 worker: (wall time - time inside the trials) / trials: scheduler, transport, "
+                             "writing [ms]",
+    "serial_outside_trials_ms_per_trial": "serial: (wall time - time inside the trials) / trials: writing the "
+                                          "row, fsync [ms]",
     "trial_mean_ms": "mean wall time of one trial where it ran, serial [ms]",
     "cluster_start_s": "LocalCluster(2 workers) + Client start-up, workers registered [s]",
     "repeats": "runs of each path (figures: the median wall time)",
@@ -66,16 +70,18 @@ def run(args) -> BenchResult:
     n = len(specs)
     figures = {"trials": float(n), "chunk": float(chunk), "repeats": float(args.repeats), "cpu_count": float(os.cpu_count() or 1),
                "load_1min_before": os.getloadavg()[0]}
-    walls, stables = {}, {}
+    walls, stables, outside = {}, {}, {}  # outside: wall time not spent inside trials
     with tempfile.TemporaryDirectory(prefix="ubot-bench-sweep-") as tmp:
         def once(label, rep, **kw):
             path = Path(tmp) / f"{label}-{rep}.jsonl"
             start = time.perf_counter()
             report = run_sweep("table51", specs, path, progress=False, chunk=kw.pop("chunk_", chunk), **kw)
-            walls.setdefault(label, []).append(time.perf_counter() - start)
+            wall = time.perf_counter() - start
+            walls.setdefault(label, []).append(wall)
             if not report.complete or report.failed:
                 raise RuntimeError(f"bench sweep: the {label} run did not complete: {report.summary()}")
             rows = read_rows(path)
+            outside.setdefault(label, []).append(wall - sum(r["wall_s"] for r in rows))
             stables.setdefault(label, []).append({r["key"]: stable(r) for r in rows})
             return rows
 
@@ -108,7 +114,8 @@ def run(args) -> BenchResult:
     figures["speedup_2_workers"] = figures["trials_per_s_2_workers"] / figures["trials_per_s_serial"]
     figures["speedup_2_vs_1_worker"] = figures["trials_per_s_2_workers"] / figures["trials_per_s_1_worker"]
     figures["scaling_efficiency"] = figures["speedup_2_vs_1_worker"] / 2
-    figures["overhead_ms_per_trial"] = 1e3 * (walls["1_worker"] - walls["serial"]) / n
+    figures["overhead_ms_per_trial"] = 1e3 * statistics.median(outside["1_worker"]) / n
+    figures["serial_outside_trials_ms_per_trial"] = 1e3 * statistics.median(outside["serial"]) / n
     ref = stables["serial"][0]
     same = {k: all(x == ref for x in v) for k, v in stables.items()}
     figures["identical_records"] = float(all(same.values()))
@@ -116,8 +123,9 @@ def run(args) -> BenchResult:
              (n / walls[label]) / figures["trials_per_s_serial"], "yes" if same[label] else "NO"]
             for label in ("serial", "1_worker", "2_worker", "2_worker_chunk_1")]
     notes = [f"speedup with 2 workers: {figures['speedup_2_workers']:.2f}x over serial (goal >= 1.7), "
-             f"{figures['speedup_2_vs_1_worker']:.2f}x over 1 worker; scheduler overhead "
-             f"{figures['overhead_ms_per_trial']:.2f} ms per trial at {chunk} trials per task; "
+             f"{figures['speedup_2_vs_1_worker']:.2f}x over 1 worker; time outside the trials "
+             f"{figures['overhead_ms_per_trial']:.2f} ms per trial with 1 worker at {chunk} trials per task, "
+             f"{figures['serial_outside_trials_ms_per_trial']:.2f} ms serial (writing + fsync); "
              f"load average {figures['load_1min_before']:.2f} -> {figures['load_1min_after']:.2f} "
              f"on {figures['cpu_count']:.0f} CPUs (other jobs take cores from the workers)"]
     return BenchResult(["run", "wall [s]", "trials/s", "vs serial", "records = serial"], rows, figures, notes)

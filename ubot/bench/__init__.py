@@ -21,7 +21,8 @@ BENCHMARKS = {"plant": "ubot.bench.plant", "balance": "ubot.bench.balance", "abp
               "navigation": "ubot.bench.navigation", "postures": "ubot.bench.postures",
               "perception": "ubot.bench.perception",
               "skills": "ubot.bench.skills",
-              "fuzz": "ubot.bench.fuzz"}
+              "fuzz": "ubot.bench.fuzz",
+              "sweep": "ubot.bench.sweep"}
 
 
 @dataclass

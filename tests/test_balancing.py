@@ -154,3 +154,18 @@ def test_mpc_survives_a_push_that_topples_the_lqr():
     mpc = survives_push(BalanceScenario("ubot6", "mpc"), 200.0)
     assert not lqr.survived and mpc.survived, (lqr, mpc)
     assert mpc.max_raw_torque <= 2.4 + 1e-9
+
+
+def test_a_fall_ends_the_run_at_the_step_it_happens():
+    """Falls are checked after every step (issue 19), not every 0.25 s: the run stops as the
+    pitch error crosses FALL_PITCH, before the robot has gone much further."""
+    import numpy as np
+
+    from ubot.diagrams.balancing import FALL_PITCH, BalanceScenario, simulate_balance
+
+    r = simulate_balance(BalanceScenario(duration=3.0, pushes=[(1.0, 400.0, 0.1)]))
+    assert r.fell
+    assert r.t[-1] < 2.9
+    err = np.abs(r.pitch_error)
+    assert err.max() < FALL_PITCH + 0.05, err.max()  # polling every 0.25 s let it reach ~1.5 rad
+    assert err[-1] > FALL_PITCH - 0.1

@@ -25,7 +25,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, MatrixGain, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
@@ -343,18 +343,18 @@ def simulate_balance(scenario: BalanceScenario, meshcat=None, record: bool = Fal
     vis = bd.station.visualizer
     if record and vis is not None:
         vis.StartRecording(set_transforms_while_recording=False)
+    state_port, setpoint_port = bd.diagram.GetOutputPort("ubot.planar_state"), bd.diagram.GetOutputPort("ubot.pitch_setpoint")
+
+    def fall_monitor(root):  # checked after every step: a fall ends the run where it happens
+        if abs(state_port.Eval(root)[1] - setpoint_port.Eval(root)[0]) > FALL_PITCH:
+            return EventStatus.ReachedTermination(bd.diagram, "robot fell")
+        return EventStatus.DidNothing()
+
+    simulator.set_monitor(fall_monitor)
     simulator.Initialize()
     start = time.perf_counter()
-    fell = False
-    t, step = 0.0, 0.25
-    while t < scenario.duration - 1e-9:
-        t = min(scenario.duration, t + step)
-        simulator.AdvanceTo(t)
-        s = bd.diagram.GetOutputPort("ubot.planar_state").Eval(context)
-        sp = bd.diagram.GetOutputPort("ubot.pitch_setpoint").Eval(context)
-        if abs(s[1] - sp[0]) > FALL_PITCH:
-            fell = True
-            break
+    result = simulator.AdvanceTo(scenario.duration)
+    fell = result.reason() == result.ReturnReason.kReachedTerminationCondition
     wall = time.perf_counter() - start
     if record and vis is not None:
         vis.StopRecording()

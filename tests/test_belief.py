@@ -253,7 +253,7 @@ def test_deeper_search_and_auto_depth(small):
     d1 = ActiveBeliefPlanner(m, task, AbpConfig(depth=1)).plan(b)
     d2 = ActiveBeliefPlanner(m, task, AbpConfig(depth=2)).plan(b)
     assert d2.depth == 2 and d1.depth == 1
-    auto = ActiveBeliefPlanner(m, task, AbpConfig(depth="auto", max_depth=3, time_budget=5.0)).plan(b)
+    auto = ActiveBeliefPlanner(m, task, AbpConfig(depth="auto", max_depth=3, time_budget=None)).plan(b)  # nodes only
     assert auto.depth >= 2
     tight = ActiveBeliefPlanner(m, task, AbpConfig(depth="auto", max_depth=3, node_budget=1)).plan(b)
     assert tight.depth == 1

@@ -145,13 +145,21 @@ def test_belief_expansion_keeps_farthest_new_points(tiger):
 
 
 def test_hsvi_brackets_the_optimum_and_honours_its_budget(tiger):
+    """Budgets in trials, so the figures are the same on a loaded machine: 5 trials leave a
+    wide gap that still brackets the optimum; the next trials close it to the target and
+    stop there, before the budget is spent."""
     s = HSVI(tiger)
-    quick = s.solve(time_budget=0.3, target_gap=0.001)
-    assert quick.time < 1.0 and quick.lower <= 19.3714 + 1e-6 <= quick.upper + 1e-6
-    r = s.solve(time_budget=8.0, target_gap=0.001)
+    quick = s.solve(time_budget=None, max_trials=5, target_gap=0.001)
+    assert quick.trials == 5 and quick.gap > 1.0, "5 trials are not enough to close Tiger's gap"
+    assert quick.lower <= 19.3714 + 1e-6 <= quick.upper + 1e-6
+    r = s.solve(time_budget=None, max_trials=500, target_gap=0.001)
     assert r.lower <= 19.3714 + 1e-6 <= r.upper + 1e-6
-    assert r.gap >= 0 and (r.gap <= 0.001 * abs(r.upper) + 1e-9 or r.time >= 8.0)
+    assert 5 < r.trials < 505 and r.gap <= 0.001 * abs(r.upper) + 1e-9, "stopped on the gap, not the budget"
     assert r.lower == pytest.approx(19.37, rel=0.01)
+    # a time budget too short for one trial stops at the first check, on either clock
+    for clock in ("wall", "process"):
+        t = HSVI(tiger).solve(time_budget=1e-12, target_gap=0.001, clock=clock)
+        assert t.trials <= 1 and t.time >= 0
 
 
 def test_policy_evaluator_on_a_fixed_policy(tiger):
@@ -237,8 +245,8 @@ def test_hsvi_bounds_bracket_simulated_returns_on_the_arcube(arcube_orient):
     rng = np.random.default_rng(0)
     b = ap.to_state(observation_update(model, uniform_prior(model), AtgSimulator(model, 0, 5, rng).observe()))
     h = HSVI(p, ap.initial)
-    r = h.solve(b, time_budget=1.0, target_gap=0.02)
-    assert r.lower <= r.upper and r.relative_gap < 0.1
+    r = h.solve(b, time_budget=None, max_trials=80, target_gap=0.02)
+    assert r.lower <= r.upper and r.relative_gap <= 0.02 and r.trials < 80, "converged inside the trial budget"
     start = POMDP(p.states, p.actions, p.observations, p.T, p.O, p.R, p.discount, b)
     tail = float(-p.R.min()) * p.discount**150 / (1 - p.discount)  # what 150 steps leave out
     own = evaluate_policy(start, h.lower.action, runs=2000, steps=150, seed=2)
@@ -258,7 +266,7 @@ def test_hsvi_upper_bound_never_drops_below_a_later_lower_bound(arcube_orient):
     h = HSVI(ap.pomdp, ap.initial)
     uppers, gaps = [], []
     for _ in range(4):
-        r = h.solve(ap.pomdp.b0, time_budget=0.4, target_gap=0.001)
+        r = h.solve(ap.pomdp.b0, time_budget=None, max_trials=8, target_gap=0.001)
         uppers.append(r.upper)
         gaps.append(r.gap)
     assert all(u >= r.lower - 1e-9 for u in uppers)
@@ -274,7 +282,8 @@ def test_point_based_planners_update_beliefs_like_the_abp(arcube_orient):
     model, ap = arcube_orient
     b = observation_update(model, uniform_prior(model), 3)
     for planner in (PbviPlanner(ap.pomdp, 10, 7, initial=ap.initial, to_state=ap.to_state, from_state=ap.from_state),
-                    HsviPlanner(ap.pomdp, 0.2, initial=ap.initial, to_state=ap.to_state, from_state=ap.from_state)):
+                    HsviPlanner(ap.pomdp, None, initial=ap.initial, to_state=ap.to_state, from_state=ap.from_state,
+                                max_trials=1)):
         for action in ("FLIP", "ORBIT+90"):
             a = model.actions.index(action)
             z = int(model.aspect_of_node[np.argmax(process_update(model, b, a))])  # the likeliest aspect
@@ -318,7 +327,7 @@ def test_point_based_planners_drive_the_decision_system(arcube_orient, solver):
     model, ap = arcube_orient
     task = orient(model, ap.goal)
     kw = dict(initial=ap.initial, to_state=ap.to_state, from_state=ap.from_state)
-    planner = PbviPlanner(ap.pomdp, 10, 7, **kw) if solver == "pbvi" else HsviPlanner(ap.pomdp, 0.3, **kw)
+    planner = PbviPlanner(ap.pomdp, 10, 7, **kw) if solver == "pbvi" else HsviPlanner(ap.pomdp, None, max_trials=5, **kw)
     # beta = 1: only the planner's own at_goal may end the episode
     diagram, world, decide = MakeBeliefEpisodeDiagram(model, task, planner, {0: 0}, {0: 17}, seed=4, beta=1.0)
     context = diagram.CreateDefaultContext()
@@ -387,7 +396,7 @@ def test_hsvi_backup_on_its_successors_is_the_pbvi_backup(arcube_orient):
 
     model, ap = arcube_orient
     h = HSVI(ap.pomdp, ap.initial)
-    h.solve(ap.pomdp.b0, time_budget=0.3)
+    h.solve(ap.pomdp.b0, time_budget=None, max_trials=5)
     rng = np.random.default_rng(8)
     for b in rng.dirichlet(np.ones(ap.pomdp.n_states) * 0.3, size=5):
         pz, post, joint = h._successors(b)
@@ -405,6 +414,12 @@ def test_hsvi_refuses_a_start_that_is_no_distribution(tiger):
             h.solve(np.array(bad), time_budget=0.1)
     with pytest.raises(ValueError, match="time_budget must be > 0"):
         h.solve(time_budget=0.0)
+    with pytest.raises(ValueError, match="give a time_budget .s. or max_trials"):
+        h.solve(time_budget=None)
+    with pytest.raises(ValueError, match="max_trials must be an integer >= 0"):
+        h.solve(time_budget=None, max_trials=2.5)
+    with pytest.raises(ValueError, match=r"clock must be one of \['process', 'wall'\], got 'cpu'"):
+        h.solve(clock="cpu")
     assert h.trials == 0 and len(h.upper) == 0, "a refused call changes nothing"
     with pytest.raises(ValueError, match="PBVI.solve: the belief must be a probability vector"):
         PBVI(tiger, 5, 5).solve(np.array([0.2, 0.2]))

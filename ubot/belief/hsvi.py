@@ -30,11 +30,22 @@ a 1% gap) all three give 0.44 / 1.3 s; without the FIB's vectors 1.2 / 4.8 s, wi
 targets 0.9 / 3.5 s, without witness pruning 0.6 / 2.4 s (``notebooks/pomdp_solvers.ipynb``).
 
 ``solve`` stops when the gap at ``b0`` is under ``target_gap`` (absolute, or relative to
-``max(|lower|, |upper|)`` if ``relative``) or the time budget is spent, and reports both.
+``max(|lower|, |upper|)`` if ``relative``), or a budget is spent, and reports both.  Two
+budgets, either or both:
+
+* ``time_budget`` [s], for users and benchmarks.  ``clock="wall"`` (default) counts wall
+  time (``time.perf_counter``): what a robot waiting on a decision sees, but it stretches
+  on a loaded machine (another process sharing the core halves the trials in a second).
+  ``clock="process"`` counts this process's CPU time (``time.process_time``), which a
+  neighbour does not steal, though it adds every thread's time (BLAS) and so may run
+  ahead of the wall clock.
+* ``max_trials``: a number of trials (from ``b0`` down to a stop), for tests and for
+  reproducible runs: the search has no randomness, so the same trials give the same bounds
+  on any machine.  ``time_budget=None, max_trials=n`` is a pure trial budget.
 
 ``pbvi_seed=(points, horizon)`` starts the lower bound from a short PBVI run at the first
 ``b0`` (its alpha-vectors are values of conditional plans, so they are valid lower
-bounds), inside the time budget.
+bounds), inside half the time budget if there is one (else PBVI's own point budget).
 """
 
 from __future__ import annotations
@@ -47,7 +58,7 @@ import numpy as np
 from .abp import Decision
 from .bounds import LowerBound, UpperBound, blind_policy_vectors, fast_informed_bound
 from .pbvi import AlphaVectors
-from .pomdp import POMDP, PomdpPlanner, as_belief
+from .pomdp import POMDP, PomdpPlanner, as_belief, clock_named
 
 __all__ = ["HSVI", "HsviResult", "HsviPlanner", "fast_informed_bound", "blind_policy_vectors"]
 
@@ -56,7 +67,7 @@ __all__ = ["HSVI", "HsviResult", "HsviPlanner", "fast_informed_bound", "blind_po
 class HsviResult:
     lower: float
     upper: float
-    time: float
+    time: float  # [s] on the solve's clock (wall or process CPU time)
     trials: int
     alpha_vectors: int
     upper_points: int
@@ -180,11 +191,11 @@ class HSVI:
 
     # ------------------------------------------------------------ search
     def _explore(self, b: np.ndarray, eps: float, t: int, deadline: float | None, target: float,
-                 gap: float | None = None) -> None:
+                 gap: float | None = None, now=time.perf_counter) -> None:
         """One trial below ``b`` at depth ``t``; ``target``: the gap at ``b`` that would bring
         its parent to the parent's target (``gap``: b's gap, if the parent has it)."""
         gamma = self.p.discount
-        if t >= self.max_depth or (deadline and time.perf_counter() > deadline):
+        if t >= self.max_depth or (deadline is not None and now() > deadline):
             return
         floor = eps * gamma ** (-t)  # HSVI's test: stop once the gap is under eps gamma^-t
         if gap is None:
@@ -211,56 +222,77 @@ class HSVI:
                 # b reaches its target once gamma sum_z p(z) gap_z does: the share left to z
                 rest = float(pz[a, live] @ gaps[live]) - pz[a, z] * gaps[z]
                 child = (max(target, floor) / gamma - rest) / pz[a, z]
-            self._explore(post[a, z], eps, t + 1, deadline, child, float(gaps[z]))
+            self._explore(post[a, z], eps, t + 1, deadline, child, float(gaps[z]), now)
             # z's subtree changed; its siblings' values are stale but still upper bounds
             ub_a[z] = self.upper.value(post[a, z])
             q[a] = min(q[a], self._q(b, pz, ub, a))
         self._update(b, joint, q)
 
-    def solve(self, b0: np.ndarray | None = None, time_budget: float = 2.0, target_gap: float = 0.01,
-              relative: bool = True) -> HsviResult:
+    def solve(self, b0: np.ndarray | None = None, time_budget: float | None = 2.0, target_gap: float = 0.01,
+              relative: bool = True, max_trials: int | None = None, clock: str = "wall") -> HsviResult:
+        """Search from ``b0`` until the gap is under ``target_gap`` or a budget is spent:
+        ``time_budget`` seconds on ``clock`` ("wall" or "process"), ``max_trials`` trials of
+        this call (see the module docstring); at least one budget must be given."""
         b0 = self.p.b0 if b0 is None else as_belief(self.p, b0, "HSVI.solve")
-        if not time_budget > 0 or not target_gap >= 0:
-            raise ValueError(f"HSVI.solve: time_budget must be > 0 and target_gap >= 0, got {time_budget}, {target_gap}")
-        start = time.perf_counter()
-        deadline = start + time_budget
+        if time_budget is None and max_trials is None:
+            raise ValueError("HSVI.solve: give a time_budget [s] or max_trials (or both); got neither")
+        if time_budget is not None and not time_budget > 0:
+            raise ValueError(f"HSVI.solve: time_budget must be > 0 (or None), got {time_budget}")
+        if max_trials is not None and not (isinstance(max_trials, (int, np.integer)) and max_trials >= 0):
+            raise ValueError(f"HSVI.solve: max_trials must be an integer >= 0 (or None), got {max_trials!r}")
+        if not target_gap >= 0:
+            raise ValueError(f"HSVI.solve: target_gap must be >= 0, got {target_gap}")
+        now = clock_named(clock, "HSVI.solve")
+        start = now()
+        deadline = None if time_budget is None else start + time_budget
         self._roots.append(b0[None, :])
         if not self._seeded:
             from .pbvi import PBVI
 
             n, horizon = self.pbvi_seed
-            V = PBVI(self.p, n, horizon, initial=self._initial, time_budget=0.5 * time_budget).solve(b0)
+            seed_budget = None if time_budget is None else 0.5 * time_budget
+            V = PBVI(self.p, n, horizon, initial=self._initial, time_budget=seed_budget, clock=clock).solve(b0)
             for alpha, a in zip(V.vectors, V.actions):
                 self._lower.add(alpha, int(a))
             self._lower.prune()
             self._seeded = True
-        trace = []
+        trace, trials = [], 0
         while True:
             lo, hi = self.lower_value(b0), self.upper_value(b0)
-            trace.append((time.perf_counter() - start, lo, hi))
+            trace.append((now() - start, lo, hi))
             goal = target_gap * max(abs(lo), abs(hi), 1e-9) if relative else target_gap
-            if hi - lo <= goal or time.perf_counter() > deadline:
+            if hi - lo <= goal or (deadline is not None and now() > deadline) or \
+                    (max_trials is not None and trials >= max_trials):
                 break
-            self._explore(b0, goal, 0, deadline, goal)
+            self._explore(b0, goal, 0, deadline, goal, None, now)
+            trials += 1
             self.trials += 1
         self._lower.prune()
-        return HsviResult(self.lower_value(b0), self.upper_value(b0), time.perf_counter() - start, self.trials,
+        return HsviResult(self.lower_value(b0), self.upper_value(b0), now() - start, self.trials,
                           len(self._lower), len(self.upper), trace)
 
 
 class HsviPlanner(PomdpPlanner):
-    """Online HSVI with the ABP's interface; the bounds persist between decisions."""
+    """Online HSVI with the ABP's interface; the bounds persist between decisions.  Each
+    ``plan`` searches for ``time_budget`` seconds on ``clock`` and/or ``max_trials`` trials
+    (:meth:`HSVI.solve`); tests use ``time_budget=None, max_trials=n``."""
 
-    def __init__(self, p: POMDP, time_budget: float = 2.0, target_gap: float = 0.01, initial=None, to_state=None,
-                 pbvi_seed: tuple[int, int] | None = None, from_state=None):
+    def __init__(self, p: POMDP, time_budget: float | None = 2.0, target_gap: float = 0.01, initial=None,
+                 to_state=None, pbvi_seed: tuple[int, int] | None = None, from_state=None,
+                 max_trials: int | None = None, clock: str = "wall"):
         super().__init__(p, to_state, from_state)
+        if time_budget is None and max_trials is None:
+            raise ValueError("HsviPlanner: give a time_budget [s] or max_trials (or both); got neither")
+        clock_named(clock, "HsviPlanner")
         self.solver = HSVI(p, initial, pbvi_seed=pbvi_seed)
         self.time_budget, self.target_gap = time_budget, target_gap
+        self.max_trials, self.clock = max_trials, clock
         self.last: HsviResult | None = None
 
     def plan(self, belief, feasible=None) -> Decision:
         start = time.perf_counter()
         b = self.state_belief(belief)
-        self.last = self.solver.solve(b, self.time_budget, self.target_gap)
+        self.last = self.solver.solve(b, self.time_budget, self.target_gap, max_trials=self.max_trials,
+                                      clock=self.clock)
         a = self._choose(b, self.solver.lower, feasible)
         return Decision(None, self.p.actions[a], a, self.last.lower, 0, time.perf_counter() - start)

@@ -12,6 +12,11 @@ vectors and belief points with numpy:
 Belief-point expansion (Sec. 4.4.2): from every point, one stochastic step per action;
 the successor farthest (L1) from the set is added, at most doubling B.  ``solve``
 alternates ``horizon`` backups and expansion until ``n_points`` points (anytime).
+
+Budgets: ``n_points`` and ``horizon`` bound the work (the budget tests use: same seed, same
+points, same vectors on any machine); ``time_budget`` [s] additionally stops the expansion
+once spent, on ``clock="wall"`` (``time.perf_counter``, default) or ``"process"`` (this
+process's CPU time, ``time.process_time``, which a loaded machine does not stretch).
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ import numpy as np
 from numba import njit
 
 from .abp import Decision
-from .pomdp import POMDP, PomdpPlanner, as_belief, belief_update
+from .pomdp import POMDP, PomdpPlanner, as_belief, belief_update, clock_named
 
 __all__ = ["AlphaVectors", "point_backup", "expand_beliefs", "PBVI", "PbviPlanner", "lower_bound_vector"]
 
@@ -137,9 +142,10 @@ class PBVI:
     """Anytime PBVI: ``solve(b0)`` then ``policy.action(b)``."""
 
     def __init__(self, p: POMDP, n_points: int = 10, horizon: int = 7, seed: int = 0,
-                 initial: AlphaVectors | None = None, time_budget: float | None = None):
+                 initial: AlphaVectors | None = None, time_budget: float | None = None, clock: str = "wall"):
         if n_points < 1 or horizon < 1:
             raise ValueError(f"PBVI needs n_points >= 1 and horizon >= 1, got {n_points}, {horizon}")
+        self._now = clock_named(clock, "PBVI")
         self.p, self.n_points, self.horizon = p, n_points, horizon
         self.rng = np.random.default_rng(seed)
         self.initial = initial
@@ -157,13 +163,13 @@ class PBVI:
 
     def solve(self, b0: np.ndarray | None = None) -> AlphaVectors:
         b0 = self.p.b0 if b0 is None else as_belief(self.p, b0, "PBVI.solve")
-        start = time.perf_counter()
+        start = self._now()
         B = b0[None, :]
         V = self.initial_vectors()
         while True:
             for _ in range(self.horizon):
                 V = self._merge(point_backup(self.p, B, V, self._cache))
-            out_of_time = self.time_budget is not None and time.perf_counter() - start > self.time_budget
+            out_of_time = self.time_budget is not None and self._now() - start > self.time_budget
             if len(B) >= self.n_points or out_of_time:
                 break
             grown = expand_beliefs(self.p, B, self.rng, self.n_points)

@@ -7,11 +7,26 @@ reward ``R[a, s]`` and the start distribution ``b0``.  Every planner over it has
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["POMDP", "as_belief", "belief_update", "evaluate_policy", "PolicyEvaluation", "PomdpPlanner"]
+__all__ = ["POMDP", "as_belief", "belief_update", "evaluate_policy", "PolicyEvaluation", "PomdpPlanner", "CLOCKS",
+           "clock_named"]
+
+# The solvers' time budgets: "wall" time is what a caller waiting on a decision sees, but a
+# loaded machine stretches it; "process" is this process's CPU time, which a neighbour does
+# not steal (it sums every thread's time, so it may run ahead of the wall clock).
+CLOCKS = {"wall": time.perf_counter, "process": time.process_time}
+
+
+def clock_named(clock: str, where: str):
+    """The timer ``clock`` names (a key of :data:`CLOCKS`); ``where`` names the caller in the error."""
+    try:
+        return CLOCKS[clock]
+    except (KeyError, TypeError):
+        raise ValueError(f"{where}: clock must be one of {sorted(CLOCKS)}, got {clock!r}") from None
 
 
 @dataclass

@@ -141,10 +141,23 @@ def test_arm_swing_with_and_without_compensator(variant, controller):
 
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_torques_never_exceed_table_3_2(variant):
+    """What the plant applies at the wheels (its net actuation) stays within Table 3.2's
+    continuous torque and equals the controller's output, which is the control law's command
+    clipped there; on uBot-6 the LQR's command goes beyond the limit in the 5 degree tilt
+    (on uBot-7, 4.2 N m, it peaks near 3.2 N m), so the saturation is exercised, while the
+    MPC's QP keeps its raw command inside the bound."""
     limit = {"ubot6": 2.4, "ubot7": 4.2}[variant]
     for controller in CONTROLLERS:
         r = run(variant, controller, "tilt")
-        assert np.max(np.abs(r.wheel_torque)) <= limit + 1e-9
+        assert np.max(np.abs(r.wheel_actuation)) <= limit + 1e-9, f"{controller}: the plant applied more"
+        assert np.allclose(r.wheel_actuation, r.wheel_torque, atol=1e-9), f"{controller}: actuation != command"
+        assert np.allclose(r.wheel_torque, np.clip(r.unclipped_torque, -limit, limit), atol=1e-12)
+        if controller == "lqr":
+            if variant == "ubot6":
+                assert r.largest_unclipped_torque > limit, "the tilt never asked for more than the limit"
+                assert np.any(np.abs(r.unclipped_torque) > limit), "no logged sample was saturated"
+        else:
+            assert r.largest_unclipped_torque <= limit + 1e-9
 
 
 def test_mpc_survives_a_push_that_topples_the_lqr():

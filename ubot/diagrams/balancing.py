@@ -153,11 +153,16 @@ def AddBalanceSensing(builder, station, name: str, initial_context, compensator:
     return estimator, comp, initial_joints
 
 
+def actuators_of(plant, model) -> list[str]:
+    """The joint names of ``model``'s actuators, in the order of its actuation vectors."""
+    return [plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices(model.instance)]
+
+
 def ConnectWheelTorques(builder, station, name: str, wheel_torque_port) -> None:
     """Route a ``[tau_left, tau_right]`` output into robot ``name``'s actuation input (the
     other actuators' feed-forward stays zero)."""
     plant, model = station.plant, station.models[name]
-    actuators = [plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices(model.instance)]
+    actuators = actuators_of(plant, model)
     S = np.zeros((len(actuators), 2))
     S[actuators.index("left_wheel"), 0] = 1.0
     S[actuators.index("right_wheel"), 1] = 1.0
@@ -228,6 +233,8 @@ def MakeBalancingDiagram(scenario: BalanceScenario, meshcat=None) -> BalancingDi
     loggers = {
         "planar_state": LogVectorOutput(estimator.GetOutputPort("planar_state"), builder, dt),
         "wheel_torque": LogVectorOutput(controller.GetOutputPort("wheel_torque"), builder, dt),
+        "unclipped_torque": LogVectorOutput(controller.GetOutputPort("unclipped_torque"), builder, dt),
+        "net_actuation": LogVectorOutput(sd.GetOutputPort("ubot.net_actuation"), builder, dt),
         "pitch_setpoint": LogVectorOutput(compensator.GetOutputPort("pitch_setpoint"), builder, dt),
         "state": LogVectorOutput(sd.GetOutputPort("ubot.state"), builder, dt),
     }
@@ -241,7 +248,10 @@ class BalanceResult:
     scenario: BalanceScenario
     t: np.ndarray
     planar_state: np.ndarray  # 6 x T
-    wheel_torque: np.ndarray  # 2 x T
+    wheel_torque: np.ndarray  # 2 x T, the controller's saturated output
+    unclipped_torque: np.ndarray  # 2 x T, the control law's command before saturation
+    wheel_actuation: np.ndarray  # 2 x T, the torques the plant applied at the wheels (its net actuation)
+    largest_unclipped_torque: float  # max |command| over every controller update, not only the logged ones
     pitch_setpoint: np.ndarray  # T
     base_xy: np.ndarray  # 2 x T, world
     robot_state: np.ndarray  # the robot's [q; v] (instance order) x T
@@ -282,7 +292,8 @@ class BalanceResult:
     def summary(self) -> dict:
         return {"fell": self.fell, "max_abs_pitch_error_deg": float(np.degrees(np.max(np.abs(self.pitch_error)))),
                 "drift_m": self.drift, "settle_time_s": self.settle_time(),
-                "max_abs_torque_Nm": float(np.max(np.abs(self.wheel_torque))),
+                "max_abs_torque_Nm": float(np.max(np.abs(self.wheel_actuation))),
+                "largest_unclipped_torque_Nm": self.largest_unclipped_torque,
                 "real_time_factor": self.real_time_factor}
 
 
@@ -326,7 +337,11 @@ def simulate_balance(scenario: BalanceScenario, meshcat=None, record: bool = Fal
     for k in range(states.shape[1]):
         plant.SetPositionsAndVelocities(scratch, model.instance, states[:, k])
         xy[:, k] = plant.EvalBodyPoseInWorld(scratch, model.base).translation()[:2]
-    n = min(len(ts), states.shape[1], logs["wheel_torque"].data().shape[1], logs["pitch_setpoint"].data().shape[1])
+    n = min(len(ts), states.shape[1], *(lg.data().shape[1] for lg in logs.values()))
     stats = getattr(bd.controller, "stats", lambda: {})()
+    wheels = [actuators_of(plant, model).index(j) for j in ("left_wheel", "right_wheel")]
+    largest = float(bd.controller.GetOutputPort("largest_unclipped_torque").Eval(
+        bd.controller.GetMyContextFromRoot(context))[0])
     return BalanceResult(scenario, ts[:n], logs["planar_state"].data()[:, :n], logs["wheel_torque"].data()[:, :n],
+                         logs["unclipped_torque"].data()[:, :n], logs["net_actuation"].data()[wheels, :n], largest,
                          logs["pitch_setpoint"].data()[0, :n], xy[:, :n], states[:, :n], wall, fell, stats)

@@ -22,7 +22,7 @@ class PushTrial:
     force: float
     survived: bool
     max_pitch_error_deg: float
-    max_raw_torque: float | None
+    max_raw_torque: float  # [N m] the largest |torque| the control law asked for, before saturation
 
 
 def survives_push(base: BalanceScenario, force: float, t_push: float = 0.5, duration: float = 0.1,
@@ -32,7 +32,7 @@ def survives_push(base: BalanceScenario, force: float, t_push: float = 0.5, dura
     err = np.abs(r.pitch_error)
     late = err[r.t >= scenario.duration - 0.3]
     ok = (not r.fell) and len(late) > 0 and float(np.max(late)) < math.radians(5.0)
-    return PushTrial(force, ok, float(np.degrees(np.max(err))), r.controller_stats.get("max_raw_torque_Nm"))
+    return PushTrial(force, ok, float(np.degrees(np.max(err))), r.largest_unclipped_torque)
 
 
 def largest_push(base: BalanceScenario, lo: float = 0.0, hi: float = 400.0, tol: float = 2.0,

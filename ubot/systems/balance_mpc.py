@@ -47,7 +47,6 @@ class MpcBalancer(BalanceController):
         self._mpc: CondensedLinearMpc | None = None
         self.models = ParamsCache(self._discrete_model)
         self.solve_times: list[float] = []
-        self.max_raw_torque = 0.0
         self.failures = 0
 
     def _discrete_model(self, p: PlanarParams):
@@ -79,12 +78,10 @@ class MpcBalancer(BalanceController):
         self.solve_times.append(solution.solve_time)
         if not solution.success:
             self.failures += 1
-        u0 = solution.u[0]
-        self.max_raw_torque = max(self.max_raw_torque, float(np.max(np.abs(u0))))
-        return u0
+        return solution.u[0]  # its largest |value| is kept in the context (``largest_unclipped_torque``)
 
     def stats(self) -> dict:
         t = np.array(self.solve_times) if self.solve_times else np.zeros(1)
         return {"solves": len(self.solve_times), "solve_median_s": float(np.median(t)),
-                "solve_p99_s": float(np.percentile(t, 99)), "max_raw_torque_Nm": self.max_raw_torque,
+                "solve_p99_s": float(np.percentile(t, 99)),
                 "failures": self.failures, "redesigns": self.models.redesigns}

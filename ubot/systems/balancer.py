@@ -8,7 +8,10 @@ Both the LQR (:class:`LqrBalancer`, Sec. 3.2.4: "an LQR ... controls the balanci
   ``command`` ``[v, omega]`` (forward speed m/s, yaw rate rad/s), ``planar_params`` and
   ``pitch_setpoint`` (from :class:`~ubot.systems.com_compensator.ComCompensator`),
 * output ``wheel_torque`` ``[tau_left, tau_right]``, saturated at the continuous wheel
-  torque of Table 3.2.
+  torque of Table 3.2,
+* output ``unclipped_torque``: the control law's command before that saturation, and
+  ``largest_unclipped_torque`` (1): the largest ``|command|`` since the start, both kept in
+  the context's discrete state (so a test can see whether the saturation ever acted).
 
 Commands are clamped to uBot-6's limits, 1.2 m/s and 4.1 rad/s (Sec. 3.3.1), and
 rate-limited (``accel`` m/s^2, ``yaw_accel`` rad/s^2) so that a step in speed does not
@@ -94,11 +97,14 @@ class BalanceController(LeafSystem):
         self._command = self.DeclareVectorInputPort("command", 2)
         self._params = self.DeclareVectorInputPort("planar_params", len(PlanarParams.__dataclass_fields__))
         self._setpoint = self.DeclareVectorInputPort("pitch_setpoint", 2)
-        # discrete state: [tau_l, tau_r, x_ref, psi_ref, initialised, v_shaped, omega_shaped]
-        self._memory = self.DeclareDiscreteState(7)
+        # discrete state: [tau_l, tau_r, x_ref, psi_ref, initialised, v_shaped, omega_shaped,
+        #                  u_l, u_r (unclipped), max |u| so far]
+        self._memory = self.DeclareDiscreteState(10)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
-        self.DeclareVectorOutputPort("wheel_torque", 2, self._output,
-                                     prerequisites_of_calc={self.xd_ticket()})  # no feedthrough
+        held = {self.xd_ticket()}  # no feedthrough
+        self.DeclareVectorOutputPort("wheel_torque", 2, self._output, prerequisites_of_calc=held)
+        self.DeclareVectorOutputPort("unclipped_torque", 2, self._output_unclipped, prerequisites_of_calc=held)
+        self.DeclareVectorOutputPort("largest_unclipped_torque", 1, self._output_largest, prerequisites_of_calc=held)
 
     def _update(self, context, discrete_state) -> None:
         s = self._state.Eval(context)
@@ -115,8 +121,10 @@ class BalanceController(LeafSystem):
         mem[2] = float(np.clip(mem[2] + v * self.period, s[0] - lag_x, s[0] + lag_x))
         mem[3] = float(np.clip(mem[3] + w * self.period, s[2] - lag_psi, s[2] + lag_psi))
         ref = np.array([mem[2], theta_sp, mem[3], v, theta_rate, w])
-        u = self.control(s, ref, self._params.Eval(context), v, w)
+        u = np.asarray(self.control(s, ref, self._params.Eval(context), v, w), dtype=float)
         mem[:2] = np.clip(u, -self.tau_max, self.tau_max)
+        mem[7:9] = u
+        mem[9] = max(mem[9], float(np.max(np.abs(u))))
         discrete_state.get_mutable_vector(self._memory).SetFromVector(mem)
 
     def control(self, s, ref, params_vector, v, w) -> np.ndarray:  # pragma: no cover - abstract
@@ -124,6 +132,12 @@ class BalanceController(LeafSystem):
 
     def _output(self, context, output: BasicVector) -> None:
         output.SetFromVector(context.get_discrete_state(self._memory).get_value()[:2])
+
+    def _output_unclipped(self, context, output: BasicVector) -> None:
+        output.SetFromVector(context.get_discrete_state(self._memory).get_value()[7:9])
+
+    def _output_largest(self, context, output: BasicVector) -> None:
+        output.SetFromVector(context.get_discrete_state(self._memory).get_value()[9:10])
 
 
 class LqrBalancer(BalanceController):

@@ -70,15 +70,32 @@ def test_orbit_outcome_distribution():
 
 
 def test_generic_compile_equals_direct_arcube_compile():
+    """The generic ATG compiler and the direct ARcube one build the same model: the same
+    nodes per object (up to the objects' order), and for every action and observation the
+    same process update, likelihood and Bayes update of a random belief."""
     cubes = make_model_set(4, 3, seed=3)
     direct = compile_arcube_set(cubes)
     generic = compile_atgs([arcube_atg(c) for c in cubes])
-    b = np.random.default_rng(0).random(direct.n)
-    b /= b.sum()
-    for name in ("o_0", "o_5"):
+    assert direct.n == generic.n and sorted(direct.objects) == sorted(generic.objects)
+    assert sorted(direct.actions) == sorted(generic.actions)
+    assert sorted(map(str, direct.aspect_keys)) == sorted(map(str, generic.aspect_keys))
+    perm = np.empty(direct.n, dtype=int)  # perm[generic index] = direct index
+    for name in direct.objects:
         sd, sg = direct.nodes_of(name), generic.nodes_of(name)
         assert [direct.aspect_keys[k] for k in direct.aspect_of_node[sd]] == \
                [generic.aspect_keys[k] for k in generic.aspect_of_node[sg]]
+        perm[sg] = np.arange(sd.start, sd.stop)
+    b = np.random.default_rng(0).random(direct.n)
+    b /= b.sum()
+    bg = b[perm]
+    for action in direct.actions:
+        ad, ag = direct.actions.index(action), generic.actions.index(action)
+        assert np.allclose(direct.predict(b, ad)[perm], generic.predict(bg, ag), atol=1e-14), action
+        assert np.allclose(direct.cost_of[ad][perm], generic.cost_of[ag]), action
+        for key in ("2:0-3", "3:0-4-2"):
+            zd, zg = direct.aspect_index(key), generic.aspect_index(key)
+            assert np.array_equal(direct.likelihood(zd)[perm], generic.likelihood(zg))
+            assert np.allclose(bayes_update(direct, b, ad, zd)[perm], bayes_update(generic, bg, ag, zg), atol=1e-14)
     assert len(direct.classes) == len({c.mass_face for c in cubes})
     # no |X| x |X| dense matrix: blocks are 48 x 48 per action and class
     assert all(c.blocks.shape == (len(ACTIONS), 48, 48) for c in direct.classes)

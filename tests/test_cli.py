@@ -31,14 +31,40 @@ def test_export_to_a_directory_fails_cleanly(tmp_path, capsys):
     assert list(tmp_path.iterdir()) == [], "nothing half-written left behind"
 
 
+def _meshcat_commands(html: str) -> list[dict]:
+    """The MeshCat commands a static page replays (base64 msgpack in ``fetch("data:...")`` calls)."""
+    import base64
+    import re
+
+    import msgpack
+
+    return [msgpack.unpackb(base64.b64decode(m))
+            for m in re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)]
+
+
 def test_view_html_writes_a_standalone_page(tmp_path):
+    """The page replays the robot's scene: every body of uBot-6 is in it, placed where the
+    plant puts it in the prone posture."""
+    from ubot.plant.build import make_plant
+    from ubot.plant.postures import apply_posture, posture
+
     out = tmp_path / "prone.html"
     assert main(["view", "--variant", "ubot6", "--posture", "prone", "--html", str(out)]) == 0
     html = out.read_text()
     assert html.lstrip().startswith("<!DOCTYPE html>") and "Drake MeshCat" in html
-    # the page embeds the robot's scene: much more than an empty MeshCat page
-    empty = start_meshcat().StaticHtml()
-    assert len(html) > len(empty) + 20_000
+    placed = {c["path"]: np.reshape(c["matrix"], (4, 4)).T for c in _meshcat_commands(html)
+              if c["type"] == "set_transform" and c["path"].startswith("/drake/ubot/ubot6/")}
+    plant, _, model = make_plant("ubot6")
+    ctx = plant.CreateDefaultContext()
+    apply_posture(model, ctx, posture(model, "prone"))
+    bodies = [plant.get_body(i) for i in plant.GetBodyIndices(model.instance)]
+    shown = [b for b in bodies if f"/drake/ubot/ubot6/{b.name()}" in placed]
+    assert {"base", "trunk", "head", "left_wheel_link", "right_forearm"} <= {b.name() for b in shown}
+    for body in shown:
+        X = plant.EvalBodyPoseInWorld(ctx, body).GetAsMatrix4()
+        assert np.allclose(placed[f"/drake/ubot/ubot6/{body.name()}"], X, atol=1e-6), body.name()
+    base_z = placed["/drake/ubot/ubot6/base"][2, 3]
+    assert base_z == pytest.approx(posture(model, "prone").base_height, abs=1e-6)
 
 
 def test_bench_plant_json_has_documented_keys(tmp_path, capsys):
@@ -64,14 +90,6 @@ def test_bench_pomdp_json_has_documented_keys(tmp_path, capsys):
     assert "ARcube ORIENT" in capsys.readouterr().out
 
 
-def test_bench_help_documents_json_keys(capsys):
-    with pytest.raises(SystemExit):
-        build_parser().parse_args(["bench", "plant", "--help"])
-    text = capsys.readouterr().out
-    for key in bench_plant.KEYS:
-        assert key in text
-
-
 def test_bad_duration_is_an_error(capsys):
     assert main(["bench", "plant", "--duration", "-1"]) == 2
     assert "--duration" in capsys.readouterr().err
@@ -89,8 +107,16 @@ def test_demo_scoots_under_the_table_and_writes_its_pages(tmp_path, capsys):
     assert "scoot under the table" in out and "Table 6.1: 19.00 s" in out
 
 
-@pytest.mark.parametrize("name", ["postures", "balance", "navigation"])
+def _bench_names():
+    from ubot.bench import BENCHMARKS
+
+    return list(BENCHMARKS)
+
+
+@pytest.mark.parametrize("name", _bench_names())
 def test_every_bench_help_documents_its_json_keys(name, capsys):
+    """``ubot bench NAME --help`` lists exactly the keys ``--json`` writes, each with its own
+    description (a key added, dropped or renamed without its line would fail)."""
     import importlib
 
     from ubot.bench import BENCHMARKS
@@ -98,8 +124,13 @@ def test_every_bench_help_documents_its_json_keys(name, capsys):
     with pytest.raises(SystemExit):
         build_parser().parse_args(["bench", name, "--help"])
     text = capsys.readouterr().out
-    for key in importlib.import_module(BENCHMARKS[name]).KEYS:
-        assert key in text
+    assert "JSON keys (--json FILE):" in text
+    rows = {}
+    for line in text.split("JSON keys (--json FILE):", 1)[1].splitlines():
+        if line.strip():
+            key, description = line.strip().split(None, 1)
+            rows[key] = description
+    assert rows == importlib.import_module(BENCHMARKS[name]).KEYS
 
 
 def test_demo_rejects_a_nonsense_table_height(capsys):

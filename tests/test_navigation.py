@@ -8,7 +8,7 @@ import pytest
 
 from ubot.navigation.astar import plan_lattice
 from ubot.navigation.heuristic import heuristic_table
-from ubot.navigation.lattice import (BALANCING, PRONE, Primitive, PrimitiveError, PrimitiveSet, make_primitives,
+from ubot.navigation.lattice import (BALANCING, N_HEADINGS, PRONE, Primitive, PrimitiveError, PrimitiveSet, make_primitives,
                                      validate_primitives)
 from ubot.navigation.scenarios import GOAL, START, scenario
 from ubot.navigation.world import World, WorldFileError, load_world, save_world
@@ -136,8 +136,26 @@ def test_hierarchical_astar_on_the_scenarios():
         assert ("boundary" in kinds) == (name != "S1"), "borders between posture sets only in S2 and S3"
         assert "corner" in kinds or name != "S1", "the bends' convex corners"
         # the refined path is feasible: consecutive states of one posture are lattice moves
+        # whose swept cells are free, and a change of posture happens in place
         occ = {0: w.obstacles("balancing"), 1: w.obstacles("prone")}
-        assert all(not occ[p][y, x] for p, x, y, _ in plan.states)
+        moves = {}
+        for m in PRIMS.primitives:
+            moves.setdefault((m.posture, m.start_heading, m.dx, m.dy, m.dheading), []).append(m)
+        assert plan.states[0][1:3] == w.cell(*START[:2])
+        gx, gy = w.cell(*GOAL)
+        assert max(abs(plan.states[-1][1] - gx), abs(plan.states[-1][2] - gy)) <= 1, (name, plan.states[-1])
+        changes = 0
+        for (p, x, y, h), (p2, x2, y2, h2) in zip(plan.states, plan.states[1:]):
+            if p2 != p or (x2, y2, h2) == (x, y, h):  # a posture change, or the next stretch's start
+                assert (x2, y2) == (x, y), (name, "a stretch starts away from where the last one ended")
+                assert not occ[0][y, x] and not occ[1][y, x], (name, "a transition on an occupied cell")
+                changes += p2 != p
+                continue
+            dh = (h2 - h) % N_HEADINGS
+            options = moves.get((p, h, x2 - x, y2 - y, dh), []) + moves.get((p, h, x2 - x, y2 - y, dh - N_HEADINGS), [])
+            free = [m for m in options if not any(occ[p][y + cy, x + cx] for cx, cy in m.cells)]
+            assert free, (name, "no free lattice move from", (p, x, y, h), "to", (p2, x2, y2, h2))
+        assert changes == transitions, (name, changes)
 
 
 def test_environment_atgs_with_a_door():
@@ -153,9 +171,18 @@ def test_environment_atgs_with_a_door():
     keys = lambda g: {d["aspect"]["key"] for _, d in g.nodes(data=True)}  # noqa: E731
     differ = keys(open_g) ^ keys(closed_g)
     assert differ and all("door_view" in k or k.startswith("door/") for k in differ)
+    # a closed door removes exactly the drives through it, both ways and in both postures
+    edges = lambda g: {(u, v, d["action"]) for u, v, d in g.edges(data=True)}  # noqa: E731
+    assert edges(open_g) - edges(closed_g) == {(("door", p), ("B", p), "goto:B") for p in ("balancing", "prone")} | \
+        {(("B", p), ("door", p), "goto:door") for p in ("balancing", "prone")}
+    assert edges(closed_g) <= edges(open_g)
     model, task, prior = compile_environment(topo, "B")
     b = start_belief(model, prior, "A")
-    assert task.cell_belief(b)[1] == 0 and abs(b.sum() - 1) < 1e-12
+    at_a = [model.node_index(o, ("A", "balancing")) for o in range(model.n_objects)]
+    assert np.allclose(b[at_a], [prior[name] for name in model.objects]) and b[at_a].sum() == pytest.approx(1.0)
+    assert task.cell_belief(b)[1] == 0, "the robot starts away from the goal"
+    goal = start_belief(model, prior, "B")
+    assert task.cell_belief(goal)[1] == pytest.approx(1.0), "balancing at B is the goal in either ATG"
 
 
 def test_atg_level_hastar_and_the_door_episode():

@@ -138,10 +138,25 @@ def test_pbvi_reaches_the_tiger_optimum(tiger):
 
 
 def test_belief_expansion_keeps_farthest_new_points(tiger):
+    """Sec. 4.4.2 on Tiger: from b0 the candidates are a listen posterior (L1 distance 0.7)
+    and the opened doors' reset to b0 (distance 0), so the farthest, a listen posterior, is
+    added; later rounds keep the old points and add only one-step posteriors of them, none
+    already in the set."""
+    from ubot.belief.pomdp import belief_update
+
     B = expand_beliefs(tiger, tiger.b0[None, :], np.random.default_rng(0))
-    assert len(B) == 2 and np.abs(B[1] - B[0]).sum() > 0.1
-    B2 = expand_beliefs(tiger, B, np.random.default_rng(1))
-    assert 2 <= len(B2) <= 4
+    assert len(B) == 2 and np.allclose(B[0], tiger.b0)
+    assert np.allclose(sorted(B[1]), [0.15, 0.85]), f"added {B[1]}, not a listen posterior"
+    for seed in range(1, 4):
+        B2 = expand_beliefs(tiger, B, np.random.default_rng(seed))
+        assert np.allclose(B2[:len(B)], B) and len(B) <= len(B2) <= 2 * len(B)
+        posteriors = [belief_update(tiger, b, a, z)[0] for b in B for a in range(3) for z in range(2)]
+        for new in B2[len(B):]:
+            assert min(np.abs(new - q).sum() for q in posteriors) < 1e-12, f"{new} is no posterior of B"
+        gaps = np.abs(B2[:, None, :] - B2[None, :, :]).sum(axis=2) + np.eye(len(B2))
+        assert gaps.min() > 1e-9, "a point was added twice"
+        B = B2
+    assert len(B) > 2
 
 
 def test_hsvi_brackets_the_optimum_and_honours_its_budget(tiger):

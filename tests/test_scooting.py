@@ -52,8 +52,27 @@ def test_no_slip_wheel_speeds_and_power_models():
     assert (wl + wr) / 2 * 0.115 == pytest.approx(0.625)
     with pytest.raises(ValueError, match="exceeds 1.8"):
         wheel_speeds(MAX_SCOOT_SPEED + 0.1, 2.0, 0.155, 0.115)
-    assert balancing_power(0.0) == pytest.approx(2.6)  # Sec. 3.3.4.1
-    assert scooting_power(0.0, 0.24) == pytest.approx(80.0) and scooting_power(0.0, 0.46) == pytest.approx(16.0)
+
+
+
+def test_power_models_follow_fig_3_20():
+    """The power models are fits to Sec. 3.3.4's figures, not measurements; what they must do:
+    pass through the anchors the text gives (2.6 W standing; arms 80 W almost prone, 16 W
+    tallest; wheels 0-24 W), rise with speed and stop rising at the speed limits, fall
+    with body height, and, as Fig. 3.20 shows, cost more scooting than balancing at any
+    shared speed (the arms' 16-80 W on top of similar wheel power)."""
+    speeds = np.linspace(0.0, 1.2, 13)
+    bal = np.array([balancing_power(v) for v in speeds])
+    assert bal[0] == pytest.approx(2.6) and np.all(np.diff(bal) > 0)
+    assert balancing_power(-0.6) == balancing_power(0.6) and balancing_power(2.0) == balancing_power(1.2)
+    heights = np.linspace(0.24, 0.46, 12)
+    arms = np.array([scooting_power(0.0, H) for H in heights])
+    assert arms[0] == pytest.approx(80.0) and arms[-1] == pytest.approx(16.0) and np.all(np.diff(arms) < 0)
+    assert scooting_power(0.0, 0.1) == arms[0] and scooting_power(0.0, 0.6) == arms[-1], "clamped to 0.24-0.46 m"
+    wheels = [scooting_power(v, 0.30) - scooting_power(0.0, 0.30) for v in (0.0, 0.9, MAX_SCOOT_SPEED, 3.0)]
+    assert wheels == pytest.approx([0.0, 12.0, 24.0, 24.0])
+    for H in heights:
+        assert all(scooting_power(v, H) > balancing_power(v) for v in speeds), f"H = {H:.2f} m"
 
 
 # ------------------------------------------------------------------ full contact simulation

@@ -6,13 +6,41 @@ import math
 import pytest
 
 from ubot.plant.specs import (TABLE_3_1, BodySpec, JointSpec, RobotSpec, SpecError, get_spec)
+from ubot.shared_data import shared_dir
 
 
-def test_table_3_1_values_as_printed():
-    # Table 3.1, uBot-6 and uBot-7 columns.
-    assert TABLE_3_1["ubot6"].height == 0.88 and TABLE_3_1["ubot7"].height == 0.95
-    assert TABLE_3_1["ubot6"].mass == 24.8 and TABLE_3_1["ubot7"].mass == 27.0
-    assert TABLE_3_1["ubot6"].arm_length == 0.70 and TABLE_3_1["ubot7"].arm_length == 0.74
+ROWS_3_1 = {"Body height (to top of head)": "height", "Body width": "width", "Body depth": "depth",
+            "Body mass": "mass", "Arm length (shoulder to hand)": "arm_length",
+            "Base wheel diameter": "base_wheel_diameter", "Elbow wheel diameter": "elbow_wheel_diameter"}
+
+
+def _thesis_table_3_1() -> dict:
+    """Table 3.1 as the thesis text prints it: {row label: [uBot-5, uBot-6, uBot-7] cells}."""
+    text = shared_dir("seed", "ruiken2017.txt").read_text(encoding="utf-8").splitlines()
+    start = next(i for i, line in enumerate(text) if line.startswith("Table 3.1."))
+    rows = {}
+    for line in text[start + 1:start + 12]:
+        cells = [c.strip() for c in line.split("\t")]
+        if len(cells) == 4 and cells[0] in ROWS_3_1:
+            rows[cells[0]] = cells[1:]
+    return rows
+
+
+def _si(cell: str) -> float:
+    value, unit = cell.split()
+    return float(value) * {"cm": 0.01, "kg": 1.0}[unit]
+
+
+def test_table_3_1_matches_the_thesis_text():
+    """Every field of TABLE_3_1 against Table 3.1 read from the thesis text (a transcription
+    check that a typo in either would fail)."""
+    rows = _thesis_table_3_1()
+    assert set(rows) == set(ROWS_3_1), f"rows found in the thesis text: {sorted(rows)}"
+    for label, field in ROWS_3_1.items():
+        for column, variant in ((1, "ubot6"), (2, "ubot7")):
+            printed = _si(rows[label][column])
+            assert getattr(TABLE_3_1[variant], field) == pytest.approx(printed, abs=1e-9), (variant, field, printed)
+    assert rows["Elbow wheel diameter"][0] == "\u2014", "uBot-5 has no elbow wheels"
 
 
 def test_table_3_2_rows_per_variant():

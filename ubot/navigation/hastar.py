@@ -152,7 +152,7 @@ class HierarchicalPlan:
     cost: float  # refined path cost [s]
     abstract_cost: float
     abstract_path: list  # [(subgoal index, posture)]
-    states: list  # refined lattice states
+    states: list  # refined lattice states (p, x, y, h); a postural transition is two states on one cell
     transitions: int
     abstract_expansions: int
     low_level_expansions: int
@@ -337,7 +337,8 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
         b = sgs[stretch[-1][0]]
         if k > 0:
             total += TRANSITION_COST[(1 - p, p)]
-        if len(stretch) == 1:
+        if len(stretch) == 1:  # a transition in place (e.g. back to balancing at the goal): one state
+            states.append((p, *here))
             continue
         pts = np.array([(sgs[i].x, sgs[i].y) for i, _ in stretch])
         margin = 25

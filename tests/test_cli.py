@@ -145,3 +145,26 @@ def test_simulate_postures_runs_a_transition_and_routes_through_table_3_3(capsys
     # a posture without a controller on the way is refused, naming it
     assert main(["simulate", "postures", "--through", "prone", "three_point_hand_left"]) == 2
     assert "three_point_hand_left" in capsys.readouterr().err
+
+
+def test_simulate_balance_holds_speed_and_turn_each_until_its_own_change(monkeypatch, capsys):
+    """``--speed`` and ``--turn`` are two signals: a turn started at 2 s goes on through the
+    speed change at 3 s, whatever order the options come in."""
+    from ubot.diagrams import balancing
+    from ubot.diagrams.balancing import command_rows
+
+    expected = [(0.0, 0.0, 0.0), (1.0, 0.5, 0.0), (2.0, 0.5, 0.6), (3.0, 0.0, 0.6), (4.0, 0.0, 0.0)]
+    assert command_rows([(3.0, 0.0), (1.0, 0.5)], [(4.0, 0.0), (2.0, 0.6)]) == expected
+    assert command_rows() == [(0.0, 0.0, 0.0)]
+    assert command_rows([(0.0, 0.2), (0.0, 0.3)], []) == [(0.0, 0.3, 0.0)], "the later of two entries at one time"
+    seen = []
+
+    def fake(scenario, meshcat=None, record=False):  # capture what the CLI asks for, skip the physics
+        seen.append(scenario)
+        raise SystemExit(0)
+
+    monkeypatch.setattr(balancing, "simulate_balance", fake)
+    with pytest.raises(SystemExit):
+        main(["simulate", "balance", "--duration", "5", "--speed", "0.5@1", "--turn", "0.6@2", "--speed", "0@3",
+              "--turn", "0@4"])
+    assert seen and seen[0].commands == expected

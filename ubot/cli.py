@@ -95,15 +95,10 @@ def parse_at(text: str) -> tuple[float, float]:
 def cmd_simulate_balance(args) -> int:
     import math
 
-    from .diagrams.balancing import BalanceScenario, simulate_balance
+    from .diagrams.balancing import BalanceScenario, command_rows, simulate_balance
     from .diagrams.visualize import start_meshcat, write_static_html
 
-    commands = {0.0: [0.0, 0.0]}
-    for t, v in args.speed or []:
-        commands.setdefault(t, list(commands[max(k for k in commands if k <= t)]))[0] = v
-    for t, w in args.turn or []:
-        commands.setdefault(t, list(commands[max(k for k in commands if k <= t)]))[1] = w
-    rows = [(t, *commands[t]) for t in sorted(commands)]
+    rows = command_rows(args.speed or [], args.turn or [])  # each of --speed, --turn held until its own next change
     scenario = BalanceScenario(args.variant, args.controller, duration=args.duration, commands=rows,
                                pushes=list(args.push or []), initial_tilt_deg=args.tilt,
                                arm_motion=[(0.5, 0.35), (1.5, math.pi / 2)] if args.arms else None,

@@ -34,12 +34,28 @@ from ..systems.com_compensator import ComCompensator
 from ..systems.estimation import BalanceEstimator
 from .station import MakeUbotStation, RobotConfig, StationConfig, pd_targets
 
-__all__ = ["BalanceScenario", "BalancingDiagram", "BalanceResult", "MakeBalancingDiagram", "AddBalanceSensing",
+__all__ = ["command_rows", "BalanceScenario", "BalancingDiagram", "BalanceResult", "MakeBalancingDiagram", "AddBalanceSensing",
            "ConnectWheelTorques",
            "simulate_balance", "PushSource", "FALL_PITCH"]
 
 #: A pitch error beyond this [rad] from the set-point counts as a fall.
 FALL_PITCH = 0.7
+
+
+def command_rows(speeds=(), turns=()) -> list[tuple[float, float, float]]:
+    """Merge two piecewise-constant signals into :attr:`BalanceScenario.commands` rows:
+    ``speeds`` (t, v [m/s]) and ``turns`` (t, omega [rad/s]), each held from its t until its
+    own next change (0 before the first), in any order; a later entry at the same t wins.
+    Rows ``(t, v, omega)`` at every time either changes, from t = 0."""
+    def value_at(events, t):
+        held = 0.0
+        for te, x in sorted(events, key=lambda e: e[0]):  # stable: same-t entries keep their order
+            if te <= t:
+                held = x
+        return held
+
+    times = sorted({0.0} | {float(t) for t, _ in speeds} | {float(t) for t, _ in turns})
+    return [(t, value_at(speeds, t), value_at(turns, t)) for t in times]
 
 
 @dataclass

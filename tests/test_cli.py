@@ -86,7 +86,10 @@ def test_bench_pomdp_json_has_documented_keys(tmp_path, capsys):
     figures = json.loads(out.read_text())
     assert set(figures) == set(bench_pomdp.KEYS)
     assert all(np.isfinite(v) for v in figures.values())
-    assert figures["tiger_hsvi_lower"] <= figures["tiger_optimum"] + 1e-3 <= figures["tiger_hsvi_upper"] + 2e-3
+    # the optimum is computed by the bench (not quoted): the literature's value, inside HSVI's bracket
+    assert figures["tiger_optimum"] == pytest.approx(19.3714, abs=1e-4) and figures["tiger_optimum_gap"] <= 1e-5
+    assert figures["tiger_hsvi_lower"] <= figures["tiger_optimum"] + 1e-5 <= figures["tiger_hsvi_upper"] + 2e-5
+    assert figures["door_optimal_cost_s"] > 0 and {figures["door_pbvi_right"], figures["door_hsvi_right"]} <= {0.0, 1.0}
     assert "ARcube ORIENT" in capsys.readouterr().out
 
 

@@ -215,3 +215,28 @@ def test_forward_reach_length_is_the_dubins_turn_then_straight_length():
     assert forward_reach_length(-1.0, 3 * R, R) > math.pi / 2 * R
     # mirror symmetry left/right
     assert forward_reach_length(1.0, 2.0, R) == pytest.approx(forward_reach_length(1.0, -2.0, R))
+
+
+def test_exact_expectimax_proves_the_door_maps_first_action():
+    """The benchmarks' reference first action, computed: at p_open = 0.5 go and look (the
+    cost is the drive to the door's view plus the average of each world's shortest path
+    from there); when the door is rarely open, the hallway route without looking wins."""
+    from ubot.navigation.env_atg import (compile_environment, cost_to_goal, exact_expectimax, s3_door_map,
+                                         start_belief)
+
+    model, task, prior = compile_environment(s3_door_map(0.5), "B")
+    b = start_belief(model, prior, "A")
+    e = exact_expectimax(model, task, b)
+    assert e.action == "goto:A_north" and e.margin > 1.0
+    h = cost_to_goal(model, task.cell_of_node == task.goal_cell)
+    is_open = [name.endswith("_open") for name in model.objects]
+    view = {is_open[o]: model.node_index(o, ("door_view", "balancing")) for o in range(model.n_objects)}
+    start = {is_open[o]: model.node_index(o, ("A", "balancing")) for o in range(model.n_objects)}
+    drive = h[start[True]] - h[view[True]]  # the open world's shortest path runs through the door's view
+    assert e.cost == pytest.approx(drive + 0.5 * h[view[True]] + 0.5 * h[view[False]], rel=1e-9)
+    rare = compile_environment(s3_door_map(0.05), "B")
+    e_rare = exact_expectimax(rare[0], rare[1], start_belief(rare[0], rare[2], "A"))
+    assert e_rare.action != "goto:A_north"
+    closed = next(o for o, name in enumerate(rare[0].objects) if name.endswith("closed"))
+    h_rare = cost_to_goal(rare[0], rare[1].cell_of_node == rare[1].goal_cell)
+    assert e_rare.cost <= h_rare[rare[0].node_index(closed, ("A", "balancing"))] + 1e-9, "no worse than the sure route"

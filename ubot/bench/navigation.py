@@ -5,9 +5,10 @@ For each scenario: A*'s search time, expansions, path cost and transitions again
 Table 6.2 (0.21 s / 7,327; 0.51 s / 22,850; 192.73 s / 4,798,315), and HA*'s time,
 abstract expansions, local searches and path cost against Table 6.3 (1.82 s / 28,
 6.54 s / 73, 13.01 s / 144) and against the optimal A* cost.  Then the door map (13
-places, 2 ATGs): HA* on the ATG, the ABP-style expectimax, PBVI and HSVI -- their first
-action and decision time.  Goals: A* >= 250,000 expansions/s; HA* on S3 >= 10x faster
-than A* within 15% of the optimal cost; ATG-level HA* < 10 ms; ABP < 100 ms per decision.
+places, 2 ATGs): a flat A* on each ATG, the ABP-style expectimax, PBVI and HSVI -- their
+first action, against the optimal one an exhaustive expectimax computes, and decision time.
+Goals: A* >= 250,000 expansions/s; HA* on S3 >= 10x faster than A* within 15% of the optimal
+cost; A* on an ATG < 10 ms; ABP < 100 ms per decision.
 """
 
 from __future__ import annotations
@@ -36,15 +37,15 @@ for _s in ("S1", "S2", "S3"):
                    ("hastar_speedup", "A* time / HA* time (goal on S3 >= 10)")):
         KEYS[f"{_s}_{_k}"] = f"{_s}: {_d}"
 KEYS.update({
-    "atg_hastar_ms": "door map: HA* on the ATG, per plan [ms] (goal < 10)",
+    "atg_astar_ms": "door map: A* on one ATG (flat, its edges), per plan [ms] (goal < 10)",
     "atg_abp_ms": "door map: expectimax (ABP) decision time at the start [ms] (goal < 100)",
-    "atg_abp_first_is_look": "1 if the ABP's first action heads to look at the door",
+    "atg_abp_first_is_look": "1 if the ABP's first action is the optimal one (exhaustive expectimax: look at the door)",
     "atg_abp_reaches_goal_open": "1 if the door episode reaches the goal with the door open",
     "atg_abp_reaches_goal_closed": "1 if the door episode reaches the goal with the door closed",
     "atg_pbvi_s": "door map: PBVI (10 points, horizon 7) decision time [s]",
-    "atg_pbvi_first_is_look": "1 if PBVI's first action heads to look at the door",
+    "atg_pbvi_first_is_look": "1 if PBVI's first action is that optimal one",
     "atg_hsvi_s": "door map: HSVI decision time [s]",
-    "atg_hsvi_first_is_look": "1 if HSVI's first action heads to look at the door",
+    "atg_hsvi_first_is_look": "1 if HSVI's first action is that optimal one",
 })
 
 
@@ -66,7 +67,7 @@ def run(args) -> BenchResult:
     from ..belief.pbvi import PbviPlanner
     from ..navigation.astar import PackedPrimitives, plan_lattice
     from ..navigation.env_atg import (NavigationPlanner, atg_path, compile_environment, door_episode,
-                                      environment_atgs, s3_door_map, start_belief)
+                                      environment_atgs, exact_expectimax, s3_door_map, start_belief)
     from ..navigation.hastar import plan_hierarchical
     from ..navigation.lattice import make_primitives
     from ..navigation.scenarios import GOAL, START, scenario
@@ -109,11 +110,11 @@ def run(args) -> BenchResult:
     t0 = time.perf_counter()
     for g in atgs:
         atg_path(g, ("A", "balancing"), ("B", "balancing"))
-    figures["atg_hastar_ms"] = 1e3 * (time.perf_counter() - t0) / len(atgs)
+    figures["atg_astar_ms"] = 1e3 * (time.perf_counter() - t0) / len(atgs)
     model, task, prior = compile_environment(topo, "B")
     b = start_belief(model, prior, "A")
     d = NavigationPlanner(model, task).plan(b)
-    look = "goto:A_north"
+    look = exact_expectimax(model, task, b).action  # the optimal first action, computed (goto:A_north: look)
     figures["atg_abp_ms"] = 1e3 * d.planning_time
     figures["atg_abp_first_is_look"] = float(d.action == look)
     figures["atg_abp_reaches_goal_open"] = float(door_episode(topo, True)["reached"])
@@ -123,7 +124,7 @@ def run(args) -> BenchResult:
     figures["atg_pbvi_s"], figures["atg_pbvi_first_is_look"] = dp.planning_time, float(dp.action == look)
     dh = HsviPlanner(ap.pomdp, time_budget=2.0, target_gap=0.01, initial=ap.initial, to_state=ap.to_state).plan(b)
     figures["atg_hsvi_s"], figures["atg_hsvi_first_is_look"] = dh.planning_time, float(dh.action == look)
-    for label, t, act in (("HA* on the ATG", figures["atg_hastar_ms"] / 1e3, "full path"),
+    for label, t, act in (("A* on each ATG", figures["atg_astar_ms"] / 1e3, "full path"),
                           ("ABP (expectimax)", d.planning_time, d.action), ("PBVI 10/7", dp.planning_time, dp.action),
                           ("HSVI", dh.planning_time, dh.action)):
         rows.append(["door map", label, t, "-", "-", "-", f"first action {act}"])
@@ -132,6 +133,6 @@ def run(args) -> BenchResult:
         notes.append(f"S3: HA* {figures['S3_hastar_speedup']:.2f}x the speed of A* (goal >= 10), cost ratio "
                      f"{figures['S3_hastar_cost_ratio']:.3f} (goal <= 1.15); A* "
                      f"{figures['S3_astar_expansions_per_s']:,.0f} expansions/s (goal >= 250,000)")
-    notes.append(f"door map: ATG HA* {figures['atg_hastar_ms']:.2f} ms, ABP {figures['atg_abp_ms']:.1f} ms per decision")
+    notes.append(f"door map: A* on an ATG {figures['atg_astar_ms']:.2f} ms, ABP {figures['atg_abp_ms']:.1f} ms per decision")
     return BenchResult(["scenario", "planner", "time [s]", "expansions", "cost [s]", "transitions", "thesis"],
                        rows, figures, notes)

@@ -35,7 +35,9 @@ KEYS = {
     "tiger_hsvi_upper": "Tiger: HSVI upper bound at the start belief",
     "tiger_hsvi_reward_mean": "Tiger: HSVI mean discounted reward",
     "tiger_hsvi_reward_se": "Tiger: ... its standard error",
-    "tiger_optimum": "Tiger: the optimal value for discount 0.95 from the uniform start (19.37)",
+    "tiger_optimum": "Tiger: the optimal value from the uniform start, computed: the midpoint of a separate HSVI "
+                     "run's bounds closed to an absolute gap of 1e-5 (the literature gives 19.37)",
+    "tiger_optimum_gap": "Tiger: ... the width of that run's bracket (the optimum lies within it)",
     "hallway_pbvi_time_s": "Hallway: PBVI solve time [s]",
     "hallway_pbvi_points": "Hallway: PBVI belief points",
     "hallway_pbvi_value": "Hallway: PBVI value at the start belief",
@@ -65,9 +67,11 @@ KEYS = {
     "arcube_hsvi_prior_time_s": "ARcube ORIENT: ... the time that took [s]",
     "first_beliefs": "ARcube ORIENT: first beliefs the time-to-1% figures are taken over",
     "door_pbvi_s": "Sec. 6.5 door map: PBVI (10 points, horizon 7) decision time at the start [s]",
-    "door_pbvi_right": "1 if PBVI's first action is the right one (go and look at the door)",
+    "door_optimal_cost_s": "Sec. 6.5 door map: the optimal expected cost from the start [s], by exhaustive "
+                           "expectimax (navigation.env_atg.exact_expectimax), whose first action is the reference",
+    "door_pbvi_right": "1 if PBVI's first action is that optimal one (at p_open 0.5: go and look at the door)",
     "door_hsvi_s": "Sec. 6.5 door map: HSVI decision time at the start [s]",
-    "door_hsvi_right": "1 if HSVI's first action is the right one",
+    "door_hsvi_right": "1 if HSVI's first action is that optimal one",
     "door_hsvi_gap": "Sec. 6.5 door map: HSVI bound gap at the start after its decision",
     "runs": "simulated runs per evaluation",
 }
@@ -100,7 +104,7 @@ def run(args) -> BenchResult:
     if args.runs < 2 or args.steps < 1 or args.episodes < 1 or args.first_beliefs < 1:
         raise ValueError("--runs must be >= 2, --steps, --episodes and --first-beliefs >= 1")
     folder = _shared(args)
-    figures = {"runs": float(args.runs), "tiger_optimum": 19.3714}
+    figures = {"runs": float(args.runs)}
     rows: list = []
     bar = tqdm(total=8, desc="bench pomdp", leave=False)
     # one problem at a time: each one's solvers are released (and collected) before the
@@ -110,7 +114,8 @@ def run(args) -> BenchResult:
         gc.collect()
     bar.close()
     notes = [f"Tiger: PBVI {figures['tiger_pbvi_value']:.4f}, HSVI lower {figures['tiger_hsvi_lower']:.4f} "
-             f"(optimum 19.3714; goal within 0.1%)",
+             f"(optimum {figures['tiger_optimum']:.4f} +- {figures['tiger_optimum_gap'] / 2:.1g}, computed; "
+             f"goal within 0.1%)",
              f"Hallway: HSVI {figures['hallway_hsvi_reward_mean']:.3f} +- {figures['hallway_hsvi_reward_se']:.3f}, "
              f"PBVI {figures['hallway_pbvi_reward_mean']:.3f} (goal within 5% of ~1.0)",
              f"ARcube: PBVI {figures['arcube_pbvi_plan_s'] * 1e3:.0f} ms per action "
@@ -130,8 +135,21 @@ def _evaluate(args, p, policy):
 
 
 def _tiger(args, folder, figures, bar) -> list:
-    return _pbvi_and_hsvi(args, folder / "Tiger.pomdp", "Tiger", figures, bar, pbvi=(20, 150, None),
+    from ..belief.hsvi import HSVI
+    from ..belief.pomdp_file import read_pomdp
+
+    rows = _pbvi_and_hsvi(args, folder / "Tiger.pomdp", "Tiger", figures, bar, pbvi=(20, 150, None),
                           hsvi=(15.0, 0.001), digits=4)
+    # the reference the figures are judged against, computed rather than quoted: a separate HSVI
+    # closed to an absolute 1e-5 (about 140 trials), whose bracket holds the optimum
+    ref = HSVI(read_pomdp(folder / "Tiger.pomdp")).solve(time_budget=None, max_trials=5000, target_gap=1e-5,
+                                                        relative=False)
+    if ref.gap > 1e-5:
+        raise RuntimeError(f"bench pomdp: the Tiger reference did not close to 1e-5 in 5000 trials (gap {ref.gap:.2g})")
+    figures.update(tiger_optimum=0.5 * (ref.lower + ref.upper), tiger_optimum_gap=ref.gap)
+    rows.append(["Tiger", "reference (HSVI to 1e-5)", ref.time, f"[{ref.lower:.6f}, {ref.upper:.6f}]",
+                 f"optimum {figures['tiger_optimum']:.5f}", "-"])
+    return rows
 
 
 def _hallway(args, folder, figures, bar) -> list:
@@ -225,7 +243,7 @@ def _door(args, folder, figures, bar) -> list:
     from ..belief.atg_pomdp import atg_pomdp
     from ..belief.hsvi import HsviPlanner
     from ..belief.pbvi import PbviPlanner
-    from ..navigation.env_atg import compile_environment, s3_door_map, start_belief
+    from ..navigation.env_atg import compile_environment, exact_expectimax, s3_door_map, start_belief
 
     rows = []
     nav_model, nav_task, prior = compile_environment(s3_door_map(), "B")
@@ -234,10 +252,13 @@ def _door(args, folder, figures, bar) -> list:
     dp = PbviPlanner(nap.pomdp, 10, 7, initial=nap.initial, to_state=nap.to_state).plan(nb)
     hs = HsviPlanner(nap.pomdp, time_budget=2.0, target_gap=0.01, initial=nap.initial, to_state=nap.to_state)
     dh = hs.plan(nb)
-    right = "goto:A_north"  # with the door unknown, going to look is cheaper in expectation
-    figures.update(door_pbvi_s=dp.planning_time, door_pbvi_right=float(dp.action == right),
+    exact = exact_expectimax(nav_model, nav_task, nb)  # the reference: proven optimal by its bounds
+    right = exact.action
+    figures.update(door_optimal_cost_s=exact.cost, door_pbvi_s=dp.planning_time, door_pbvi_right=float(dp.action == right),
                    door_hsvi_s=dh.planning_time, door_hsvi_right=float(dh.action == right),
                    door_hsvi_gap=hs.last.gap)
+    rows.append(["door map (6.5)", "exhaustive expectimax", "-", f"depth {exact.depth}, margin {exact.margin:.2f} s",
+                 f"optimal first: {right}", "-"])
     rows.append(["door map (6.5)", "PBVI", dp.planning_time, "10 points, horizon 7", f"first: {dp.action}", "-"])
     rows.append(["door map (6.5)", "HSVI", dh.planning_time, f"gap {hs.last.gap:.3g}", f"first: {dh.action}", "-"])
     bar.update()

@@ -12,10 +12,14 @@ see them) becomes one ATG per combination of door states (Fig. 6.10-6.11):
   Table 6.1).
 
 Navigation is an orient task (Eq. 6.2-6.3): c1 holds the goal place's balancing nodes of
-every ATG.  :func:`atg_path` is HA* directly on an ATG (connectivity and costs from its
-edges); :class:`NavigationPlanner` is the ABP's expectimax over (action, expected
-observation) whose leaves are valued by the expected ATG shortest-path cost to the goal,
-so it weighs looking at a door against the certain but costly posture route.
+every ATG.  :func:`atg_path` is a flat A* directly on one ATG (connectivity and costs from
+its edges, a straight-line heuristic); it is not the hierarchical HA* of
+:mod:`ubot.navigation.hastar`, which plans on the lattice.  :class:`NavigationPlanner` is
+the ABP's expectimax over (action, expected observation) whose leaves are valued by the
+expected ATG shortest-path cost to the goal, so it weighs looking at a door against the
+certain but costly posture route.  :func:`exact_expectimax` computes the reference the
+benchmarks compare first actions with: the same tree searched exhaustively, memoised,
+deep enough that its lower and upper bounds meet.
 """
 
 from __future__ import annotations
@@ -37,7 +41,8 @@ from ..belief.tasks import orient
 from .lattice import COSTS
 
 __all__ = ["Place", "Road", "Door", "TopologicalMap", "s3_door_map", "environment_atgs", "compile_environment",
-           "atg_path", "cost_to_goal", "NavigationPlanner", "door_episode", "start_belief"]
+           "atg_path", "cost_to_goal", "NavigationPlanner", "door_episode", "start_belief", "exact_expectimax",
+           "ExactDecision"]
 
 BAL, PRONE = "balancing", "prone"
 RATE = {BAL: COSTS["drive_0.3_balancing"] / 0.3, PRONE: COSTS["drive_0.3_prone"] / 0.3}  # s per metre
@@ -171,7 +176,8 @@ def start_belief(model: CompiledModel, prior: dict, place: str, posture: str = B
 
 
 def atg_path(g: nx.MultiDiGraph, start, goal) -> tuple[list, float]:
-    """HA* on the ATG itself: A* over its edges (costs from the ATG), straight-line heuristic."""
+    """A* on the ATG itself (a flat search over its edges, costs from the ATG, straight-line
+    heuristic); the name HA* belongs to :func:`ubot.navigation.hastar.plan_hierarchical`."""
     simple = nx.DiGraph()
     for u, v, d in g.edges(data=True):
         if u != v and (not simple.has_edge(u, v) or simple[u][v]["cost"] > d["cost"]):
@@ -244,6 +250,67 @@ class NavigationPlanner:
         a, q = qs[0]
         return Decision(None, self.model.actions[a], a, -q, self.depth, time.perf_counter() - start,
                         [(-qq, None, self.model.actions[aa]) for aa, qq in qs])
+
+
+@dataclass(frozen=True)
+class ExactDecision:
+    action: str  # the optimal first action
+    cost: float  # its expected cost to the goal [s]
+    depth: int  # the search depth at which the bounds met
+    margin: float  # [s] by which every other first action is worse (a lower bound on the difference)
+
+
+def exact_expectimax(model: CompiledModel, task, belief, max_depth: int = 80) -> ExactDecision:
+    """The optimal first action at ``belief`` by exhaustive expectimax over (action, observation),
+    ``Q(b, a) = cost(a) + sum_z p(z) V(b_az)``, memoised on the belief.  Searched to depth d
+    twice: with leaves valued by the expected shortest-path cost (a lower bound: no policy
+    does better than knowing the world) and with leaves at +inf (an upper bound: the best
+    policy that reaches the goal within d actions).  d doubles until the best action's two
+    bounds meet and every other action's lower bound is above them, which proves it optimal;
+    refused if ``max_depth`` does not suffice."""
+    b0 = np.asarray(belief, float)
+    planner = NavigationPlanner(model, task, depth=1)
+    m, goal, h = model, planner.goal, np.where(np.isfinite(planner.h), planner.h, np.inf)
+
+    def solve(depth: int, optimistic: bool):
+        memo = {}
+
+        def value(b, d):
+            if b[goal].sum() > 1 - 1e-9:
+                return 0.0
+            if d == 0:
+                return float(b @ np.where(np.isfinite(h), h, 1e4)) if optimistic else math.inf
+            key = (b.round(12).tobytes(), d)
+            if key not in memo:
+                memo[key] = min((q for _, q in qs(b, d)), default=math.inf)
+            return memo[key]
+
+        def qs(b, d):
+            out = []
+            for a in range(len(m.actions)):
+                if m.available[a] @ b < 0.999:
+                    continue
+                b_bar = m.predict(b, a)
+                q = float(m.cost_of[a] @ b)
+                mass = np.bincount(m.aspect_of_node, weights=b_bar, minlength=len(m.aspect_keys))
+                for z in np.nonzero(mass > 1e-12)[0]:
+                    post = b_bar * m.likelihood(int(z))
+                    q += mass[z] * value(post / post.sum(), d - 1)
+                out.append((a, q))
+            return sorted(out, key=lambda t: t[1])
+
+        return qs(b0, depth)
+
+    depth = 4
+    while depth <= max_depth:
+        low, high = dict(solve(depth, True)), dict(solve(depth, False))
+        a = min(high, key=high.get) if high else None
+        if a is not None and math.isfinite(high[a]) and abs(high[a] - low[a]) < 1e-9:
+            others = min((q for k, q in low.items() if k != a), default=math.inf)
+            if others > high[a] + 1e-9:  # every other first action costs more, even optimistically
+                return ExactDecision(m.actions[a], float(high[a]), depth, float(others - high[a]))
+        depth *= 2
+    raise RuntimeError(f"exact_expectimax: the bounds did not meet within max_depth = {max_depth}")
 
 
 def door_episode(topo: TopologicalMap, door_open: bool, planner_factory=None, start: str = "A", goal: str = "B",

@@ -33,4 +33,29 @@ def test_transition_refused_when_the_footprint_does_not_fit():
     with pytest.raises(TransitionRefused, match="no transition balancing -> prone"):
         check_transition(g, "balancing", "prone", (0.0, 0.0, 0.0), free)
     c = footprint_corners("prone", 0, 0, 0)
-    assert c[:, 0].max() == pytest.approx(0.5 + 1.35 / 2)
+    assert c[:, 0].max() == pytest.approx(0.575 + 1.45 / 2)
+
+
+@pytest.mark.parametrize("variant", ["ubot6", "ubot7"])
+def test_footprints_cover_the_plants_geometry(variant):
+    """FOOTPRINTS are the plant's: in every posture the box, placed at the wheel axle, covers
+    the robot's collision geometry (its world AABB on the ground); for uBot-7, the larger
+    robot, it is that AABB rounded outward, so some side is within 5 cm of it."""
+    from ubot.plant.build import make_plant
+    from ubot.plant.measure import world_aabb
+    from ubot.plant.postures import apply_posture, posture
+    from ubot.plant.posture_graph import FOOTPRINTS
+
+    plant, sg, model = make_plant(variant)
+    for name, (length, width, offset) in FOOTPRINTS.items():
+        ctx = plant.CreateDefaultContext()
+        apply_posture(model, ctx, posture(model, name))
+        lo, hi = world_aabb(model, sg, ctx, role="collision")
+        axle = 0.5 * sum(plant.EvalBodyPoseInWorld(ctx, plant.GetBodyByName(f"{s}_wheel_link", model.instance))
+                         .translation()[:2] for s in ("left", "right"))
+        corners = footprint_corners(name, *axle, 0.0)
+        assert corners[:, 0].min() <= lo[0] + 1e-9 and hi[0] <= corners[:, 0].max() + 1e-9, (name, "length")
+        assert corners[:, 1].min() <= lo[1] + 1e-9 and hi[1] <= corners[:, 1].max() + 1e-9, (name, "width")
+        if variant == "ubot7":  # the larger robot sets the box: within the 5 cm rounding of it
+            assert min(lo[0] - corners[:, 0].min(), corners[:, 0].max() - hi[0]) < 0.05 + 1e-9, (name, "too long")
+            assert min(lo[1] - corners[:, 1].min(), corners[:, 1].max() - hi[1]) < 0.05 + 1e-9, (name, "too wide")

@@ -32,14 +32,17 @@ TABLE_3_3 = {
 }
 _ARM_LIFT_ESTIMATE = (20.0, 0.0, 2.0, 0.0)
 
-#: Ground footprints [m] (length along the heading, width), robot frame centred on the axle;
-#: from the plant's geometry in each posture, rounded up.
+#: Ground footprints [m]: (length along the heading, width, forward offset of the centre from
+#: the wheel axle), robot frame.  The box that covers both robots' collision geometry in each
+#: posture (its :func:`ubot.plant.measure.world_aabb` about the axle), rounded outward to 5 cm; the
+#: literals keep this module free of a plant build, and ``tests/test_posture_graph.py``
+#: re-measures both plants and fails if the box no longer covers them, or is 5 cm too big.
 FOOTPRINTS = {
-    "balancing": (0.30, 0.66, 0.0),  # (length, width, forward offset of the centre)
-    "three_point_hand_left": (0.95, 0.66, 0.35), "three_point_hand_right": (0.95, 0.66, 0.35),
-    "three_point_elbow_left": (0.95, 0.70, 0.35), "three_point_elbow_right": (0.95, 0.70, 0.35),
-    "four_point_hand": (0.95, 0.66, 0.35), "four_point_elbow": (1.05, 0.70, 0.40),
-    "prone": (1.35, 0.66, 0.50),
+    "balancing": (0.70, 0.75, 0.150),  # the arms hang ahead of the axle
+    "three_point_hand_left": (1.05, 0.65, 0.375), "three_point_hand_right": (1.05, 0.65, 0.375),
+    "three_point_elbow_left": (1.45, 0.65, 0.475), "three_point_elbow_right": (1.45, 0.65, 0.475),
+    "four_point_hand": (1.05, 0.65, 0.375), "four_point_elbow": (1.40, 0.65, 0.550),
+    "prone": (1.45, 0.85, 0.575),
 }
 
 

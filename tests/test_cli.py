@@ -105,9 +105,16 @@ def test_demo_scoots_under_the_table_and_writes_its_pages(tmp_path, capsys):
     out = capsys.readouterr().out
     assert (tmp_path / "demo.html").stat().st_size > 1_000_000  # a recording, not an empty scene
     assert (tmp_path / "postures.html").exists() and (tmp_path / "balance.html").exists()
-    # the summary: seven phases, each checked, with Table 3.3's time beside the simulated one
+    # the summary: seven phases, each checked, the planned time beside the measured one
     assert out.count(" ok") >= 7 and "FAILED" not in out and "MISMATCH" not in out and "fell: False" in out
-    assert "scoot under the table" in out and "Table 6.1: 19.00 s" in out
+    assert "scoot under the table" in out and "planned [s]" in out and "contacts reached [s]" in out
+    import re
+
+    m = re.search(r"down to 4-point elbow: contacts reached after ([0-9.]+) s \(planned ([0-9.]+) s", out)
+    assert m, out
+    measured, planned = map(float, m.groups())
+    # measured from the contact results: the stance holds before the schedule ends, not long before
+    assert 0.5 * planned < measured <= planned + 1e-9, (measured, planned)
 
 
 def _bench_names():

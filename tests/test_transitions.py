@@ -54,13 +54,18 @@ def test_each_transition_starts_in_its_source_posture(under_table, ubot6):
 
 
 def test_transition_durations_are_table_3_3s_and_add_up_to_table_6_1(under_table):
+    """The planned durations are Table 3.3's (the schedule is built from it, so this checks
+    the library's phases, not the simulation); the measured time until the target's floor
+    contacts held falls inside each planned step."""
     steps = _steps(under_table)
     for s in steps:
         mean, std = TABLE_3_3[(s.source, s.target)][2:]
-        assert abs(s.duration - mean) <= max(std, 0.01)
+        assert abs(s.planned_duration - mean) <= max(std, 0.01)
+        assert s.measured_duration is not None and 0.0 < s.measured_duration <= s.planned_duration + 1e-9, \
+            (s.source, s.target, s.measured_duration)
     plan, run = under_table
-    down = sum(s.duration for s in run.steps[:3])
-    up = sum(s.duration for s in run.steps[4:])
+    down = sum(s.planned_duration for s in run.steps[:3])
+    up = sum(s.planned_duration for s in run.steps[4:])
     assert down == pytest.approx(19.00, abs=0.1) and up == pytest.approx(18.30, abs=0.1)  # Table 6.1
 
 
@@ -93,6 +98,8 @@ def test_the_robot_passes_under_the_table_without_touching_it(under_table):
 
 
 def test_supervisor_reports_the_posture_and_its_contacts(library):
+    """The supervisor's scheduled posture and contact set, against what the plant's contact
+    results measure once the step has had time to finish."""
     from pydrake.systems.analysis import Simulator
 
     from ubot.diagrams.postures import MakePostureDiagram
@@ -105,11 +112,11 @@ def test_supervisor_reports_the_posture_and_its_contacts(library):
                   posture(pd.model, "four_point_elbow"))
     sim = Simulator(pd.diagram, context)
     sim.AdvanceTo(1.0)
-    assert POSTURES[int(pd.diagram.GetOutputPort("posture").Eval(context)[0])] == "four_point_elbow"
+    assert POSTURES[int(pd.diagram.GetOutputPort("scheduled_posture").Eval(context)[0])] == "four_point_elbow"
     assert pd.diagram.GetOutputPort("status").Eval(context)[3] == 0.0
     sim.AdvanceTo(step.duration + 0.2)
-    assert POSTURES[int(pd.diagram.GetOutputPort("posture").Eval(context)[0])] == "prone"
-    reported = pd.diagram.GetOutputPort("contact_set").Eval(context)
+    assert POSTURES[int(pd.diagram.GetOutputPort("scheduled_posture").Eval(context)[0])] == "prone"
+    reported = pd.diagram.GetOutputPort("scheduled_contact_set").Eval(context)
     measured, _ = pd.monitor.contacts(pd.station.diagram.GetOutputPort("contact_results").Eval(
         pd.station.diagram.GetMyContextFromRoot(context)))
     assert reported == measured == posture(pd.model, "prone").contacts

@@ -151,8 +151,8 @@ def cmd_simulate_postures(args) -> int:
     meshcat = start_meshcat() if args.html else None
     run = simulate_steps(args.variant, steps, meshcat=meshcat, record=bool(args.html),
                          ground_friction=args.friction)
-    print(format_table(["phase", "Table 3.3 [s]", "simulated [s]", "wall [s]", "work / Table 3.3 [J]",
-                        "closest to an obstacle", "check"], under_table_rows(run)))
+    print(format_table(["phase", "Table 3.3 [s]", "planned [s]", "contacts reached [s]", "wall [s]",
+                        "work / Table 3.3 [J]", "closest to an obstacle", "check"], under_table_rows(run)))
     for problem in run.failures():
         print(problem)
     if args.html:

@@ -18,6 +18,8 @@ import math
 import time
 from pathlib import Path
 
+from tqdm import tqdm
+
 from .bench import format_table
 from .diagrams.visualize import start_meshcat, write_static_html
 
@@ -28,7 +30,8 @@ SCENE_CAMERA = ((0.9, -3.6, 1.7), (0.9, 0.0, 0.3))
 
 
 def under_table_rows(run) -> list[list]:
-    """One summary row per step: Table 3.3's time, simulated time, wall time, checks."""
+    """One summary row per step: Table 3.3's time, the planned (scheduled) time, the measured
+    time until the target's floor contacts held, wall time, checks."""
     from .plant.posture_graph import TABLE_3_3
 
     rows = []
@@ -38,7 +41,8 @@ def under_table_rows(run) -> list[list]:
         energy = TABLE_3_3.get((s.source, s.target), (None,))[0]
         work = f"{s.mechanical_energy:.0f}" + (f" / {energy:.0f}" if energy else "")
         gap = f"{100 * s.min_clearance:.1f} cm" if math.isfinite(s.min_clearance) else "-"
-        rows.append([name, table, round(s.duration, 2), round(s.wall_time, 1), work, gap,
+        measured = "-" if s.measured_duration is None else round(s.measured_duration, 2)
+        rows.append([name, table, round(s.planned_duration, 2), measured, round(s.wall_time, 1), work, gap,
                      "ok" if s.ok else "FAILED"])
     return rows
 
@@ -51,23 +55,34 @@ def run_demo(out: Path = Path("out/demo.html"), serve: float = 0.0, extra_pages:
     meshcat = start_meshcat(camera=SCENE_CAMERA)
     height = TABLE_HEIGHT if table_height is None else float(table_height)
     print(f"Fig. 6.1: uBot-6 scoots under a {100 * height:.0f} cm table (full contact simulation)", flush=True)
+    bar = tqdm(desc="simulating", unit="step", leave=False)  # the steps' count is the plan's, made inside
+
+    def progress(k, s):
+        bar.set_postfix_str(f"{s.source} -> {s.target} {'ok' if s.ok else 'FAILED'}, t = {s.end:.1f} s")
+        bar.update()
+
     try:
-        plan, run = run_under_the_table(meshcat=meshcat, record=True, table_height=height, progress=lambda k, s: print(
-            f"  step {k + 1}: {s.source} -> {s.target} {'done' if s.ok else 'FAILED'} at t = {s.end:.2f} s",
-            flush=True))
+        plan, run = run_under_the_table(meshcat=meshcat, record=True, table_height=height, progress=progress)
     except UnderTableFailure as e:
+        bar.close()
         write_static_html(meshcat, out)
         print(str(e))
         print(f"demo FAILED (the recording so far is in {out})")
         return 1
-    print(format_table(["phase", "Table 3.3 [s]", "simulated [s]", "wall [s]", "work / Table 3.3 [J]",
-                        "closest to table", "check"], under_table_rows(run)))
+    bar.close()
+    print(format_table(["phase", "Table 3.3 [s]", "planned [s]", "contacts reached [s]", "wall [s]",
+                        "work / Table 3.3 [J]", "closest to table", "check"], under_table_rows(run)))
     total = run.steps[-1].end
-    down = sum(s.duration for s in run.steps[:3])
-    up = sum(s.duration for s in run.steps[4:])
-    print(f"down to 4-point elbow {down:.2f} s (Table 6.1: 19.00 s), back up {up:.2f} s (18.30 s); "
-          f"scooted {plan.scoot_distance:.2f} m; {total:.1f} s simulated in "
-          f"{sum(s.wall_time for s in run.steps):.1f} s")
+    down, up = run.steps[:3], run.steps[4:]
+
+    def measured(steps) -> str:  # until the last transition's contacts held, from the first one's start
+        last = steps[-1].contacts_reached_at
+        return "not reached" if last is None else f"{last - steps[0].start:.2f} s"
+
+    print(f"down to 4-point elbow: contacts reached after {measured(down)} (planned "
+          f"{sum(s.planned_duration for s in down):.2f} s; thesis Table 6.1: 19.00 s); back up: {measured(up)} "
+          f"(planned {sum(s.planned_duration for s in up):.2f} s; thesis 18.30 s); scooted "
+          f"{plan.scoot_distance:.2f} m; {total:.1f} s simulated in {sum(s.wall_time for s in run.steps):.1f} s")
     path = write_static_html(meshcat, out)
     print(f"wrote {path.resolve()} ({path.stat().st_size / 1e6:.1f} MB): open it in a browser and press play")
     if serve > 0:

@@ -33,7 +33,9 @@ KEYS = {}
 for _a, _b in CHAIN:
     _k = _key(_a, _b)
     KEYS[f"{_k}_rtf"] = f"{_a} -> {_b}: simulated seconds per wall-clock second"
-    KEYS[f"{_k}_sim_s"] = f"{_a} -> {_b}: simulated duration [s] (Table 3.3's mean time)"
+    KEYS[f"{_k}_sim_s"] = f"{_a} -> {_b}: planned duration [s]: the schedule the simulation follows (Table 3.3's time)"
+    KEYS[f"{_k}_contacts_reached_s"] = (f"{_a} -> {_b}: measured: simulated time until the floor contacts were the "
+                                        "target's for good [s] (-1: never)")
     KEYS[f"{_k}_reached"] = f"{_a} -> {_b}: 1 if the measured floor contacts are the target's, else 0"
     KEYS[f"{_k}_peak_torque_ratio"] = f"{_a} -> {_b}: largest |arm torque| / continuous torque"
     KEYS[f"{_k}_rms_torque_ratio"] = f"{_a} -> {_b}: largest RMS arm torque / continuous torque"
@@ -41,7 +43,7 @@ for _a, _b in CHAIN:
     KEYS[f"{_k}_work_vs_table_3_3"] = f"{_a} -> {_b}: that work / Table 3.3's mean (electrical) energy"
 KEYS.update({
     "scoot_rtf": "straight scoot: simulated seconds per wall-clock second",
-    "scoot_sim_s": "straight scoot: simulated duration [s]",
+    "scoot_sim_s": "straight scoot: planned duration [s] (distance / speed), simulated",
     "scoot_distance_m": "straight scoot: distance driven by the axle [m]",
     "scoot_heading_drift_deg": "straight scoot: heading change [deg]",
     "chain_rtf": "all six transitions: simulated seconds per wall-clock second",
@@ -82,11 +84,13 @@ def run(args) -> BenchResult:
             k = _key(s.source, s.target)
             peak, rms = s.worst_joint("peak"), s.worst_joint("rms")
             table_energy = TABLE_3_3[(s.source, s.target)][0]
-            figures.update({f"{k}_rtf": s.real_time_factor, f"{k}_sim_s": s.duration,
+            figures.update({f"{k}_rtf": s.real_time_factor, f"{k}_sim_s": s.planned_duration,
+                            f"{k}_contacts_reached_s": -1.0 if s.measured_duration is None else s.measured_duration,
                             f"{k}_reached": float(s.reached), f"{k}_peak_torque_ratio": peak[1],
                             f"{k}_rms_torque_ratio": rms[1], f"{k}_work_J": s.mechanical_energy,
                             f"{k}_work_vs_table_3_3": s.mechanical_energy / table_energy})
-            rows.append([f"{s.source} -> {s.target}", f"{s.table_3_3_time:.2f}", s.duration, s.wall_time,
+            rows.append([f"{s.source} -> {s.target}", f"{s.table_3_3_time:.2f}", s.planned_duration,
+                         "-" if s.measured_duration is None else round(s.measured_duration, 2), s.wall_time,
                          s.real_time_factor, "yes" if s.ok else "NO", f"{peak[1]:.2f} ({peak[0]})",
                          f"{rms[1]:.2f} ({rms[0]})", f"{s.mechanical_energy:.0f} / {table_energy:.0f}"])
         run_s = simulate_steps("ubot6", [lib.scoot(distance)], settle=0.0)
@@ -99,22 +103,23 @@ def run(args) -> BenchResult:
             xy.append(plant.EvalBodyPoseInWorld(ctx, model.base).translation()[:2])
         drift = math.degrees(_heading(plant, model, run_s.robot_state[:, -1])
                              - _heading(plant, model, run_s.robot_state[:, 0]))
-        figures.update({"scoot_rtf": s.real_time_factor, "scoot_sim_s": s.duration,
+        figures.update({"scoot_rtf": s.real_time_factor, "scoot_sim_s": s.planned_duration,
                         "scoot_distance_m": float(np.linalg.norm(xy[1] - xy[0])), "scoot_heading_drift_deg": drift})
-        rows.append([f"scoot {distance:.1f} m at {EXPERIMENT_SCOOT_SPEED} m/s", "-", s.duration, s.wall_time,
+        rows.append([f"scoot {distance:.1f} m at {EXPERIMENT_SCOOT_SPEED} m/s", "-", s.planned_duration, "-", s.wall_time,
                      s.real_time_factor, "yes" if s.ok else "NO", f"{s.worst_joint('peak')[1]:.2f}",
                      f"{s.worst_joint('rms')[1]:.2f}", f"{s.mechanical_energy:.0f} / -"])
         base = simulate_scenario("ubot6", "prone", 5.0)["rtf"]
         bar.update()
-    sim = sum(s.duration for s in chain.steps)
+    sim = sum(s.planned_duration for s in chain.steps)
     wall = sum(s.wall_time for s in chain.steps)
     figures.update({"chain_rtf": sim / wall, "baseline_prone_rtf": base, "chain_vs_baseline": sim / wall / base})
-    rows.append(["all six transitions", "-", sim, wall, sim / wall, "yes" if chain.ok else "NO", "", "", ""])
+    rows.append(["all six transitions", "-", sim, "-", wall, sim / wall, "yes" if chain.ok else "NO", "", "", ""])
     notes = [f"baseline (bare plant prone, joints held): real-time factor {base:.2f}; "
              f"the transition chain runs at {sim / wall / base:.2f} of it",
              f"scoot heading drift {drift:.3f} deg over {figures['scoot_distance_m']:.2f} m"]
     notes.append("work: positive mechanical work of the actuators; Table 3.3 lists the electrical energy "
                  "drawn, which adds motor and drive losses")
-    return BenchResult(["transition", "Table 3.3 [s]", "simulated [s]", "wall [s]", "real-time factor",
+    return BenchResult(["transition", "Table 3.3 [s]", "planned [s]", "contacts reached [s]", "wall [s]",
+                        "real-time factor",
                         "reached", "peak torque / cont.", "RMS torque / cont.", "work / Table 3.3 [J]"],
                        rows, figures, notes)

@@ -8,9 +8,10 @@
       -> ContactMonitor (contact results at 100 Hz: what touches the floor and the obstacles)
 
 and :func:`simulate_steps` runs a sequence of :class:`~ubot.systems.transitions.Transition` s
-from its first source posture, returning per step the simulated duration, the measured
-floor contacts at the end, every robot geometry that touched the floor or an obstacle on
-the way, and the wall time.
+from its first source posture, returning per step its planned (scheduled) duration, the
+measured time at which the floor contacts became the target's for good, the measured floor
+contacts at the end, every robot geometry that touched the floor or an obstacle on the way,
+and the wall time.
 """
 
 from __future__ import annotations
@@ -137,8 +138,8 @@ def MakePostureDiagram(variant: str, steps: list[Transition], obstacles: list[Bo
     builder.Connect(sd.GetOutputPort("contact_results"), monitor.GetInputPort("contact_results"))
     if obstacles:
         builder.Connect(sd.GetOutputPort("query_object"), monitor.GetInputPort("query_object"))
-    builder.ExportOutput(supervisor.GetOutputPort("posture"), "posture")
-    builder.ExportOutput(supervisor.GetOutputPort("contact_set"), "contact_set")
+    builder.ExportOutput(supervisor.GetOutputPort("scheduled_posture"), "scheduled_posture")
+    builder.ExportOutput(supervisor.GetOutputPort("scheduled_contact_set"), "scheduled_contact_set")
     builder.ExportOutput(supervisor.GetOutputPort("status"), "status")
     loggers = {
         "state": LogVectorOutput(sd.GetOutputPort("ubot.state"), builder, log_period),
@@ -156,8 +157,8 @@ def MakePostureDiagram(variant: str, steps: list[Transition], obstacles: list[Bo
 class StepResult:
     source: str
     target: str
-    start: float  # [s] simulated
-    end: float
+    start: float  # [s] simulated: when the supervisor's schedule starts the step
+    end: float  # [s] simulated: when the schedule ends it (planned, not measured)
     wall_time: float  # [s]
     table_3_3_time: float | None
     final_contacts: frozenset  # measured from the contact results at the end of the step
@@ -173,14 +174,28 @@ class StepResult:
     mechanical_energy: float = 0.0
     peak_torque_ratio: dict = field(default_factory=dict)
     rms_torque_ratio: dict = field(default_factory=dict)
+    #: [s] simulated, measured: the first contact-monitor sample from which on the floor
+    #: contacts are the target's until the step's end (None: never, or a drive, whose
+    #: contacts do not change)
+    contacts_reached_at: float | None = None
 
     @property
-    def duration(self) -> float:
+    def planned_duration(self) -> float:
+        """``end - start``: the supervisor's schedule for the step (Table 3.3's times for the
+        transitions), which the simulation follows; not a measurement."""
         return self.end - self.start
 
     @property
+    def measured_duration(self) -> float | None:
+        """Simulated time from the step's start until the target's floor contacts were
+        established for good (from the plant's contact results); None if they never were,
+        or for a drive."""
+        return None if self.contacts_reached_at is None else self.contacts_reached_at - self.start
+
+    @property
     def real_time_factor(self) -> float:
-        return self.duration / self.wall_time
+        """Simulated seconds of the step per wall-clock second."""
+        return self.planned_duration / self.wall_time
 
     @property
     def reached(self) -> bool:
@@ -264,9 +279,15 @@ def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObs
         hit = frozenset().union(*[s[2] for s in samples]) if samples else frozenset()
         src, tgt = posture(model, step.source).contacts, posture(model, step.target).contacts
         gaps = [d for tt, d in pd.monitor.clearances if t0 <= tt <= t_end]
+        reached_at = None
+        if step.source != step.target:  # the trailing run of samples already on the target's contacts
+            for tt, floor, _ in reversed(samples):
+                if floor != tgt:
+                    break
+                reached_at = tt
         out.append(StepResult(step.source, step.target, t0, t1, wall, step.table_3_3_time, final_floor,
                               frozenset(tgt), touched, hit, frozenset(src | tgt),
-                              min(gaps) if gaps else float("inf")))
+                              min(gaps) if gaps else float("inf"), contacts_reached_at=reached_at))
         if progress is not None:
             progress(k, out[-1])
         if stop_on_failure and not out[-1].ok:

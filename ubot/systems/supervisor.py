@@ -5,14 +5,18 @@
 
 * ``desired_state`` (output): the phase trajectory's targets ``[q; qdot]`` for the
   implicit-PD actuators (Drake's ``PdControllerGains`` track them);
-* ``wheel_torque`` (output): in ``"balance"`` phases the LQR of Sec. 3.2.4
-  (``u = -K (s - s_ref)``, K re-designed as the arms move the COM, with the set-point of
-  the :class:`~ubot.systems.com_compensator.ComCompensator`); in ``"roll"`` phases a PD
+* ``wheel_torque`` (output): in ``"balance"`` phases the LQR of Sec. 3.2.4, the law of
+  :class:`~ubot.systems.balancer.LqrBalancer` (``u = -K (s - s_ref)``, K re-designed as the
+  arms move the COM, with the set-point of the
+  :class:`~ubot.systems.com_compensator.ComCompensator`); in ``"roll"`` phases a PD
   on each wheel's rolling angle (encoder + pitch, Sec. 3.1.2.3) following the phase's
   rolling offsets (zero: hold the base); both saturated at Table 3.2's wheel torque;
-* ``posture`` (output): the index in :data:`~ubot.plant.postures.POSTURES` of the posture
-  the robot is in, the source of a transition until it is complete;
-* ``contact_set`` (abstract output): that posture's floor contacts (geometry names);
+* ``scheduled_posture`` (output): the index in :data:`~ubot.plant.postures.POSTURES` of the
+  posture the schedule says the robot is in (a step's source until the step's planned end,
+  then its target).  It is read off the clock, not sensed: whether the robot got there is
+  what the plant's contact results say (:class:`~ubot.diagrams.postures.ContactMonitor`);
+* ``scheduled_contact_set`` (abstract output): that scheduled posture's nominal floor
+  contacts (geometry names), again from the schedule, not from the contact results;
 * ``status`` (output): ``[step, phase within the step, time into the phase, done]``.
 
 Scooting phases (``Phase.steer`` set) also trim the shoulder yaw at 20 Hz from the
@@ -32,7 +36,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from ..plant.build import UbotModel
 from ..plant.postures import POSTURES, posture
 from ..plant.specs import SIDES
-from .balancer import BalanceWeights, ParamsCache, design_lqr
+from .balancer import BalanceWeights, LqrBalancer
 from .planar_model import PlanarParams
 from .transitions import Transition
 
@@ -56,7 +60,8 @@ class PostureSupervisor(LeafSystem):
         # rolling-angle PD: saturates at 0.05 rad (6 mm of travel) of error
         self._kp = self.tau_max / 0.05 if wheel_kp is None else float(wheel_kp)
         self._kd = float(wheel_kd)
-        self.gains = ParamsCache(lambda p: design_lqr(p, weights))
+        # the balancing law is the LqrBalancer's (its gain cache included), called in "balance" phases
+        self._lqr = LqrBalancer(self.tau_max, weights, period=self.period)
         # the flat phase list: (step index, phase index in step, phase, start time)
         self.phases, t = [], 0.0
         for i, step in enumerate(self.steps):
@@ -84,9 +89,9 @@ class PostureSupervisor(LeafSystem):
         timed = {self.time_ticket()}
         self.DeclareVectorOutputPort("desired_state", 2 * n, self._out_desired,
                                      prerequisites_of_calc={self.time_ticket(), self.xd_ticket()})
-        self.DeclareVectorOutputPort("posture", 1, self._out_posture, prerequisites_of_calc=timed)
+        self.DeclareVectorOutputPort("scheduled_posture", 1, self._out_posture, prerequisites_of_calc=timed)
         self.DeclareVectorOutputPort("status", 4, self._out_status, prerequisites_of_calc=timed)
-        self.DeclareAbstractOutputPort("contact_set", lambda: AbstractValue.Make(frozenset()),
+        self.DeclareAbstractOutputPort("scheduled_contact_set", lambda: AbstractValue.Make(frozenset()),
                                        self._out_contacts, prerequisites_of_calc=timed)
 
     def _steering_setup(self, ph, body_height: float | None):
@@ -123,6 +128,7 @@ class PostureSupervisor(LeafSystem):
         return k, min(t - t0, ph.duration)
 
     def posture_at(self, t: float) -> str:
+        """The posture the schedule has the robot in at ``t`` (not a measurement)."""
         if t >= self.end_time:
             return self.steps[-1].target
         i, _, _, _ = self.phases[self.locate(t)[0]]
@@ -156,7 +162,7 @@ class PostureSupervisor(LeafSystem):
                 x = min(1.0, tau / ph.duration)
                 theta_sp += ph.lean * x * x * (3.0 - 2.0 * x)
             ref = np.array([mem[5], theta_sp, mem[6], 0.0, theta_rate, 0.0])
-            u = -self.gains.get(self._params.Eval(context)) @ (s - ref)
+            u = self._lqr.control(s, ref, self._params.Eval(context), 0.0, 0.0)
         else:
             q = ph.trajectory.value(tau).ravel()
             qd = ph.trajectory.EvalDerivative(tau, 1).ravel() if tau < ph.duration else np.zeros(len(q))

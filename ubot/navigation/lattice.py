@@ -5,7 +5,16 @@ States: cell (x, y) on the world's 4 cm grid, one of 36 headings (10 degrees), p
 
 * drive 0.3 m forward: straight and arcs.  Balancing any radius (heading change up to
   +-30 degrees over the 0.3 m), prone only radii >= R_min = 1.2 m (Sec. 3.3.2.2): with 10
-  degree headings that is a change of at most one heading (R = 1.72 m);
+  degree headings that is a change of at most one heading (R = 1.72 m).
+
+  A known contradiction, kept for now: 1.2 m is the thesis's radius at the lowest body
+  height, but this project's plant (``ubot.systems.scooting.min_turn_radius``, uBot-6)
+  turns no tighter than 3.56 m at H = 0.24 m (2.8 m at 0.245 m); from H = 0.25 m up it
+  manages 0.94 m or less.  So the lattice's prone arcs (1.72 m) are ones the plant can
+  drive only at H >= 0.25 m, not in the lowest prone stance the 0.48 s / 0.3 m cost of
+  Table 6.1 assumes.  Taking the plant's radius at 0.24 m would leave prone no arcs at all
+  on this lattice (one heading over 0.3 m is already 1.72 m), so S1-S3 would need longer
+  prone primitives; that waits on the mobility work, which may also lower the plant's radius.
 * drive 0.1 m backward (straight);
 * rotate in place (balancing only): 0.3 rad rounded to lattice headings (2 x 10
   degrees), costed proportionally at 0.5 s per 0.3 rad;
@@ -34,7 +43,7 @@ POSTURE_NAMES = ("balancing", "prone")
 COSTS = {"drive_0.3_prone": 0.48, "drive_0.3_balancing": 0.60, "rotate_0.3rad": 0.50,
          "balancing_to_prone": 19.0, "prone_to_balancing": 18.3}
 TRANSITION_COST = {(BALANCING, PRONE): COSTS["balancing_to_prone"], (PRONE, BALANCING): COSTS["prone_to_balancing"]}
-PRONE_MIN_RADIUS = 1.2  # m, low body height (Sec. 3.3.2.2)
+PRONE_MIN_RADIUS = 1.2  # m, the thesis's low body height (Sec. 3.3.2.2); the plant needs 3.56 m at H = 0.24 m (above)
 
 
 class PrimitiveError(ValueError):

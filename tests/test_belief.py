@@ -8,7 +8,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from ubot.belief.abp import AbpConfig, ActiveBeliefPlanner
+from ubot.belief.abp import AbpConfig, ActiveBeliefPlanner, Decision
 from ubot.belief.arcube import (ACTIONS, ARCube, arcube_atg, arcube_blocks, compile_arcube_set, distinct_labelings,
                                 make_model_set, n_visually_distinct, named_model_set)
 from ubot.belief.atg import ATGError, add_aspect_node, add_outcome, atg_to_json, load_atg, make_atg, save_atg
@@ -329,3 +329,38 @@ def test_section_5_4_demonstrations():
     copy = demos.structure_copy_demo()
     assert [p["oriented"] for p in copy["phases"]] == [True, True]
     assert copy["phases"][0]["hypothesis"] != copy["phases"][1]["hypothesis"], "a placed cube leaves the scene"
+
+
+def test_one_episode_runner_steps_the_world_of_the_chosen_hypothesis(small):
+    """``run_episode``: plan -> act in the decision's world -> observe -> Bayes update; stops on
+    ``stop``, on ``halt`` (before acting) or at ``max_actions``; the beliefs given stay untouched."""
+    from ubot.belief.episode import run_episode
+
+    m = small
+    rng = np.random.default_rng(2)
+    sims = {h: AtgSimulator(m, o, 3, rng) for h, o in ((0, 0), (1, 1))}
+    beliefs = {h: observation_update(m, uniform_prior(m), sims[h].observe()) for h in sims}
+    start = {h: b.copy() for h, b in beliefs.items()}
+    flip = m.actions.index("FLIP")
+
+    class Alternate:  # FLIP hypothesis 0, then 1, then 0 ...
+        def __init__(self):
+            self.calls = 0
+
+        def plan(self, bs):
+            h, self.calls = self.calls % 2, self.calls + 1
+            return Decision(h, "FLIP", flip, 0.0, 1, 0.0)
+
+    log = run_episode(m, Alternate(), sims, beliefs, max_actions=5)
+    assert log.actions == 5 and [d.hypothesis for d in log.decisions] == [0, 1, 0, 1, 0]
+    assert all(np.array_equal(beliefs[h], start[h]) for h in beliefs), "the caller's beliefs were modified"
+    assert len(log.beliefs) == 6 and len(log.observations) == 5 and log.cost == pytest.approx(sum(log.costs))
+    b = start[1]  # replay hypothesis 1's two updates by hand
+    for z in log.observations[1::2]:
+        b = bayes_update(m, b, flip, z)
+    assert np.allclose(log.final[1], b)
+    halted = run_episode(m, Alternate(), sims, start, 5, halt=lambda d: d.hypothesis == 1)
+    assert halted.actions == 1 and halted.halted_by.hypothesis == 1 and len(halted.planning_times) == 2
+    assert run_episode(m, Alternate(), sims, start, 5, stop=lambda bs: True).actions == 0
+    with pytest.raises(ValueError, match="the same hypotheses"):
+        run_episode(m, Alternate(), sims, start[0], 5)

@@ -12,7 +12,8 @@ import numpy as np
 
 from .abp import AbpConfig, ActiveBeliefPlanner
 from .arcube import compile_arcube_set, make_model_set, named_model_set
-from .belief import bayes_update, object_belief, observation_update, uniform_prior
+from .belief import object_belief, observation_update, uniform_prior
+from .episode import run_episode
 from .sim import AtgSimulator
 from .tasks import faces_mask, find, object_mask, orient, recognition
 
@@ -40,16 +41,11 @@ def rollout(model, task, true_object: str, start_node: int, seed: int = 0, max_a
     b = observation_update(model, uniform_prior(model), sim.observe())
     out = Rollout(title, cell_names=cell_names or [f"c{i}" for i in range(task.n_cells)],
                   object_names=list(model.objects), true_object=true_object)
-    for _ in range(max_actions + 1):
-        out.cells.append(task.cell_belief(b))
-        out.objects.append(object_belief(model, b))
-        if task.succeeded([b], beta) or len(out.actions) == max_actions:
-            break
-        d = planner.plan(b)
-        sim.step(d.action_index)
-        b = bayes_update(model, b, d.action_index, sim.observe())
-        out.actions.append(d.action)
-    out.succeeded = task.succeeded([b], beta)
+    log = run_episode(model, planner, sim, b, max_actions, stop=lambda b: task.succeeded([b], beta))
+    out.cells = [task.cell_belief(b) for b in log.beliefs]
+    out.objects = [object_belief(model, b) for b in log.beliefs]
+    out.actions = [d.action for d in log.decisions]
+    out.succeeded = task.succeeded([log.final], beta)
     return out
 
 
@@ -117,28 +113,20 @@ def structure_copy_demo(seed: int = 0, specs=((0, 4), (5, 3)), n_models: int = 1
                                                                                       m.object_of_node[mask]}))}
         # find: over every hypothesis still in the scene
         task = find(m, mask)
-        planner = ActiveBeliefPlanner(m, task)
-        trace, n = [], 0
-        while not task.succeeded(beliefs, beta) and n < max_actions:
-            d = planner.plan(beliefs)
-            sims[d.hypothesis].step(d.action_index)
-            beliefs[d.hypothesis] = bayes_update(m, beliefs[d.hypothesis], d.action_index, sims[d.hypothesis].observe())
-            trace.append({h: task.cell_belief(b)[1] for h, b in beliefs.items()})
-            n += 1
+        log = run_episode(m, ActiveBeliefPlanner(m, task), sims, beliefs, max_actions,
+                          stop=lambda bs: task.succeeded(bs, beta))
+        beliefs = log.final
+        trace = [{h: task.cell_belief(b)[1] for h, b in bs.items()} for bs in log.beliefs[1:]]
         h = max(beliefs, key=lambda k: task.cell_belief(beliefs[k])[1])
-        phase.update(find_actions=n, hypothesis=h, find_trace=trace)
+        phase.update(find_actions=log.actions, hypothesis=h, find_trace=trace)
         # orient the chosen cube
         task = orient(m, mask)
         planner = ActiveBeliefPlanner(m, task, AbpConfig(depth="auto", max_depth=2, time_budget=0.5))
-        trace, n = [], 0
-        while not task.succeeded([beliefs[h]], beta) and n < max_actions:
-            d = planner.plan(beliefs[h])
-            sims[h].step(d.action_index)
-            beliefs[h] = bayes_update(m, beliefs[h], d.action_index, sims[h].observe())
-            trace.append(task.cell_belief(beliefs[h])[1])
-            n += 1
+        log = run_episode(m, planner, sims[h], beliefs[h], max_actions, stop=lambda b: task.succeeded([b], beta))
+        beliefs[h] = log.final
+        trace = [task.cell_belief(b)[1] for b in log.beliefs[1:]]
         truly = bool(mask[sims[h].x])
-        phase.update(orient_actions=n, orient_trace=trace, oriented=truly)
+        phase.update(orient_actions=log.actions, orient_trace=trace, oriented=truly)
         results.append(phase)
         del beliefs[h]  # picked and placed in the staging area
         del sims[h]

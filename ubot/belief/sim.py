@@ -21,6 +21,7 @@ import numpy as np
 from .abp import AbpConfig, ActiveBeliefPlanner, Decision
 from .belief import bayes_update, object_belief, observation_update, uniform_prior
 from .compiled import CompiledModel
+from .episode import run_episode
 from .tasks import entropy, recognition
 
 __all__ = ["AtgSimulator", "RandomPolicy", "EpisodeResult", "run_recognition_episode", "table_5_1",
@@ -108,25 +109,11 @@ def run_recognition_episode(model: CompiledModel, policy, true_object: int, star
                             max_actions: int = 30, stop: float = 0.95, keep_trace: bool = False) -> EpisodeResult:
     sim = AtgSimulator(model, true_object, start_node, rng)
     b = observation_update(model, uniform_prior(model), sim.observe())
-    cost = planning = 0.0
-    times, trace = [], []
-    n = 0
-    for n in range(max_actions + 1):
-        ob = object_belief(model, b)
-        if keep_trace:
-            trace.append(ob)
-        if ob[sim.object] > stop or n == max_actions:
-            break
-        t0 = time.perf_counter()
-        decision = policy.plan(b)
-        dt = time.perf_counter() - t0
-        times.append(dt)
-        planning += dt
-        cost += sim.step(decision.action_index)
-        b = bayes_update(model, b, decision.action_index, sim.observe())
-    ob = object_belief(model, b)
-    return EpisodeResult(n, cost, planning, float(ob[sim.object]), float(entropy(ob)),
-                         bool(np.argmax(ob) == sim.object), times, trace)
+    log = run_episode(model, policy, sim, b, max_actions, stop=lambda b: object_belief(model, b)[sim.object] > stop)
+    ob = object_belief(model, log.final)
+    trace = [object_belief(model, b) for b in log.beliefs] if keep_trace else []
+    return EpisodeResult(log.actions, log.cost, float(sum(log.planning_times)), float(ob[sim.object]),
+                         float(entropy(ob)), bool(np.argmax(ob) == sim.object), log.planning_times, trace)
 
 
 def summarise(results: list[EpisodeResult]) -> dict:
@@ -171,21 +158,15 @@ def multi_object_episode(model: CompiledModel, policy, objects: list[int], start
     """Sec. 5.3.3: one hypothesis per unknown object; act until every one is identified."""
     sims = {h: AtgSimulator(model, o, s, rng) for h, (o, s) in enumerate(zip(objects, starts))}
     beliefs = {h: observation_update(model, uniform_prior(model), sim.observe()) for h, sim in sims.items()}
-    n, cost = 0, 0.0
-    per_h = {h: 0 for h in sims}
-    while n < max_actions:
-        done = [object_belief(model, beliefs[h])[sims[h].object] > stop for h in sims]
-        if all(done):
-            break
-        decision = policy.plan(beliefs)
-        h = decision.hypothesis
-        cost += sims[h].step(decision.action_index)
-        beliefs[h] = bayes_update(model, beliefs[h], decision.action_index, sims[h].observe())
-        per_h[h] += 1
-        n += 1
-    ob = {h: object_belief(model, beliefs[h]) for h in sims}
-    return {"actions": n, "time": cost, "actions_per_hypothesis": per_h,
-            "identified": all(ob[h][sims[h].object] > stop for h in sims),
+
+    def identified(bs):
+        return all(object_belief(model, bs[h])[sims[h].object] > stop for h in sims)
+
+    log = run_episode(model, policy, sims, beliefs, max_actions, stop=identified)
+    per_h = {h: sum(d.hypothesis == h for d in log.decisions) for h in sims}
+    ob = {h: object_belief(model, log.final[h]) for h in sims}
+    return {"actions": log.actions, "time": log.cost, "actions_per_hypothesis": per_h,
+            "identified": identified(log.final),
             "correct": all(int(np.argmax(ob[h])) == sims[h].object for h in sims)}
 
 
@@ -196,12 +177,7 @@ def orient_episode(model, ap, planner, true_object: int, start_node: int, rng, m
 
     sim = AtgSimulator(model, true_object, start_node, rng)
     b = observation_update(model, uniform_prior(model), sim.observe())
-    times, n = [], 0
-    for n in range(max_actions):
-        d = planner.plan(b)
-        times.append(d.planning_time)
-        if d.action == AT_GOAL:
-            return {"success": bool(ap.goal[sim.x]), "actions": n, "planning_times": times, "declared": True}
-        sim.step(d.action_index)
-        b = bayes_update(model, b, d.action_index, sim.observe())
-    return {"success": False, "actions": max_actions, "planning_times": times, "declared": False}
+    log = run_episode(model, planner, sim, b, max_actions, halt=lambda d: d.action == AT_GOAL)
+    declared = log.halted_by is not None
+    return {"success": declared and bool(ap.goal[sim.x]), "actions": log.actions, "planning_times": log.planning_times,
+            "declared": declared}

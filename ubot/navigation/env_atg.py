@@ -316,7 +316,7 @@ def exact_expectimax(model: CompiledModel, task, belief, max_depth: int = 80) ->
 def door_episode(topo: TopologicalMap, door_open: bool, planner_factory=None, start: str = "A", goal: str = "B",
                  max_actions: int = 40) -> dict:
     """The robot starts with the door unknown; the world's door is ``door_open``."""
-    from ..belief.belief import bayes_update
+    from ..belief.episode import run_episode
     from ..belief.sim import AtgSimulator
 
     model, task, prior = compile_environment(topo, goal)
@@ -324,16 +324,11 @@ def door_episode(topo: TopologicalMap, door_open: bool, planner_factory=None, st
     truth = next(o for o, name in enumerate(model.objects) if name.endswith("open") == door_open)
     sim = AtgSimulator(model, truth, model.node_index(truth, (start, BAL)) - int(model.node_offset[truth]),
                        np.random.default_rng(0))
-    b = start_belief(model, prior, start)
-    actions, cost, times = [], 0.0, []
-    for _ in range(max_actions):
-        if task.succeeded([b], 0.99) and model.node_ids[truth][sim.local_node] == (goal, BAL):
-            break
-        d = planner.plan(b)
-        times.append(d.planning_time)
-        cost += sim.step(d.action_index)
-        b = bayes_update(model, b, d.action_index, sim.observe())
-        actions.append(d.action)
-    at_goal = model.node_ids[truth][sim.local_node] == (goal, BAL)
-    return {"reached": bool(at_goal), "actions": actions, "cost": cost, "planning_times": times,
-            "door_belief": float(b[model.nodes_of(truth)].sum())}
+
+    def at_goal() -> bool:
+        return model.node_ids[truth][sim.local_node] == (goal, BAL)
+
+    log = run_episode(model, planner, sim, start_belief(model, prior, start), max_actions,
+                      stop=lambda b: task.succeeded([b], 0.99) and at_goal())
+    return {"reached": bool(at_goal()), "actions": [d.action for d in log.decisions], "cost": log.cost,
+            "planning_times": log.planning_times, "door_belief": float(log.final[model.nodes_of(truth)].sum())}

@@ -167,3 +167,30 @@ def test_mpc_survives_a_push_that_topples_the_lqr():
     mpc = survives_push(BalanceScenario("ubot6", "mpc"), 200.0)
     assert not lqr.survived and mpc.survived, (lqr, mpc)
     assert mpc.max_raw_torque <= 2.4 + 1e-9
+
+
+def test_one_diagram_run_twice_from_fresh_contexts_repeats_itself():
+    """All the controllers' state is in the context (the MPC's design anchor and warm start,
+    the reference, the saturation record): one diagram, two fresh contexts, the same run."""
+    import math as _math
+
+    from pydrake.math import RigidTransform, RotationMatrix
+    from pydrake.systems.analysis import Simulator
+
+    from ubot.diagrams.balancing import MakeBalancingDiagram
+
+    scenario = BalanceScenario("ubot6", "mpc", duration=0.4, initial_tilt_deg=4.0, arm_motion=ARMS_UP)
+    bd = MakeBalancingDiagram(scenario)
+    runs = []
+    for _ in range(2):
+        context = bd.diagram.CreateDefaultContext()
+        pc = bd.station.plant.GetMyMutableContextFromRoot(context)
+        p = posture(bd.model, "balancing")
+        apply_posture(bd.model, pc, p)
+        bd.station.plant.SetFreeBodyPose(pc, bd.model.base, RigidTransform(
+            RotationMatrix.MakeYRotation(p.base_pitch + _math.radians(4.0)), [0, 0, p.base_height]))
+        Simulator(bd.diagram, context).AdvanceTo(scenario.duration)
+        runs.append((bd.loggers["state"].FindLog(context).data().copy(),
+                     bd.loggers["unclipped_torque"].FindLog(context).data().copy()))
+    assert runs[0][0].shape[1] > 50
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])

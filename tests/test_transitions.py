@@ -224,3 +224,24 @@ def test_transitions_hold_on_a_slipperier_floor(library):
     run = simulate_steps("ubot6", [library.plan(a, b) for a, b in CHAIN], stop_on_failure=True,
                          ground_friction=0.5)
     assert len(run.steps) == len(CHAIN) and run.ok, run.failures()
+
+
+def test_one_posture_diagram_run_twice_from_fresh_contexts_repeats_itself(library):
+    """The contact monitor's records and the supervisor's LQR anchor live in the context: two
+    fresh contexts of one diagram give the same samples (and none leak from the first run)."""
+    from pydrake.systems.analysis import Simulator
+
+    from ubot.diagrams.postures import MakePostureDiagram
+    from ubot.plant.postures import apply_posture
+
+    pd = MakePostureDiagram("ubot6", [library.plan("four_point_elbow", "prone")])
+    runs = []
+    for _ in range(2):
+        context = pd.diagram.CreateDefaultContext()
+        apply_posture(pd.model, pd.station.plant.GetMyMutableContextFromRoot(context),
+                      posture(pd.model, "four_point_elbow"))
+        Simulator(pd.diagram, context).AdvanceTo(0.3)
+        runs.append((pd.monitor.samples(pd.monitor.GetMyContextFromRoot(context)),
+                     pd.loggers["state"].FindLog(context).data().copy()))
+    assert 25 <= len(runs[0][0]) <= 35, "100 Hz over 0.3 s, this run's only"
+    assert runs[0][0] == runs[1][0] and np.array_equal(runs[0][1], runs[1][1])

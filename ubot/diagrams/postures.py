@@ -37,10 +37,35 @@ __all__ = ["ContactMonitor", "PostureDiagram", "StepResult", "PostureRun", "Make
            "simulate_steps", "table_obstacles"]
 
 
+class _History:
+    """An append-only record kept in a context's abstract state.  Immutable as seen from each
+    context: it is ``shared[:n]``, and a copy of the context (Drake clones abstract values with
+    ``copy.deepcopy``) shares the same storage cheaply; a context that appends after another
+    already has (a reset, a copied context run on) takes its own copy first, so histories never mix."""
+
+    def __init__(self, shared=None, n: int = 0):
+        self._shared = [] if shared is None else shared
+        self._n = n
+
+    def __deepcopy__(self, memo):
+        return self
+
+    def appended(self, item) -> "_History":
+        if len(self._shared) == self._n:
+            self._shared.append(item)
+            return _History(self._shared, self._n + 1)
+        return _History(self._shared[:self._n] + [item], self._n + 1)
+
+    def items(self) -> list:
+        return self._shared[:self._n]
+
+
 class ContactMonitor(LeafSystem):
     """Samples the plant's contact results at ``rate`` Hz and records, per sample, the
     robot geometries touching the floor and those touching any obstacle, and (with the
-    scene graph's ``query_object`` connected) the robot's clearance to the obstacles."""
+    scene graph's ``query_object`` connected) the robot's clearance to the obstacles.  The
+    records live in the context (abstract state), so a reset or a second context starts
+    with none: read them with :meth:`samples` and :meth:`clearances`."""
 
     #: clearances beyond this [m] are recorded as this
     CLEARANCE_RANGE = 1.0
@@ -58,10 +83,10 @@ class ContactMonitor(LeafSystem):
             (self._obstacles if name in obstacle_names else self._ground).add(gid)
         self._input = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
         self._query = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
-        self.DeclarePeriodicPublishEvent(1.0 / rate, 0.0, self._sample)
-        self.samples: list[tuple[float, frozenset, frozenset]] = []
-        #: (time, smallest signed distance [m] between the robot and any obstacle)
-        self.clearances: list[tuple[float, float]] = []
+        # (time, floor contacts, obstacle contacts) and (time, smallest signed distance [m] to any obstacle)
+        self._samples = self.DeclareAbstractState(AbstractValue.Make(_History()))
+        self._clearances = self.DeclareAbstractState(AbstractValue.Make(_History()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate, 0.0, self._sample)
 
     def contacts(self, results) -> tuple[frozenset, frozenset]:
         """(robot geometries on the floor, robot geometries on obstacles) in ``results``."""
@@ -76,14 +101,25 @@ class ContactMonitor(LeafSystem):
                         obstacle.add(self._robot[a])
         return frozenset(floor), frozenset(obstacle)
 
-    def _sample(self, context) -> None:
+    def samples(self, context) -> list[tuple[float, frozenset, frozenset]]:
+        """The samples so far in ``context`` (the monitor's own or the root diagram's)."""
+        return context.get_abstract_state(self._samples).get_value().items()
+
+    def clearances(self, context) -> list[tuple[float, float]]:
+        return context.get_abstract_state(self._clearances).get_value().items()
+
+    def _sample(self, context, state) -> None:
         floor, obstacle = self.contacts(self._input.Eval(context))
-        self.samples.append((context.get_time(), floor, obstacle))
-        if self._obstacles and self._query.HasValue(context) and len(self.samples) % 5 == 1:  # 20 Hz
+        t = context.get_time()
+        samples = context.get_abstract_state(self._samples).get_value().appended((t, floor, obstacle))
+        state.get_mutable_abstract_state(self._samples).set_value(samples)
+        if self._obstacles and self._query.HasValue(context) and samples._n % 5 == 1:  # 20 Hz
             query = self._query.Eval(context)
             d = [query.ComputeSignedDistancePairClosestPoints(a, b).distance
                  for a in self._robot for b in self._obstacles]
-            self.clearances.append((context.get_time(), min(min(d), self.CLEARANCE_RANGE)))
+            gaps = context.get_abstract_state(self._clearances).get_value()
+            state.get_mutable_abstract_state(self._clearances).set_value(
+                gaps.appended((t, min(min(d), self.CLEARANCE_RANGE))))
 
 
 @dataclass
@@ -274,11 +310,12 @@ def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObs
         simulator.AdvanceTo(t_end)
         wall = time.perf_counter() - start
         final_floor, _ = pd.monitor.contacts(results_port.Eval(station_context))
-        samples = [s for s in pd.monitor.samples if t0 <= s[0] <= t_end]
+        monitor_context = pd.monitor.GetMyContextFromRoot(context)
+        samples = [s for s in pd.monitor.samples(monitor_context) if t0 <= s[0] <= t_end]
         touched = frozenset().union(*[s[1] for s in samples]) if samples else frozenset()
         hit = frozenset().union(*[s[2] for s in samples]) if samples else frozenset()
         src, tgt = posture(model, step.source).contacts, posture(model, step.target).contacts
-        gaps = [d for tt, d in pd.monitor.clearances if t0 <= tt <= t_end]
+        gaps = [d for tt, d in pd.monitor.clearances(monitor_context) if t0 <= tt <= t_end]
         reached_at = None
         if step.source != step.target:  # the trailing run of samples already on the target's contacts
             for tt, floor, _ in reversed(samples):
@@ -317,4 +354,4 @@ def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObs
             step.rms_torque_ratio[name] = float(np.sqrt(np.mean(tau[i, m] ** 2)) / cont)
     return PostureRun(variant, out, t, logs["state"].data()[:, :n], logs["status"].data()[:, :n],
                       logs["wheel_torque"].data()[:, :n], logs["planar_state"].data()[:, :n], tau, names,
-                      list(pd.monitor.samples))
+                      pd.monitor.samples(pd.monitor.GetMyContextFromRoot(context)))

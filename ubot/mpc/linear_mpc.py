@@ -52,6 +52,7 @@ class MpcSolution:
     slack: float
     success: bool
     solve_time: float  # wall-clock seconds of the solver call
+    guess: np.ndarray | None = None  # the QP's unknowns to warm-start the next solve with
 
 
 class CondensedLinearMpc:
@@ -129,8 +130,10 @@ class CondensedLinearMpc:
                                                                self._hi)
         self._guess = np.zeros(len(self.vars))
 
-    def solve(self, z0, ref) -> MpcSolution:
-        """Solve from deviation state ``z0`` with reference ``ref`` (N x n, for z_1..z_N)."""
+    def solve(self, z0, ref, guess=None) -> MpcSolution:
+        """Solve from deviation state ``z0`` with reference ``ref`` (N x n, for z_1..z_N).
+        ``guess``: the unknowns to warm-start from (a previous solution's ``guess``; the caller
+        keeps it, e.g. in a Drake context); without one, the last solve's."""
         z0 = np.asarray(z0, float)
         ref = np.asarray(ref, float).reshape(self.N * self.n)
         free = self.Phi @ z0
@@ -142,12 +145,14 @@ class CondensedLinearMpc:
             offset = free[self._rows]
             self._state_rows.evaluator().UpdateLowerBound(self._lo - offset)
             self._state_rows_hi.evaluator().UpdateUpperBound(self._hi - offset)
+        start_guess = self._guess if guess is None else np.asarray(guess, float)
+        if start_guess.shape != self._guess.shape:
+            raise ValueError(f"MPC guess has shape {start_guess.shape}; the QP has {self._guess.shape[0]} unknowns")
         start = time.perf_counter()
-        result = self._solver.Solve(self.prog, self._guess, self._options)
+        result = self._solver.Solve(self.prog, start_guess, self._options)
         elapsed = time.perf_counter() - start
-        x = result.GetSolution(self.vars) if result.is_success() else self._guess
-        if result.is_success():
-            self._guess = x  # warm start (blocks do not shift exactly; close enough)
+        x = result.GetSolution(self.vars) if result.is_success() else start_guess
+        self._guess = x  # warm start (blocks do not shift exactly; close enough)
         U = (self._T @ x[:-1]).reshape(self.N, self.m)
         Z = (free + self.Gamma @ x[:-1]).reshape(self.N, self.n)
-        return MpcSolution(U, Z, float(x[-1]), bool(result.is_success()), elapsed)
+        return MpcSolution(U, Z, float(x[-1]), bool(result.is_success()), elapsed, x.copy())

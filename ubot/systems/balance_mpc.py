@@ -40,14 +40,26 @@ def blocking(N: int) -> list[int]:
 
 
 class MpcBalancer(BalanceController):
+    """The MPC: its model anchor and its QP's warm start are discrete state (a reset or a second
+    context repeats a run); the QP object is a workspace rebuilt from them.  ``solve_times``
+    and ``failures`` are diagnostics on the object, summed over every context it served."""
+
     def __init__(self, tau_max: float, weights: BalanceWeights = BalanceWeights(), period: float = 0.01,
                  horizon: int = 50, pitch_bound: float = 0.2, solver: str = "osqp"):
-        super().__init__(period, tau_max)
         self.weights, self.horizon, self.pitch_bound, self.solver = weights, int(horizon), pitch_bound, solver
+        self._blocks = blocking(self.horizon)
         self._mpc: CondensedLinearMpc | None = None
+        self._model_anchor = None
         self.models = ParamsCache(self._discrete_model)
         self.solve_times: list[float] = []
         self.failures = 0
+        super().__init__(period, tau_max)
+
+    def controller_state_size(self) -> int:
+        return len(self._blocks) * 2 + 1  # the QP's unknowns (blocked torques and the slack): its warm start
+
+    def cache(self) -> ParamsCache:
+        return self.models
 
     def _discrete_model(self, p: PlanarParams):
         A, B = discretize(*linearize_planar(p), self.period)
@@ -55,30 +67,29 @@ class MpcBalancer(BalanceController):
         _, P = DiscreteTimeLinearQuadraticRegulator(A, B, Q, R)
         return A, B, Q, R, P, p.theta_eq
 
-    def control(self, s, ref, params_vector, v, w) -> np.ndarray:
-        A, B, Q, R, P, theta_eq = self.models.get(params_vector)
+    def control(self, s, ref, anchor, v, w, own):
+        A, B, Q, R, P, theta_eq = self.models.design(anchor)
         if self._mpc is None:
-            blocks = blocking(self.horizon)
             # the QP's box sits a hair inside the limit so that OSQP's tolerance (1e-4)
             # never lets a raw solution exceed the actuator bound
             bound = self.tau_max * (1.0 - 1e-3)
             self._mpc = CondensedLinearMpc(A, B, Q, R, P, self.horizon, [-bound] * 2, [bound] * 2,
                                            {1: (-self.pitch_bound, self.pitch_bound)}, solver=self.solver,
-                                           blocks=blocks, bound_steps=list(np.cumsum(blocks) - 1))
-            self._model_key = id(self.models.value)
-        elif self._model_key != id(self.models.value):
+                                           blocks=self._blocks, bound_steps=list(np.cumsum(self._blocks) - 1))
+        elif self._model_anchor is None or not np.array_equal(self._model_anchor, anchor):
             self._mpc.update_model(A, B, Q, R, P)
-            self._model_key = id(self.models.value)
+        self._model_anchor = np.array(anchor, dtype=float)
         lin = np.array([0.0, theta_eq, 0.0, 0.0, 0.0, 0.0])
         k = np.arange(1, self.horizon + 1)[:, None] * self.period
         refs = np.tile(ref, (self.horizon, 1))
         refs[:, [0]] += v * k
         refs[:, [2]] += w * k
-        solution = self._mpc.solve(s - lin, refs - lin)
+        solution = self._mpc.solve(s - lin, refs - lin, guess=own)
         self.solve_times.append(solution.solve_time)
         if not solution.success:
             self.failures += 1
-        return solution.u[0]  # its largest |value| is kept in the context (``largest_unclipped_torque``)
+        # its largest |value| is kept in the context (``largest_unclipped_torque``)
+        return solution.u[0], solution.guess
 
     def stats(self) -> dict:
         t = np.array(self.solve_times) if self.solve_times else np.zeros(1)

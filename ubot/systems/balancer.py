@@ -66,20 +66,41 @@ def design_lqr(p: PlanarParams, weights: BalanceWeights = BalanceWeights()) -> n
 
 class ParamsCache:
     """Recompute a design only when the planar parameters move by more than ``tol``
-    (relative, or 2 mm of COM), so gains follow the arm posture without re-solving every step."""
+    (relative, or 2 mm of COM) from the *anchor*, the parameters of the last design, so gains
+    follow the arm posture without re-solving every step.
 
-    def __init__(self, design, tol: float = 0.01):
-        self._design, self._tol = design, tol
+    The anchor is state: the systems keep it in their context (:meth:`anchor` is pure) and
+    :meth:`design` is a memoised pure function of it, so a reset or a second context repeats a
+    run exactly.  :meth:`get` keeps an anchor on the object, for code outside a Drake context."""
+
+    def __init__(self, design, tol: float = 0.01, memo_size: int = 256):
+        self._design, self._tol, self._memo_size = design, tol, memo_size
+        self._memo: dict = {}
         self._key: np.ndarray | None = None
         self.value = None
-        self.redesigns = 0
+        self.redesigns = 0  # designs computed (memo misses), a diagnostic
 
-    def get(self, params_vector: np.ndarray):
+    def anchor(self, previous, params_vector) -> np.ndarray:
+        """The anchor after seeing ``params_vector``: ``previous`` (None or NaN: none yet)
+        unless the parameters moved beyond the tolerance from it."""
         v = np.asarray(params_vector, dtype=float)
-        if self._key is None or np.any(np.abs(v - self._key) > np.maximum(self._tol * np.abs(self._key), 2e-3)):
-            self.value = self._design(PlanarParams.from_vector(v))
-            self._key = v.copy()
+        if previous is None or not np.all(np.isfinite(previous)) or \
+                np.any(np.abs(v - previous) > np.maximum(self._tol * np.abs(previous), 2e-3)):
+            return v.copy()
+        return np.asarray(previous, dtype=float)
+
+    def design(self, anchor):
+        key = np.asarray(anchor, dtype=float).tobytes()
+        if key not in self._memo:
+            if len(self._memo) >= self._memo_size:
+                self._memo.pop(next(iter(self._memo)))
+            self._memo[key] = self._design(PlanarParams.from_vector(np.asarray(anchor, dtype=float)))
             self.redesigns += 1
+        return self._memo[key]
+
+    def get(self, params_vector):
+        self._key = self.anchor(self._key, params_vector)
+        self.value = self.design(self._key)
         return self.value
 
 
@@ -95,11 +116,15 @@ class BalanceController(LeafSystem):
         self._dv, self._dw = accel * self.period, yaw_accel * self.period
         self._state = self.DeclareVectorInputPort("planar_state", 6)
         self._command = self.DeclareVectorInputPort("command", 2)
-        self._params = self.DeclareVectorInputPort("planar_params", len(PlanarParams.__dataclass_fields__))
+        n_params = len(PlanarParams.__dataclass_fields__)
+        self._params = self.DeclareVectorInputPort("planar_params", n_params)
         self._setpoint = self.DeclareVectorInputPort("pitch_setpoint", 2)
         # discrete state: [tau_l, tau_r, x_ref, psi_ref, initialised, v_shaped, omega_shaped,
-        #                  u_l, u_r (unclipped), max |u| so far]
-        self._memory = self.DeclareDiscreteState(10)
+        #                  u_l, u_r (unclipped), max |u| so far, the design's anchor (n_params, NaN: none),
+        #                  the controller's own state (controller_state_size, e.g. the MPC's warm start)]
+        self._n_params = n_params
+        self._memory = self.DeclareDiscreteState(np.concatenate(
+            [np.zeros(10), np.full(n_params, np.nan), np.zeros(self.controller_state_size())]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         held = {self.xd_ticket()}  # no feedthrough
         self.DeclareVectorOutputPort("wheel_torque", 2, self._output, prerequisites_of_calc=held)
@@ -121,13 +146,28 @@ class BalanceController(LeafSystem):
         mem[2] = float(np.clip(mem[2] + v * self.period, s[0] - lag_x, s[0] + lag_x))
         mem[3] = float(np.clip(mem[3] + w * self.period, s[2] - lag_psi, s[2] + lag_psi))
         ref = np.array([mem[2], theta_sp, mem[3], v, theta_rate, w])
-        u = np.asarray(self.control(s, ref, self._params.Eval(context), v, w), dtype=float)
+        p = slice(10, 10 + self._n_params)
+        mem[p] = self.cache().anchor(mem[p], self._params.Eval(context))
+        own = mem[10 + self._n_params:]
+        u, own = self.control(s, ref, mem[p], v, w, own.copy())
+        u = np.asarray(u, dtype=float)
+        mem[10 + self._n_params:] = own
         mem[:2] = np.clip(u, -self.tau_max, self.tau_max)
         mem[7:9] = u
         mem[9] = max(mem[9], float(np.max(np.abs(u))))
         discrete_state.get_mutable_vector(self._memory).SetFromVector(mem)
 
-    def control(self, s, ref, params_vector, v, w) -> np.ndarray:  # pragma: no cover - abstract
+    def controller_state_size(self) -> int:
+        """Entries of the controller's own discrete state (0: none)."""
+        return 0
+
+    def cache(self) -> ParamsCache:  # pragma: no cover - abstract
+        """The design cache whose anchor the context keeps."""
+        raise NotImplementedError
+
+    def control(self, s, ref, anchor, v, w, own: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+        """(torque command, the controller's new own state) from the state ``s``, reference
+        ``ref``, the design anchor (planar parameters) and the commanded ``v``, ``w``."""
         raise NotImplementedError
 
     def _output(self, context, output: BasicVector) -> None:
@@ -144,10 +184,16 @@ class LqrBalancer(BalanceController):
     """``u = -K (s - s_ref)`` at 1 kHz, saturated; K re-designed when the posture moves the COM."""
 
     def __init__(self, tau_max: float, weights: BalanceWeights = BalanceWeights(), period: float = 1e-3):
-        super().__init__(period, tau_max)
         self.weights = weights
         self.gains = ParamsCache(lambda p: design_lqr(p, weights))
+        super().__init__(period, tau_max)
 
-    def control(self, s, ref, params_vector, v, w) -> np.ndarray:
-        K = self.gains.get(params_vector)
-        return -K @ (s - ref)
+    def cache(self) -> ParamsCache:
+        return self.gains
+
+    def law(self, s, ref, anchor) -> np.ndarray:
+        """``u = -K (s - s_ref)`` with K designed at the planar parameters ``anchor``."""
+        return -self.gains.design(anchor) @ (s - ref)
+
+    def control(self, s, ref, anchor, v, w, own):
+        return self.law(s, ref, anchor), own

@@ -81,8 +81,11 @@ class PostureSupervisor(LeafSystem):
         self._yaw = [self.names.index(f"{s}_shoulder_yaw") for s in SIDES]
         self._steering = {k: self._steering_setup(ph, self.steps[i].body_height)
                           for k, (i, _, ph, _) in enumerate(self.phases) if ph.steer is not None}
-        # discrete state: [tau_l, tau_r, phase, phi0_l, phi0_r, x_ref, psi_ref, trim_l, trim_r]
-        self._memory = self.DeclareDiscreteState(np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        # discrete state: [tau_l, tau_r, phase, phi0_l, phi0_r, x_ref, psi_ref, trim_l, trim_r,
+        #                  the LQR design's anchor (planar parameters; NaN: none yet)]
+        self._n_params = len(PlanarParams.__dataclass_fields__)
+        self._memory = self.DeclareDiscreteState(np.concatenate(
+            [[0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], np.full(self._n_params, np.nan)]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         held = {self.xd_ticket()}
         self.DeclareVectorOutputPort("wheel_torque", 2, self._out_torque, prerequisites_of_calc=held)
@@ -162,7 +165,8 @@ class PostureSupervisor(LeafSystem):
                 x = min(1.0, tau / ph.duration)
                 theta_sp += ph.lean * x * x * (3.0 - 2.0 * x)
             ref = np.array([mem[5], theta_sp, mem[6], 0.0, theta_rate, 0.0])
-            u = self._lqr.control(s, ref, self._params.Eval(context), 0.0, 0.0)
+            mem[9:] = self._lqr.gains.anchor(mem[9:], self._params.Eval(context))
+            u = self._lqr.law(s, ref, mem[9:])
         else:
             q = ph.trajectory.value(tau).ravel()
             qd = ph.trajectory.EvalDerivative(tau, 1).ravel() if tau < ph.duration else np.zeros(len(q))

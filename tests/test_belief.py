@@ -364,3 +364,35 @@ def test_one_episode_runner_steps_the_world_of_the_chosen_hypothesis(small):
     assert run_episode(m, Alternate(), sims, start, 5, stop=lambda bs: True).actions == 0
     with pytest.raises(ValueError, match="the same hypotheses"):
         run_episode(m, Alternate(), sims, start[0], 5)
+
+
+def test_belief_episode_diagram_run_twice_from_fresh_contexts_repeats_itself():
+    """The ATG world's simulators and the decision system's beliefs live in the context, and
+    an update copies the simulator it moves instead of mutating the context's: two fresh
+    contexts of one diagram, and a context cloned mid-run, give the same episode."""
+    from pydrake.systems.analysis import Simulator
+
+    from ubot.diagrams.recognition import MakeBeliefEpisodeDiagram
+
+    model = compile_arcube_set(named_model_set(30))
+    diagram, world, decide = MakeBeliefEpisodeDiagram(model, recognition(model),
+                                                      ActiveBeliefPlanner(model, recognition(model)),
+                                                      {0: 7, 1: 12}, {0: 3, 1: 20}, seed=5)
+
+    def history(context):
+        log = decide.log(decide.GetMyContextFromRoot(context))
+        return [(t, c.action, c.hypothesis) for t, c, _ in log.history], world.world(
+            world.GetMyContextFromRoot(context)).total_cost
+
+    runs, clone = [], None
+    for k in range(2):
+        context = diagram.CreateDefaultContext()
+        simulator = Simulator(diagram, context)
+        simulator.AdvanceTo(60.0)
+        if k == 0:
+            clone = context.Clone()
+        simulator.AdvanceTo(400.0)
+        runs.append(history(context))
+    Simulator(diagram, clone).AdvanceTo(400.0)
+    assert len(runs[0][0]) >= 3
+    assert runs[0] == runs[1] == history(clone)

@@ -40,6 +40,16 @@ class AtgSimulator:
         self.x = sl.start + int(start_node)
         self._class = next(c for c in model.classes if c.start <= self.x < c.stop)
 
+    def __deepcopy__(self, memo) -> "AtgSimulator":
+        """A copy with its own position and random stream, sharing the (read-only) model; so a
+        Drake context holding simulators (``AtgWorldSystem``) copies cheaply and never shares them."""
+        import copy
+
+        new = object.__new__(AtgSimulator)
+        new.__dict__.update(self.__dict__)
+        new.rng = copy.deepcopy(self.rng, memo)
+        return new
+
     @property
     def local_node(self) -> int:
         return (self.x - self._class.start) % self._class.size

@@ -22,6 +22,8 @@ time, then publishes a sampled observation and marks the skill done.
 
 from __future__ import annotations
 
+import copy
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -149,15 +151,19 @@ class AtgWorldSystem(LeafSystem):
         cmd = self._command.Eval(context)
         t = context.get_time()
         changed = False
+        # the simulators in the context's state are never mutated: the one that acts or is
+        # observed is copied (position and random stream) into the new state
         if cmd.sequence > w.executing.sequence and cmd.type not in ("NONE", "DONE"):
-            cost = w.sims[cmd.hypothesis].step(cmd.action)  # the outcome happens now, is seen at the end
-            w = WorldState(w.sims, cmd, t + cost, w.finished, w.observation, w.total_cost + cost)
+            sims = {**w.sims, cmd.hypothesis: copy.deepcopy(w.sims[cmd.hypothesis])}
+            cost = sims[cmd.hypothesis].step(cmd.action)  # the outcome happens now, is seen at the end
+            w = WorldState(sims, cmd, t + cost, w.finished, w.observation, w.total_cost + cost)
             changed = True
         if w.executing.sequence > w.finished and t >= w.finish_time:
             h = w.executing.hypothesis
+            sims = {**w.sims, h: copy.deepcopy(w.sims[h])}
             obs = dict(w.observation)
-            obs[h] = w.sims[h].observe()
-            w = WorldState(w.sims, w.executing, w.finish_time, w.executing.sequence, obs, w.total_cost)
+            obs[h] = sims[h].observe()
+            w = WorldState(sims, w.executing, w.finish_time, w.executing.sequence, obs, w.total_cost)
             changed = True
         if changed:
             state.get_mutable_abstract_state(int(self._world)).set_value(w)

@@ -141,10 +141,23 @@ def test_arm_swing_with_and_without_compensator(variant, controller):
 
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_torques_never_exceed_table_3_2(variant):
+    """What the plant applies at the wheels (its net actuation) stays within Table 3.2's
+    continuous torque and equals the controller's output, which is the control law's command
+    clipped there; on uBot-6 the LQR's command goes beyond the limit in the 5 degree tilt
+    (on uBot-7, 4.2 N m, it peaks near 3.2 N m), so the saturation is exercised, while the
+    MPC's QP keeps its raw command inside the bound."""
     limit = {"ubot6": 2.4, "ubot7": 4.2}[variant]
     for controller in CONTROLLERS:
         r = run(variant, controller, "tilt")
-        assert np.max(np.abs(r.wheel_torque)) <= limit + 1e-9
+        assert np.max(np.abs(r.wheel_actuation)) <= limit + 1e-9, f"{controller}: the plant applied more"
+        assert np.allclose(r.wheel_actuation, r.wheel_torque, atol=1e-9), f"{controller}: actuation != command"
+        assert np.allclose(r.wheel_torque, np.clip(r.unclipped_torque, -limit, limit), atol=1e-12)
+        if controller == "lqr":
+            if variant == "ubot6":
+                assert r.largest_unclipped_torque > limit, "the tilt never asked for more than the limit"
+                assert np.any(np.abs(r.unclipped_torque) > limit), "no logged sample was saturated"
+        else:
+            assert r.largest_unclipped_torque <= limit + 1e-9
 
 
 def test_mpc_survives_a_push_that_topples_the_lqr():
@@ -169,3 +182,30 @@ def test_a_fall_ends_the_run_at_the_step_it_happens():
     err = np.abs(r.pitch_error)
     assert err.max() < FALL_PITCH + 0.05, err.max()  # polling every 0.25 s let it reach ~1.5 rad
     assert err[-1] > FALL_PITCH - 0.1
+
+
+def test_one_diagram_run_twice_from_fresh_contexts_repeats_itself():
+    """All the controllers' state is in the context (the MPC's design anchor and warm start,
+    the reference, the saturation record): one diagram, two fresh contexts, the same run."""
+    import math as _math
+
+    from pydrake.math import RigidTransform, RotationMatrix
+    from pydrake.systems.analysis import Simulator
+
+    from ubot.diagrams.balancing import MakeBalancingDiagram
+
+    scenario = BalanceScenario("ubot6", "mpc", duration=0.4, initial_tilt_deg=4.0, arm_motion=ARMS_UP)
+    bd = MakeBalancingDiagram(scenario)
+    runs = []
+    for _ in range(2):
+        context = bd.diagram.CreateDefaultContext()
+        pc = bd.station.plant.GetMyMutableContextFromRoot(context)
+        p = posture(bd.model, "balancing")
+        apply_posture(bd.model, pc, p)
+        bd.station.plant.SetFreeBodyPose(pc, bd.model.base, RigidTransform(
+            RotationMatrix.MakeYRotation(p.base_pitch + _math.radians(4.0)), [0, 0, p.base_height]))
+        Simulator(bd.diagram, context).AdvanceTo(scenario.duration)
+        runs.append((bd.loggers["state"].FindLog(context).data().copy(),
+                     bd.loggers["unclipped_torque"].FindLog(context).data().copy()))
+    assert runs[0][0].shape[1] > 50
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])

@@ -8,7 +8,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from ubot.belief.abp import AbpConfig, ActiveBeliefPlanner
+from ubot.belief.abp import AbpConfig, ActiveBeliefPlanner, Decision
 from ubot.belief.arcube import (ACTIONS, ARCube, arcube_atg, arcube_blocks, compile_arcube_set, distinct_labelings,
                                 make_model_set, n_visually_distinct, named_model_set)
 from ubot.belief.atg import ATGError, add_aspect_node, add_outcome, atg_to_json, load_atg, make_atg, save_atg
@@ -70,15 +70,32 @@ def test_orbit_outcome_distribution():
 
 
 def test_generic_compile_equals_direct_arcube_compile():
+    """The generic ATG compiler and the direct ARcube one build the same model: the same
+    nodes per object (up to the objects' order), and for every action and observation the
+    same process update, likelihood and Bayes update of a random belief."""
     cubes = make_model_set(4, 3, seed=3)
     direct = compile_arcube_set(cubes)
     generic = compile_atgs([arcube_atg(c) for c in cubes])
-    b = np.random.default_rng(0).random(direct.n)
-    b /= b.sum()
-    for name in ("o_0", "o_5"):
+    assert direct.n == generic.n and sorted(direct.objects) == sorted(generic.objects)
+    assert sorted(direct.actions) == sorted(generic.actions)
+    assert sorted(map(str, direct.aspect_keys)) == sorted(map(str, generic.aspect_keys))
+    perm = np.empty(direct.n, dtype=int)  # perm[generic index] = direct index
+    for name in direct.objects:
         sd, sg = direct.nodes_of(name), generic.nodes_of(name)
         assert [direct.aspect_keys[k] for k in direct.aspect_of_node[sd]] == \
                [generic.aspect_keys[k] for k in generic.aspect_of_node[sg]]
+        perm[sg] = np.arange(sd.start, sd.stop)
+    b = np.random.default_rng(0).random(direct.n)
+    b /= b.sum()
+    bg = b[perm]
+    for action in direct.actions:
+        ad, ag = direct.actions.index(action), generic.actions.index(action)
+        assert np.allclose(direct.predict(b, ad)[perm], generic.predict(bg, ag), atol=1e-14), action
+        assert np.allclose(direct.cost_of[ad][perm], generic.cost_of[ag]), action
+        for key in ("2:0-3", "3:0-4-2"):
+            zd, zg = direct.aspect_index(key), generic.aspect_index(key)
+            assert np.array_equal(direct.likelihood(zd)[perm], generic.likelihood(zg))
+            assert np.allclose(bayes_update(direct, b, ad, zd)[perm], bayes_update(generic, bg, ag, zg), atol=1e-14)
     assert len(direct.classes) == len({c.mass_face for c in cubes})
     # no |X| x |X| dense matrix: blocks are 48 x 48 per action and class
     assert all(c.blocks.shape == (len(ACTIONS), 48, 48) for c in direct.classes)
@@ -382,7 +399,7 @@ def test_deeper_search_and_auto_depth(small):
     d1 = ActiveBeliefPlanner(m, task, AbpConfig(depth=1)).plan(b)
     d2 = ActiveBeliefPlanner(m, task, AbpConfig(depth=2)).plan(b)
     assert d2.depth == 2 and d1.depth == 1
-    auto = ActiveBeliefPlanner(m, task, AbpConfig(depth="auto", max_depth=3, time_budget=5.0)).plan(b)
+    auto = ActiveBeliefPlanner(m, task, AbpConfig(depth="auto", max_depth=3, time_budget=None)).plan(b)  # nodes only
     assert auto.depth >= 2
     tight = ActiveBeliefPlanner(m, task, AbpConfig(depth="auto", max_depth=3, node_budget=1)).plan(b)
     assert tight.depth == 1
@@ -441,3 +458,70 @@ def test_section_5_4_demonstrations():
     copy = demos.structure_copy_demo()
     assert [p["oriented"] for p in copy["phases"]] == [True, True]
     assert copy["phases"][0]["hypothesis"] != copy["phases"][1]["hypothesis"], "a placed cube leaves the scene"
+
+
+def test_one_episode_runner_steps_the_world_of_the_chosen_hypothesis(small):
+    """``run_episode``: plan -> act in the decision's world -> observe -> Bayes update; stops on
+    ``stop``, on ``halt`` (before acting) or at ``max_actions``; the beliefs given stay untouched."""
+    from ubot.belief.episode import run_episode
+
+    m = small
+    rng = np.random.default_rng(2)
+    sims = {h: AtgSimulator(m, o, 3, rng) for h, o in ((0, 0), (1, 1))}
+    beliefs = {h: observation_update(m, uniform_prior(m), sims[h].observe()) for h in sims}
+    start = {h: b.copy() for h, b in beliefs.items()}
+    flip = m.actions.index("FLIP")
+
+    class Alternate:  # FLIP hypothesis 0, then 1, then 0 ...
+        def __init__(self):
+            self.calls = 0
+
+        def plan(self, bs):
+            h, self.calls = self.calls % 2, self.calls + 1
+            return Decision(h, "FLIP", flip, 0.0, 1, 0.0)
+
+    log = run_episode(m, Alternate(), sims, beliefs, max_actions=5)
+    assert log.actions == 5 and [d.hypothesis for d in log.decisions] == [0, 1, 0, 1, 0]
+    assert all(np.array_equal(beliefs[h], start[h]) for h in beliefs), "the caller's beliefs were modified"
+    assert len(log.beliefs) == 6 and len(log.observations) == 5 and log.cost == pytest.approx(sum(log.costs))
+    b = start[1]  # replay hypothesis 1's two updates by hand
+    for z in log.observations[1::2]:
+        b = bayes_update(m, b, flip, z)
+    assert np.allclose(log.final[1], b)
+    halted = run_episode(m, Alternate(), sims, start, 5, halt=lambda d: d.hypothesis == 1)
+    assert halted.actions == 1 and halted.halted_by.hypothesis == 1 and len(halted.planning_times) == 2
+    assert run_episode(m, Alternate(), sims, start, 5, stop=lambda bs: True).actions == 0
+    with pytest.raises(ValueError, match="the same hypotheses"):
+        run_episode(m, Alternate(), sims, start[0], 5)
+
+
+def test_belief_episode_diagram_run_twice_from_fresh_contexts_repeats_itself():
+    """The ATG world's simulators and the decision system's beliefs live in the context, and
+    an update copies the simulator it moves instead of mutating the context's: two fresh
+    contexts of one diagram, and a context cloned mid-run, give the same episode."""
+    from pydrake.systems.analysis import Simulator
+
+    from ubot.diagrams.recognition import MakeBeliefEpisodeDiagram
+
+    model = compile_arcube_set(named_model_set(30))
+    diagram, world, decide = MakeBeliefEpisodeDiagram(model, recognition(model),
+                                                      ActiveBeliefPlanner(model, recognition(model)),
+                                                      {0: 7, 1: 12}, {0: 3, 1: 20}, seed=5)
+
+    def history(context):
+        log = decide.log(decide.GetMyContextFromRoot(context))
+        return [(t, c.action, c.hypothesis) for t, c, _ in log.history], world.world(
+            world.GetMyContextFromRoot(context)).total_cost
+
+    runs, clone = [], None
+    for k in range(2):
+        context = diagram.CreateDefaultContext()
+        simulator = Simulator(diagram, context)
+        simulator.AdvanceTo(60.0)
+        if k == 0:
+            clone = context.Clone()
+        simulator.AdvanceTo(400.0)
+        runs.append(history(context))
+    Simulator(diagram, clone).AdvanceTo(400.0)
+    assert len(runs[0][0]) >= 3
+    assert runs[0] == runs[1] == history(clone)

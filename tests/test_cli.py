@@ -31,14 +31,40 @@ def test_export_to_a_directory_fails_cleanly(tmp_path, capsys):
     assert list(tmp_path.iterdir()) == [], "nothing half-written left behind"
 
 
+def _meshcat_commands(html: str) -> list[dict]:
+    """The MeshCat commands a static page replays (base64 msgpack in ``fetch("data:...")`` calls)."""
+    import base64
+    import re
+
+    import msgpack
+
+    return [msgpack.unpackb(base64.b64decode(m))
+            for m in re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)]
+
+
 def test_view_html_writes_a_standalone_page(tmp_path):
+    """The page replays the robot's scene: every body of uBot-6 is in it, placed where the
+    plant puts it in the prone posture."""
+    from ubot.plant.build import make_plant
+    from ubot.plant.postures import apply_posture, posture
+
     out = tmp_path / "prone.html"
     assert main(["view", "--variant", "ubot6", "--posture", "prone", "--html", str(out)]) == 0
     html = out.read_text()
     assert html.lstrip().startswith("<!DOCTYPE html>") and "Drake MeshCat" in html
-    # the page embeds the robot's scene: much more than an empty MeshCat page
-    empty = start_meshcat().StaticHtml()
-    assert len(html) > len(empty) + 20_000
+    placed = {c["path"]: np.reshape(c["matrix"], (4, 4)).T for c in _meshcat_commands(html)
+              if c["type"] == "set_transform" and c["path"].startswith("/drake/ubot/ubot6/")}
+    plant, _, model = make_plant("ubot6")
+    ctx = plant.CreateDefaultContext()
+    apply_posture(model, ctx, posture(model, "prone"))
+    bodies = [plant.get_body(i) for i in plant.GetBodyIndices(model.instance)]
+    shown = [b for b in bodies if f"/drake/ubot/ubot6/{b.name()}" in placed]
+    assert {"base", "trunk", "head", "left_wheel_link", "right_forearm"} <= {b.name() for b in shown}
+    for body in shown:
+        X = plant.EvalBodyPoseInWorld(ctx, body).GetAsMatrix4()
+        assert np.allclose(placed[f"/drake/ubot/ubot6/{body.name()}"], X, atol=1e-6), body.name()
+    base_z = placed["/drake/ubot/ubot6/base"][2, 3]
+    assert base_z == pytest.approx(posture(model, "prone").base_height, abs=1e-6)
 
 
 def test_bench_plant_json_has_documented_keys(tmp_path, capsys):
@@ -60,16 +86,11 @@ def test_bench_pomdp_json_has_documented_keys(tmp_path, capsys):
     figures = json.loads(out.read_text())
     assert set(figures) == set(bench_pomdp.KEYS)
     assert all(np.isfinite(v) for v in figures.values())
-    assert figures["tiger_hsvi_lower"] <= figures["tiger_optimum"] + 1e-3 <= figures["tiger_hsvi_upper"] + 2e-3
+    # the optimum is computed by the bench (not quoted): the literature's value, inside HSVI's bracket
+    assert figures["tiger_optimum"] == pytest.approx(19.3714, abs=1e-4) and figures["tiger_optimum_gap"] <= 1e-5
+    assert figures["tiger_hsvi_lower"] <= figures["tiger_optimum"] + 1e-5 <= figures["tiger_hsvi_upper"] + 2e-5
+    assert figures["door_optimal_cost_s"] > 0 and {figures["door_pbvi_right"], figures["door_hsvi_right"]} <= {0.0, 1.0}
     assert "ARcube ORIENT" in capsys.readouterr().out
-
-
-def test_bench_help_documents_json_keys(capsys):
-    with pytest.raises(SystemExit):
-        build_parser().parse_args(["bench", "plant", "--help"])
-    text = capsys.readouterr().out
-    for key in bench_plant.KEYS:
-        assert key in text
 
 
 def test_bad_duration_is_an_error(capsys):
@@ -84,13 +105,28 @@ def test_demo_scoots_under_the_table_and_writes_its_pages(tmp_path, capsys):
     out = capsys.readouterr().out
     assert (tmp_path / "demo.html").stat().st_size > 1_000_000  # a recording, not an empty scene
     assert (tmp_path / "postures.html").exists() and (tmp_path / "balance.html").exists()
-    # the summary: seven phases, each checked, with Table 3.3's time beside the simulated one
+    # the summary: seven phases, each checked, the planned time beside the measured one
     assert out.count(" ok") >= 7 and "FAILED" not in out and "MISMATCH" not in out and "fell: False" in out
-    assert "scoot under the table" in out and "Table 6.1: 19.00 s" in out
+    assert "scoot under the table" in out and "planned [s]" in out and "contacts reached [s]" in out
+    import re
+
+    m = re.search(r"down to 4-point elbow: contacts reached after ([0-9.]+) s \(planned ([0-9.]+) s", out)
+    assert m, out
+    measured, planned = map(float, m.groups())
+    # measured from the contact results: the stance holds before the schedule ends, not long before
+    assert 0.5 * planned < measured <= planned + 1e-9, (measured, planned)
 
 
-@pytest.mark.parametrize("name", ["postures", "balance", "navigation"])
+def _bench_names():
+    from ubot.bench import BENCHMARKS
+
+    return list(BENCHMARKS)
+
+
+@pytest.mark.parametrize("name", _bench_names())
 def test_every_bench_help_documents_its_json_keys(name, capsys):
+    """``ubot bench NAME --help`` lists exactly the keys ``--json`` writes, each with its own
+    description (a key added, dropped or renamed without its line would fail)."""
     import importlib
 
     from ubot.bench import BENCHMARKS
@@ -98,8 +134,13 @@ def test_every_bench_help_documents_its_json_keys(name, capsys):
     with pytest.raises(SystemExit):
         build_parser().parse_args(["bench", name, "--help"])
     text = capsys.readouterr().out
-    for key in importlib.import_module(BENCHMARKS[name]).KEYS:
-        assert key in text
+    assert "JSON keys (--json FILE):" in text
+    rows = {}
+    for line in text.split("JSON keys (--json FILE):", 1)[1].splitlines():
+        if line.strip():
+            key, description = line.strip().split(None, 1)
+            rows[key] = description
+    assert rows == importlib.import_module(BENCHMARKS[name]).KEYS
 
 
 def test_demo_rejects_a_nonsense_table_height(capsys):
@@ -114,3 +155,26 @@ def test_simulate_postures_runs_a_transition_and_routes_through_table_3_3(capsys
     # a posture without a controller on the way is refused, naming it
     assert main(["simulate", "postures", "--through", "prone", "three_point_hand_left"]) == 2
     assert "three_point_hand_left" in capsys.readouterr().err
+
+
+def test_simulate_balance_holds_speed_and_turn_each_until_its_own_change(monkeypatch, capsys):
+    """``--speed`` and ``--turn`` are two signals: a turn started at 2 s goes on through the
+    speed change at 3 s, whatever order the options come in."""
+    from ubot.diagrams import balancing
+    from ubot.diagrams.balancing import command_rows
+
+    expected = [(0.0, 0.0, 0.0), (1.0, 0.5, 0.0), (2.0, 0.5, 0.6), (3.0, 0.0, 0.6), (4.0, 0.0, 0.0)]
+    assert command_rows([(3.0, 0.0), (1.0, 0.5)], [(4.0, 0.0), (2.0, 0.6)]) == expected
+    assert command_rows() == [(0.0, 0.0, 0.0)]
+    assert command_rows([(0.0, 0.2), (0.0, 0.3)], []) == [(0.0, 0.3, 0.0)], "the later of two entries at one time"
+    seen = []
+
+    def fake(scenario, meshcat=None, record=False):  # capture what the CLI asks for, skip the physics
+        seen.append(scenario)
+        raise SystemExit(0)
+
+    monkeypatch.setattr(balancing, "simulate_balance", fake)
+    with pytest.raises(SystemExit):
+        main(["simulate", "balance", "--duration", "5", "--speed", "0.5@1", "--turn", "0.6@2", "--speed", "0@3",
+              "--turn", "0@4"])
+    assert seen and seen[0].commands == expected

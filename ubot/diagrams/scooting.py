@@ -37,6 +37,11 @@ class JacobianSteering(LeafSystem):
     shoulder pitch at its -30 degree limit within 2 s at 0.625 m/s; driving backwards
     it stays within 0.5 degrees).  :func:`~ubot.systems.scooting.caster_trim` therefore
     trims the shoulder yaw from the measured arm angles to keep each wheel on its track.
+
+    The :class:`~ubot.systems.supervisor.PostureSupervisor` steers a scoot step differently on
+    purpose: it plays the step's precomputed steered references (so they join the phases
+    before and after continuously) and applies the same :func:`caster_trim`; this system
+    re-solves Eq. 3.3 online for a commanded steering angle.
     """
 
     def __init__(self, model, base_posture, phi_des: float, speed: float, period: float = 0.05,

@@ -58,14 +58,20 @@ class SweepReport:
         return ", ".join(parts)
 
 
+#: worker processes' environment: single-threaded BLAS (see :func:`local_client`)
+WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
 def local_client(n_workers: int):
     """``Client(LocalCluster(n_workers, threads_per_worker=1, processes=True))``, all on
     loopback; returns ``(client, cluster)``."""
     from distributed import Client, LocalCluster
 
-    # the scheduler's HTTP status server on a free loopback port (not 8787, which another cluster may hold)
+    # the scheduler's HTTP status server on a free loopback port (not 8787, which another cluster may hold);
+    # one BLAS thread per worker: each worker is one trial at a time on one core, and OpenBLAS's own
+    # threads would fight the other worker for it (measured: 1.51x -> 1.67x with 2 workers on 2 cores)
     cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address="127.0.0.1:0")
+                           dashboard_address="127.0.0.1:0", env=dict(WORKER_ENV))
     try:
         return Client(cluster), cluster
     except BaseException:

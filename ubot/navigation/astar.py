@@ -18,70 +18,11 @@ import numpy as np
 from numba import njit
 
 from .heuristic import free_space_table, heuristic_table
+from .packed import backward_costs, heap_pop as _pop, heap_push as _push, pack_primitives, reversed_primitives
 from .lattice import BALANCING, N_HEADINGS, POSTURE_NAMES, TRANSITION_COST, PrimitiveSet, make_primitives
 from .world import World
 
-__all__ = ["LatticePlan", "plan_lattice", "pack_primitives", "local_search", "PackedPrimitives", "cost_to_go",
-           "reversed_primitives"]
-
-
-def pack_primitives(ps: PrimitiveSet):
-    order = sorted(range(len(ps.primitives)), key=lambda i: (ps.primitives[i].posture, ps.primitives[i].start_heading))
-    prims = [ps.primitives[i] for i in order]
-    offset = np.zeros(2 * N_HEADINGS + 1, dtype=np.int64)
-    for p in prims:
-        offset[p.posture * N_HEADINGS + p.start_heading + 1] += 1
-    offset = np.cumsum(offset)
-    dx = np.array([p.dx for p in prims], dtype=np.int64)
-    dy = np.array([p.dy for p in prims], dtype=np.int64)
-    dh = np.array([p.dheading for p in prims], dtype=np.int64)
-    cost = np.array([p.cost for p in prims])
-    cell_off = np.zeros(len(prims) + 1, dtype=np.int64)
-    cell_off[1:] = np.cumsum([len(p.cells) for p in prims])
-    cells = np.array([c for p in prims for c in p.cells], dtype=np.int64).reshape(-1, 2)
-    return offset, dx, dy, dh, cost, cell_off, cells[:, 0].copy(), cells[:, 1].copy(), prims
-
-
-@njit(cache=True)
-def _push(heap_f, heap_s, size, f, s):
-    if size >= len(heap_f):
-        nf = np.empty(2 * len(heap_f))
-        ns = np.empty(2 * len(heap_s), dtype=np.int64)
-        nf[:size] = heap_f[:size]
-        ns[:size] = heap_s[:size]
-        heap_f, heap_s = nf, ns
-    i = size
-    heap_f[i] = f
-    heap_s[i] = s
-    while i > 0:
-        parent = (i - 1) >> 1
-        if heap_f[parent] <= heap_f[i]:
-            break
-        heap_f[parent], heap_f[i] = heap_f[i], heap_f[parent]
-        heap_s[parent], heap_s[i] = heap_s[i], heap_s[parent]
-        i = parent
-    return heap_f, heap_s, size + 1
-
-
-@njit(cache=True)
-def _pop(heap_f, heap_s, size):
-    f, s = heap_f[0], heap_s[0]
-    size -= 1
-    heap_f[0] = heap_f[size]
-    heap_s[0] = heap_s[size]
-    i = 0
-    while True:
-        l, r, m = 2 * i + 1, 2 * i + 2, i
-        if l < size and heap_f[l] < heap_f[m]:
-            m = l
-        if r < size and heap_f[r] < heap_f[m]:
-            m = r
-        if m == i:
-            break
-        heap_f[m], heap_f[i] = heap_f[i], heap_f[m]
-        heap_s[m], heap_s[i] = heap_s[i], heap_s[m]
-        i = m
-    return f, s, size
+__all__ = ["LatticePlan", "plan_lattice", "local_search", "PackedPrimitives", "cost_to_go"]
 
 
 @njit(cache=True, inline="always")
@@ -173,77 +114,6 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
     return found, expansions, g, parent, how, closed
 
 
-def reversed_primitives(offset: np.ndarray, pdh: np.ndarray):
-    """Packed primitives indexed by (posture, *end* heading), for searches backwards from a goal:
-    (order, reverse offsets, start heading of each primitive)."""
-    H = N_HEADINGS
-    slot = np.repeat(np.arange(2 * H), np.diff(offset))  # posture * H + start heading, per primitive
-    start_heading = slot % H
-    end = (slot // H) * H + (start_heading + pdh) % H
-    order = np.argsort(end, kind="stable")
-    return order.astype(np.int64), np.searchsorted(end[order], np.arange(2 * H + 1)).astype(np.int64), \
-        start_heading.astype(np.int64)
-
-
-@njit(cache=True)
-def _backward_costs(occ, goal_x, goal_y, goal_p, goal_tol, order, roff, h0of, pdx, pdy, pcost, cell_off, cdx, cdy,
-                    tcost, check_cells):
-    """Dijkstra backwards from the goal square (free cells within ``goal_tol`` of the goal cell,
-    posture ``goal_p``, any heading) over the lattice of ``occ`` (2, ny, nx), both postures and
-    the transitions: (2, ny, nx, 36) exact costs-to-go.  With ``check_cells`` false only a
-    primitive's end points must lie in the grid (the free-space table's window)."""
-    H = 36
-    P, ny, nx = occ.shape
-    n = P * ny * nx * H
-    g = np.full(n, np.inf)
-    closed = np.zeros(n, dtype=np.uint8)
-    heap_f = np.empty(1 << 16)
-    heap_s = np.empty(1 << 16, dtype=np.int64)
-    size = 0
-    for y in range(max(0, goal_y - goal_tol), min(ny, goal_y + goal_tol + 1)):
-        for x in range(max(0, goal_x - goal_tol), min(nx, goal_x + goal_tol + 1)):
-            if occ[goal_p, y, x]:
-                continue
-            for h in range(H):
-                s = ((goal_p * ny + y) * nx + x) * H + h
-                g[s] = 0.0
-                heap_f, heap_s, size = _push(heap_f, heap_s, size, 0.0, s)
-    while size > 0:
-        f, s, size = _pop(heap_f, heap_s, size)
-        if closed[s]:
-            continue
-        closed[s] = 1
-        h = s % H
-        x = (s // H) % nx
-        y = (s // (H * nx)) % ny
-        p = s // (H * nx * ny)
-        for k in range(roff[p * H + h], roff[p * H + h + 1]):  # primitives ending at this heading
-            j = order[k]
-            xs, ys = x - pdx[j], y - pdy[j]
-            if xs < 0 or ys < 0 or xs >= nx or ys >= ny:
-                continue
-            ok = True
-            if check_cells:
-                for c in range(cell_off[j], cell_off[j + 1]):
-                    cx, cy = xs + cdx[c], ys + cdy[c]
-                    if cx < 0 or cy < 0 or cx >= nx or cy >= ny or occ[p, cy, cx]:
-                        ok = False
-                        break
-            if not ok:
-                continue
-            s2 = ((p * ny + ys) * nx + xs) * H + h0of[j]
-            if f + pcost[j] < g[s2]:
-                g[s2] = f + pcost[j]
-                heap_f, heap_s, size = _push(heap_f, heap_s, size, g[s2], s2)
-        q = 1 - p  # reached from the other posture by a transition q -> p, where both fit
-        if not occ[q, y, x]:
-            s2 = ((q * ny + y) * nx + x) * H + h
-            if f + tcost[q] < g[s2]:
-                g[s2] = f + tcost[q]
-                heap_f, heap_s, size = _push(heap_f, heap_s, size, g[s2], s2)
-    return g.reshape(P, ny, nx, H)
-
-
 def cost_to_go(world: World, goal: tuple[float, float], goal_posture: int = BALANCING,
                primitives: PrimitiveSet | None = None, goal_tol: int = 1) -> np.ndarray:
     """(2, ny, nx, 36) exact lattice cost [s] from every state to the goal (inf: unreachable),
@@ -255,7 +125,7 @@ def cost_to_go(world: World, goal: tuple[float, float], goal_posture: int = BALA
     offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(ps)
     order, roff, h0of = reversed_primitives(offset, pdh)
     tcost = np.array([TRANSITION_COST[(0, 1)], TRANSITION_COST[(1, 0)]])
-    return _backward_costs(occ, gx, gy, goal_posture, goal_tol, order, roff, h0of, pdx, pdy, pcost, cell_off, cdx,
+    return backward_costs(occ, gx, gy, goal_posture, goal_tol, order, roff, h0of, pdx, pdy, pcost, cell_off, cdx,
                            cdy, tcost, True)
 
 

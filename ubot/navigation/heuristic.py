@@ -133,7 +133,7 @@ def free_space_table(primitives: PrimitiveSet, goal_posture: int = BALANCING, wi
                      goal_tol: int = 1) -> np.ndarray:
     """(2, 2W + 1, 2W + 1, 36) lower bounds [s] on the cost from (posture, goal + (dx - W, dy - W),
     heading) to the goal square in any world (see the module docstring); cached on the primitive set."""
-    from .astar import _backward_costs, pack_primitives, reversed_primitives
+    from .packed import backward_costs, pack_primitives, reversed_primitives
 
     cache = primitives.__dict__.setdefault("_free_space", {})
     key = (goal_posture, window, goal_tol)
@@ -142,7 +142,7 @@ def free_space_table(primitives: PrimitiveSet, goal_posture: int = BALANCING, wi
         order, roff, h0of = reversed_primitives(offset, pdh)
         tcost = np.array([TRANSITION_COST[(BALANCING, PRONE)], TRANSITION_COST[(PRONE, BALANCING)]])
         empty = np.zeros((2, 2 * window + 1, 2 * window + 1), dtype=np.uint8)
-        table = _backward_costs(empty, window, window, goal_posture, goal_tol, order, roff, h0of, pdx, pdy, pcost,
+        table = backward_costs(empty, window, window, goal_posture, goal_tol, order, roff, h0of, pdx, pdy, pcost,
                                 cell_off, cdx, cdy, tcost, False)
         fastest = min(primitives.min_cost_per_metre(p) for p in (BALANCING, PRONE)) * primitives.resolution
         d = np.arange(2 * window + 1) - window

@@ -94,20 +94,10 @@ def test_preamble_and_start_errors_name_line_and_token(tmp_path, text, line, tok
     _bad(text, tmp_path, line, token, match)
 
 
-def _tag_like(S=870, A=5, Z=30, seed=0):
-    """A file the size of the literature's Tag problem: 4 successors per (a, s), one
-    observation per state, a default reward and a goal reward every 31 states."""
-    rng = np.random.default_rng(seed)
-    lines = ["discount: 0.95", f"states: {S}", f"actions: {A}", f"observations: {Z}", "start: uniform"]
-    for a in range(A):
-        for s in range(S):
-            p = np.round(rng.dirichlet(np.ones(4)), 6)
-            p[-1] = 1 - p[:-1].sum()
-            lines += [f"T: {a} : {s} : {t} {q:.6f}" for t, q in zip(rng.choice(S, 4, replace=False), p)]
-    lines += [f"O: * : {s} : {s % Z} 1.0" for s in range(S)]
-    lines.append("R: * : * : * : * -1")
-    lines += [f"R: {A - 1} : {s} : * : * 10" for s in range(0, S, 31)]
-    return "\n".join(lines) + "\n"
+def _tag_like():
+    from ubot.bench.fuzz import tag_like_text
+
+    return tag_like_text()
 
 
 def test_a_tag_sized_file_keeps_rewards_on_a_small_grid(monkeypatch):
@@ -140,18 +130,14 @@ def test_reward_grid_limit_is_a_parse_error(monkeypatch):
 # ------------------------------------------------------------------ ATG JSON
 import json  # noqa: E402
 
-from ubot.belief.atg import ATGError, add_aspect_node, add_outcome, atg_to_json, load_atg, make_atg  # noqa: E402
+from ubot.belief.atg import ATGError, atg_to_json, load_atg  # noqa: E402
 from ubot.belief.compiled import compile_atgs  # noqa: E402
 
 
 def _atg_json():
-    g = make_atg("box")
-    f = [{"type": "artag", "id": 1, "mean": [0, 0, 0.1], "cov": np.eye(3).tolist()}]
-    for n in ("a", "b", "c"):
-        add_aspect_node(g, n, f"asp-{n}", f)
-    add_outcome(g, "a", "PUSH", "PUSH", {}, "b", 0.7, 3.0)
-    add_outcome(g, "a", "PUSH", "PUSH", {}, "c", 0.3, 3.0)
-    return atg_to_json(g)
+    from test_belief import _tiny_atg
+
+    return atg_to_json(_tiny_atg())
 
 
 def _load(tmp_path, data, text=None):

@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 
 import pytest
-from pydrake.common.value import AbstractValue
 
 from ubot.belief.abp import ActiveBeliefPlanner
 from ubot.belief.arcube import compile_arcube_set, named_model_set
@@ -20,14 +19,13 @@ def _abp(model, task):
 
 def test_physical_world_has_the_atg_worlds_ports():
     """The decision system cannot tell the worlds apart: same port names and value types."""
-    from ubot.belief.arcube import named_model_set as nms
     from ubot.diagrams.physical_world import MakePhysicalArcubeWorld
     from ubot.diagrams.skills import SkillSceneConfig
     from ubot.systems.abp_decision import AtgWorldSystem
 
     model = compile_arcube_set(CUBES)
     atg = AtgWorldSystem(model, {0: CUBES[0].name}, {0: 0})
-    phys = MakePhysicalArcubeWorld(model, SkillSceneConfig(CUBES[0], library_cubes=nms(30))).diagram
+    phys = MakePhysicalArcubeWorld(model, SkillSceneConfig(CUBES[0], library_cubes=CUBES)).diagram
     for name in ("action",):
         a, b = atg.GetInputPort(name), phys.GetInputPort(name)
         assert type(a.Allocate().get_value()) is type(b.Allocate().get_value())

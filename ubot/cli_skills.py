@@ -64,39 +64,22 @@ def cmd_learn(args) -> int:
 
     from tqdm import tqdm
 
-    from .belief.learned import orbit_label, write_learned
-    from .diagrams.skill_trials import orbit_trial
+    from .belief.learned import write_learned
+    from .diagrams.skill_trials import orbit_jobs, orbit_summary, orbit_trial
 
     if args.trials < 1:
         print(f"ubot learn-transitions: --trials = {args.trials} must be >= 1", file=sys.stderr)
         return 2
-    configs = [{"k": k, "view": v} for k in range(1, 8) for v in ("square", "diagonal")]
-    seeds = [args.seed * 100_000 + 1_000 * i + j for i in range(len(configs)) for j in range(args.trials)]
-    jobs = [(configs[i // args.trials], s) for i, s in enumerate(seeds)]
     records, start = [], time.perf_counter()
-    for cfg, seed in tqdm(jobs, desc="learn-transitions: ORBIT trials", unit="trial"):
+    for cfg, seed in tqdm(orbit_jobs(args.trials, args.seed), desc="learn-transitions: ORBIT trials", unit="trial"):
         records.append(orbit_trial(cfg, seed))
-    counts, durations, unmodelled, failed = {}, {}, 0, 0
-    for r in records:
-        a = r["skill"]
-        counts.setdefault(a, {})
-        durations.setdefault(a, [])
-        if not r["ok"]:
-            failed += 1
-            continue
-        durations[a].append(r["duration_s"])
-        if r["offset"] is None:
-            unmodelled += 1
-            continue
-        label = orbit_label(r["offset"])
-        counts[a][label] = counts[a].get(label, 0) + 1
+    counts, durations, failed, unmodelled = orbit_summary(records)
     wall = time.perf_counter() - start
     prov = {"command": f"ubot learn-transitions --skill orbit --trials {args.trials} --seed {args.seed}",
             "trials": len(records), "trials_per_row": args.trials * 2, "failed": failed, "unmodelled": unmodelled,
             "wall_s": round(wall, 1), "outcomes_from": "ground-truth poses (node_of_view)"}
     mean = {a: (sum(v) / len(v) if v else None) for a, v in durations.items()}
-    path = write_learned(args.out, counts, {a: m if m is not None else float("nan") for a, m in mean.items()},
-                         provenance=prov)
+    path = write_learned(args.out, counts, mean, provenance=prov)
     if args.records:
         from .fileio import atomic_write_text
 

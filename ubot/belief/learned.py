@@ -72,12 +72,13 @@ class LearnedTables:
 
 def write_learned(path: str | os.PathLike, counts: dict, durations: dict, prior_weight: float = 2.0,
                   provenance: dict | None = None) -> Path:
-    """Write the posterior rows for ``counts[action][label]`` and the mean ``durations[action]``."""
+    """Write the posterior rows for ``counts[action][label]`` and the mean ``durations[action]`` (or None)."""
     doc = {"format": FORMAT, "prior_weight": prior_weight, "provenance": provenance or {}, "actions": {}}
     for action in sorted(counts):
         row = posterior_row(action, counts[action], prior_weight)
+        d = durations.get(action)  # None: no successful trial, the hand-built cost stays
         doc["actions"][action] = {"outcomes": row, "counts": {k: int(v) for k, v in counts[action].items()},
-                                  "mean_duration_s": float(durations[action])}
+                                  "mean_duration_s": None if d is None else float(d)}
     return atomic_write_text(path, json.dumps(doc, indent=1, sort_keys=True) + "\n")
 
 

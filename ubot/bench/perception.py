@@ -17,8 +17,6 @@ measured confusion P(z | true aspect) that `CompiledModel` loads in place of eps
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 from tqdm import tqdm
 
@@ -64,17 +62,9 @@ def add_arguments(parser) -> None:
                         help="write the measured confusion matrix P(z | true aspect) as JSON")
 
 
-def _light_directions(rng, k: int) -> list[np.ndarray]:
-    out = []
-    for _ in range(k):
-        az, el = rng.uniform(-np.pi, np.pi), np.radians(rng.uniform(25, 80))
-        out.append(-np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]))
-    return out
-
-
 def run(args) -> BenchResult:
     from ..belief.arcube import named_model_set
-    from ..diagrams.perception_scene import MakePerceptionScene
+    from ..diagrams.perception_scene import MakePerceptionScene, random_light_directions
     from ..diagrams.perception_views import run_view, sample_view
     from ..perception.hough import AspectLibrary
     from ..belief.observation_model import write_observation_model
@@ -87,7 +77,7 @@ def run(args) -> BenchResult:
     rng = np.random.default_rng(args.seed)
     cubes = named_model_set(30, seed=0)
     library = AspectLibrary.from_cubes(cubes)
-    scene = MakePerceptionScene(cubes, lights=_light_directions(rng, args.lights), occluder=True, seed=args.seed)
+    scene = MakePerceptionScene(cubes, lights=random_light_directions(rng, args.lights), occluder=True, seed=args.seed)
     context = scene.diagram.CreateDefaultContext()
     plan = [(0, sample_view(rng, len(cubes), args.lights)) for _ in range(args.views)]
     for level in LEVELS[1:]:
@@ -131,7 +121,7 @@ def run(args) -> BenchResult:
     for level in LEVELS:
         outs = results[level]
         rows.append([f"{level}%", len(outs), rate(outs, "correct"), rate(outs, "no_aspect"), rate(outs, "wrong")])
-    notes = [f"unoccluded by distance: " + ", ".join(
+    notes = ["unoccluded by distance: " + ", ".join(
         f"{lo}-{hi} m {figures[f'accuracy_unoccluded_{int(lo * 100)}_{int(hi * 100)}cm']:.3f}" for lo, hi in BANDS),
         f"<= 1.2 m unoccluded: {figures['accuracy_unoccluded_near']:.3f} correct (goal >= 0.98); "
         f"borderline views {figures['borderline_rate']:.3f}; centre error median {figures['position_error_median_mm']:.1f} mm",

@@ -42,20 +42,16 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> BenchResult:
-    from ..belief.learned import hand_built_row, orbit_label, posterior_row
-    from ..diagrams.skill_trials import orbit_trial
+    from ..belief.learned import hand_built_row, posterior_row
+    from ..diagrams.skill_trials import orbit_jobs, orbit_summary, orbit_trial
 
     if args.trials < 1:
         raise ValueError(f"--trials = {args.trials} must be >= 1")
-    configs = [{"k": k, "view": v} for k in range(1, 8) for v in ("square", "diagonal")]
-    jobs = [(c, args.seed * 100_000 + 1_000 * i + j) for i, c in enumerate(configs) for j in range(args.trials)]
+    jobs = orbit_jobs(args.trials, args.seed)
     recs = [orbit_trial(c, s) for c, s in tqdm(jobs, desc="bench skills: ORBIT trials", unit="trial")]
     ok = [r for r in recs if r["ok"]]
-    rows, kls, counts = [], [], {}
-    for r in ok:
-        if r["offset"] is not None:
-            counts.setdefault(r["skill"], {}).setdefault(orbit_label(r["offset"]), 0)
-            counts[r["skill"]][orbit_label(r["offset"])] += 1
+    rows, kls = [], []
+    counts, _, _, _ = orbit_summary(recs)
     for k in range(1, 8):
         a = f"ORBIT+{45 * k}"
         mine = [r for r in recs if r["skill"] == a]

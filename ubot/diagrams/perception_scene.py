@@ -26,7 +26,7 @@ from ..perception.camera import XTION, CameraModel, DepthNoise, MakeHeadCamera, 
 from ..plant.build import AddGround, AddUbot, plant_config
 from ..plant.postures import apply_posture, posture
 
-__all__ = ["draw_camera_frustum", "head_camera_pose", "PerceptionScene", "MakePerceptionScene", "OCCLUDER_LABEL",
+__all__ = ["draw_camera_frustum", "head_camera_pose", "random_light_directions", "PerceptionScene", "MakePerceptionScene", "OCCLUDER_LABEL",
            "PERCEPTION_TILT", "HOLD_TILT"]
 
 OCCLUDER_LABEL = 7
@@ -40,6 +40,15 @@ PERCEPTION_TILT = 0.86
 #: slide's load; at 0.5 rad, 0.47 N m, it sagged to the joint limit within 0.6 s in the contact
 #: simulation; its PD sags a further 2 deg under the load): the camera looks ~16 deg down
 HOLD_TILT = 0.4
+
+
+def random_light_directions(rng: np.random.Generator, k: int) -> list[np.ndarray]:
+    """``k`` directional lights from random azimuths, 25-80 deg above the horizon (pointing down)."""
+    out = []
+    for _ in range(k):
+        az, el = rng.uniform(-np.pi, np.pi), np.radians(rng.uniform(25, 80))
+        out.append(-np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]))
+    return out
 
 
 def head_camera_pose(variant: str = "ubot6", tilt: float = PERCEPTION_TILT) -> RigidTransform:

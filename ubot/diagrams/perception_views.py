@@ -164,7 +164,7 @@ def perception_trial(config: dict, seed: int) -> dict:
     default 8 from seed 0).  The scene is built once per worker process and reused (building
     it does not depend on the trial)."""
     from ..belief.arcube import named_model_set
-    from .perception_scene import MakePerceptionScene
+    from .perception_scene import MakePerceptionScene, random_light_directions
 
     occlusion = float(config.get("occlusion", 0.0))
     n_lights, light_seed = int(config.get("lights", 8)), int(config.get("light_seed", 0))
@@ -172,11 +172,7 @@ def perception_trial(config: dict, seed: int) -> dict:
         raise ValueError(f"perception_trial: config {config}: occlusion in [0, 0.9) and lights in 1..32")
     key = (n_lights, light_seed)
     if key not in _SCENES:
-        rng = np.random.default_rng(light_seed)
-        lights = []
-        for _ in range(n_lights):
-            az, el = rng.uniform(-np.pi, np.pi), np.radians(rng.uniform(25, 80))
-            lights.append(-np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]))
+        lights = random_light_directions(np.random.default_rng(light_seed), n_lights)
         cubes = named_model_set(30, seed=0)
         scene = MakePerceptionScene(cubes, lights=lights, occluder=True, seed=light_seed)
         _SCENES[key] = (scene, AspectLibrary.from_cubes(cubes), scene.diagram.CreateDefaultContext())

@@ -27,6 +27,7 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus
 from ..belief.arcube import ARCube, aspect_key, compile_arcube_set, node_name, node_of_view, view_rotation
 from ..belief.belief import object_belief
 from ..belief.tasks import entropy, recognition
+from ..plant.postures import apply_posture
 from ..systems.skill_executive import BUILT_SKILLS, SkillExecutive
 from .balancing import FALL_PITCH
 from .recognition import MakeBeliefEpisodeDiagram
@@ -124,10 +125,7 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
                                                   beta=beta, world=world.diagram)
     context = diagram.CreateDefaultContext()
     scene = world.scene
-    apply = skill_posture(scene.model)
-    from ..plant.postures import apply_posture
-
-    apply_posture(scene.model, scene.station.plant.GetMyMutableContextFromRoot(context), apply)
+    apply_posture(scene.model, scene.station.plant.GetMyMutableContextFromRoot(context), skill_posture(scene.model))
     simulator = Simulator(diagram, context)
     wd = world.diagram
 
@@ -151,12 +149,10 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
         result = simulator.AdvanceTo(context.get_time() + 0.5)
         log, ex = decide.log(dctx), world.executive.log(ectx)
         if len(ex.history) > seen:  # a skill finished and the camera looked: log it beside the truth
-            for seq, action, _, _, key in ex.history[seen:]:
+            for seq, action, _, _, key in ex.history[seen:]:  # beliefs filled in once the planner has updated
                 node = _true_node(world, context)
-                ob = object_belief(model, log.beliefs[0]) if log.processed >= seq else None
                 episode.steps.append(EpisodeStep(seq, action, key, node_name(node), aspect_key(cube.labeling, node),
-                                                 math.nan if ob is None else float(ob[truth]),
-                                                 math.nan if ob is None else float(entropy(ob)), context.get_time()))
+                                                 math.nan, math.nan, context.get_time()))
                 if progress is not None:
                     progress(episode.steps[-1])
             seen = len(ex.history)

@@ -20,9 +20,10 @@ import numpy as np
 from ..belief.arcube import aspect_key, named_model_set, outcome_distribution
 from .skills import MakeSkillScene, SkillSceneConfig, run_orbit
 
-__all__ = ["orbit_trial", "orbit_offset", "ORBIT_TRIAL_KEYS"]
+__all__ = ["orbit_trial", "orbit_offset", "orbit_jobs", "orbit_summary", "ORBIT_CONFIGS"]
 
-ORBIT_TRIAL_KEYS = ("k", "view")
+#: the grid of a learning run: every orbit angle from a square and from a diagonal start
+ORBIT_CONFIGS = [{"k": k, "view": v} for k in range(1, 8) for v in ("square", "diagonal")]
 
 
 def orbit_offset(start: int, end: int, k: int) -> int | None:
@@ -32,6 +33,34 @@ def orbit_offset(start: int, end: int, k: int) -> int | None:
         if end in table:
             return d
     return None
+
+
+def orbit_jobs(trials: int, seed: int) -> list[tuple[dict, int]]:
+    """(config, seed) for ``trials`` trials of each of :data:`ORBIT_CONFIGS` under base ``seed``."""
+    if trials < 1:
+        raise ValueError(f"orbit trials = {trials} must be >= 1")
+    return [(c, seed * 100_000 + 1_000 * i + j) for i, c in enumerate(ORBIT_CONFIGS) for j in range(trials)]
+
+
+def orbit_summary(records: list[dict]) -> tuple[dict, dict, int, int]:
+    """(counts[action][outcome label], durations[action] of the successful trials, failed, unmodelled)."""
+    from ..belief.learned import orbit_label
+
+    counts, durations, failed, unmodelled = {}, {}, 0, 0
+    for r in records:
+        a = r["skill"]
+        counts.setdefault(a, {})
+        durations.setdefault(a, [])
+        if not r["ok"]:
+            failed += 1
+            continue
+        durations[a].append(r["duration_s"])
+        if r["offset"] is None:
+            unmodelled += 1
+            continue
+        label = orbit_label(r["offset"])
+        counts[a][label] = counts[a].get(label, 0) + 1
+    return counts, durations, failed, unmodelled
 
 
 def orbit_trial(config: dict, seed: int) -> dict:

@@ -25,13 +25,11 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource
 
-from ..belief.arcube import ARCube, node_name, node_of_view, view_rotation
+from ..belief.arcube import ARCube, node_of_view, view_rotation
 from ..perception.hough import AspectLibrary
 from ..perception.system import ArcubePerception
 from ..plant.generate import HEAD_SLIDE_PER_RAD
@@ -158,8 +156,7 @@ def _nodes(scene: SkillScene, context) -> tuple[int, float, np.ndarray, float, n
     X_WB = plant.EvalBodyPoseInWorld(pc, scene.model.base)
     node, err = node_of_view(view_rotation(X_WO.rotation().matrix(), X_WO.translation(), X_WB.translation()))
     R = X_WB.rotation().matrix()
-    yaw = math.atan2(R[1, 0], R[0, 0]) if abs(R[2, 0]) < 0.99 else math.atan2(-R[0, 1], R[1, 1])
-    heading = np.cross(R[:, 1], [0, 0, 1.0])
+    heading = np.cross(R[:, 1], [0, 0, 1.0])  # the wheel axle's normal in the floor plane (robust to the lean)
     return node, err, X_WB.translation()[:2], math.atan2(heading[1], heading[0]), X_WO.translation()[:2]
 
 

@@ -95,6 +95,9 @@ def test_wrist_wrench_reads_the_hand_weight(variant):
     # (one hand radius along the arm) gives the torque
     assert np.linalg.norm(w[3:6]) == pytest.approx(m_hand * G, rel=0.01)
     assert np.linalg.norm(w[0:3]) == pytest.approx(m_hand * G * model.layout.hand_radius, rel=0.02)
+    # expressed in the hand frame: turned to the world it points straight up (it holds the hand)
+    R_WH = station.plant.EvalBodyPoseInWorld(pc, model.body("left_hand")).rotation().matrix()
+    assert R_WH @ w[3:6] == pytest.approx([0.0, 0.0, m_hand * G], abs=0.02)
 
 
 def test_sensor_ports(variant):

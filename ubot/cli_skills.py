@@ -21,8 +21,9 @@ def _finite(text: str) -> float:
 
 def cmd_simulate_skill(args) -> int:
     from .belief.arcube import aspect_key, named_model_set, node_name
-    from .diagrams.skills import MakeSkillScene, SkillSceneConfig, run_orbit
+    from .diagrams.skills import MakeSkillScene, SkillSceneConfig, run_skill
     from .diagrams.visualize import start_meshcat, write_static_html
+    from .perception.arcube_body import CubeMass
 
     if not -180.0 <= args.theta < 180.0:
         print(f"ubot simulate skill: --theta = {args.theta} deg must be in [-180, 180)", file=sys.stderr)
@@ -39,16 +40,29 @@ def cmd_simulate_skill(args) -> int:
         parent = Path(args.html).resolve().parent
         parent.mkdir(parents=True, exist_ok=True)
     meshcat = start_meshcat(camera=((-1.5, -2.5, 2.2), (0.6, 0.0, 0.2))) if args.html else None
+    mass = None
+    if args.mass_face is not None:
+        mass = CubeMass("face", (args.mass_face,))
     scene = MakeSkillScene(SkillSceneConfig(names[args.cube], distance=args.distance,
-                                            cube_yaw=math.radians(args.cube_yaw), library_cubes=cubes), meshcat)
+                                            cube_yaw=math.radians(args.cube_yaw), library_cubes=cubes, mass=mass),
+                           meshcat)
     if meshcat is not None:
         scene.station.visualizer.StartRecording(set_transforms_while_recording=False)
-    out = run_orbit(scene, math.radians(args.theta))
+    if args.name == "orbit":
+        k = round(args.theta / 45.0) % 8
+        if k == 0 or abs(args.theta - 45.0 * round(args.theta / 45.0)) > 1e-9:
+            print(f"ubot simulate skill: --theta = {args.theta} deg must be a non-zero multiple of 45 (the ATG's "
+                  "ORBIT actions)", file=sys.stderr)
+            return 2
+        action = f"ORBIT+{45 * k}"
+    else:
+        action = args.name.upper()
+    out = run_skill(scene, action)
     if meshcat is not None:
         scene.station.visualizer.StopRecording()
         scene.station.visualizer.PublishRecording()
     cube = names[args.cube]
-    print(f"ORBIT({args.theta:+.0f} deg): {out.status} in {out.duration:.2f} s simulated ({out.wall_time:.1f} s wall)")
+    print(f"{out.skill}: {out.status} in {out.duration:.2f} s simulated ({out.wall_time:.1f} s wall)")
     print(f"  node (poses):  {node_name(out.node_before)} -> {node_name(out.node_after)} "
           f"({out.node_error_deg:.1f} deg from its ideal view); aspect {aspect_key(cube.labeling, out.node_after)}")
     print(f"  camera saw:    {out.camera_aspect_before} -> {out.camera_aspect_after}")
@@ -92,12 +106,17 @@ def add_simulate_skill_parser(scen) -> None:
     s = scen.add_parser("skill", help="an ARcube skill in the contact simulation (Sec. 5.2.1)",
                         description="Execute one skill on an ARcube in front of the balancing uBot-6 and report "
                                     "the outcome from the physics (aspect nodes from the poses and from the "
-                                    "camera). Exit 1 if the skill fails (fall, timeout).")
-    s.add_argument("name", choices=("orbit",), help="the skill (ORBIT; PUSH, LIFT, FLIP are not built yet)")
+                                    "camera). Exit 1 if the skill fails (fall, timeout, stalled, dropped cube, "
+                                    "out of reach). The cube stands on a low table (the arms' reach while "
+                                    "balancing).")
+    s.add_argument("name", choices=("orbit", "push", "lift", "flip"),
+                   help="the skill (PUSH, LIFT and FLIP execute but do not yet succeed reliably: issue 13)")
     s.add_argument("--theta", type=_finite, default=90.0, metavar="DEG", help="orbit angle in [-180, 180) (default 90)")
     s.add_argument("--cube", default="o_0", help="cube of the |M| = 30 set (default o_0)")
-    s.add_argument("--distance", type=_finite, default=1.2, metavar="M", help="robot to cube [m] (default 1.2)")
+    s.add_argument("--distance", type=_finite, default=1.0, metavar="M", help="robot to cube [m] (default 1.0)")
     s.add_argument("--cube-yaw", type=_finite, default=0.0, metavar="DEG", help="cube yaw [deg] (default 0)")
+    s.add_argument("--mass-face", type=int, choices=range(6), metavar="FACE",
+                   help="eccentric mass at this cube face (0-5: +x -x +y -y +z -z; default: uniform)")
     s.add_argument("--html", metavar="FILE", help="record to a standalone MeshCat page")
     s.set_defaults(func=cmd_simulate_skill)
 

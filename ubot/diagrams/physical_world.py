@@ -51,6 +51,8 @@ def MakePhysicalArcubeWorld(model, config: SkillSceneConfig, hypothesis=0, meshc
     executive = builder.AddNamedSystem("executive", SkillExecutive(model, hypothesis, radius=config.distance))
     builder.Connect(executive.GetOutputPort("orbit_request"), sd.GetInputPort("orbit_request"))
     builder.Connect(sd.GetOutputPort("orbit_status"), executive.GetInputPort("orbit_status"))
+    builder.Connect(executive.GetOutputPort("manipulation_request"), sd.GetInputPort("manipulation_request"))
+    builder.Connect(sd.GetOutputPort("manipulation_status"), executive.GetInputPort("manipulation_status"))
     builder.Connect(sd.GetOutputPort("observations"), executive.GetInputPort("observations"))
     builder.Connect(sd.GetOutputPort("frame_time"), executive.GetInputPort("frame_time"))
     builder.ExportInput(executive.GetInputPort("action"), "action")
@@ -105,7 +107,7 @@ def _true_node(world: PhysicalWorld, context) -> int:
 
 
 def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory, max_actions: int = 8,
-                             beta: float = 0.95, distance: float = 1.2, cube_yaw: float = 0.0, cube_bearing: float = 0.0,
+                             beta: float = 0.95, distance: float = 1.0, cube_yaw: float = 0.0, cube_bearing: float = 0.0,
                              max_time: float = 600.0, learned=None, observation=None, meshcat=None,
                              progress=None) -> PhysicalEpisode:
     """One recognition episode (Sec. 5.3.2) in the contact simulation.

@@ -72,7 +72,7 @@ def orbit_trial(config: dict, seed: int) -> dict:
     cubes = named_model_set(30)
     cube = cubes[int(rng.integers(len(cubes)))]
     yaw = math.radians(90 * int(rng.integers(4)) + (45 if view == "diagonal" else 0) + rng.uniform(-12, 12))
-    cfg = SkillSceneConfig(cube, distance=float(rng.uniform(1.1, 1.3)), cube_yaw=yaw,
+    cfg = SkillSceneConfig(cube, distance=float(rng.uniform(0.9, 1.1)), cube_yaw=yaw,
                            friction=float(rng.uniform(0.6, 1.2)), library_cubes=cubes, perception_period=1.0)
     theta = math.remainder(math.radians(45 * k), 2 * math.pi)
     if theta >= math.pi - 1e-9:

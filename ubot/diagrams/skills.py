@@ -2,20 +2,29 @@
 
 ``MakeSkillScene(config)`` wires
 
-    station (uBot-6, ARcubes, head camera) -> BalanceEstimator -> LqrBalancer -> wheels
+    station (uBot-6, ARcube on a low table, head camera) -> BalanceEstimator -> LqrBalancer -> wheels
                             joint encoders -> ComCompensator -^
-                                 OrbitSkill (request in, [v, omega] out) -^
-    arm / head hold targets -> implicit PD;     ArcubePerception (camera, 2 Hz)
+             OrbitSkill + ManipulationSkill ([v, omega], summed) -^
+             ManipulationSkill (arm PD targets) -> implicit PD;   ArcubePerception (camera, 2 Hz)
 
-and ``run_orbit`` executes one ORBIT from rest and reports what the physics gave: the skill's
-duration (from the controllers' convergence), the robot's pose from the plant, the cube's
-aspect node before and after from the ground-truth poses (:func:`ubot.belief.arcube.node_of_view`)
-and from the camera (the perception system's last frame), and whether the robot fell (the
-simulator's monitor ends the run when the pitch error exceeds
-:data:`~ubot.diagrams.balancing.FALL_PITCH`).
+and :func:`run_orbit` / :func:`run_manipulation` execute one skill from rest (or from a given
+context) and report what the physics gave: the skill's duration (from the controllers'
+convergence), the robot's pose from the plant, the cube's aspect node before and after from the
+ground-truth poses (:func:`ubot.belief.arcube.node_of_view`) and from the camera (the perception
+system's last frame), and whether the robot fell (the simulator's monitor ends the run when the
+pitch error exceeds :data:`~ubot.diagrams.balancing.FALL_PITCH`).
+
+The cube stands on a low table (:data:`TABLE_HEIGHT`): our uBot-6 model, balancing, reaches
+down to about 0.2 m with both hands, not to the grasp points of a cube on the floor (its
+shoulders are 0.61 m up and its arms 0.70 m long); the thesis's ARcubes are sized to the robot
+(Sec. 5.1) and the robot "can reach table-tops as well as the ground" (Sec. 3.1).
 
 Contact: the station's SAP at 1 ms with point contact; the cube is a box plus corner spheres
-(friction 0.6, :func:`ubot.perception.arcube_body.AddArcube`).
+(friction 0.6, :func:`ubot.perception.arcube_body.AddArcube`), the hands rubber spheres
+(friction 1.1).  Two hands squeezing a cube are two point contacts, so the cube is free to pivot
+about the line between them: the mechanism of FLIP and of LIFT's turn of a top-heavy cube.  The
+arms' effort limit is :data:`ARM_TORQUE_FACTOR` x Table 3.2's continuous torque (gear motors
+give that for the seconds a grasp lasts).
 """
 
 from __future__ import annotations
@@ -27,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import Adder
 
 from ..belief.arcube import ARCube, node_of_view, view_rotation
 from ..perception.hough import AspectLibrary
@@ -35,24 +44,40 @@ from ..perception.system import ArcubePerception
 from ..plant.generate import HEAD_SLIDE_PER_RAD
 from ..plant.postures import apply_posture, posture
 from ..systems.balancer import LqrBalancer
+from ..systems.manipulation import MANUAL_SKILLS, ManipulationRequest, ManipulationSkill
 from ..systems.orbit import OrbitRequest, OrbitSkill
 from .balancing import FALL_PITCH, AddBalanceSensing, ConnectWheelTorques
+from ..systems.skill_executive import CAMERA_LEAD, orbit_angle
 from .perception_scene import HOLD_TILT
-from .station import CubeConfig, MakeUbotStation, RobotConfig, StationConfig, pd_targets
+from .station import BoxObstacle, CubeConfig, MakeUbotStation, RobotConfig, StationConfig, pd_targets
 
-__all__ = ["SkillSceneConfig", "SkillScene", "MakeSkillScene", "SkillOutcome", "run_orbit", "skill_posture"]
+__all__ = ["SkillSceneConfig", "SkillScene", "MakeSkillScene", "SkillOutcome", "run_orbit", "run_manipulation",
+           "run_skill", "skill_posture", "TABLE_HEIGHT", "TABLE_SIZE", "ARM_TORQUE_FACTOR"]
+
+TABLE_HEIGHT = 0.15  # m
+TABLE_SIZE = 0.36  # m, square, centred under the cube's start position
+ARM_TORQUE_FACTOR = 2.0
+#: the balancer's position band while driving [m]: PUSH drives against the cube's friction, and
+#: the balancer's push is its position gain times this lead of the reference over the robot
+MOVING_LAG = 0.15
+#: a smooth (laminated) table top; with the cube's 0.6 the pair slides at 0.44 g x mass (Drake
+#: combines 2 mu1 mu2 / (mu1 + mu2)): 4.3 N for a 1 kg cube, within what the balancer pushes
+TABLE_FRICTION = 0.35
 
 
 @dataclass
 class SkillSceneConfig:
     cube: ARCube
-    distance: float = 1.2  # m, robot axle to cube centre, the cube straight ahead (the head camera sees it from ~1.0 m)
+    distance: float = 1.0  # m, robot axle to cube centre, the cube straight ahead: the head camera sees the tags of a
+    #: cube on the table at <= 60 deg from their normals from here (from 1.2 m the top tag is too oblique)
     cube_yaw: float = 0.0  # rad, world
     cube_bearing: float = 0.0  # rad, direction of the cube from the robot (0: straight ahead)
     friction: float = 1.0  # floor
     perception_period: float = 0.5  # s
     library_cubes: list | None = None  # the model set the camera pipeline matches against (default: the cube)
     camera: bool = True
+    table_height: float = TABLE_HEIGHT  # m; 0: the cube on the floor (no manual skill reaches it)
+    mass: object | None = None  # CubeMass; None: the variant the ATG model describes
 
     def validate(self) -> None:
         if not (math.isfinite(self.distance) and 0.45 <= self.distance <= 2.0):
@@ -62,6 +87,8 @@ class SkillSceneConfig:
                              "must be finite")
         if not (math.isfinite(self.friction) and 0.1 <= self.friction <= 2.0):
             raise ValueError(f"SkillSceneConfig.friction = {self.friction} must be in [0.1, 2]")
+        if not (math.isfinite(self.table_height) and 0.0 <= self.table_height <= 0.4):
+            raise ValueError(f"SkillSceneConfig.table_height = {self.table_height} m must be in [0, 0.4]")
 
 
 @dataclass
@@ -70,6 +97,7 @@ class SkillScene:
     diagram: object
     station: object
     orbit: OrbitSkill
+    manipulation: ManipulationSkill
     perception: ArcubePerception | None
     controller: LqrBalancer
     compensator: object
@@ -88,10 +116,15 @@ def skill_posture(model):
 def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
     config.validate()
     c = config.cube
-    b = config.cube_bearing
-    cube_pose = (config.distance * math.cos(b), config.distance * math.sin(b), c.edge / 2, 0.0, 0.0, config.cube_yaw)
-    station = MakeUbotStation(StationConfig(robots=[RobotConfig("ubot6", name="ubot")], ground_friction=config.friction,
-                                            cubes=[CubeConfig(c, cube_pose)], camera=config.camera), meshcat)
+    b, h = config.cube_bearing, config.table_height
+    xy = (config.distance * math.cos(b), config.distance * math.sin(b))
+    cube_pose = (*xy, h + c.edge / 2, 0.0, 0.0, config.cube_yaw)
+    tables = [BoxObstacle("table", (TABLE_SIZE, TABLE_SIZE, h), (*xy, h / 2), friction=TABLE_FRICTION)] if h > 0 else []
+    station = MakeUbotStation(StationConfig(robots=[RobotConfig("ubot6", name="ubot",
+                                                                intermittent_torque_factor=ARM_TORQUE_FACTOR)],
+                                            ground_friction=config.friction, obstacles=tables,
+                                            cubes=[CubeConfig(c, cube_pose, mass=config.mass)], camera=config.camera),
+                              meshcat)
     builder = DiagramBuilder()
     builder.AddNamedSystem("station", station.diagram)
     sd, plant, model = station.diagram, station.plant, station.models["ubot"]
@@ -99,16 +132,25 @@ def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
     p = skill_posture(model)
     apply_posture(model, scratch, p)
     estimator, compensator, joints = AddBalanceSensing(builder, station, "ubot", scratch)
-    controller = builder.AddNamedSystem("controller", LqrBalancer(model.spec.joint("left_wheel").continuous_torque))
+    controller = builder.AddNamedSystem("controller", LqrBalancer(model.spec.joint("left_wheel").continuous_torque,
+                                                                  moving_lag=MOVING_LAG))
     builder.Connect(estimator.GetOutputPort("planar_state"), controller.GetInputPort("planar_state"))
     builder.Connect(compensator.GetOutputPort("planar_params"), controller.GetInputPort("planar_params"))
     builder.Connect(compensator.GetOutputPort("pitch_setpoint"), controller.GetInputPort("pitch_setpoint"))
     orbit = builder.AddNamedSystem("orbit", OrbitSkill())
     builder.Connect(estimator.GetOutputPort("planar_state"), orbit.GetInputPort("planar_state"))
-    builder.Connect(orbit.GetOutputPort("command"), controller.GetInputPort("command"))
+    manip = builder.AddNamedSystem("manipulation", ManipulationSkill(model, station.sensors["ubot"].joint_names,
+                                                                     pd_targets(model, scratch), p.joints))
+    builder.Connect(estimator.GetOutputPort("planar_state"), manip.GetInputPort("planar_state"))
+    builder.Connect(sd.GetOutputPort("ubot.joint_encoders"), manip.GetInputPort("joint_encoders"))
+    builder.Connect(sd.GetOutputPort("ubot.wrist_wrenches"), manip.GetInputPort("wrist_wrenches"))
+    builder.Connect(manip.GetOutputPort("payload"), compensator.GetInputPort("payload"))
+    commands = builder.AddNamedSystem("commands", Adder(2, 2))
+    builder.Connect(orbit.GetOutputPort("command"), commands.get_input_port(0))
+    builder.Connect(manip.GetOutputPort("command"), commands.get_input_port(1))
+    builder.Connect(commands.get_output_port(), controller.GetInputPort("command"))
     ConnectWheelTorques(builder, station, "ubot", controller.GetOutputPort("wheel_torque"))
-    hold = builder.AddNamedSystem("hold_targets", ConstantVectorSource(pd_targets(model, scratch)))
-    builder.Connect(hold.get_output_port(), sd.GetInputPort("ubot.desired_state"))
+    builder.Connect(manip.GetOutputPort("desired_state"), sd.GetInputPort("ubot.desired_state"))
     perception = None
     if config.camera:
         library = AspectLibrary.from_cubes(config.library_cubes or [c])
@@ -121,11 +163,13 @@ def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
         builder.ExportOutput(perception.GetOutputPort("frame_time"), "frame_time")
     builder.ExportInput(orbit.GetInputPort("request"), "orbit_request")
     builder.ExportOutput(orbit.GetOutputPort("status"), "orbit_status")
+    builder.ExportInput(manip.GetInputPort("request"), "manipulation_request")
+    builder.ExportOutput(manip.GetOutputPort("status"), "manipulation_status")
     builder.ExportOutput(estimator.GetOutputPort("planar_state"), "planar_state")
     builder.ExportOutput(compensator.GetOutputPort("pitch_setpoint"), "pitch_setpoint")
     diagram = builder.Build()
     diagram.set_name("skill_scene")
-    return SkillScene(config, diagram, station, orbit, perception, controller, compensator, model, joints)
+    return SkillScene(config, diagram, station, orbit, manip, perception, controller, compensator, model, joints)
 
 
 @dataclass
@@ -143,6 +187,8 @@ class SkillOutcome:
     robot_yaw: float
     cube_xy: np.ndarray
     max_pitch_error_deg: float
+    cube_z: float = math.nan  # m, the cube centre's height after the skill
+    load: float = math.nan  # N, what the wrists carried at the top of a LIFT / FLIP
 
     @property
     def ok(self) -> bool:
@@ -168,16 +214,39 @@ def _camera_aspect(scene: SkillScene, context) -> str | None:
     return keys[0] if keys else None
 
 
-def run_orbit(scene: SkillScene, theta: float, settle: float = 0.6, timeout: float = 40.0,
+def _request_geometry(scene: SkillScene, context) -> tuple[float, float, float]:
+    """(range, bearing, centre height) of the cube as the robot knows it: from the camera's last
+    frame (the best-scoring located cube, relative to the camera) or, without a camera, from the
+    scene's placement."""
+    cfg = scene.config
+    if scene.perception is not None:
+        obs = scene.perception.GetOutputPort("observations").Eval(scene.perception.GetMyContextFromRoot(context))
+        located = [o for o in obs if o.key is not None]
+        if located:
+            o = max(located, key=lambda o: o.score)
+            d = o.X_WO.translation()[:2] - o.camera_position[:2]
+            bearing = math.remainder(math.atan2(d[1], d[0]) - o.camera_heading, 2 * math.pi)
+            return float(np.linalg.norm(d) + CAMERA_LEAD), float(bearing), float(o.X_WO.translation()[2])
+    return cfg.distance, 0.0, cfg.table_height + cfg.cube.edge / 2
+
+
+def run_skill(scene: SkillScene, action: str, settle: float = 0.6, timeout: float = 90.0,
               context=None, simulator: Simulator | None = None) -> SkillOutcome:
-    """Execute ORBIT(theta) from rest (or from ``context``) and report the physical outcome."""
+    """Execute one ATG action (``ORBIT+45k``, ``PUSH``, ``LIFT`` or ``FLIP``) from rest (or from
+    ``context``) and report the physical outcome."""
     diagram, plant = scene.diagram, scene.station.plant
     if context is None:
         context = diagram.CreateDefaultContext()
         apply_posture(scene.model, plant.GetMyMutableContextFromRoot(context), skill_posture(scene.model))
     radius = scene.config.distance
-    request_port = diagram.GetInputPort("orbit_request")
-    request_port.FixValue(context, OrbitRequest(0, 0.0, radius))
+    manual = action in MANUAL_SKILLS
+    if not manual and not action.startswith("ORBIT"):
+        raise ValueError(f"run_skill: unknown action {action!r}; expected ORBIT+45k or one of {MANUAL_SKILLS}")
+    orbit_port, manip_port = diagram.GetInputPort("orbit_request"), diagram.GetInputPort("manipulation_request")
+    if not orbit_port.HasValue(context):
+        orbit_port.FixValue(context, OrbitRequest(0, 0.0, radius))
+    if not manip_port.HasValue(context):
+        manip_port.FixValue(context, ManipulationRequest())
     simulator = simulator or Simulator(diagram, context)
     worst = [0.0]
 
@@ -194,13 +263,27 @@ def run_orbit(scene: SkillScene, theta: float, settle: float = 0.6, timeout: flo
     simulator.AdvanceTo(t0 + settle)  # balance in place; perception sees the start view
     node0, _, _, _, _ = _nodes(scene, context)
     aspect0 = _camera_aspect(scene, context)
-    request_port.FixValue(context, OrbitRequest(1, float(theta), radius))
+    if manual:
+        rng, bearing, height = _request_geometry(scene, context)
+        last = manip_port.Eval(context).id
+        request = ManipulationRequest(last + 1, action, rng, bearing, height, scene.config.cube.edge)
+        manip_port.FixValue(context, request)
+        status_port, sid = diagram.GetOutputPort("manipulation_status"), request.id
+        name = action
+    else:
+        theta = orbit_angle(action)
+        sid = orbit_port.Eval(context).id + 1
+        orbit_port.FixValue(context, OrbitRequest(sid, float(theta), radius))
+        status_port = diagram.GetOutputPort("orbit_status")
+        name = f"ORBIT{math.degrees(theta):+.0f}"
     start = time.perf_counter()
     status, t = "done", context.get_time()
     deadline = t + timeout
     while True:
-        st = diagram.GetOutputPort("orbit_status").Eval(context)
-        if st.done and st.id == 1:
+        st = status_port.Eval(context)
+        if st.done and st.id == sid:
+            if getattr(st, "failure", ""):
+                status = f"failed: {st.failure}"
             break
         if context.get_time() >= deadline:
             status = "failed: timeout"
@@ -209,13 +292,32 @@ def run_orbit(scene: SkillScene, theta: float, settle: float = 0.6, timeout: flo
         if result.reason() == result.ReturnReason.kReachedTerminationCondition:
             status = "failed: robot fell"
             break
-    duration = (st.t_end - st.t_start) if status == "done" else context.get_time() - t
+    duration = (st.t_end - st.t_start) if st.done and st.id == sid else context.get_time() - t
     if status == "done":
         period = scene.config.perception_period
         simulator.AdvanceTo(context.get_time() + period + 1e-3)  # one more camera frame at the end pose
     wall = time.perf_counter() - start
     node1, err, xy, yaw, cube_xy = _nodes(scene, context)
     simulator.set_monitor(None)
-    return SkillOutcome(f"ORBIT{math.degrees(theta):+.0f}", status, float(duration), wall, node0, node1,
-                        math.degrees(err), aspect0, _camera_aspect(scene, context), xy, yaw, cube_xy,
-                        math.degrees(worst[0]))
+    X_WO = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context), scene.station.cubes[0].body)
+    if status == "done" and X_WO.translation()[2] < scene.config.table_height - 0.05:
+        status = "failed: cube fell off the table"
+    return SkillOutcome(name, status, float(duration), wall, node0, node1, math.degrees(err), aspect0,
+                        _camera_aspect(scene, context), xy, yaw, cube_xy, math.degrees(worst[0]),
+                        float(X_WO.translation()[2]), getattr(st, "load", math.nan))
+
+
+def run_orbit(scene: SkillScene, theta: float, settle: float = 0.6, timeout: float = 40.0,
+              context=None, simulator: Simulator | None = None) -> SkillOutcome:
+    """Execute ORBIT(theta) (radians; a multiple of 45 deg) and report the physical outcome."""
+    k = round(math.degrees(theta) / 45.0) % 8
+    if abs(math.degrees(theta) - 45 * round(math.degrees(theta) / 45.0)) > 1e-6 or k == 0:
+        raise ValueError(f"run_orbit: theta = {math.degrees(theta):.1f} deg must be a non-zero multiple of 45 deg")
+    return run_skill(scene, f"ORBIT+{45 * k}", settle, timeout, context, simulator)
+
+
+def run_manipulation(scene: SkillScene, skill: str, **kw) -> SkillOutcome:
+    """Execute PUSH, LIFT or FLIP on the scene's cube and report the physical outcome."""
+    if skill not in MANUAL_SKILLS:
+        raise ValueError(f"run_manipulation: skill {skill!r} is not one of {MANUAL_SKILLS}")
+    return run_skill(scene, skill, **kw)

@@ -57,6 +57,7 @@ class BoxObstacle:
     size: tuple[float, float, float]  # [m] along x, y, z
     center: tuple[float, float, float]  # [m] world position of the box centre
     color: tuple[float, float, float, float] = (0.55, 0.35, 0.2, 1.0)
+    friction: float | None = None  # Coulomb coefficient of its surface; None: the floor's
 
     def validate(self) -> None:
         if not all(np.isfinite(self.size)) or min(self.size) <= 0:
@@ -140,7 +141,7 @@ def MakeUbotStation(config: StationConfig | None = None, meshcat: Meshcat | None
     AddGround(plant, config.ground_friction)
     for ob in config.obstacles:
         ob.validate()
-        AddBoxObstacle(plant, ob, config.ground_friction)
+        AddBoxObstacle(plant, ob, config.ground_friction if ob.friction is None else ob.friction)
     cube_bodies = _add_cubes(plant, config.cubes, config.ground_friction)
     plant.Finalize()
 

@@ -36,6 +36,7 @@ class ArcubeObservation:
     reason: str
     time: float
     camera_position: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))  # p_WC of the frame
+    camera_heading: float = float("nan")  # rad, the optical axis's direction in the floor plane
 
 
 def perceive(rgb, depth, X_WC: RigidTransform, library: AspectLibrary, camera: CameraModel = XTION,
@@ -44,10 +45,13 @@ def perceive(rgb, depth, X_WC: RigidTransform, library: AspectLibrary, camera: C
     feats = detect_tags(rgb, depth, camera)
     R_WC = X_WC.rotation().matrix()
     dets: list[AspectDetection] = detect_aspects(feats, library, up=R_WC.T @ np.array([0.0, 0.0, 1.0]))
+    ahead = R_WC[:, 2]
+    heading = float(np.arctan2(ahead[1], ahead[0]))
     out = []
     for d in dets:
         X_CO = RigidTransform(_proper(d.rotation), d.position)
-        out.append(ArcubeObservation(d.key, d.ids, X_WC @ X_CO, d.score, d.reason, time, X_WC.translation().copy()))
+        out.append(ArcubeObservation(d.key, d.ids, X_WC @ X_CO, d.score, d.reason, time, X_WC.translation().copy(),
+                                     heading))
     return out
 
 

@@ -187,15 +187,16 @@ def _scratch(model: UbotModel):
     return model.scratch_context()
 
 
-def balance_pitch(model: UbotModel, q: dict[str, float]) -> float:
-    """Pitch that puts the robot's centre of mass over the axle (Sec. 3.4)."""
+def balance_pitch(model: UbotModel, q: dict[str, float], level_head: bool = True) -> float:
+    """Pitch that puts the robot's centre of mass over the axle (Sec. 3.4); ``level_head``
+    levels the camera against the pitch (:func:`head_level`), else ``q``'s head angles stand."""
     ctx = _scratch(model)
     plant = model.plant
 
     def com_x(pitch: float) -> float:
         plant.SetFreeBodyPose(ctx, model.base, RigidTransform(RotationMatrix.MakeYRotation(pitch),
                                                               [0, 0, model.layout.wheel_radius]))
-        model.set_joint_positions(ctx, {**q, **head_level(model, pitch)})
+        model.set_joint_positions(ctx, {**q, **head_level(model, pitch)} if level_head else q)
         return float(plant.CalcCenterOfMassPositionInWorld(ctx, [model.instance])[0])
 
     return brentq(com_x, -0.5, 0.5, xtol=1e-10)

@@ -53,7 +53,6 @@ class UbotSensors(LeafSystem):
         self._sea_k = np.array([model.spec.seas[j].stiffness for j in self.sea_names])
         self._sea_res = np.array([model.spec.seas[j].torque_resolution for j in self.sea_names])
         self._wrists = [model.joint(f"{s}_wrist_ft") for s in SIDES]
-        self._hands = [int(model.body(f"{s}_hand").index()) for s in SIDES]
 
         self._state = self.DeclareVectorInputPort("plant_state", n_q + n_v)
         self._poses = self.DeclareAbstractInputPort("body_poses", Value([RigidTransform()]))
@@ -109,10 +108,10 @@ class UbotSensors(LeafSystem):
 
     def _calc_wrench(self, context, output: BasicVector) -> None:
         reactions = self._reactions.Eval(context)
-        poses = self._poses.Eval(context)
         out = []
-        for joint, hand in zip(self._wrists, self._hands):
-            F_W = reactions[int(joint.index())]  # on the child (hand) at the joint frame, world axes
-            R_HW = poses[hand].rotation().inverse()
-            out += [R_HW.multiply(F_W.rotational()), R_HW.multiply(F_W.translational())]
+        for joint in self._wrists:
+            # Drake reports F_CJc_Jc: on the child (hand) at the joint's child frame, in that frame's axes
+            F_Jc = reactions[int(joint.index())]
+            R_HJc = joint.frame_on_child().GetFixedPoseInBodyFrame().rotation()
+            out += [R_HJc.multiply(F_Jc.rotational()), R_HJc.multiply(F_Jc.translational())]
         output.SetFromVector(np.concatenate(out))

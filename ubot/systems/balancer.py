@@ -183,10 +183,11 @@ class BalanceController(LeafSystem):
 class LqrBalancer(BalanceController):
     """``u = -K (s - s_ref)`` at 1 kHz, saturated; K re-designed when the posture moves the COM."""
 
-    def __init__(self, tau_max: float, weights: BalanceWeights = BalanceWeights(), period: float = 1e-3):
+    def __init__(self, tau_max: float, weights: BalanceWeights = BalanceWeights(), period: float = 1e-3,
+                 moving_lag: float = 0.05):
         self.weights = weights
         self.gains = ParamsCache(lambda p: design_lqr(p, weights))
-        super().__init__(period, tau_max)
+        super().__init__(period, tau_max, moving_lag=moving_lag)
 
     def cache(self) -> ParamsCache:
         return self.gains

@@ -12,11 +12,18 @@ is a first-order filter on the set-point (time constant ``damping``): the balanc
 sees a lean that changes smoothly, together with its rate.  With ``enabled=False`` the
 set-point and parameters stay at their initial values (the uncompensated balancer).
 
+An optional input ``payload`` ``[m, x, z]`` is a load carried in the hands (an ARcube during
+LIFT / FLIP, measured by the wrist force sensors): a point mass ``m`` at ``(x, z)`` in the base
+frame, folded into the COM, mass and pitch inertia, so that the set-point leans the robot back
+over the axle under the load (left unconnected: no payload).
+
 Outputs: ``planar_params`` (:meth:`PlanarParams.as_vector`) and ``pitch_setpoint``
 ``[theta*, dtheta*/dt]``.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -24,7 +31,15 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from ..plant.build import UbotModel
 from .planar_model import PlanarParams, planar_params
 
-__all__ = ["ComCompensator"]
+__all__ = ["ComCompensator", "with_payload"]
+
+
+def with_payload(p: PlanarParams, m: float, x: float, z: float) -> PlanarParams:
+    """``p`` with a point mass ``m`` [kg] at ``(x, z)`` [m] in the base frame added."""
+    if not m > 0:
+        return p
+    M = p.M + m
+    return replace(p, M=M, cx=(p.M * p.cx + m * x) / M, cz=(p.M * p.cz + m * z) / M, I=p.I + m * (x * x + z * z))
 
 
 class ComCompensator(LeafSystem):
@@ -40,6 +55,7 @@ class ComCompensator(LeafSystem):
         p0 = self.params_at(initial_joints)
         self._n = len(p0.as_vector())
         self._encoders = self.DeclareVectorInputPort("joint_encoders", 2 * len(self._names))
+        self._payload = self.DeclareVectorInputPort("payload", 3)
         # discrete state: [params..., theta_filtered, theta_rate]
         self._state = self.DeclareDiscreteState(np.concatenate([p0.as_vector(), [p0.theta_eq, 0.0]]))
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
@@ -56,6 +72,8 @@ class ComCompensator(LeafSystem):
             return
         enc = self._encoders.Eval(context)
         p = self.params_at(dict(zip(self._names, enc[: len(self._names)])))
+        if self._payload.HasValue(context):
+            p = with_payload(p, *self._payload.Eval(context))
         old = context.get_discrete_state(self._state).get_value()
         theta_f = old[self._n] + self._alpha * (p.theta_eq - old[self._n])
         rate = (theta_f - old[self._n]) / self._dt

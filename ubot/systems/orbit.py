@@ -25,7 +25,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 __all__ = ["OrbitRequest", "SkillStatus", "OrbitSkill", "orbit_phases", "HEADING_TOL", "RATE_TOL", "SPEED_TOL",
-           "ARC_SPEED", "TURN_RATE"]
+           "ARC_SPEED", "TURN_RATE", "turn_command", "line_command"]
 
 HEADING_TOL = math.radians(1.5)
 RATE_TOL = 0.05  # rad/s
@@ -75,6 +75,26 @@ def orbit_phases(theta: float, radius: float) -> list[tuple[str, float]]:
     return [("turn", -s * math.pi / 2), ("arc", theta), ("turn", s * math.pi / 2)]
 
 
+def turn_command(psi_target: float, psi: float, psid: float, rate: float = TURN_RATE) -> tuple[np.ndarray, bool]:
+    """Turn in place to heading ``psi_target``: ``[0, omega]`` and whether it has converged."""
+    err = psi_target - psi
+    if abs(err) < HEADING_TOL and abs(psid) < RATE_TOL:
+        return np.zeros(2), True
+    return np.array([0.0, float(np.clip(K_HEADING * err, -rate, rate))]), False
+
+
+def line_command(length: float, travelled: float, xd: float, psi_ref: float, psi: float, yaw_rate: float = 0.0,
+                 speed: float = ARC_SPEED) -> tuple[np.ndarray, bool]:
+    """Drive ``length`` metres (negative: backwards) on odometry; ``yaw_rate`` per metre of travel
+    bends the line into an arc (``1/r``), ``psi_ref`` is the heading it should have now."""
+    remaining = length - travelled
+    if abs(remaining) < 0.01 and abs(xd) < SPEED_TOL:
+        return np.zeros(2), True
+    v = float(np.clip(K_DISTANCE * remaining, -speed, speed))
+    w = yaw_rate * v + K_HEADING * (psi_ref - psi)
+    return np.array([v, float(np.clip(w, -TURN_RATE, TURN_RATE))]), False
+
+
 class OrbitSkill(LeafSystem):
     """Ports: ``planar_state`` (6, the estimator's) and ``request`` (:class:`OrbitRequest`) in;
     ``command`` ``[v, omega]`` (to the balancer) and ``status`` (:class:`SkillStatus`) out."""
@@ -120,20 +140,11 @@ class OrbitSkill(LeafSystem):
     def _control(kind: str, amount: float, radius: float, s, st: SkillStatus) -> tuple[np.ndarray, bool]:
         x, psi, xd, psid = s[0], s[2], s[3], s[5]
         if kind == "turn":
-            err = st.psi0 + amount - psi
-            if abs(err) < HEADING_TOL and abs(psid) < RATE_TOL:
-                return np.zeros(2), True
-            return np.array([0.0, float(np.clip(K_HEADING * err, -TURN_RATE, TURN_RATE))]), False
+            return turn_command(st.psi0 + amount, psi, psid)
         sign = 1.0 if amount > 0 else -1.0
-        length = abs(amount) * radius
         travelled = x - st.x0
-        remaining = length - travelled
-        if remaining < 0.01 and abs(xd) < SPEED_TOL:
-            return np.zeros(2), True
-        v = float(np.clip(K_DISTANCE * remaining, -ARC_SPEED, ARC_SPEED))
-        heading_ref = st.psi0 + sign * travelled / radius
-        w = sign * v / radius + K_HEADING * (heading_ref - psi)
-        return np.array([v, float(np.clip(w, -TURN_RATE, TURN_RATE))]), False
+        return line_command(abs(amount) * radius, travelled, xd, st.psi0 + sign * travelled / radius, psi,
+                            yaw_rate=sign / radius)
 
     def _output_command(self, context, output: BasicVector) -> None:
         output.SetFromVector(context.get_discrete_state(0).get_value())

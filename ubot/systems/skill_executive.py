@@ -3,9 +3,12 @@ observations out (Sec. 5.2.1, 5.3.2), with the ports of
 :class:`~ubot.systems.abp_decision.AtgWorldSystem` so a planner cannot tell the two worlds apart.
 
 Inputs: ``action`` (:class:`~ubot.systems.abp_decision.ActionCommand`), ``orbit_status``
-(:class:`~ubot.systems.orbit.SkillStatus`), ``observations`` (the perception system's list of
+(:class:`~ubot.systems.orbit.SkillStatus`), ``manipulation_status``
+(:class:`~ubot.systems.manipulation.ManipulationStatus`), ``observations`` (the perception system's list of
 :class:`~ubot.perception.system.ArcubeObservation`) and ``frame_time`` (when that frame was taken).  Outputs: ``orbit_request``
-(:class:`~ubot.systems.orbit.OrbitRequest`), ``observation`` (``{hypothesis: aspect index or
+(:class:`~ubot.systems.orbit.OrbitRequest`), ``manipulation_request``
+(:class:`~ubot.systems.manipulation.ManipulationRequest`: range, bearing and height of the cube
+the camera last located), ``observation`` (``{hypothesis: aspect index or
 None}``) and ``skill_done`` (:class:`~ubot.systems.abp_decision.SkillStatus`).
 
 A command starts its skill; when the skill reports done, the executive waits for the first
@@ -25,6 +28,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from .abp_decision import ActionCommand, SkillStatus as DoneStatus
+from .manipulation import MANUAL_SKILLS, ManipulationRequest, ManipulationStatus
 from .orbit import OrbitRequest, SkillStatus as OrbitStatus
 
 __all__ = ["SkillExecutive", "ExecutiveLog", "BUILT_SKILLS", "orbit_angle"]
@@ -48,6 +52,8 @@ class ExecutiveLog:
     skill_end: float = math.nan  # when the executing skill reported done
     observation: dict = field(default_factory=dict)
     radius: float = 1.2
+    bearing: float = 0.0  # rad, the located cube off the heading
+    height: float = 0.25  # m, its centre above the floor
     failed: str = ""
     history: list = field(default_factory=list)  # (sequence, action, t_start, t_end, camera aspect key)
 
@@ -58,6 +64,7 @@ class SkillExecutive(LeafSystem):
         self._model, self._h = model, hypothesis
         self._action = self.DeclareAbstractInputPort("action", AbstractValue.Make(ActionCommand()))
         self._orbit = self.DeclareAbstractInputPort("orbit_status", AbstractValue.Make(OrbitStatus()))
+        self._manip = self.DeclareAbstractInputPort("manipulation_status", AbstractValue.Make(ManipulationStatus()))
         self._obs = self.DeclareAbstractInputPort("observations", AbstractValue.Make([]))
         self._frame_time = self.DeclareVectorInputPort("frame_time", 1)
         self._log = self.DeclareAbstractState(AbstractValue.Make(ExecutiveLog(radius=radius)))
@@ -65,6 +72,8 @@ class SkillExecutive(LeafSystem):
         held = {self.abstract_state_ticket(self._log)}
         self.DeclareAbstractOutputPort("orbit_request", lambda: AbstractValue.Make(OrbitRequest()), self._request,
                                        prerequisites_of_calc=held)
+        self.DeclareAbstractOutputPort("manipulation_request", lambda: AbstractValue.Make(ManipulationRequest()),
+                                       self._manip_request, prerequisites_of_calc=held)
         self.DeclareAbstractOutputPort("observation", lambda: AbstractValue.Make({}),
                                        lambda c, o: o.set_value(dict(self.log(c).observation)),
                                        prerequisites_of_calc=held)
@@ -83,6 +92,9 @@ class SkillExecutive(LeafSystem):
         d = o.X_WO.translation()[:2] - o.camera_position[:2]
         if np.all(np.isfinite(d)):
             log.radius = float(np.linalg.norm(d) + CAMERA_LEAD)
+            if math.isfinite(o.camera_heading):
+                log.bearing = float(math.remainder(math.atan2(d[1], d[0]) - o.camera_heading, 2 * math.pi))
+            log.height = float(o.X_WO.translation()[2])
         try:
             return self._model.aspect_index(o.key), o.key
         except KeyError:  # an aspect no model of the set has: no observation
@@ -105,9 +117,12 @@ class SkillExecutive(LeafSystem):
                 log.failed = f"skill {cmd.type} is not built in the physical world"
             log.executing, log.skill_end, changed = cmd, math.nan, True
         if log.executing.sequence > log.finished and not log.failed:
-            st: OrbitStatus = self._orbit.Eval(context)
+            manual = log.executing.type in MANUAL_SKILLS
+            st = self._manip.Eval(context) if manual else self._orbit.Eval(context)
             if st.id == log.executing.sequence and st.done and math.isnan(log.skill_end):
                 log.skill_end, changed = st.t_end, True
+                if getattr(st, "failure", ""):
+                    log.failed = f"{log.executing.action} failed: {st.failure}"
             if not math.isnan(log.skill_end) and frame_time > log.skill_end:
                 z, key = self._aspect(frames, log)
                 log.observation = {self._h: z}
@@ -116,6 +131,14 @@ class SkillExecutive(LeafSystem):
                 changed = True
         if changed:
             state.get_mutable_abstract_state(int(self._log)).set_value(log)
+
+    def _manip_request(self, context, output) -> None:
+        log = self.log(context)
+        cmd = log.executing
+        if cmd.type in MANUAL_SKILLS and not log.failed:
+            output.set_value(ManipulationRequest(cmd.sequence, cmd.type, log.radius, log.bearing, log.height))
+        else:
+            output.set_value(ManipulationRequest())
 
     def _request(self, context, output) -> None:
         log = self.log(context)

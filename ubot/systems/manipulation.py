@@ -1,0 +1,322 @@
+"""PUSH, LIFT and FLIP (Sec. 5.2.1) on a balancing uBot: a phase sequencer over the balancer's
+``[v, omega]`` command and the arms' implicit PD targets.
+
+Each action is parameterised in the object frame as the ATG stores it (Sec. 4.2.3.2:
+:func:`ubot.belief.arcube._params`: the face to push, the two grasp points) and mapped into the
+robot's frame through the cube's estimated pose: its range, bearing and height from the camera
+(:class:`ManipulationRequest`).  The plan (:func:`manipulation_plan`) is
+
+* **PUSH**: face the cube, drive to :data:`STANDOFF` ["PUSH"], reach the right hand (by a point
+  beside the face) to :data:`PUSH_GAP` before the front face's centre, :data:`PUSH_HEIGHT` above
+  the cube's base, and drive on by the gap plus :data:`PUSH_DISTANCE`: the held arm pushes along
+  the face normal.  The base pushes, not the arm: a balancing robot is compliant fore and aft
+  (Sec. 3.1: "low input impedance longitudinally"), so an arm pushing on its own drives the robot
+  back rather than the cube forward.  Then withdraw, arm home, back off to the start;
+* **LIFT / FLIP**: face, approach, open both hands beside the grasp points, close them to
+  :data:`SQUEEZE` inside the cube's sides (the PD's error is the grip force), raise by
+  :data:`RAISE`, lower until the wrists feel the table take the load, open, arms home, back off.
+  LIFT grasps above the geometric centre, FLIP near the front face (Sec. 5.2.1).
+
+Every arm target comes from :func:`ubot.plant.reach.arm_reach` (Drake IK, the balancing pitch
+iterated).  A phase ends when its controller has converged, never on a timer: a drive when the
+odometry says the distance is covered and the robot is still (:func:`~ubot.systems.orbit.line_command`),
+an arm move when its interpolated target has arrived and the arm joints have stopped (closing on
+the cube they stall against it).  The skill fails, with the reason, when an arm cannot reach
+(``arm blocked``: stopped far from a free-space target), when the grasp holds nothing after the
+raise (``cube dropped``) or when it runs past :data:`PHASE_TIMEOUT` in one phase (``stalled``).
+Nothing here reads the cube's true pose: the wrists' force sensors are the robot's only touch.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from ..plant.reach import ARM_JOINTS_OF, ReachError, arm_press, arm_reach
+from ..plant.specs import SIDES
+from .orbit import line_command, turn_command
+
+__all__ = ["MANUAL_SKILLS", "ManipulationRequest", "ManipulationStatus", "Phase", "manipulation_plan",
+           "ManipulationSkill", "STANDOFF", "PUSH_DISTANCE", "PUSH_HEIGHT", "SQUEEZE", "RAISE"]
+
+MANUAL_SKILLS = ("PUSH", "LIFT", "FLIP")
+#: cube centre ahead of the axle while acting [m]: the grasp points within reach (Sec. 5.2.1)
+STANDOFF = {"PUSH": 0.46, "LIFT": 0.44, "FLIP": 0.48}
+PUSH_GAP = 0.03  # m, hand surface to the face before the push
+PUSH_HEIGHT = 0.06  # m above the cube's base: low, so a uniform cube slides rather than tips
+PUSH_DISTANCE = 0.08  # m driven on once the hand touches the face
+PUSH_SPEED = 0.08  # m/s
+APPROACH_SPEED = 0.25  # m/s
+OPEN = 0.05  # m, hand surface clear of a side face before closing
+SQUEEZE = 0.04  # m, the grip presses each hand this far into its side face: the PD's error is the grip
+#: how far the grip rises [m].  FLIP: the cube pivots on its far bottom edge, the table carrying
+#: it, until its centre of mass hangs under the grip line; it then rests on its former back face
+#: with the grip line 0.75 edge above the table, so a rise of a little over a quarter edge turns
+#: it quasi-statically (a higher rise lets it swing free past 90 deg: without torsional friction
+#: between two point contacts nothing damps that pendulum).  LIFT: high enough for a top-heavy
+#: cube's corners (0.9 edge from the grip line) to clear the table as it turns over.
+RAISE = {"FLIP": 0.06, "LIFT": 0.10}
+ARM_SPEED = 0.8  # rad/s, the fastest joint's interpolation speed
+LIFT_SPEED = 0.25  # rad/s while the cube is in the hands: slow enough that it turns about the grip quasi-statically
+ARM_STOPPED = 0.04  # rad/s, every arm joint slower than this: the move has ended
+ARM_ARRIVED = 0.08  # rad, a free-space move that stops farther than this is blocked
+UNLOAD = 0.35  # lowering ends when the wrists carry less than this fraction of the lifted load
+DROPPED = 2.0  # N, a raised grasp carrying less than this holds nothing
+PHASE_TIMEOUT = 20.0  # s
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True)
+class ManipulationRequest:
+    """Act ``skill`` on the cube at ``range`` metres (axle to centre, horizontal) and ``bearing``
+    radians off the heading, its centre ``height`` metres above the floor, edge ``edge``; ``id`` > 0
+    starts a new skill."""
+
+    id: int = 0
+    skill: str = "NONE"
+    range: float = 1.2
+    bearing: float = 0.0
+    height: float = 0.1
+    edge: float = 0.2
+
+
+@dataclass(frozen=True)
+class Phase:
+    name: str
+    kind: str  # "turn" (amount: rad), "drive" (amount: m along the heading from where the skill started,
+    # so a drift while the arms worked is driven out), "arms" (targets: joint -> rad)
+    amount: float = 0.0
+    speed: float = APPROACH_SPEED
+    targets: tuple = ()  # ((joint, angle), ...)
+    guard: str = ""  # "grip"/"push": may stop short against the cube; "unload": ends when the table takes the load
+    arm_speed: float = 0.0  # rad/s, the fastest joint's interpolation speed (0: :data:`ARM_SPEED`)
+
+
+@dataclass
+class ManipulationStatus:
+    id: int = 0
+    skill: str = "NONE"
+    phase: int = -1
+    done: bool = False
+    failure: str = ""
+    t_start: float = math.nan
+    t_end: float = math.nan
+    phase_times: list = field(default_factory=list)  # (phase name, end time)
+    phase_t0: float = 0.0
+    psi0: float = 0.0
+    x0: float = 0.0
+    x_start: float = 0.0  # odometry travel when the skill started
+    q_from: tuple = ()  # the arm targets at the phase start
+    load0: float = 0.0  # wrists' vertical force with free hands
+    load: float = 0.0  # the load carried at the end of the raise
+
+    @property
+    def duration(self) -> float:
+        return self.t_end - self.t_start
+
+
+def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -> list[Phase]:
+    """The phases of ``req`` for a robot whose arms rest at ``home`` (see the module docstring).
+
+    Raises :class:`~ubot.plant.reach.ReachError` if a grasp or push point is out of reach."""
+    if req.skill not in MANUAL_SKILLS:
+        raise ValueError(f"manipulation_plan: skill {req.skill!r} is not one of {MANUAL_SKILLS}")
+    s, rh = req.edge / 2, model.layout.hand_radius
+    xc, zc = STANDOFF[req.skill], req.height
+    approach = req.range - xc
+    def arms(name: str, q: dict, guard: str = "", speed: float = 0.0) -> Phase:
+        return Phase(name, "arms", targets=tuple(sorted(q.items())), guard=guard, arm_speed=speed)
+
+    phases = []
+    if abs(req.bearing) > math.radians(1.0):
+        phases.append(Phase("face", "turn", req.bearing))
+    phases.append(Phase("approach", "drive", approach))
+    if req.skill == "PUSH":
+        hand = np.array([xc - s - rh - PUSH_GAP, 0.0, zc - s + PUSH_HEIGHT])
+        clear = arm_reach(model, home, {"right": hand + [-0.08, -0.15, 0.0]})  # beside and before the face
+        reach = arm_reach(model, clear, {"right": hand})
+        phases += [arms("clear", clear), arms("reach", reach),
+                   Phase("push", "drive", approach + PUSH_GAP + PUSH_DISTANCE, PUSH_SPEED),
+                   Phase("withdraw", "drive", approach, PUSH_SPEED), arms("back", clear),
+                   arms("home", home), Phase("back off", "drive", 0.0)]
+        return phases
+    gx, gz = (xc - s / 2, zc) if req.skill == "FLIP" else (xc, zc + s / 2)
+
+    def hands(y: float, dz: float = 0.0) -> dict[str, np.ndarray]:
+        return {"left": np.array([gx, y, gz + dz]), "right": np.array([gx, -y, gz + dz])}
+
+    opened = arm_reach(model, home, hands(s + rh + OPEN, 0.02))
+    inward = {"left": [0.0, -SQUEEZE, 0.0], "right": [0.0, SQUEEZE, 0.0]}
+    touch = arm_reach(model, opened, hands(s + rh))
+    grip = arm_press(model, touch, inward)
+    raised = arm_press(model, arm_reach(model, touch, hands(s + rh, RAISE[req.skill])), inward)
+    released = arm_reach(model, grip, hands(s + rh + OPEN))
+    phases += [arms("open", opened), arms("grasp", grip, "grip"), arms("raise", raised, "grip", LIFT_SPEED),
+               arms("lower", grip, "unload", LIFT_SPEED), arms("release", released), arms("home", home),
+               Phase("back off", "drive", 0.0)]
+    return phases
+
+
+class ManipulationSkill(LeafSystem):
+    """Ports in: ``planar_state`` (6), ``joint_encoders`` (the sensors' 2n), ``wrist_wrenches``
+    (12), ``request`` (:class:`ManipulationRequest`); out: ``command`` ``[v, omega]``,
+    ``desired_state`` (the robot's PD targets, the arms moving, every other joint held),
+    ``payload`` ``[m, x, z]`` (the load felt at the wrists, for the COM compensator) and
+    ``status`` (:class:`ManipulationStatus`)."""
+
+    def __init__(self, model, joint_names: list[str], home_targets: np.ndarray, home_joints: dict[str, float],
+                 period: float = 0.01):
+        super().__init__()
+        self._model, self._names = model, list(joint_names)
+        self._home = dict(home_joints)
+        plant = model.plant
+        self._actuated = [plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices(model.instance)]
+        self._arm = [j for s in SIDES for j in ARM_JOINTS_OF(s)]
+        self._arm_in_targets = [self._actuated.index(j) for j in self._arm]
+        self._arm_in_encoders = [self._names.index(j) for j in self._arm]
+        self._n_act = len(self._actuated)
+        self._home_targets = np.asarray(home_targets, float)
+        self._plans: dict = {}
+        self._kin = plant.CreateDefaultContext()
+        self._state_in = self.DeclareVectorInputPort("planar_state", 6)
+        self._enc = self.DeclareVectorInputPort("joint_encoders", 2 * len(self._names))
+        self._wrench = self.DeclareVectorInputPort("wrist_wrenches", 12)
+        self._request = self.DeclareAbstractInputPort("request", AbstractValue.Make(ManipulationRequest()))
+        self._status = self.DeclareAbstractState(AbstractValue.Make(ManipulationStatus()))
+        # discrete state: [v, omega, arm targets (8), arm target rates (8), payload (m, x, z)]
+        n = len(self._arm)
+        q_home = self._home_targets[self._arm_in_targets]
+        self._xd = self.DeclareDiscreteState(np.concatenate([[0.0, 0.0], q_home, np.zeros(n), np.zeros(3)]))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
+        self._period = float(period)
+        held = {self.xd_ticket()}
+        self.DeclareVectorOutputPort("command", 2, lambda c, o: o.SetFromVector(c.get_discrete_state(0).value()[:2]),
+                                     prerequisites_of_calc=held)
+        self.DeclareVectorOutputPort("desired_state", 2 * self._n_act, self._desired, prerequisites_of_calc=held)
+        self.DeclareVectorOutputPort("payload", 3, self._payload_out, prerequisites_of_calc=held)
+        self.DeclareAbstractOutputPort("status", lambda: AbstractValue.Make(ManipulationStatus()),
+                                       lambda c, o: o.set_value(c.get_abstract_state(int(self._status)).get_value()),
+                                       prerequisites_of_calc={self.abstract_state_ticket(self._status)})
+
+    def plan(self, req: ManipulationRequest) -> list[Phase]:
+        if req not in self._plans:
+            self._plans[req] = manipulation_plan(self._model, self._home, req)
+        return self._plans[req]
+
+    def _desired(self, context, output: BasicVector) -> None:
+        x = context.get_discrete_state(0).value()
+        n = len(self._arm)
+        d = self._home_targets.copy()
+        d[self._arm_in_targets] = x[2:2 + n]
+        d[self._n_act + np.asarray(self._arm_in_targets)] = x[2 + n:2 + 2 * n]
+        output.SetFromVector(d)
+
+    def _payload_out(self, context, output: BasicVector) -> None:
+        output.SetFromVector(context.get_discrete_state(0).value()[-3:])
+
+    def _vertical_load(self, context) -> float:
+        """Upward force the forearms give the hands [N] (the hands' weight plus any payload): the
+        wrist sensors' forces (hand frame) turned to the world by the robot's own kinematics
+        (joint encoders, the IMU's pitch)."""
+        return self._load_and_grip_point(context)[0]
+
+    def _load_and_grip_point(self, context) -> tuple[float, np.ndarray]:
+        """(vertical load [N], the midpoint of the hand centres in the base frame [m])."""
+        model, ctx = self._model, self._kin
+        enc = self._enc.Eval(context)
+        pitch = float(self._state_in.Eval(context)[1])
+        model.plant.SetFreeBodyPose(ctx, model.base, RigidTransform(RotationMatrix.MakeYRotation(pitch), [0, 0, 0]))
+        model.set_joint_positions(ctx, dict(zip(self._names, enc[:len(self._names)])))
+        w = self._wrench.Eval(context)
+        up = 0.0
+        for k, side in enumerate(SIDES):
+            R_WH = model.plant.EvalBodyPoseInWorld(ctx, model.body(f"{side}_hand")).rotation().matrix()
+            up += float((R_WH @ w[6 * k + 3:6 * k + 6])[2])
+        rh = model.layout.hand_radius
+        mid = np.mean([model.plant.CalcPointsPositions(ctx, model.body(f"{s}_hand").body_frame(), [0.0, 0.0, -rh],
+                                                       model.base.body_frame()).ravel() for s in SIDES], axis=0)
+        return up, mid
+
+    def _update(self, context, state) -> None:
+        t = context.get_time()
+        s = self._state_in.Eval(context)
+        req: ManipulationRequest = self._request.Eval(context)
+        st: ManipulationStatus = replace(context.get_abstract_state(int(self._status)).get_value())
+        st.phase_times = list(st.phase_times)
+        x = np.array(context.get_discrete_state(0).value())
+        n = len(self._arm)
+        q_ref, cmd, rate, payload = x[2:2 + n].copy(), np.zeros(2), np.zeros(n), np.zeros(3)
+        if req.id > 0 and req.id != st.id and req.skill in MANUAL_SKILLS:
+            st = ManipulationStatus(id=req.id, skill=req.skill, phase=0, t_start=t, phase_t0=t, psi0=float(s[2]),
+                                    x0=float(s[0]), x_start=float(s[0]), q_from=tuple(q_ref))
+            try:
+                self.plan(req)
+            except ReachError as e:
+                st.failure, st.done, st.t_end = f"out of reach: {e}", True, t
+        if st.phase >= 0 and not st.done:
+            phases = self.plan(req)
+            while st.phase < len(phases):
+                phase = phases[st.phase]
+                cmd, q_ref, rate, finished = self._control(phase, st, s, context, t)
+                if phase.name in ("raise", "lower"):  # the cube in the hands: tell the balancer (Sec. 3.4)
+                    up, mid = self._load_and_grip_point(context)
+                    payload = np.array([max(0.0, up - st.load0) / GRAVITY, mid[0], mid[2]])
+                if st.failure:
+                    st.done, st.t_end = True, t
+                    break
+                if not finished:
+                    if t - st.phase_t0 > PHASE_TIMEOUT:
+                        st.failure, st.done, st.t_end = f"stalled in phase '{phase.name}'", True, t
+                    break
+                if phase.name == "raise":
+                    st.load = self._vertical_load(context) - st.load0
+                    if st.load < DROPPED:
+                        st.failure, st.done, st.t_end = "cube dropped", True, t
+                        break
+                st.phase_times.append((phase.name, t))
+                st.phase += 1
+                st.phase_t0, st.psi0, st.x0, st.q_from = t, float(s[2]), float(s[0]), tuple(q_ref)
+                if st.phase < len(phases) and phases[st.phase].name == "grasp":
+                    st.load0 = self._vertical_load(context)  # the free hands' own weight
+                cmd, rate = np.zeros(2), np.zeros(n)
+            if st.phase >= len(phases) and not st.done:
+                st.done, st.t_end = True, t
+        state.get_mutable_abstract_state(int(self._status)).set_value(st)
+        state.get_mutable_discrete_state().get_mutable_vector(0).SetFromVector(
+            np.concatenate([cmd, q_ref, rate, payload]))
+
+    def _control(self, phase: Phase, st: ManipulationStatus, s, context, t: float):
+        """(command, arm targets, their rates, finished) for the phase now."""
+        n = len(self._arm)
+        q_from = np.asarray(st.q_from)
+        x, psi, xd, psid = s[0], s[2], s[3], s[5]
+        if phase.kind == "turn":
+            cmd, done = turn_command(st.psi0 + phase.amount, psi, psid)
+            return cmd, q_from, np.zeros(n), done
+        if phase.kind == "drive":
+            cmd, done = line_command(phase.amount, x - st.x_start, xd, st.psi0, psi, speed=phase.speed)
+            return cmd, q_from, np.zeros(n), done
+        goal = np.array([dict(phase.targets)[j] for j in self._arm])
+        span = float(np.max(np.abs(goal - q_from))) / (phase.arm_speed or ARM_SPEED)
+        f = 1.0 if span <= 0 else min(1.0, (t - st.phase_t0) / span)
+        q_ref = q_from + f * (goal - q_from)
+        rate = (goal - q_from) / span if 0 < f < 1.0 else np.zeros(n)
+        hold = np.zeros(2)  # stay put while the arms work: the balancer holds its reference (a commanded speed
+        # would loosen its position band, :class:`~ubot.systems.balancer.BalanceController`)
+        if phase.guard == "unload" and self._vertical_load(context) - st.load0 < UNLOAD * st.load:
+            return hold, q_ref, np.zeros(n), True  # the table carries the cube again
+        if f < 1.0:
+            return hold, q_ref, rate, False
+        enc = self._enc.Eval(context)
+        q, qd = enc[self._arm_in_encoders], enc[len(self._names) + np.asarray(self._arm_in_encoders)]
+        if np.max(np.abs(qd)) > ARM_STOPPED:
+            return hold, q_ref, np.zeros(n), False
+        if not phase.guard and np.max(np.abs(q - goal)) > ARM_ARRIVED:
+            worst = self._arm[int(np.argmax(np.abs(q - goal)))]
+            st.failure = f"arm blocked in phase '{phase.name}': {worst} stopped {abs(q - goal).max():.2f} rad short"
+        return hold, q_ref, np.zeros(n), True

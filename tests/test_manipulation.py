@@ -95,3 +95,55 @@ def test_an_unreachable_manual_skill_fails_with_its_reason_and_leaves_the_cube_w
     assert not out.ok
     assert np.linalg.norm(out.cube_xy - [scene.config.distance, 0.0]) < 1e-3
     assert out.node_after == out.node_before
+
+
+def _skill_scene(mass=None):
+    from ubot.belief.arcube import named_model_set
+    from ubot.diagrams.skills import MakeSkillScene, SkillSceneConfig
+
+    cube = named_model_set(30)[0]
+    return MakeSkillScene(SkillSceneConfig(cube, camera=False, mass=mass))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("skill", ["PUSH", "LIFT", "FLIP"])
+def test_a_uniform_cube_gets_the_outcome_sec_5_2_1_describes_while_the_robot_balances(skill):
+    """Sec. 5.2.1: PUSH moves a uniform cube straight (no visual change), LIFT leaves it unchanged,
+    FLIP turns its front face to the top; compared with the hand-built row's most likely outcome."""
+    from ubot.belief.arcube import outcome_distribution
+    from ubot.diagrams.skills import run_skill
+
+    scene = _skill_scene()
+    out = run_skill(scene, skill)
+    assert out.ok, out.status
+    dist = outcome_distribution(out.node_before, skill, None)
+    assert out.node_after == max(dist, key=dist.get), (skill, out.node_before, out.node_after)
+    assert out.node_error_deg < 15
+    assert out.max_pitch_error_deg < 10  # balanced throughout (a fall is 30 deg)
+    moved = np.linalg.norm(out.cube_xy - [scene.config.distance, 0.0])
+    if skill == "PUSH":
+        assert 0.05 < moved < 0.2  # pushed along the face normal, still on the table
+    else:
+        assert out.load > 0.6 * 9.81  # the wrists carried the cube's weight at the top of the raise
+        assert moved < 0.12
+    assert abs(out.cube_z - 0.25) < 0.01  # back on the table, resting on a face
+
+
+@pytest.mark.slow
+def test_a_top_heavy_cube_flips_so_that_its_mass_moves_to_the_base():
+    """Sec. 5.2.1 (FLIP): "if the center of mass is not on a side face, the most likely outcome
+    will be a rotation such that the center of mass moves to the base"."""
+    from ubot.belief.arcube import FACE_NORMALS
+    from ubot.diagrams.skills import run_skill
+    from ubot.perception.arcube_body import CubeMass
+
+    scene = _skill_scene(CubeMass("face", (4,)))  # the insert at the cube's top face
+    out = run_skill(scene, "FLIP")
+    assert out.ok, out.status
+    plant = scene.station.plant
+    # the last context is gone; read the outcome from the node: face 4 now points down
+    from ubot.belief.arcube import ROTATIONS
+
+    R = ROTATIONS[out.node_after // 2]
+    assert (R @ FACE_NORMALS[4])[2] == -1, out.node_after
+    del plant

@@ -1,4 +1,4 @@
-"""ARcube skills in the contact simulation (Sec. 5.2.1; issue 13): ORBIT so far.
+"""ARcube skills in the contact simulation (Sec. 5.2.1; issue 13): ORBIT, PUSH, LIFT and FLIP.
 
 Seeded ORBIT trials (7 angles x square/diagonal start x --trials; random cube of the |M| = 30
 set 1.1-1.3 m away, +-12 deg of start jitter, floor friction 0.6-1.2) executed by the balancing
@@ -7,8 +7,12 @@ the commanded bin (the hand-built row's most likely outcome, 0.6), the outcome d
 median simulated duration (the action cost the thesis sets at 20 + 10 k s) and wall time,
 real-time factor, KL(learned || hand-built) of each learned row, the worst balance pitch
 error, and how often the camera's aspect after the skill equals the ground truth's.
-ORBIT only is uniform-mass here (mass does not enter an orbit).  PUSH, LIFT and FLIP are not
-built yet.  Goal: success >= 95%, the commanded bin the most likely outcome.
+ORBIT only is uniform-mass here (mass does not enter an orbit).
+
+PUSH, LIFT and FLIP: --manual-trials per (skill, mass class) of :func:`ubot.diagrams.skill_trials.manual_trial`
+(uniform; a face insert: top for LIFT and FLIP, a side for PUSH; an edge insert beside it), a
+cube on the low table.  The expected outcome is Sec. 5.2.1's (the hand-built row's most likely
+node; a side-heavy PUSH: either pivot).  Goal: success >= 95%, the expected outcome the most likely.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from . import BenchResult
 DESCRIPTION = __doc__
 KEYS = {
     "trials": "ORBIT trials (all angles and starts)",
-    "success_rate_min": "lowest success rate over the skills built (ORBIT)",
+    "success_rate_min": "lowest success rate over the skills x mass classes run",
     "orbit_uniform_success_rate": "ORBIT: fraction without fall or timeout (goal >= 0.95)",
     "orbit_uniform_expected_outcome_rate": "ORBIT: fraction landing in the commanded 45 deg bin (hand-built: 0.6)",
     "orbit_unmodelled_rate": "ORBIT: fraction whose end node is not on the orbit's circle of bins",
@@ -33,12 +37,20 @@ KEYS = {
     "kl_learned_vs_handbuilt_max": "largest KL(learned row || hand-built row) [nats] over the ORBIT angles",
     "balance_pitch_max_deg": "worst |pitch - set-point| while acting [deg]",
     "camera_agreement_rate": "fraction of trials whose camera aspect after the skill equals the true node's",
+    "manual_trials": "PUSH / LIFT / FLIP trials (all skills and mass classes)",
+    **{f"{a}_{m}_{k}": f"{a.upper()} on a {m} cube: {d}" for a in ("push", "lift", "flip")
+       for m in ("uniform", "face", "edge")
+       for k, d in (("success_rate", "fraction done (no fall, drop, stall)"),
+                    ("expected_outcome_rate", "fraction ending in the outcome Sec. 5.2.1 describes"))},
+    "manual_duration_median_s": "PUSH / LIFT / FLIP: median simulated duration [s] (thesis costs 30 / 45 / 45 s)",
 }
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--trials", type=int, default=1, help="trials per (angle, start view) (default 1: 14 trials)")
     parser.add_argument("--seed", type=int, default=7, help="base seed (default 7; learn-transitions uses 0)")
+    parser.add_argument("--manual-trials", type=int, default=1,
+                        help="trials per (PUSH | LIFT | FLIP, mass class) (default 1: 9 trials; 0: none)")
 
 
 def run(args) -> BenchResult:
@@ -80,10 +92,46 @@ def run(args) -> BenchResult:
         "camera_agreement_rate": float(np.mean([r["aspect_after_camera"] == r["aspect_after_truth"] for r in ok]))
         if ok else 0.0,
     }
+    if args.manual_trials < 0:
+        raise ValueError(f"--manual-trials = {args.manual_trials} must be >= 0")
+    manual = []
+    if args.manual_trials:
+        from ..diagrams.skill_trials import manual_jobs, manual_trial
+
+        jobs = manual_jobs(args.manual_trials, args.seed)
+        manual = [manual_trial(c, s) for c, s in tqdm(jobs, desc="bench skills: PUSH/LIFT/FLIP trials", unit="trial")]
+    for a in ("PUSH", "LIFT", "FLIP"):
+        for m in ("uniform", "face", "edge"):
+            mine = [r for r in manual if r["skill"] == a and r["mass"] == m]
+            if not mine:
+                continue
+            sr = sum(r["ok"] for r in mine) / len(mine)
+            er = sum(r["expected"] for r in mine) / len(mine)
+            figures[f"{a.lower()}_{m}_success_rate"] = sr
+            figures[f"{a.lower()}_{m}_expected_outcome_rate"] = er
+            figures["success_rate_min"] = min(figures["success_rate_min"], sr)
+            outs = {}
+            for r in mine:
+                key = "failed" if not r["ok"] else ("expected" if r["expected"] else f"node {r['node_after']}")
+                outs[key] = outs.get(key, 0) + 1
+            dur = np.median([r["duration_s"] for r in mine if r["ok"]]) if any(r["ok"] for r in mine) else math.nan
+            thesis = 30.0 if a == "PUSH" else 45.0
+            rows.append([f"{a} ({m})", len(mine), sr, er, " ".join(f"{k}:{n}" for k, n in outs.items()), float(dur),
+                         thesis, math.nan])
+    if manual:
+        figures["manual_trials"] = float(len(manual))
+        ok_m = [r for r in manual if r["ok"]]
+        figures["manual_duration_median_s"] = float(np.median([r["duration_s"] for r in ok_m])) if ok_m else 0.0
+        figures["balance_pitch_max_deg"] = float(max(figures["balance_pitch_max_deg"],
+                                                     *(r["max_pitch_error_deg"] for r in manual)))
+        figures["rtf_median"] = float(np.median([r["duration_s"] / r["wall_s"] for r in ok + ok_m
+                                                 if r["wall_s"] > 0])) if ok + ok_m else 0.0
     notes = [f"success {succ:.0%} (goal >= 95%); commanded bin reached in "
              f"{figures['orbit_uniform_expected_outcome_rate']:.0%} (hand-built row: 60%); camera agreed with the "
              f"poses after {figures['camera_agreement_rate']:.0%} of orbits; worst pitch error "
              f"{figures['balance_pitch_max_deg']:.1f} deg",
-             "outcome column: bin offset d:count (d = 0 is the commanded bin)"]
-    return BenchResult(["action", "trials", "success", "commanded bin", "outcomes", "median sim [s]",
+             "outcome column: bin offset d:count (d = 0 is the commanded bin); for PUSH/LIFT/FLIP: expected "
+             "(Sec. 5.2.1's outcome), node N (another outcome), failed",
+             "KL for PUSH/LIFT/FLIP: not yet (their rows are not learned yet; only ORBIT's are)"]
+    return BenchResult(["action", "trials", "success", "expected outcome", "outcomes", "median sim [s]",
                         "thesis cost [s]", "KL(learned||hand)"], rows, figures, notes)

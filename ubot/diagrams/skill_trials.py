@@ -18,9 +18,10 @@ import math
 import numpy as np
 
 from ..belief.arcube import aspect_key, named_model_set, outcome_distribution
-from .skills import MakeSkillScene, SkillSceneConfig, run_orbit
+from .skills import MakeSkillScene, SkillSceneConfig, run_orbit, run_skill
 
-__all__ = ["orbit_trial", "orbit_offset", "orbit_jobs", "orbit_summary", "ORBIT_CONFIGS"]
+__all__ = ["orbit_trial", "orbit_offset", "orbit_jobs", "orbit_summary", "ORBIT_CONFIGS", "MANUAL_CONFIGS",
+           "manual_trial", "manual_jobs", "expected_manual_outcomes", "MASS_CLASSES"]
 
 #: the grid of a learning run: every orbit angle from a square and from a diagonal start
 ORBIT_CONFIGS = [{"k": k, "view": v} for k in range(1, 8) for v in ("square", "diagonal")]
@@ -86,3 +87,59 @@ def orbit_trial(config: dict, seed: int) -> dict:
             "aspect_after_truth": aspect_key(cube.labeling, out.node_after),
             "aspect_before_camera": out.camera_aspect_before, "aspect_after_camera": out.camera_aspect_after,
             "friction": round(cfg.friction, 4), "distance": round(cfg.distance, 4)}
+
+
+MASS_CLASSES = ("uniform", "face", "edge")
+#: the eccentric insert each manual skill's trials use (Fig. 5.2), cube-frame faces, cube yawed by
+#: 0 or 180 deg so that +z is the top and +-y the sides: LIFT top-heavy (the thesis's example),
+#: PUSH side-heavy (pivots), FLIP top-heavy (the mass moves to the base); edge: that face and the
+#: front/back one beside it
+MANUAL_MASS_FACES = {"LIFT": {"face": (4,), "edge": (4, 0)}, "PUSH": {"face": (2,), "edge": (2, 0)},
+                     "FLIP": {"face": (4,), "edge": (4, 0)}}
+MANUAL_CONFIGS = [{"skill": a, "mass": m} for a in ("PUSH", "LIFT", "FLIP") for m in MASS_CLASSES]
+
+
+def expected_manual_outcomes(skill: str, node: int, mass_face: int | None) -> set[int]:
+    """The outcomes Sec. 5.2.1 describes as the most likely: the hand-built row's argmax (FLIP,
+    LIFT; a side-heavy PUSH: either pivot, the thesis names no direction)."""
+    dist = outcome_distribution(node, skill, mass_face)
+    if skill == "PUSH" and mass_face is not None and max(dist.values()) >= 0.8 and max(dist, key=dist.get) != node:
+        return {m for m in dist if m != node}
+    return {max(dist, key=dist.get)}
+
+
+def manual_jobs(trials: int, seed: int) -> list[tuple[dict, int]]:
+    if trials < 1:
+        raise ValueError(f"manual trials = {trials} must be >= 1")
+    return [(c, seed * 100_000 + 1_000 * i + j) for i, c in enumerate(MANUAL_CONFIGS) for j in range(trials)]
+
+
+def manual_trial(config: dict, seed: int) -> dict:
+    """``config``: {"skill": PUSH | LIFT | FLIP, "mass": uniform | face | edge}: one seeded execution
+    (a random cube of the |M| = 30 set, 0.95-1.05 m ahead, yaw 0 or 180 deg +-5 deg, floor friction
+    0.6-1.2), the outcome from the poses, the camera beside it."""
+    from ..perception.arcube_body import CubeMass
+
+    skill, mass = str(config["skill"]), str(config["mass"])
+    if skill not in MANUAL_MASS_FACES or mass not in MASS_CLASSES:
+        raise ValueError(f"manual_trial: config {config} needs skill in {tuple(MANUAL_MASS_FACES)} and mass in "
+                         f"{MASS_CLASSES}")
+    rng = np.random.default_rng(seed)
+    cubes = named_model_set(30)
+    cube = cubes[int(rng.integers(len(cubes)))]
+    faces = () if mass == "uniform" else MANUAL_MASS_FACES[skill][mass]
+    cube_mass = CubeMass(mass, faces)
+    yaw = math.radians(180 * int(rng.integers(2)) + rng.uniform(-5, 5))
+    cfg = SkillSceneConfig(cube, distance=float(rng.uniform(0.95, 1.05)), cube_yaw=yaw,
+                           friction=float(rng.uniform(0.6, 1.2)), library_cubes=cubes, perception_period=1.0,
+                           mass=cube_mass)
+    out = run_skill(MakeSkillScene(cfg), skill)
+    expected = expected_manual_outcomes(skill, out.node_before, faces[0] if faces else None)
+    return {"skill": skill, "mass": mass, "seed": int(seed), "cube": cube.name, "status": out.status, "ok": out.ok,
+            "duration_s": round(out.duration, 4), "wall_s": round(out.wall_time, 3),
+            "node_before": out.node_before, "node_after": out.node_after,
+            "expected": bool(out.ok and out.node_after in expected), "node_error_deg": round(out.node_error_deg, 3),
+            "max_pitch_error_deg": round(out.max_pitch_error_deg, 3), "load_n": round(out.load, 3),
+            "aspect_after_truth": aspect_key(cube.labeling, out.node_after),
+            "aspect_after_camera": out.camera_aspect_after, "cube_moved_m": round(float(
+                np.linalg.norm(out.cube_xy - [cfg.distance, 0.0])), 4)}

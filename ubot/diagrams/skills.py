@@ -55,11 +55,11 @@ __all__ = ["SkillSceneConfig", "SkillScene", "MakeSkillScene", "SkillOutcome", "
            "run_skill", "skill_posture", "TABLE_HEIGHT", "TABLE_SIZE", "ARM_TORQUE_FACTOR"]
 
 TABLE_HEIGHT = 0.15  # m
-TABLE_SIZE = 0.36  # m, square, centred under the cube's start position
+TABLE_SIZE = 0.45  # m, square, centred under the cube's start position
 ARM_TORQUE_FACTOR = 2.0
 #: the balancer's position band while driving [m]: PUSH drives against the cube's friction, and
 #: the balancer's push is its position gain times this lead of the reference over the robot
-MOVING_LAG = 0.15
+MOVING_LAG = 0.4
 #: a smooth (laminated) table top; with the cube's 0.6 the pair slides at 0.44 g x mass (Drake
 #: combines 2 mu1 mu2 / (mu1 + mu2)): 4.3 N for a 1 kg cube, within what the balancer pushes
 TABLE_FRICTION = 0.35

@@ -19,7 +19,7 @@ robot's frame through the cube's estimated pose: its range, bearing and height f
 
 Every arm target comes from :func:`ubot.plant.reach.arm_reach` (Drake IK, the balancing pitch
 iterated).  A phase ends when its controller has converged, never on a timer: a drive when the
-odometry says the distance is covered and the robot is still (:func:`~ubot.systems.orbit.line_command`),
+odometry says the distance is covered and the robot is still,
 an arm move when its interpolated target has arrived and the arm joints have stopped (closing on
 the cube they stall against it).  The skill fails, with the reason, when an arm cannot reach
 (``arm blocked``: stopped far from a free-space target), when the grasp holds nothing after the
@@ -37,6 +37,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from ..plant.postures import balance_pitch
 from ..plant.reach import ARM_JOINTS_OF, ReachError, arm_press, arm_reach
 from ..plant.specs import SIDES
 from .orbit import line_command, turn_command
@@ -48,19 +49,23 @@ MANUAL_SKILLS = ("PUSH", "LIFT", "FLIP")
 #: cube centre ahead of the axle while acting [m]: the grasp points within reach (Sec. 5.2.1)
 STANDOFF = {"PUSH": 0.46, "LIFT": 0.44, "FLIP": 0.48}
 PUSH_GAP = 0.03  # m, hand surface to the face before the push
-PUSH_HEIGHT = 0.06  # m above the cube's base: low, so a uniform cube slides rather than tips
-PUSH_DISTANCE = 0.08  # m driven on once the hand touches the face
+PUSH_HEIGHT = 0.08  # m above the cube's base: low, so the cube slides rather than tips (it tips above edge / 2 mu),
+#: and clear of the table top by the hand's radius and 3.5 cm of arm sag
+#: m driven on once the hand touches the face.  The balancer pushes with the lead of its reference
+#: over the robot (:data:`~ubot.diagrams.skills.MOVING_LAG`), so when the cube breaks loose the
+#: robot catches up and the cube slides 5-9 cm further: 10-15 cm in all
+PUSH_DISTANCE = 0.05
 PUSH_SPEED = 0.08  # m/s
+PUSH_PRESS = 0.03  # m, the hand's PD target beyond the face and above the contact while pushing
 APPROACH_SPEED = 0.25  # m/s
 OPEN = 0.05  # m, hand surface clear of a side face before closing
 SQUEEZE = 0.04  # m, the grip presses each hand this far into its side face: the PD's error is the grip
-#: how far the grip rises [m].  FLIP: the cube pivots on its far bottom edge, the table carrying
-#: it, until its centre of mass hangs under the grip line; it then rests on its former back face
-#: with the grip line 0.75 edge above the table, so a rise of a little over a quarter edge turns
-#: it quasi-statically (a higher rise lets it swing free past 90 deg: without torsional friction
-#: between two point contacts nothing damps that pendulum).  LIFT: high enough for a top-heavy
-#: cube's corners (0.9 edge from the grip line) to clear the table as it turns over.
-RAISE = {"FLIP": 0.06, "LIFT": 0.10}
+#: how far the grip rises [m].  FLIP: the cube first pivots on its far bottom edge, the table
+#: carrying it; the grip line must rise to sqrt(1.5^2 + 1) / 2 = 0.90 edge above the table (0.08 m
+#: above its start) before the cube passes 56 deg and swings under the grip (Sec. 5.2.1: the
+#: front face to the top), with a margin for the arms' sag under the load.  LIFT: high enough for
+#: a top-heavy cube's corners (0.90 edge from the grip line) to clear the table as it turns over.
+RAISE = {"FLIP": 0.10, "LIFT": 0.12}
 ARM_SPEED = 0.8  # rad/s, the fastest joint's interpolation speed
 LIFT_SPEED = 0.25  # rad/s while the cube is in the hands: slow enough that it turns about the grip quasi-statically
 ARM_STOPPED = 0.04  # rad/s, every arm joint slower than this: the move has ended
@@ -68,6 +73,17 @@ ARM_ARRIVED = 0.08  # rad, a free-space move that stops farther than this is blo
 UNLOAD = 0.35  # lowering ends when the wrists carry less than this fraction of the lifted load
 DROPPED = 2.0  # N, a raised grasp carrying less than this holds nothing
 PHASE_TIMEOUT = 20.0  # s
+SETTLED = 1.0  # N: the held cube has stopped swinging when the wrists' force stays within this ...
+SETTLE_TIME = 0.5  # s ... for this long
+SETTLE_MAX = 4.0  # s: a cube still rocking after this is put down as it is (not a failure: it is held)
+#: Anti-sway while settling: two point contacts exert no torque about the grip line, so a cube that
+#: has turned over swings on it like a pendulum that nothing damps.  Like a crane's trolley the hands
+#: then move with ``d pivot/dt = -SWAY_GAIN F_x - pivot / SWAY_LEAK`` (``F_x`` the wrists' summed
+#: force along the heading: the cube's pull, in phase with its swing), which draws the swing's energy
+#: out through the pivot, bounded by ``SWAY_MAX``.
+SWAY_GAIN = 0.012  # m/s per N
+SWAY_LEAK = 1.5  # s
+SWAY_MAX = 0.05  # m
 GRAVITY = 9.81
 
 
@@ -95,6 +111,8 @@ class Phase:
     targets: tuple = ()  # ((joint, angle), ...)
     guard: str = ""  # "grip"/"push": may stop short against the cube; "unload": ends when the table takes the load
     arm_speed: float = 0.0  # rad/s, the fastest joint's interpolation speed (0: :data:`ARM_SPEED`)
+    pitch: float = math.nan  # rad, the balancing pitch the targets were solved at (arms phases)
+    sway: tuple = ()  # ((joint, d angle / d x), ...): moving both hands forward (the anti-sway of "settle")
 
 
 @dataclass
@@ -112,8 +130,12 @@ class ManipulationStatus:
     x0: float = 0.0
     x_start: float = 0.0  # odometry travel when the skill started
     q_from: tuple = ()  # the arm targets at the phase start
+    pitch_from: float = math.nan  # the pitch those targets were solved at
     load0: float = 0.0  # wrists' vertical force with free hands
     load: float = 0.0  # the load carried at the end of the raise
+    settle_force: tuple = ()  # the wrists' summed force when it last changed by more than SETTLED
+    settle_t: float = 0.0
+    pivot: float = 0.0  # m, the hands' anti-sway shift along the heading
 
     @property
     def duration(self) -> float:
@@ -130,7 +152,8 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
     xc, zc = STANDOFF[req.skill], req.height
     approach = req.range - xc
     def arms(name: str, q: dict, guard: str = "", speed: float = 0.0) -> Phase:
-        return Phase(name, "arms", targets=tuple(sorted(q.items())), guard=guard, arm_speed=speed)
+        return Phase(name, "arms", targets=tuple(sorted(q.items())), guard=guard, arm_speed=speed,
+                     pitch=balance_pitch(model, q, level_head=False))
 
     phases = []
     if abs(req.bearing) > math.radians(1.0):
@@ -140,9 +163,12 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
         hand = np.array([xc - s - rh - PUSH_GAP, 0.0, zc - s + PUSH_HEIGHT])
         clear = arm_reach(model, home, {"right": hand + [-0.08, -0.15, 0.0]})  # beside and before the face
         reach = arm_reach(model, clear, {"right": hand})
-        phases += [arms("clear", clear), arms("reach", reach),
+        # once touching, the PD presses the hand forward and *up* on the face: the friction it raises
+        # lifts the cube a little instead of pressing it into the table as a sagging arm would
+        press = arm_press(model, reach, {"right": [PUSH_GAP + PUSH_PRESS, 0.0, PUSH_PRESS]})
+        phases += [arms("clear", clear), arms("reach", reach), arms("press", press, "push"),
                    Phase("push", "drive", approach + PUSH_GAP + PUSH_DISTANCE, PUSH_SPEED),
-                   Phase("withdraw", "drive", approach, PUSH_SPEED), arms("back", clear),
+                   arms("relax", reach, "push"), Phase("withdraw", "drive", approach, PUSH_SPEED), arms("back", clear),
                    arms("home", home), Phase("back off", "drive", 0.0)]
         return phases
     gx, gz = (xc - s / 2, zc) if req.skill == "FLIP" else (xc, zc + s / 2)
@@ -157,9 +183,16 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
     raised = arm_press(model, arm_reach(model, touch, hands(s + rh, RAISE[req.skill])), inward)
     released = arm_reach(model, grip, hands(s + rh + OPEN))
     phases += [arms("open", opened), arms("grasp", grip, "grip"), arms("raise", raised, "grip", LIFT_SPEED),
+               replace(arms("settle", raised, "settle"), sway=_sway(model, raised)),
                arms("lower", grip, "unload", LIFT_SPEED), arms("release", released), arms("home", home),
                Phase("back off", "drive", 0.0)]
     return phases
+
+
+def _sway(model, q: dict[str, float], dx: float = 1e-3) -> tuple:
+    """d(arm joint angles) / d(both hands' x), from the arms' Jacobians at ``q`` (:func:`arm_press`)."""
+    moved = arm_press(model, q, {"left": [dx, 0.0, 0.0], "right": [dx, 0.0, 0.0]})
+    return tuple((j, (moved[j] - q[j]) / dx) for s in SIDES for j in ARM_JOINTS_OF(s))
 
 
 class ManipulationSkill(LeafSystem):
@@ -179,6 +212,8 @@ class ManipulationSkill(LeafSystem):
         self._arm = [j for s in SIDES for j in ARM_JOINTS_OF(s)]
         self._arm_in_targets = [self._actuated.index(j) for j in self._arm]
         self._arm_in_encoders = [self._names.index(j) for j in self._arm]
+        self._roll_in_targets = [self._actuated.index(f"{side}_shoulder_roll") for side in SIDES]
+        self._roll_in_arm = [self._arm.index(f"{side}_shoulder_roll") for side in SIDES]
         self._n_act = len(self._actuated)
         self._home_targets = np.asarray(home_targets, float)
         self._plans: dict = {}
@@ -188,10 +223,10 @@ class ManipulationSkill(LeafSystem):
         self._wrench = self.DeclareVectorInputPort("wrist_wrenches", 12)
         self._request = self.DeclareAbstractInputPort("request", AbstractValue.Make(ManipulationRequest()))
         self._status = self.DeclareAbstractState(AbstractValue.Make(ManipulationStatus()))
-        # discrete state: [v, omega, arm targets (8), arm target rates (8), payload (m, x, z)]
+        # discrete state: [v, omega, arm targets (8), arm target rates (8), payload (m, x, z), pitch offset]
         n = len(self._arm)
         q_home = self._home_targets[self._arm_in_targets]
-        self._xd = self.DeclareDiscreteState(np.concatenate([[0.0, 0.0], q_home, np.zeros(n), np.zeros(3)]))
+        self._xd = self.DeclareDiscreteState(np.concatenate([[0.0, 0.0], q_home, np.zeros(n), np.zeros(3), [0.0]]))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
         self._period = float(period)
         held = {self.xd_ticket()}
@@ -214,10 +249,20 @@ class ManipulationSkill(LeafSystem):
         d = self._home_targets.copy()
         d[self._arm_in_targets] = x[2:2 + n]
         d[self._n_act + np.asarray(self._arm_in_targets)] = x[2 + n:2 + 2 * n]
+        d[self._roll_in_targets] += x[-1]  # hold the arms' world orientation against the lean
         output.SetFromVector(d)
 
     def _payload_out(self, context, output: BasicVector) -> None:
-        output.SetFromVector(context.get_discrete_state(0).value()[-3:])
+        output.SetFromVector(context.get_discrete_state(0).value()[-4:-1])
+
+    def _pitch_offset(self, st: ManipulationStatus, s) -> float:
+        """The body's lean beyond the one the arm targets were solved at (Sec. 3.4: the balancer
+        re-leans as loads come and go).  Added to both shoulder rolls, whose axes are parallel to
+        the pitch axis, it keeps each hand's height: leaning into a push no longer drags the hand
+        down the face (0 while idle)."""
+        if st.phase < 0 or st.done or math.isnan(st.pitch_from):
+            return 0.0
+        return float(np.clip(s[1] - st.pitch_from, -0.2, 0.2))
 
     def _vertical_load(self, context) -> float:
         """Upward force the forearms give the hands [N] (the hands' weight plus any payload): the
@@ -225,7 +270,11 @@ class ManipulationSkill(LeafSystem):
         (joint encoders, the IMU's pitch)."""
         return self._load_and_grip_point(context)[0]
 
-    def _load_and_grip_point(self, context) -> tuple[float, np.ndarray]:
+    def _wrist_force(self, context) -> np.ndarray:
+        """The forces the forearms give both hands, summed, in world axes [N]."""
+        return self._load_and_grip_point(context, full=True)
+
+    def _load_and_grip_point(self, context, full: bool = False):
         """(vertical load [N], the midpoint of the hand centres in the base frame [m])."""
         model, ctx = self._model, self._kin
         enc = self._enc.Eval(context)
@@ -233,10 +282,13 @@ class ManipulationSkill(LeafSystem):
         model.plant.SetFreeBodyPose(ctx, model.base, RigidTransform(RotationMatrix.MakeYRotation(pitch), [0, 0, 0]))
         model.set_joint_positions(ctx, dict(zip(self._names, enc[:len(self._names)])))
         w = self._wrench.Eval(context)
-        up = 0.0
+        total = np.zeros(3)
         for k, side in enumerate(SIDES):
             R_WH = model.plant.EvalBodyPoseInWorld(ctx, model.body(f"{side}_hand")).rotation().matrix()
-            up += float((R_WH @ w[6 * k + 3:6 * k + 6])[2])
+            total += R_WH @ w[6 * k + 3:6 * k + 6]
+        if full:
+            return total
+        up = float(total[2])
         rh = model.layout.hand_radius
         mid = np.mean([model.plant.CalcPointsPositions(ctx, model.body(f"{s}_hand").body_frame(), [0.0, 0.0, -rh],
                                                        model.base.body_frame()).ravel() for s in SIDES], axis=0)
@@ -253,7 +305,8 @@ class ManipulationSkill(LeafSystem):
         q_ref, cmd, rate, payload = x[2:2 + n].copy(), np.zeros(2), np.zeros(n), np.zeros(3)
         if req.id > 0 and req.id != st.id and req.skill in MANUAL_SKILLS:
             st = ManipulationStatus(id=req.id, skill=req.skill, phase=0, t_start=t, phase_t0=t, psi0=float(s[2]),
-                                    x0=float(s[0]), x_start=float(s[0]), q_from=tuple(q_ref))
+                                    x0=float(s[0]), x_start=float(s[0]), q_from=tuple(q_ref),
+                                    pitch_from=balance_pitch(self._model, self._home, level_head=False))
             try:
                 self.plan(req)
             except ReachError as e:
@@ -263,7 +316,7 @@ class ManipulationSkill(LeafSystem):
             while st.phase < len(phases):
                 phase = phases[st.phase]
                 cmd, q_ref, rate, finished = self._control(phase, st, s, context, t)
-                if phase.name in ("raise", "lower"):  # the cube in the hands: tell the balancer (Sec. 3.4)
+                if phase.name in ("raise", "settle", "lower"):  # the cube in the hands: tell the balancer (Sec. 3.4)
                     up, mid = self._load_and_grip_point(context)
                     payload = np.array([max(0.0, up - st.load0) / GRAVITY, mid[0], mid[2]])
                 if st.failure:
@@ -273,7 +326,7 @@ class ManipulationSkill(LeafSystem):
                     if t - st.phase_t0 > PHASE_TIMEOUT:
                         st.failure, st.done, st.t_end = f"stalled in phase '{phase.name}'", True, t
                     break
-                if phase.name == "raise":
+                if phase.name == "settle":
                     st.load = self._vertical_load(context) - st.load0
                     if st.load < DROPPED:
                         st.failure, st.done, st.t_end = "cube dropped", True, t
@@ -281,6 +334,8 @@ class ManipulationSkill(LeafSystem):
                 st.phase_times.append((phase.name, t))
                 st.phase += 1
                 st.phase_t0, st.psi0, st.x0, st.q_from = t, float(s[2]), float(s[0]), tuple(q_ref)
+                if phase.kind == "arms":
+                    st.pitch_from = phase.pitch
                 if st.phase < len(phases) and phases[st.phase].name == "grasp":
                     st.load0 = self._vertical_load(context)  # the free hands' own weight
                 cmd, rate = np.zeros(2), np.zeros(n)
@@ -288,7 +343,7 @@ class ManipulationSkill(LeafSystem):
                 st.done, st.t_end = True, t
         state.get_mutable_abstract_state(int(self._status)).set_value(st)
         state.get_mutable_discrete_state().get_mutable_vector(0).SetFromVector(
-            np.concatenate([cmd, q_ref, rate, payload]))
+            np.concatenate([cmd, q_ref, rate, payload, [self._pitch_offset(st, s)]]))
 
     def _control(self, phase: Phase, st: ManipulationStatus, s, context, t: float):
         """(command, arm targets, their rates, finished) for the phase now."""
@@ -310,13 +365,26 @@ class ManipulationSkill(LeafSystem):
         # would loosen its position band, :class:`~ubot.systems.balancer.BalanceController`)
         if phase.guard == "unload" and self._vertical_load(context) - st.load0 < UNLOAD * st.load:
             return hold, q_ref, np.zeros(n), True  # the table carries the cube again
+        if phase.guard == "settle":  # hold until the cube in the hands has stopped swinging (damping it)
+            force = self._wrist_force(context)
+            heading = np.array([math.cos(psi), math.sin(psi), 0.0])
+            fx = float(force @ heading)
+            st.pivot = float(np.clip(st.pivot + self._period * (-SWAY_GAIN * fx - st.pivot / SWAY_LEAK),
+                                     -SWAY_MAX, SWAY_MAX))
+            sway = dict(phase.sway)
+            q_ref = q_ref + st.pivot * np.array([sway.get(j, 0.0) for j in self._arm])
+            if not st.settle_force or np.linalg.norm(force - st.settle_force) > SETTLED:
+                st.settle_force, st.settle_t = tuple(force), t
+            return hold, q_ref, np.zeros(n), t - st.settle_t > SETTLE_TIME or t - st.phase_t0 > SETTLE_MAX
         if f < 1.0:
             return hold, q_ref, rate, False
         enc = self._enc.Eval(context)
         q, qd = enc[self._arm_in_encoders], enc[len(self._names) + np.asarray(self._arm_in_encoders)]
         if np.max(np.abs(qd)) > ARM_STOPPED:
             return hold, q_ref, np.zeros(n), False
-        if not phase.guard and np.max(np.abs(q - goal)) > ARM_ARRIVED:
-            worst = self._arm[int(np.argmax(np.abs(q - goal)))]
-            st.failure = f"arm blocked in phase '{phase.name}': {worst} stopped {abs(q - goal).max():.2f} rad short"
+        aimed = goal.copy()  # where the PD is driving the arm: the shoulder rolls follow the lean
+        aimed[self._roll_in_arm] += self._pitch_offset(st, s)
+        if not phase.guard and np.max(np.abs(q - aimed)) > ARM_ARRIVED:
+            worst = self._arm[int(np.argmax(np.abs(q - aimed)))]
+            st.failure = f"arm blocked in phase '{phase.name}': {worst} stopped {abs(q - aimed).max():.2f} rad short"
         return hold, q_ref, np.zeros(n), True

@@ -42,7 +42,7 @@ def test_one_physical_episode_raises_the_true_objects_belief_from_camera_observa
     ep = run_physical_recognition(cube, CUBES, _abp, max_actions=1)
     assert ep.reason == "action limit (1)", ep.reason
     view, act = ep.steps
-    assert act.action.startswith("ORBIT")
+    assert act.action.split("+")[0] in ("ORBIT", "PUSH", "LIFT", "FLIP")
     # the planner was given what the camera saw, which here agrees with the poses
     assert view.camera_aspect == view.true_aspect and act.camera_aspect == act.true_aspect
     assert act.object_belief > view.object_belief > 1 / 30

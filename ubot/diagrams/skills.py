@@ -47,11 +47,11 @@ from ..systems.balancer import LqrBalancer
 from ..systems.manipulation import MANUAL_SKILLS, ManipulationRequest, ManipulationSkill
 from ..systems.orbit import OrbitRequest, OrbitSkill
 from .balancing import FALL_PITCH, AddBalanceSensing, ConnectWheelTorques
-from ..systems.skill_executive import CAMERA_LEAD, orbit_angle
+from ..systems.skill_executive import orbit_angle
 from .perception_scene import HOLD_TILT
 from .station import BoxObstacle, CubeConfig, MakeUbotStation, RobotConfig, StationConfig, pd_targets
 
-__all__ = ["SkillSceneConfig", "SkillScene", "MakeSkillScene", "SkillOutcome", "run_orbit", "run_manipulation",
+__all__ = ["SkillSceneConfig", "SkillScene", "MakeSkillScene", "camera_lead", "SkillOutcome", "run_orbit", "run_manipulation",
            "run_skill", "skill_posture", "TABLE_HEIGHT", "TABLE_SIZE", "ARM_TORQUE_FACTOR"]
 
 TABLE_HEIGHT = 0.15  # m
@@ -111,6 +111,18 @@ def skill_posture(model):
     joints = dict(p.joints, head_lower_tilt=HOLD_TILT)
     joints["head_slide"] = HEAD_SLIDE_PER_RAD * HOLD_TILT
     return type(p)(p.name, p.base_pitch, p.base_height, joints, p.contacts, p.body_height)
+
+
+def camera_lead(model) -> float:
+    """The head camera's horizontal offset ahead of the wheel axle [m] with the robot balancing in
+    :func:`skill_posture` (forward kinematics at the balancing pitch): what turns the camera's range
+    to a cube into the axle's."""
+    plant = model.plant
+    ctx = model.scratch_context()
+    apply_posture(model, ctx, skill_posture(model))
+    X_WC = plant.GetFrameByName("camera", model.instance).CalcPoseInWorld(ctx)
+    X_WB = plant.EvalBodyPoseInWorld(ctx, model.base)
+    return float(X_WC.translation()[0] - X_WB.translation()[0])
 
 
 def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
@@ -226,7 +238,7 @@ def _request_geometry(scene: SkillScene, context) -> tuple[float, float, float]:
             o = max(located, key=lambda o: o.score)
             d = o.X_WO.translation()[:2] - o.camera_position[:2]
             bearing = math.remainder(math.atan2(d[1], d[0]) - o.camera_heading, 2 * math.pi)
-            return float(np.linalg.norm(d) + CAMERA_LEAD), float(bearing), float(o.X_WO.translation()[2])
+            return float(np.linalg.norm(d) + camera_lead(scene.model)), float(bearing), float(o.X_WO.translation()[2])
     return cfg.distance, 0.0, cfg.table_height + cfg.cube.edge / 2
 
 

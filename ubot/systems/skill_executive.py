@@ -14,7 +14,10 @@ None}``) and ``skill_done`` (:class:`~ubot.systems.abp_decision.SkillStatus`).
 A command starts its skill; when the skill reports done, the executive waits for the first
 camera frame taken after that moment and publishes its aspect as the observation, then
 the skill as done.  The orbit radius is the horizontal distance from the camera to the cube
-the camera last located, plus the camera's 6 cm lead over the axle.  Skills not built yet
+the camera last located, plus the camera's lead over the axle (from the kinematics).  A manual skill (PUSH, LIFT,
+FLIP) asked for from a diagonal view first orbits -45 deg to the square view in front of the
+front face, as the ATG's model of those actions has it (:mod:`ubot.belief.arcube`), takes the
+cube's range and bearing from the next frame, then acts.  Skills not built yet
 (PUSH, LIFT, FLIP) end the episode with ``failed`` set, never with an invented outcome.
 """
 
@@ -33,8 +36,7 @@ from .orbit import OrbitRequest, SkillStatus as OrbitStatus
 
 __all__ = ["SkillExecutive", "ExecutiveLog", "BUILT_SKILLS", "orbit_angle"]
 
-BUILT_SKILLS = ("ORBIT",)
-CAMERA_LEAD = 0.06  # m, camera ahead of the wheel axle
+BUILT_SKILLS = ("ORBIT", "PUSH", "LIFT", "FLIP")
 
 
 def orbit_angle(action: str) -> float:
@@ -55,12 +57,17 @@ class ExecutiveLog:
     bearing: float = 0.0  # rad, the located cube off the heading
     height: float = 0.25  # m, its centre above the floor
     failed: str = ""
+    stage: str = ""  # a manual skill from a diagonal view: "reposition" (ORBIT -45 deg), "await_view", then "act"
+    reposition_end: float = math.nan
     history: list = field(default_factory=list)  # (sequence, action, t_start, t_end, camera aspect key)
 
 
 class SkillExecutive(LeafSystem):
-    def __init__(self, model, hypothesis=0, period: float = 0.05, radius: float = 1.2):
+    def __init__(self, model, hypothesis=0, period: float = 0.05, radius: float = 1.2, camera_lead: float = 0.0):
+        """``camera_lead``: the camera's horizontal offset ahead of the wheel axle [m] in the posture
+        the robot observes from (:func:`ubot.diagrams.skills.camera_lead`, from the kinematics)."""
         super().__init__()
+        self._lead = float(camera_lead)
         self._model, self._h = model, hypothesis
         self._action = self.DeclareAbstractInputPort("action", AbstractValue.Make(ActionCommand()))
         self._orbit = self.DeclareAbstractInputPort("orbit_status", AbstractValue.Make(OrbitStatus()))
@@ -91,7 +98,7 @@ class SkillExecutive(LeafSystem):
         o = max(keys, key=lambda o: o.score)
         d = o.X_WO.translation()[:2] - o.camera_position[:2]
         if np.all(np.isfinite(d)):
-            log.radius = float(np.linalg.norm(d) + CAMERA_LEAD)
+            log.radius = float(np.linalg.norm(d) + self._lead)
             if math.isfinite(o.camera_heading):
                 log.bearing = float(math.remainder(math.atan2(d[1], d[0]) - o.camera_heading, 2 * math.pi))
             log.height = float(o.X_WO.translation()[2])
@@ -116,7 +123,17 @@ class SkillExecutive(LeafSystem):
             if cmd.type not in BUILT_SKILLS:
                 log.failed = f"skill {cmd.type} is not built in the physical world"
             log.executing, log.skill_end, changed = cmd, math.nan, True
-        if log.executing.sequence > log.finished and not log.failed:
+            if cmd.type in MANUAL_SKILLS:  # Sec. 5.2.2's model: from a diagonal node, reposition first
+                last_key = log.history[-1][4] if log.history else None
+                log.stage = "reposition" if last_key is not None and last_key.startswith("3:") else "act"
+        if log.stage in ("reposition", "await_view") and not log.failed:
+            st = self._orbit.Eval(context)
+            if log.stage == "reposition" and st.id == log.executing.sequence and st.done:
+                log.stage, log.reposition_end, changed = "await_view", st.t_end, True
+            elif log.stage == "await_view" and frame_time > log.reposition_end:
+                self._aspect(frames, log)  # the cube's range and bearing from in front of its face
+                log.stage, changed = "act", True
+        elif log.executing.sequence > log.finished and not log.failed:
             manual = log.executing.type in MANUAL_SKILLS
             st = self._manip.Eval(context) if manual else self._orbit.Eval(context)
             if st.id == log.executing.sequence and st.done and math.isnan(log.skill_end):
@@ -135,7 +152,7 @@ class SkillExecutive(LeafSystem):
     def _manip_request(self, context, output) -> None:
         log = self.log(context)
         cmd = log.executing
-        if cmd.type in MANUAL_SKILLS and not log.failed:
+        if cmd.type in MANUAL_SKILLS and log.stage == "act" and not log.failed:
             output.set_value(ManipulationRequest(cmd.sequence, cmd.type, log.radius, log.bearing, log.height))
         else:
             output.set_value(ManipulationRequest())
@@ -145,5 +162,7 @@ class SkillExecutive(LeafSystem):
         cmd = log.executing
         if cmd.type == "ORBIT" and not log.failed:
             output.set_value(OrbitRequest(cmd.sequence, orbit_angle(cmd.action), log.radius))
+        elif cmd.type in MANUAL_SKILLS and log.stage == "reposition" and not log.failed:
+            output.set_value(OrbitRequest(cmd.sequence, -math.pi / 4, log.radius))
         else:
             output.set_value(OrbitRequest())

@@ -147,3 +147,42 @@ def test_a_top_heavy_cube_flips_so_that_its_mass_moves_to_the_base():
     R = ROTATIONS[out.node_after // 2]
     assert (R @ FACE_NORMALS[4])[2] == -1, out.node_after
     del plant
+
+
+def test_manual_rows_by_mass_position_reproduce_the_hand_built_model_and_learned_rows_replace_them():
+    from ubot.belief.arcube import ACTIONS, arcube_blocks, mass_position, manual_outcome_nodes
+    from ubot.belief.learned import LearnedTables, hand_built_row
+
+    # a hand-built row looked up by mass position is the one the model uses at every node with the mass there
+    T, _ = arcube_blocks(4)
+    a = ACTIONS.index("FLIP")
+    for n in range(0, 48, 2):
+        row = hand_built_row(f"FLIP|{mass_position(n, 4)}")
+        nodes = manual_outcome_nodes(n, "FLIP")
+        assert {nodes[k]: p for k, p in row.items()} == pytest.approx({m: T[a, n, m] for m in np.flatnonzero(T[a, n])})
+    # a learned row (top-heavy LIFT always turning over) replaces it where the mass is on top, only there
+    learned = LearnedTables(rows={"LIFT|top": {"q=0": 0.0, "q=1": 0.0, "q=2": 1.0, "q=3": 0.0}}, costs={"LIFT|top": 25.0})
+    T2, cost2 = arcube_blocks(4, learned.key())
+    b = ACTIONS.index("LIFT")
+    for n in range(0, 48, 2):
+        if mass_position(n, 4) == "top":
+            assert T2[b, n, manual_outcome_nodes(n, "LIFT")["q=2"]] == 1.0 and cost2[b, n] == 25.0
+        else:
+            assert np.array_equal(T2[b, n], arcube_blocks(4)[0][b, n]) and cost2[b, n] == 45.0
+
+
+def test_learned_manual_rows_round_trip_and_bad_ones_are_named(tmp_path):
+    from ubot.belief.learned import LearnedTableError, read_learned, write_learned
+
+    path = write_learned(tmp_path / "m.json", {"FLIP|uniform": {"q=1": 5, "q=3": 1}}, {"FLIP|uniform": 24.0})
+    t = read_learned(path)
+    row = t.rows["FLIP|uniform"]
+    assert sum(row.values()) == pytest.approx(1.0)
+    # the posterior moves from the hand-built 0.7 towards the 5 / 6 observed, and stays a distribution
+    assert 0.7 < row["q=1"] < 5 / 6
+    assert t.costs["FLIP|uniform"] == 24.0
+    doc = path.read_text().replace('"q=3"', '"q=4"')
+    bad = tmp_path / "bad.json"
+    bad.write_text(doc)
+    with pytest.raises(LearnedTableError, match=r"FLIP\|uniform.*'q=4'"):
+        read_learned(bad)

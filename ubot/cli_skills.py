@@ -78,20 +78,33 @@ def cmd_learn(args) -> int:
 
     from tqdm import tqdm
 
-    from .belief.learned import write_learned
-    from .diagrams.skill_trials import orbit_jobs, orbit_summary, orbit_trial
+    from .belief.learned import read_learned, write_learned
+    from .diagrams import skill_trials as st
 
     if args.trials < 1:
         print(f"ubot learn-transitions: --trials = {args.trials} must be >= 1", file=sys.stderr)
         return 2
+    counts, durations = {}, {}
+    if args.merge:  # keep another run's rows (their counts and mean durations)
+        base = read_learned(args.merge)
+        counts = {a: dict(c) for a, c in base.counts.items()}
+        durations = {a: ([base.costs[a]] * max(1, sum(base.counts[a].values())) if base.costs.get(a) else [])
+                     for a in base.counts}
+    jobs, trial, summary = ((st.orbit_jobs, st.orbit_trial, st.orbit_summary) if args.skill == "orbit"
+                            else (st.manual_jobs, st.manual_trial, st.manual_summary))
     records, start = [], time.perf_counter()
-    for cfg, seed in tqdm(orbit_jobs(args.trials, args.seed), desc="learn-transitions: ORBIT trials", unit="trial"):
-        records.append(orbit_trial(cfg, seed))
-    counts, durations, failed, unmodelled = orbit_summary(records)
+    for cfg, seed in tqdm(jobs(args.trials, args.seed), desc=f"learn-transitions: {args.skill} trials", unit="trial"):
+        records.append(trial(cfg, seed))
+    new_counts, new_durations, failed, unmodelled = summary(records)
+    counts.update(new_counts)
+    durations.update(new_durations)
     wall = time.perf_counter() - start
-    prov = {"command": f"ubot learn-transitions --skill orbit --trials {args.trials} --seed {args.seed}",
-            "trials": len(records), "trials_per_row": args.trials * 2, "failed": failed, "unmodelled": unmodelled,
+    prov = {"command": f"ubot learn-transitions --skill {args.skill} --trials {args.trials} --seed {args.seed}"
+                       + (f" --merge {args.merge}" if args.merge else ""),
+            "trials": len(records), "failed": failed, "unmodelled": unmodelled,
             "wall_s": round(wall, 1), "outcomes_from": "ground-truth poses (node_of_view)"}
+    if args.merge:
+        prov["merged_from"] = read_learned(args.merge).provenance
     mean = {a: (sum(v) / len(v) if v else None) for a, v in durations.items()}
     path = write_learned(args.out, counts, mean, provenance=prov)
     if args.records:
@@ -194,11 +207,15 @@ def add_simulate_recognition_parser(scen) -> None:
 
 def add_learn_parser(sub) -> None:
     p = sub.add_parser("learn-transitions", help="learn ARcube transition tables from physics trials (issue 13)",
-                       description="Run seeded skill trials in the contact simulation (7 orbit angles x square/"
-                                   "diagonal start x --trials) and write the outcome distributions (Dirichlet "
-                                   "posterior around the hand-built rows) as a file compile_arcube_set loads.")
-    p.add_argument("--skill", choices=("orbit",), default="orbit", help="skill to learn (default orbit)")
-    p.add_argument("--trials", type=int, default=3, help="trials per (angle, start view) (default 3)")
+                       description="Run seeded skill trials in the contact simulation and write the outcome "
+                                   "distributions (Dirichlet posterior around the hand-built rows) as a file "
+                                   "compile_arcube_set loads. orbit: 7 angles x square/diagonal start x --trials; "
+                                   "manual: PUSH, LIFT, FLIP x uniform / face / edge insert x --trials (edge trials "
+                                   "are run but not learned: the ATG models a face insert only).")
+    p.add_argument("--skill", choices=("orbit", "manual"), default="orbit", help="skills to learn (default orbit)")
+    p.add_argument("--trials", type=int, default=3, help="trials per configuration (default 3)")
+    p.add_argument("--merge", metavar="FILE", help="keep the rows (counts, durations) of this learned file and add "
+                                                    "the new ones (e.g. manual rows beside the committed ORBIT rows)")
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     p.add_argument("--out", default=LEARN_DEFAULT_OUT, help=f"learned-table file (default {LEARN_DEFAULT_OUT})")
     p.add_argument("--records", metavar="FILE", help="also write every trial's record as JSON lines")

@@ -43,7 +43,8 @@ __all__ = ["FACE_NORMALS", "VIEW_POSITIONS", "ROTATIONS", "ACTIONS", "ARCube", "
            "canonical_labeling", "distinct_labelings", "arcube_blocks", "arcube_atg", "compile_arcube_set",
            "make_model_set", "named_model_set", "NAMED_SETS", "node_name", "EDGE_LENGTH", "N_NODES",
            "action_parameters", "aspect_features", "aspect_key", "TAG_SIGMA", "view_rotation", "node_of_view",
-           "outcome_distribution"]
+           "outcome_distribution", "MANUAL_OUTCOMES", "MASS_POSITIONS", "mass_position", "manual_outcome_nodes",
+           "hand_built_manual_row"]
 
 EDGE_LENGTH = 0.2  # m
 TAG_SIGMA = 0.005  # m, tag position standard deviation in the aspect geometry
@@ -143,8 +144,61 @@ class ARCube:
 
 
 # ------------------------------------------------------------------ transitions
-def outcome_distribution(n: int, action: str, mass_face: int | None, orbit_d: dict[int, float] | None = None) -> dict[int, float]:
-    """Outcome distribution of ``action`` at node ``n``; ``orbit_d`` replaces :data:`ORBIT_D` (a learned row)."""
+MANUAL_OUTCOMES = {"FLIP": ("q=0", "q=1", "q=2", "q=3"), "LIFT": ("q=0", "q=1", "q=2", "q=3"),
+                   "PUSH": ("straight", "plus", "minus")}
+#: where an eccentric mass sits in the view of a node (``uniform``: no insert)
+MASS_POSITIONS = ("uniform",) + POSITION_NAMES
+
+
+def mass_position(n: int, mass_face: int | None) -> str:
+    """``uniform`` or the view position (front, back, right, left, top, bottom) of the mass face at node ``n``."""
+    if mass_face is None:
+        return "uniform"
+    v = ROTATIONS[n // 2] @ FACE_NORMALS[mass_face]
+    return next(name for name, d in VIEW_POSITIONS.items() if tuple(v) == d)
+
+
+def manual_outcome_nodes(n: int, action: str) -> dict[str, int]:
+    """Node of each relative outcome of a manual action from node ``n`` (after the reposition to the
+    square view): FLIP / LIFT ``q=k``, k quarter turns about the robot's left-right axis (front to
+    top); PUSH ``straight``, ``plus`` (pivot +45 deg), ``minus`` (pivot -45 deg)."""
+    r = n // 2
+    R = ROTATIONS[r]
+    if action in ("FLIP", "LIFT"):
+        return {f"q={q}": node_index(_rot(np.linalg.matrix_power(FLIP_ROT, q) @ R), 0) for q in range(4)}
+    if action == "PUSH":
+        return {"straight": node_index(r, 0), "plus": node_index(_rot(RZ_PLUS @ R), 1), "minus": node_index(r, 1)}
+    raise KeyError(f"{action!r} is not a manual ARcube action ({sorted(MANUAL_OUTCOMES)})")
+
+
+def hand_built_manual_row(n: int, action: str, mass_face: int | None) -> dict[str, float]:
+    """This project's hand-built row (module docstring): FLIP 1/0/2/3 quarter turns 0.7/0.1/0.1/0.1,
+    LIFT 0/1/3/2 0.85/0.05/0.05/0.05, outcomes leaving an eccentric mass at the bottom x 8, on top
+    x 0.2; PUSH straight/plus/minus 0.8/0.1/0.1, the pivot away from a side mass 0.8."""
+    R = ROTATIONS[n // 2]
+    if action in ("FLIP", "LIFT"):
+        row = {}
+        for q, p in (FLIP_Q if action == "FLIP" else LIFT_Q).items():
+            if mass_face is not None:
+                down = (np.linalg.matrix_power(FLIP_ROT, q) @ R @ FACE_NORMALS[mass_face])[2]
+                p *= ECCENTRIC_BOTTOM if down == -1 else ECCENTRIC_TOP if down == 1 else 1.0
+            row[f"q={q}"] = p
+        total = sum(row.values())
+        return {k: p / total for k, p in row.items()}
+    if action == "PUSH":
+        probs = (0.8, 0.1, 0.1)
+        if mass_face is not None:
+            side = (R @ FACE_NORMALS[mass_face])[1]
+            probs = (0.1, 0.8, 0.1) if side == 1 else (0.1, 0.1, 0.8) if side == -1 else probs
+        return dict(zip(MANUAL_OUTCOMES["PUSH"], probs))
+    raise KeyError(f"{action!r} is not a manual ARcube action ({sorted(MANUAL_OUTCOMES)})")
+
+
+def outcome_distribution(n: int, action: str, mass_face: int | None, orbit_d: dict[int, float] | None = None,
+                         manual_rows: dict | None = None) -> dict[int, float]:
+    """Outcome distribution of ``action`` at node ``n``; ``orbit_d`` replaces :data:`ORBIT_D` (a learned row),
+    ``manual_rows["ACTION|position"]`` a manual action's row for a mass at that view position
+    (:func:`mass_position`; learned rows, :mod:`ubot.belief.learned`)."""
     r, view = divmod(n, 2)
     R = ROTATIONS[r]
     if action.startswith("ORBIT"):
@@ -158,27 +212,15 @@ def outcome_distribution(n: int, action: str, mass_face: int | None, orbit_d: di
             out[m] = out.get(m, 0.0) + p
         return out
     # manual: from a diagonal node, reposition (-45 deg) to the square node first
-    if action in ("FLIP", "LIFT"):
-        table = FLIP_Q if action == "FLIP" else LIFT_Q
+    if action in MANUAL_OUTCOMES:
+        row = (manual_rows or {}).get(f"{action}|{mass_position(n, mass_face)}")
+        if row is None:
+            row = hand_built_manual_row(n, action, mass_face)
+        nodes = manual_outcome_nodes(n, action)
         out = {}
-        for q, p in table.items():
-            R2 = np.linalg.matrix_power(FLIP_ROT, q) @ R
-            if mass_face is not None:
-                down = (R2 @ FACE_NORMALS[mass_face])[2]
-                p *= ECCENTRIC_BOTTOM if down == -1 else ECCENTRIC_TOP if down == 1 else 1.0
-            m = node_index(_rot(R2), 0)
-            out[m] = out.get(m, 0.0) + p
-        total = sum(out.values())
-        return {m: p / total for m, p in out.items()}
-    if action == "PUSH":
-        probs = (0.8, 0.1, 0.1)
-        if mass_face is not None:
-            side = (R @ FACE_NORMALS[mass_face])[1]
-            probs = (0.1, 0.8, 0.1) if side == 1 else (0.1, 0.1, 0.8) if side == -1 else probs
-        straight = node_index(r, 0)
-        plus = node_index(_rot(RZ_PLUS @ R), 1)
-        minus = node_index(r, 1)
-        return {straight: probs[0], plus: probs[1], minus: probs[2]}
+        for label, p in row.items():
+            out[nodes[label]] = out.get(nodes[label], 0.0) + p
+        return out
     raise KeyError(f"unknown ARcube action {action!r}; actions: {ACTIONS}")
 
 
@@ -189,13 +231,17 @@ def arcube_blocks(mass_face: int | None, learned: tuple = ()) -> tuple[np.ndarra
     ``learned``: ``LearnedTables.key()`` of :mod:`ubot.belief.learned`, the rows learned from
     the physics in place of the hand-built ones (and their measured mean durations as costs)."""
     rows = {action: (dict(dist), cost) for action, dist, cost in learned}
+    manual = {k: row for k, (row, _) in rows.items() if "|" in k}
     T = np.zeros((len(ACTIONS), N_NODES, N_NODES))
+    cost = np.zeros((len(ACTIONS), N_NODES))
     for a, action in enumerate(ACTIONS):
         orbit_d = rows[action][0] if action in rows and action.startswith("ORBIT") else None
         for n in range(N_NODES):
-            for m, p in outcome_distribution(n, action, mass_face, orbit_d).items():
+            for m, p in outcome_distribution(n, action, mass_face, orbit_d, manual).items():
                 T[a, n, m] += p
-    cost = np.array([[rows[a][1] if a in rows and rows[a][1] is not None else COSTS[a]] * N_NODES for a in ACTIONS])
+            key = f"{action}|{mass_position(n, mass_face)}" if action in MANUAL_OUTCOMES else action
+            learned_cost = rows[key][1] if key in rows else None
+            cost[a, n] = COSTS[action] if learned_cost is None else learned_cost
     T.setflags(write=False)
     return T, cost
 

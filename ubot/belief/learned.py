@@ -7,6 +7,10 @@ over that action's *relative* outcomes and the mean simulated duration (the acti
 
 * ``ORBIT+45k``: outcome ``"d=-3"`` ... ``"d=+4"``, the landing bin relative to the commanded
   one in 45 deg steps (the hand-built row is 0.6 at d = 0, 0.15 at +-1, 0.02 beyond).
+* ``FLIP|POS``, ``LIFT|POS``: outcome ``"q=0"`` ... ``"q=3"``, quarter turns about the robot's
+  left-right axis (front face to the top), for a cube whose mass sits at view position ``POS``
+  (``uniform``, or front / back / right / left / top / bottom at the start node:
+  :func:`ubot.belief.arcube.mass_position`); ``PUSH|POS``: ``"straight"``, ``"plus"``, ``"minus"``.
 
 Each row is the posterior mean of a Dirichlet prior with pseudo-count ``prior_weight`` centred
 on the hand-built row, updated with the trial counts the file also records (with the command,
@@ -22,14 +26,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..fileio import atomic_write_text, read_json_document
-from .arcube import ACTIONS, ORBIT_D
+from .arcube import ACTIONS, MANUAL_OUTCOMES, MASS_POSITIONS, ORBIT_D, ROTATIONS, hand_built_manual_row
 
 __all__ = ["LearnedTables", "LearnedTableError", "FORMAT", "orbit_label", "read_learned", "write_learned",
            "posterior_row", "hand_built_row", "OUTCOME_LABELS"]
 
 FORMAT = "ubot-learned-arcube/1"
 ORBIT_LABELS = tuple(f"d={d:+d}" for d in range(-3, 5))
-OUTCOME_LABELS = {a: ORBIT_LABELS for a in ACTIONS if a.startswith("ORBIT")}
+OUTCOME_LABELS = {**{a: ORBIT_LABELS for a in ACTIONS if a.startswith("ORBIT")},
+                  **{f"{a}|{pos}": labels for a, labels in MANUAL_OUTCOMES.items() for pos in MASS_POSITIONS}}
 
 
 class LearnedTableError(ValueError):
@@ -42,9 +47,25 @@ def orbit_label(d: int) -> str:
 
 
 def hand_built_row(action: str) -> dict[str, float]:
+    """The hand-built row a learned one is compared with (and its Dirichlet prior is centred on)."""
     if action.startswith("ORBIT"):
         return {orbit_label(d): p for d, p in ORBIT_D.items()}
+    if action in OUTCOME_LABELS:  # "SKILL|position": the hand-built row at a node with the mass there
+        skill, pos = action.split("|")
+        if pos == "uniform":
+            return hand_built_manual_row(0, skill, None)
+        face = _face_at_position(pos)
+        return hand_built_manual_row(0, skill, face)
     raise LearnedTableError(f"action {action!r}: no learnable table yet (learnable: {sorted(OUTCOME_LABELS)})")
+
+
+def _face_at_position(pos: str) -> int:
+    """The cube face that node 0's view shows at ``pos`` (so that ``mass_position(0, face) == pos``)."""
+    from .arcube import FACE_NORMALS, VIEW_POSITIONS
+
+    R = ROTATIONS[0]
+    want = VIEW_POSITIONS[pos]
+    return next(f for f in range(6) if tuple(R @ FACE_NORMALS[f]) == want)
 
 
 def posterior_row(action: str, counts: dict[str, int], prior_weight: float) -> dict[str, float]:
@@ -62,10 +83,14 @@ class LearnedTables:
     prior_weight: float = 2.0
 
     def key(self) -> tuple:
-        """Hashable form for :func:`ubot.belief.arcube.arcube_blocks`: (action, ((d, p), ...), cost)."""
+        """Hashable form for :func:`ubot.belief.arcube.arcube_blocks`: (action, ((d, p), ...), cost);
+        a manual row's outcomes are its labels (``q=1``, ``plus``)."""
         out = []
         for action in sorted(self.rows):
-            dist = tuple(sorted((int(label[2:]), float(p)) for label, p in self.rows[action].items()))
+            if action.startswith("ORBIT"):
+                dist = tuple(sorted((int(label[2:]), float(p)) for label, p in self.rows[action].items()))
+            else:  # manual rows keep their outcome names
+                dist = tuple(sorted((label, float(p)) for label, p in self.rows[action].items()))
             out.append((action, dist, self.costs.get(action)))
         return tuple(out)
 

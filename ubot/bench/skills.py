@@ -34,7 +34,8 @@ KEYS = {
     "orbit_duration_median_s": "ORBIT: median simulated duration [s] (thesis cost: 20 + 10 k s)",
     "orbit_wall_median_s": "ORBIT: median wall time per trial [s]",
     "rtf_median": "median real-time factor (simulated / wall), camera at 1 Hz included",
-    "kl_learned_vs_handbuilt_max": "largest KL(learned row || hand-built row) [nats] over the ORBIT angles",
+    "kl_learned_vs_handbuilt_max": "largest KL(learned row || hand-built row) [nats] over the ORBIT angles and "
+                                   "the PUSH / LIFT / FLIP rows by mass position",
     "balance_pitch_max_deg": "worst |pitch - set-point| while acting [deg]",
     "camera_agreement_rate": "fraction of trials whose camera aspect after the skill equals the true node's",
     "manual_trials": "PUSH / LIFT / FLIP trials (all skills and mass classes)",
@@ -119,6 +120,17 @@ def run(args) -> BenchResult:
             rows.append([f"{a} ({m})", len(mine), sr, er, " ".join(f"{k}:{n}" for k, n in outs.items()), float(dur),
                          thesis, math.nan])
     if manual:
+        from ..diagrams.skill_trials import manual_summary
+
+        m_counts, _, _, _ = manual_summary(manual)
+        for key, c in sorted(m_counts.items()):
+            learned = posterior_row(key, c, 2.0)
+            hand = hand_built_row(key)
+            kl = float(sum(p * math.log(p / hand[lab]) for lab, p in learned.items() if p > 0))
+            kls.append(kl)
+            rows.append([f"  row {key}", sum(c.values()), math.nan, math.nan,
+                         " ".join(f"{lab}:{n}" for lab, n in sorted(c.items())) or "-", math.nan, math.nan, kl])
+        figures["kl_learned_vs_handbuilt_max"] = float(max(kls))
         figures["manual_trials"] = float(len(manual))
         ok_m = [r for r in manual if r["ok"]]
         figures["manual_duration_median_s"] = float(np.median([r["duration_s"] for r in ok_m])) if ok_m else 0.0
@@ -132,6 +144,7 @@ def run(args) -> BenchResult:
              f"{figures['balance_pitch_max_deg']:.1f} deg",
              "outcome column: bin offset d:count (d = 0 is the commanded bin); for PUSH/LIFT/FLIP: expected "
              "(Sec. 5.2.1's outcome), node N (another outcome), failed",
-             "KL for PUSH/LIFT/FLIP: not yet (their rows are not learned yet; only ORBIT's are)"]
+             "rows 'SKILL|mass position': the outcomes of the learnable trials (uniform, face insert) and "
+             "KL(posterior row || hand-built row)"]
     return BenchResult(["action", "trials", "success", "expected outcome", "outcomes", "median sim [s]",
                         "thesis cost [s]", "KL(learned||hand)"], rows, figures, notes)

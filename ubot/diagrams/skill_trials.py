@@ -17,11 +17,11 @@ import math
 
 import numpy as np
 
-from ..belief.arcube import aspect_key, named_model_set, outcome_distribution
+from ..belief.arcube import aspect_key, manual_outcome_nodes, mass_position, named_model_set, outcome_distribution
 from .skills import MakeSkillScene, SkillSceneConfig, run_orbit, run_skill
 
 __all__ = ["orbit_trial", "orbit_offset", "orbit_jobs", "orbit_summary", "ORBIT_CONFIGS", "MANUAL_CONFIGS",
-           "manual_trial", "manual_jobs", "expected_manual_outcomes", "MASS_CLASSES"]
+           "manual_trial", "manual_jobs", "manual_summary", "expected_manual_outcomes", "MASS_CLASSES"]
 
 #: the grid of a learning run: every orbit angle from a square and from a diagonal start
 ORBIT_CONFIGS = [{"k": k, "view": v} for k in range(1, 8) for v in ("square", "diagonal")]
@@ -134,8 +134,13 @@ def manual_trial(config: dict, seed: int) -> dict:
                            friction=float(rng.uniform(0.6, 1.2)), library_cubes=cubes, perception_period=1.0,
                            mass=cube_mass)
     out = run_skill(MakeSkillScene(cfg), skill)
+    mass_face = faces[0] if mass == "face" else None  # the ATG models a face insert only (Sec. 5.2.2)
     expected = expected_manual_outcomes(skill, out.node_before, faces[0] if faces else None)
+    outcome = next((label for label, m in manual_outcome_nodes(out.node_before, skill).items()
+                    if m == out.node_after), None) if out.ok else None
     return {"skill": skill, "mass": mass, "seed": int(seed), "cube": cube.name, "status": out.status, "ok": out.ok,
+            "row": None if mass == "edge" else f"{skill}|{mass_position(out.node_before, mass_face)}",
+            "outcome": outcome,
             "duration_s": round(out.duration, 4), "wall_s": round(out.wall_time, 3),
             "node_before": out.node_before, "node_after": out.node_after,
             "expected": bool(out.ok and out.node_after in expected), "node_error_deg": round(out.node_error_deg, 3),
@@ -143,3 +148,23 @@ def manual_trial(config: dict, seed: int) -> dict:
             "aspect_after_truth": aspect_key(cube.labeling, out.node_after),
             "aspect_after_camera": out.camera_aspect_after, "cube_moved_m": round(float(
                 np.linalg.norm(out.cube_xy - [cfg.distance, 0.0])), 4)}
+
+
+def manual_summary(records: list[dict]) -> tuple[dict, dict, int, int]:
+    """(counts[row][outcome label], durations[row] of the successful trials, failed, unmodelled) over
+    the learnable records (uniform and face inserts; ``row`` is ``SKILL|mass position``)."""
+    counts, durations, failed, unmodelled = {}, {}, 0, 0
+    for r in records:
+        if r["row"] is None:
+            continue
+        counts.setdefault(r["row"], {})
+        durations.setdefault(r["row"], [])
+        if not r["ok"]:
+            failed += 1
+            continue
+        durations[r["row"]].append(r["duration_s"])
+        if r["outcome"] is None:
+            unmodelled += 1
+            continue
+        counts[r["row"]][r["outcome"]] = counts[r["row"]].get(r["outcome"], 0) + 1
+    return counts, durations, failed, unmodelled

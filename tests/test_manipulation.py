@@ -186,3 +186,20 @@ def test_learned_manual_rows_round_trip_and_bad_ones_are_named(tmp_path):
     bad.write_text(doc)
     with pytest.raises(LearnedTableError, match=r"FLIP\|uniform.*'q=4'"):
         read_learned(bad)
+
+
+def test_the_reposition_before_a_manual_skill_faces_the_nearest_face_and_undoes_an_orbit_plus_45():
+    from pydrake.math import RotationMatrix
+
+    from ubot.systems.skill_executive import square_offset
+
+    to_camera = np.array([-1.0, 0.0, 0.0])  # the robot on the cube's -x side
+    for yaw_deg, want in ((0, 0), (10, 10), (-30, -30), (80, -10)):
+        R = RotationMatrix.MakeZRotation(math.radians(yaw_deg)).matrix()
+        assert math.degrees(square_offset(R, to_camera)) == pytest.approx(want, abs=1e-9)
+    # ORBIT+45 from a square view rotates the line of sight by +45 deg: the reposition orbits it back
+    v = RotationMatrix.MakeZRotation(math.radians(45)).matrix() @ to_camera
+    assert math.degrees(square_offset(np.eye(3), v)) == pytest.approx(-45.0, abs=1e-9)
+    # a cube on its side: the up-pointing face is never the one to face
+    R = RotationMatrix.MakeXRotation(math.pi / 2).matrix()
+    assert math.degrees(square_offset(R, to_camera)) == pytest.approx(0.0, abs=1e-9)

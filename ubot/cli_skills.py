@@ -123,7 +123,7 @@ def add_simulate_skill_parser(scen) -> None:
                                     "out of reach). The cube stands on a low table (the arms' reach while "
                                     "balancing).")
     s.add_argument("name", choices=("orbit", "push", "lift", "flip"),
-                   help="the skill (PUSH, LIFT and FLIP execute but do not yet succeed reliably: issue 13)")
+                   help="the skill (PUSH, LIFT, FLIP: on the scene's cube, standing on a low table)")
     s.add_argument("--theta", type=_finite, default=90.0, metavar="DEG", help="orbit angle in [-180, 180) (default 90)")
     s.add_argument("--cube", default="o_0", help="cube of the |M| = 30 set (default o_0)")
     s.add_argument("--distance", type=_finite, default=1.0, metavar="M", help="robot to cube [m] (default 1.0)")

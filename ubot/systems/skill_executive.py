@@ -14,11 +14,13 @@ None}``) and ``skill_done`` (:class:`~ubot.systems.abp_decision.SkillStatus`).
 A command starts its skill; when the skill reports done, the executive waits for the first
 camera frame taken after that moment and publishes its aspect as the observation, then
 the skill as done.  The orbit radius is the horizontal distance from the camera to the cube
-the camera last located, plus the camera's lead over the axle (from the kinematics).  A manual skill (PUSH, LIFT,
-FLIP) asked for from a diagonal view first orbits -45 deg to the square view in front of the
-front face, as the ATG's model of those actions has it (:mod:`ubot.belief.arcube`), takes the
-cube's range and bearing from the next frame, then acts.  Skills not built yet
-(PUSH, LIFT, FLIP) end the episode with ``failed`` set, never with an invented outcome.
+the camera last located, plus the camera's lead over the axle (from the kinematics).  A manual
+skill (PUSH, LIFT, FLIP) asked for off square first orbits to the square view in front of the
+nearest face (from a diagonal view -45 deg, as the ATG's model of those actions has it,
+:mod:`ubot.belief.arcube`; the angle from the camera's pose estimate, :func:`square_offset`),
+takes the cube's range and bearing from the next frame, then acts.
+A skill that reports a failure, or one not in :data:`BUILT_SKILLS`, ends the episode with
+``failed`` set, never with an invented outcome.
 """
 
 from __future__ import annotations
@@ -34,9 +36,34 @@ from .abp_decision import ActionCommand, SkillStatus as DoneStatus
 from .manipulation import MANUAL_SKILLS, ManipulationRequest, ManipulationStatus
 from .orbit import OrbitRequest, SkillStatus as OrbitStatus
 
-__all__ = ["SkillExecutive", "ExecutiveLog", "BUILT_SKILLS", "orbit_angle"]
+__all__ = ["SkillExecutive", "ExecutiveLog", "BUILT_SKILLS", "orbit_angle", "square_offset"]
 
 BUILT_SKILLS = ("ORBIT", "PUSH", "LIFT", "FLIP")
+
+
+SQUARE_TOL = math.radians(4.0)  # a manual skill starts without repositioning when this square to a face
+
+
+def square_offset(R_WO: np.ndarray, to_camera: np.ndarray) -> float:
+    """The orbit angle [rad] that turns the horizontal line of sight (cube to camera, ``to_camera``)
+    onto the nearest side-face normal of the cube at ``R_WO``: orbiting by it leaves the robot in
+    front of that face, square-on.  From a diagonal view that is -45 deg: the ATG's diagonal node
+    (R, diagonal) is what an ORBIT+45 from (R, square) sees, and its manual actions act on R's front."""
+    v = np.asarray(to_camera, float)[:2]
+    v = v / np.linalg.norm(v)
+    best = None
+    for n in (R_WO[:, 0], -R_WO[:, 0], R_WO[:, 1], -R_WO[:, 1], R_WO[:, 2], -R_WO[:, 2]):
+        h = n[:2]
+        if np.linalg.norm(h) < 0.7:  # a face pointing up or down
+            continue
+        h = h / np.linalg.norm(h)
+        angle = math.atan2(v[0] * h[1] - v[1] * h[0], float(v @ h))
+        if best is None or abs(angle) < abs(best):
+            best = angle
+    if best is None:
+        return 0.0
+    # a diagonal view repositions by -45 deg, onto the face the ATG calls its front (Sec. 5.2.2)
+    return float(best - math.pi / 2 if best > math.radians(40.0) else best)
 
 
 def orbit_angle(action: str) -> float:
@@ -57,8 +84,9 @@ class ExecutiveLog:
     bearing: float = 0.0  # rad, the located cube off the heading
     height: float = 0.25  # m, its centre above the floor
     failed: str = ""
-    stage: str = ""  # a manual skill from a diagonal view: "reposition" (ORBIT -45 deg), "await_view", then "act"
+    stage: str = ""  # a manual skill off square: "reposition" (an ORBIT), "await_view", then "act"
     reposition_end: float = math.nan
+    square_offset: float = 0.0  # rad, the orbit that would face the located cube's nearest face square-on
     history: list = field(default_factory=list)  # (sequence, action, t_start, t_end, camera aspect key)
 
 
@@ -102,6 +130,7 @@ class SkillExecutive(LeafSystem):
             if math.isfinite(o.camera_heading):
                 log.bearing = float(math.remainder(math.atan2(d[1], d[0]) - o.camera_heading, 2 * math.pi))
             log.height = float(o.X_WO.translation()[2])
+            log.square_offset = square_offset(o.X_WO.rotation().matrix(), -d)
         try:
             return self._model.aspect_index(o.key), o.key
         except KeyError:  # an aspect no model of the set has: no observation
@@ -124,8 +153,7 @@ class SkillExecutive(LeafSystem):
                 log.failed = f"skill {cmd.type} is not built in the physical world"
             log.executing, log.skill_end, changed = cmd, math.nan, True
             if cmd.type in MANUAL_SKILLS:  # Sec. 5.2.2's model: from a diagonal node, reposition first
-                last_key = log.history[-1][4] if log.history else None
-                log.stage = "reposition" if last_key is not None and last_key.startswith("3:") else "act"
+                log.stage = "reposition" if abs(log.square_offset) > SQUARE_TOL else "act"
         if log.stage in ("reposition", "await_view") and not log.failed:
             st = self._orbit.Eval(context)
             if log.stage == "reposition" and st.id == log.executing.sequence and st.done:
@@ -163,6 +191,6 @@ class SkillExecutive(LeafSystem):
         if cmd.type == "ORBIT" and not log.failed:
             output.set_value(OrbitRequest(cmd.sequence, orbit_angle(cmd.action), log.radius))
         elif cmd.type in MANUAL_SKILLS and log.stage == "reposition" and not log.failed:
-            output.set_value(OrbitRequest(cmd.sequence, -math.pi / 4, log.radius))
+            output.set_value(OrbitRequest(cmd.sequence, log.square_offset, log.radius))
         else:
             output.set_value(OrbitRequest())

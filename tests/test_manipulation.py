@@ -200,6 +200,10 @@ def test_the_reposition_before_a_manual_skill_faces_the_nearest_face_and_undoes_
     # ORBIT+45 from a square view rotates the line of sight by +45 deg: the reposition orbits it back
     v = RotationMatrix.MakeZRotation(math.radians(45)).matrix() @ to_camera
     assert math.degrees(square_offset(np.eye(3), v)) == pytest.approx(-45.0, abs=1e-9)
+    # a diagonal view off by a degree the other way still goes -45 deg (onto the face the ATG calls the
+    # diagonal node's front), not +45 onto its neighbour
+    R = RotationMatrix.MakeZRotation(math.radians(44)).matrix()
+    assert math.degrees(square_offset(R, to_camera)) == pytest.approx(-46.0, abs=1e-9)
     # a cube on its side: the up-pointing face is never the one to face
     R = RotationMatrix.MakeXRotation(math.pi / 2).matrix()
     assert math.degrees(square_offset(R, to_camera)) == pytest.approx(0.0, abs=1e-9)

@@ -31,7 +31,7 @@ from ..plant.postures import apply_posture
 from ..systems.skill_executive import BUILT_SKILLS, SkillExecutive
 from .balancing import FALL_PITCH
 from .recognition import MakeBeliefEpisodeDiagram
-from .skills import MakeSkillScene, SkillScene, SkillSceneConfig, camera_lead, skill_posture
+from .skills import MakeSkillScene, SkillScene, SkillSceneConfig, skill_posture
 
 __all__ = ["PhysicalWorld", "MakePhysicalArcubeWorld", "BuiltSkillsPlanner", "PhysicalEpisode", "EpisodeStep",
            "run_physical_recognition"]
@@ -49,7 +49,7 @@ def MakePhysicalArcubeWorld(model, config: SkillSceneConfig, hypothesis=0, meshc
     builder = DiagramBuilder()
     sd = builder.AddNamedSystem("skill_scene", scene.diagram)
     executive = builder.AddNamedSystem("executive", SkillExecutive(model, hypothesis, radius=config.distance,
-                                                                   camera_lead=camera_lead(scene.model)))
+                                                                   camera_lead=scene.camera_lead))
     builder.Connect(executive.GetOutputPort("orbit_request"), sd.GetInputPort("orbit_request"))
     builder.Connect(sd.GetOutputPort("orbit_status"), executive.GetInputPort("orbit_status"))
     builder.Connect(executive.GetOutputPort("manipulation_request"), sd.GetInputPort("manipulation_request"))

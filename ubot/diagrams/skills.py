@@ -103,6 +103,7 @@ class SkillScene:
     compensator: object
     model: object
     joints: dict = field(default_factory=dict)
+    camera_lead: float = 0.0  # m, :func:`camera_lead` of the robot
 
 
 def skill_posture(model):
@@ -181,7 +182,8 @@ def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
     builder.ExportOutput(compensator.GetOutputPort("pitch_setpoint"), "pitch_setpoint")
     diagram = builder.Build()
     diagram.set_name("skill_scene")
-    return SkillScene(config, diagram, station, orbit, manip, perception, controller, compensator, model, joints)
+    return SkillScene(config, diagram, station, orbit, manip, perception, controller, compensator, model, joints,
+                      camera_lead(model))
 
 
 @dataclass
@@ -238,7 +240,7 @@ def _request_geometry(scene: SkillScene, context) -> tuple[float, float, float]:
             o = max(located, key=lambda o: o.score)
             d = o.X_WO.translation()[:2] - o.camera_position[:2]
             bearing = math.remainder(math.atan2(d[1], d[0]) - o.camera_heading, 2 * math.pi)
-            return float(np.linalg.norm(d) + camera_lead(scene.model)), float(bearing), float(o.X_WO.translation()[2])
+            return float(np.linalg.norm(d) + scene.camera_lead), float(bearing), float(o.X_WO.translation()[2])
     return cfg.distance, 0.0, cfg.table_height + cfg.cube.edge / 2
 
 
@@ -294,7 +296,7 @@ def run_skill(scene: SkillScene, action: str, settle: float = 0.6, timeout: floa
     while True:
         st = status_port.Eval(context)
         if st.done and st.id == sid:
-            if getattr(st, "failure", ""):
+            if st.failure:
                 status = f"failed: {st.failure}"
             break
         if context.get_time() >= deadline:
@@ -316,7 +318,7 @@ def run_skill(scene: SkillScene, action: str, settle: float = 0.6, timeout: floa
         status = "failed: cube fell off the table"
     return SkillOutcome(name, status, float(duration), wall, node0, node1, math.degrees(err), aspect0,
                         _camera_aspect(scene, context), xy, yaw, cube_xy, math.degrees(worst[0]),
-                        float(X_WO.translation()[2]), getattr(st, "load", math.nan))
+                        float(X_WO.translation()[2]), st.load if manual else math.nan)
 
 
 def run_orbit(scene: SkillScene, theta: float, settle: float = 0.6, timeout: float = 40.0,

@@ -25,14 +25,15 @@ from .build import UbotModel
 from .postures import balance_pitch
 from .specs import SIDES
 
-__all__ = ["ARM_JOINTS_OF", "ReachError", "arm_reach", "arm_press", "hand_centers"]
+__all__ = ["arm_joints", "ReachError", "arm_reach", "arm_press", "hand_centers"]
 
 
 class ReachError(ValueError):
     """The hand targets are out of the arms' reach while balancing."""
 
 
-def ARM_JOINTS_OF(side: str) -> tuple[str, ...]:
+def arm_joints(side: str) -> tuple[str, ...]:
+    """The four arm joints of ``side``, shoulder to elbow."""
     return tuple(f"{side}_{j}" for j in ("shoulder_roll", "shoulder_pitch", "shoulder_yaw", "elbow"))
 
 
@@ -63,7 +64,7 @@ def arm_reach(model: UbotModel, joints: dict[str, float], targets: dict[str, np.
     q_out = dict(joints)
     pitch = balance_pitch(model, q_out, level_head=False)
     rh = model.layout.hand_radius
-    free = {j for s in targets for j in ARM_JOINTS_OF(s)}
+    free = {j for s in targets for j in arm_joints(s)}
     for _ in range(iterations):
         _place(model, ctx, q_out, pitch)
         q_now = plant.GetPositions(ctx)
@@ -106,7 +107,7 @@ def arm_press(model: UbotModel, joints: dict[str, float], pushes: dict[str, np.n
     out = dict(joints)
     rh = model.layout.hand_radius
     for side, dp in pushes.items():
-        names = ARM_JOINTS_OF(side)
+        names = arm_joints(side)
         J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, model.body(f"{side}_hand").body_frame(),
                                                     [0.0, 0.0, -rh], plant.world_frame(), plant.world_frame())
         cols = [model.joint(n).velocity_start() for n in names]

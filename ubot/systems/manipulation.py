@@ -38,7 +38,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from ..plant.postures import balance_pitch
-from ..plant.reach import ARM_JOINTS_OF, ReachError, arm_press, arm_reach
+from ..plant.reach import ReachError, arm_joints, arm_press, arm_reach
 from ..plant.specs import SIDES
 from .orbit import line_command, turn_command
 
@@ -192,7 +192,7 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
 def _sway(model, q: dict[str, float], dx: float = 1e-3) -> tuple:
     """d(arm joint angles) / d(both hands' x), from the arms' Jacobians at ``q`` (:func:`arm_press`)."""
     moved = arm_press(model, q, {"left": [dx, 0.0, 0.0], "right": [dx, 0.0, 0.0]})
-    return tuple((j, (moved[j] - q[j]) / dx) for s in SIDES for j in ARM_JOINTS_OF(s))
+    return tuple((j, (moved[j] - q[j]) / dx) for s in SIDES for j in arm_joints(s))
 
 
 class ManipulationSkill(LeafSystem):
@@ -209,7 +209,7 @@ class ManipulationSkill(LeafSystem):
         self._home = dict(home_joints)
         plant = model.plant
         self._actuated = [plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices(model.instance)]
-        self._arm = [j for s in SIDES for j in ARM_JOINTS_OF(s)]
+        self._arm = [j for s in SIDES for j in arm_joints(s)]
         self._arm_in_targets = [self._actuated.index(j) for j in self._arm]
         self._arm_in_encoders = [self._names.index(j) for j in self._arm]
         self._roll_in_targets = [self._actuated.index(f"{side}_shoulder_roll") for side in SIDES]
@@ -264,18 +264,11 @@ class ManipulationSkill(LeafSystem):
             return 0.0
         return float(np.clip(s[1] - st.pitch_from, -0.2, 0.2))
 
-    def _vertical_load(self, context) -> float:
-        """Upward force the forearms give the hands [N] (the hands' weight plus any payload): the
-        wrist sensors' forces (hand frame) turned to the world by the robot's own kinematics
-        (joint encoders, the IMU's pitch)."""
-        return self._load_and_grip_point(context)[0]
-
-    def _wrist_force(self, context) -> np.ndarray:
-        """The forces the forearms give both hands, summed, in world axes [N]."""
-        return self._load_and_grip_point(context, full=True)
-
-    def _load_and_grip_point(self, context, full: bool = False):
-        """(vertical load [N], the midpoint of the hand centres in the base frame [m])."""
+    def _wrists(self, context) -> tuple[np.ndarray, np.ndarray]:
+        """(the forces the forearms give both hands, summed, world axes [N]; the midpoint of the hand
+        centres, base frame [m]): the wrist sensors' forces (hand frame) turned to the world by the
+        robot's own kinematics (joint encoders, the IMU's pitch).  Its ``[2]`` is the vertical load:
+        the hands' weight plus any payload."""
         model, ctx = self._model, self._kin
         enc = self._enc.Eval(context)
         pitch = float(self._state_in.Eval(context)[1])
@@ -286,13 +279,10 @@ class ManipulationSkill(LeafSystem):
         for k, side in enumerate(SIDES):
             R_WH = model.plant.EvalBodyPoseInWorld(ctx, model.body(f"{side}_hand")).rotation().matrix()
             total += R_WH @ w[6 * k + 3:6 * k + 6]
-        if full:
-            return total
-        up = float(total[2])
         rh = model.layout.hand_radius
         mid = np.mean([model.plant.CalcPointsPositions(ctx, model.body(f"{s}_hand").body_frame(), [0.0, 0.0, -rh],
                                                        model.base.body_frame()).ravel() for s in SIDES], axis=0)
-        return up, mid
+        return total, mid
 
     def _update(self, context, state) -> None:
         t = context.get_time()
@@ -311,14 +301,21 @@ class ManipulationSkill(LeafSystem):
                 self.plan(req)
             except ReachError as e:
                 st.failure, st.done, st.t_end = f"out of reach: {e}", True, t
+        felt: list = []
+
+        def feel() -> tuple[np.ndarray, np.ndarray]:  # the wrists, sensed at most once a tick
+            if not felt:
+                felt.append(self._wrists(context))
+            return felt[0]
+
         if st.phase >= 0 and not st.done:
             phases = self.plan(req)
             while st.phase < len(phases):
                 phase = phases[st.phase]
-                cmd, q_ref, rate, finished = self._control(phase, st, s, context, t)
+                cmd, q_ref, rate, finished = self._control(phase, st, s, context, feel, t)
                 if phase.name in ("raise", "settle", "lower"):  # the cube in the hands: tell the balancer (Sec. 3.4)
-                    up, mid = self._load_and_grip_point(context)
-                    payload = np.array([max(0.0, up - st.load0) / GRAVITY, mid[0], mid[2]])
+                    force, mid = feel()
+                    payload = np.array([max(0.0, force[2] - st.load0) / GRAVITY, mid[0], mid[2]])
                 if st.failure:
                     st.done, st.t_end = True, t
                     break
@@ -327,7 +324,7 @@ class ManipulationSkill(LeafSystem):
                         st.failure, st.done, st.t_end = f"stalled in phase '{phase.name}'", True, t
                     break
                 if phase.name == "settle":
-                    st.load = self._vertical_load(context) - st.load0
+                    st.load = float(feel()[0][2]) - st.load0
                     if st.load < DROPPED:
                         st.failure, st.done, st.t_end = "cube dropped", True, t
                         break
@@ -337,7 +334,7 @@ class ManipulationSkill(LeafSystem):
                 if phase.kind == "arms":
                     st.pitch_from = phase.pitch
                 if st.phase < len(phases) and phases[st.phase].name == "grasp":
-                    st.load0 = self._vertical_load(context)  # the free hands' own weight
+                    st.load0 = float(feel()[0][2])  # the free hands' own weight
                 cmd, rate = np.zeros(2), np.zeros(n)
             if st.phase >= len(phases) and not st.done:
                 st.done, st.t_end = True, t
@@ -345,8 +342,8 @@ class ManipulationSkill(LeafSystem):
         state.get_mutable_discrete_state().get_mutable_vector(0).SetFromVector(
             np.concatenate([cmd, q_ref, rate, payload, [self._pitch_offset(st, s)]]))
 
-    def _control(self, phase: Phase, st: ManipulationStatus, s, context, t: float):
-        """(command, arm targets, their rates, finished) for the phase now."""
+    def _control(self, phase: Phase, st: ManipulationStatus, s, context, feel, t: float):
+        """(command, arm targets, their rates, finished) for the phase now; ``feel()`` senses the wrists."""
         n = len(self._arm)
         q_from = np.asarray(st.q_from)
         x, psi, xd, psid = s[0], s[2], s[3], s[5]
@@ -363,10 +360,10 @@ class ManipulationSkill(LeafSystem):
         rate = (goal - q_from) / span if 0 < f < 1.0 else np.zeros(n)
         hold = np.zeros(2)  # stay put while the arms work: the balancer holds its reference (a commanded speed
         # would loosen its position band, :class:`~ubot.systems.balancer.BalanceController`)
-        if phase.guard == "unload" and self._vertical_load(context) - st.load0 < UNLOAD * st.load:
+        if phase.guard == "unload" and feel()[0][2] - st.load0 < UNLOAD * st.load:
             return hold, q_ref, np.zeros(n), True  # the table carries the cube again
         if phase.guard == "settle":  # hold until the cube in the hands has stopped swinging (damping it)
-            force = self._wrist_force(context)
+            force = feel()[0]
             heading = np.array([math.cos(psi), math.sin(psi), 0.0])
             fx = float(force @ heading)
             st.pivot = float(np.clip(st.pivot + self._period * (-SWAY_GAIN * fx - st.pivot / SWAY_LEAK),

@@ -51,6 +51,7 @@ class SkillStatus:
     id: int = 0  # the request being (or last) executed
     phase: int = -1  # index into the phases; -1 idle
     done: bool = False
+    failure: str = ""  # why the skill ended without succeeding ("": it did not fail), as ManipulationStatus has it
     t_start: float = math.nan
     t_end: float = math.nan
     phase_times: list = field(default_factory=list)

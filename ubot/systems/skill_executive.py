@@ -166,7 +166,7 @@ class SkillExecutive(LeafSystem):
             st = self._manip.Eval(context) if manual else self._orbit.Eval(context)
             if st.id == log.executing.sequence and st.done and math.isnan(log.skill_end):
                 log.skill_end, changed = st.t_end, True
-                if getattr(st, "failure", ""):
+                if st.failure:
                     log.failed = f"{log.executing.action} failed: {st.failure}"
             if not math.isnan(log.skill_end) and frame_time > log.skill_end:
                 z, key = self._aspect(frames, log)

@@ -21,6 +21,7 @@ BENCHMARKS = {"plant": "ubot.bench.plant", "balance": "ubot.bench.balance", "abp
               "navigation": "ubot.bench.navigation", "postures": "ubot.bench.postures",
               "perception": "ubot.bench.perception",
               "skills": "ubot.bench.skills",
+              "recognition": "ubot.bench.recognition",
               "fuzz": "ubot.bench.fuzz",
               "sweep": "ubot.bench.sweep"}
 

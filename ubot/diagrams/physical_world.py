@@ -109,7 +109,7 @@ def _true_node(world: PhysicalWorld, context) -> int:
 
 def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory, max_actions: int = 8,
                              beta: float = 0.95, distance: float = 1.0, cube_yaw: float = 0.0, cube_bearing: float = 0.0,
-                             max_time: float = 600.0, learned=None, observation=None, meshcat=None,
+                             cube_rotation: int = 0, max_time: float = 600.0, learned=None, observation=None, meshcat=None,
                              progress=None) -> PhysicalEpisode:
     """One recognition episode (Sec. 5.3.2) in the contact simulation.
 
@@ -122,7 +122,8 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
         model.set_confusion(observation)
     task = recognition(model)
     world = MakePhysicalArcubeWorld(model, SkillSceneConfig(cube, distance=distance, cube_yaw=cube_yaw,
-                                                            cube_bearing=cube_bearing, library_cubes=cubes), 0, meshcat)
+                                                            cube_bearing=cube_bearing, cube_rotation=cube_rotation,
+                                                            library_cubes=cubes), 0, meshcat)
     planner = BuiltSkillsPlanner(planner_factory(model, task))
     diagram, _, decide = MakeBeliefEpisodeDiagram(model, task, planner, {0: cube.name}, {}, max_actions=max_actions,
                                                   beta=beta, world=world.diagram)
@@ -148,6 +149,13 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
     episode = PhysicalEpisode(cube.name)
     dctx, ectx = decide.GetMyContextFromRoot(context), world.executive.GetMyContextFromRoot(context)
     seen, start = 0, time.perf_counter()
+
+    def unfinished(ex) -> None:  # an action that failed or felled the robot counts: its time, its step, no view
+        if ex.executing.sequence > (episode.steps[-1].sequence if episode.steps else 0):
+            node = _true_node(world, context)
+            episode.steps.append(EpisodeStep(ex.executing.sequence, ex.executing.action, None, node_name(node),
+                                             aspect_key(cube.labeling, node), math.nan, math.nan, context.get_time()))
+
     while True:
         result = simulator.AdvanceTo(context.get_time() + 0.5)
         log, ex = decide.log(dctx), world.executive.log(ectx)
@@ -165,9 +173,11 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
                 step.object_belief, step.entropy = float(ob[truth]), float(entropy(ob))
         if result.reason() == result.ReturnReason.kReachedTerminationCondition:
             episode.reason = "robot fell"
+            unfinished(ex)
             break
         if ex.failed:
             episode.reason = ex.failed
+            unfinished(ex)
             break
         if log.done:
             succeeded = task.succeeded(log.beliefs, beta)
@@ -175,6 +185,7 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
             break
         if context.get_time() > max_time:
             episode.reason = "timeout"
+            unfinished(ex)
             break
     ob = object_belief(model, decide.log(dctx).beliefs[0])
     for step in episode.steps:

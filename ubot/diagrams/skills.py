@@ -35,10 +35,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
+from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import Adder
 
-from ..belief.arcube import ARCube, node_of_view, view_rotation
+from ..belief.arcube import ROTATIONS, ARCube, node_of_view, view_rotation
 from ..perception.hough import AspectLibrary
 from ..perception.system import ArcubePerception
 from ..plant.generate import HEAD_SLIDE_PER_RAD
@@ -70,7 +71,8 @@ class SkillSceneConfig:
     cube: ARCube
     distance: float = 1.0  # m, robot axle to cube centre, the cube straight ahead: the head camera sees the tags of a
     #: cube on the table at <= 60 deg from their normals from here (from 1.2 m the top tag is too oblique)
-    cube_yaw: float = 0.0  # rad, world
+    cube_yaw: float = 0.0  # rad, world, applied after ``cube_rotation``
+    cube_rotation: int = 0  # index into arcube.ROTATIONS: which face is up (0: the cube frame upright)
     cube_bearing: float = 0.0  # rad, direction of the cube from the robot (0: straight ahead)
     friction: float = 1.0  # floor
     perception_period: float = 0.5  # s
@@ -85,6 +87,9 @@ class SkillSceneConfig:
         if not (math.isfinite(self.cube_yaw) and math.isfinite(self.cube_bearing)):
             raise ValueError(f"SkillSceneConfig.cube_yaw = {self.cube_yaw}, cube_bearing = {self.cube_bearing}: "
                              "must be finite")
+        if not (isinstance(self.cube_rotation, int) and 0 <= self.cube_rotation < len(ROTATIONS)):
+            raise ValueError(f"SkillSceneConfig.cube_rotation = {self.cube_rotation!r} must be an index in "
+                             f"0..{len(ROTATIONS) - 1} (arcube.ROTATIONS)")
         if not (math.isfinite(self.friction) and 0.1 <= self.friction <= 2.0):
             raise ValueError(f"SkillSceneConfig.friction = {self.friction} must be in [0.1, 2]")
         if not (math.isfinite(self.table_height) and 0.0 <= self.table_height <= 0.4):
@@ -131,8 +136,11 @@ def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
     c = config.cube
     b, h = config.cube_bearing, config.table_height
     xy = (config.distance * math.cos(b), config.distance * math.sin(b))
-    cube_pose = (*xy, h + c.edge / 2, 0.0, 0.0, config.cube_yaw)
-    tables = [BoxObstacle("table", (TABLE_SIZE, TABLE_SIZE, h), (*xy, h / 2), friction=TABLE_FRICTION)] if h > 0 else []
+    R_WO = RotationMatrix.MakeZRotation(config.cube_yaw) @ RotationMatrix(ROTATIONS[config.cube_rotation].astype(float))
+    cube_pose = (*xy, h + c.edge / 2, *RollPitchYaw(R_WO).vector())
+    # the table turned with the cube: the robot faces a side of both when it squares up to the cube
+    tables = [BoxObstacle("table", (TABLE_SIZE, TABLE_SIZE, h), (*xy, h / 2), friction=TABLE_FRICTION,
+                          yaw=config.cube_yaw)] if h > 0 else []
     station = MakeUbotStation(StationConfig(robots=[RobotConfig("ubot6", name="ubot",
                                                                 intermittent_torque_factor=ARM_TORQUE_FACTOR)],
                                             ground_friction=config.friction, obstacles=tables,

@@ -58,12 +58,15 @@ class BoxObstacle:
     center: tuple[float, float, float]  # [m] world position of the box centre
     color: tuple[float, float, float, float] = (0.55, 0.35, 0.2, 1.0)
     friction: float | None = None  # Coulomb coefficient of its surface; None: the floor's
+    yaw: float = 0.0  # rad, about the vertical through its centre
 
     def validate(self) -> None:
         if not all(np.isfinite(self.size)) or min(self.size) <= 0:
             raise ValueError(f"BoxObstacle '{self.name}': size = {self.size} must be three positive lengths")
         if not all(np.isfinite(self.center)):
             raise ValueError(f"BoxObstacle '{self.name}': center = {self.center} must be finite")
+        if not np.isfinite(self.yaw):
+            raise ValueError(f"BoxObstacle '{self.name}': yaw = {self.yaw} must be finite")
 
 
 @dataclass

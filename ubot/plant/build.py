@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.geometry import AddContactMaterial, Box, HalfSpace, ProximityProperties
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (AddMultibodyPlant, CoulombFriction, MultibodyPlant,
                                      MultibodyPlantConfig)
@@ -199,7 +199,7 @@ def AddBoxObstacle(plant: MultibodyPlant, obstacle, mu: float = 1.0) -> None:
     AddContactMaterial(dissipation=20.0, point_stiffness=2.0e5, friction=CoulombFriction(mu, mu),
                        properties=props)
     props.AddProperty("material", "relaxation_time", 0.002)
-    X = RigidTransform(list(obstacle.center))
+    X = RigidTransform(RotationMatrix.MakeZRotation(obstacle.yaw), list(obstacle.center))
     shape = Box(*obstacle.size)
     plant.RegisterCollisionGeometry(plant.world_body(), X, shape, obstacle.name, props)
     plant.RegisterVisualGeometry(plant.world_body(), X, shape, f"{obstacle.name}_visual", np.array(obstacle.color))

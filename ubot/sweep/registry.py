@@ -23,6 +23,7 @@ SWEEPS = {
     "push-survival": "ubot.sweep.push_survival",
     "perception": "ubot.sweep.perception",
     "transitions": "ubot.sweep.transitions",
+    "recognition": "ubot.sweep.recognition",
 }
 
 

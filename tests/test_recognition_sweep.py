@@ -1,0 +1,65 @@
+"""Table 5.2 as a sweep (issue 14): trials paired across methods and models, started where their seed says."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+import pytest
+
+from ubot.belief.arcube import aspect_key, named_model_set, node_name, node_of_view, view_rotation, ROTATIONS
+from ubot.sweep import recognition as rec
+from ubot.sweep.spec import trial_specs
+
+
+def _args(**kw):
+    p = argparse.ArgumentParser()
+    rec.add_arguments(p)
+    return p.parse_args([f"--{k.replace('_', '-')}={v}" for k, v in kw.items()])
+
+
+def test_every_method_and_model_meets_the_same_cube_in_the_same_pose():
+    """Common random numbers: the seed of trial i depends on i only, so ABP (hand-built and learned)
+    and random face the same cube from the same start; different indices differ."""
+    configs = rec.configs(_args())
+    assert {(c["method"], c["model"]) for c in configs} == {("abp", "handbuilt"), ("abp", "learned"),
+                                                            ("random", "handbuilt")}
+    specs = trial_specs(configs, 4, 0, rec.SEED_FIELDS)
+    by_index: dict = {}
+    for s in specs:
+        by_index.setdefault(s.trial, set()).add(s.seed)
+    assert all(len(seeds) == 1 for seeds in by_index.values())
+    poses = [rec.start_pose(next(iter(by_index[i]))) for i in range(4)]
+    assert len({(p["cube"], p["rotation"], round(p["yaw_deg"], 6)) for p in poses}) == 4
+    for p in poses:
+        assert 0 <= p["cube"] < rec.SIZE and 0 <= p["rotation"] < 24
+        k = round(p["yaw_deg"] / 45.0)
+        assert abs(p["yaw_deg"] - 45.0 * k) <= rec.YAW_JITTER_DEG  # a clear node, not between two
+
+
+def test_bad_max_actions_is_named():
+    with pytest.raises(ValueError, match="--max-actions = 0"):
+        rec.configs(_args(max_actions=0))
+
+
+@pytest.mark.slow
+def test_a_physical_trial_starts_at_its_seeds_node_and_counts_its_actions():
+    """One action in the contact simulation: the cube stands in the start pose its seed drew (the
+    node from the poses equals the one computed here from the rotation and yaw), the camera saw
+    it, the action is counted once, and the symbolic world's episode sits beside it."""
+    from pydrake.math import RotationMatrix
+
+    config = {"size": 30, "method": "abp", "model": "handbuilt", "max_actions": 1}
+    seed = trial_specs([config], 2, 3, rec.SEED_FIELDS)[1].seed
+    pose = rec.start_pose(seed)
+    R_WO = RotationMatrix.MakeZRotation(math.radians(pose["yaw_deg"])).matrix() @ ROTATIONS[pose["rotation"]]
+    node, _ = node_of_view(view_rotation(R_WO, np.array([1.0, 0.0, 0.25]), np.zeros(3)))
+    r = rec.trial(config, seed)
+    cube = named_model_set(30)[pose["cube"]]
+    assert r["cube"] == cube.name and r["start_node"] == node_name(node)
+    assert r["camera"][0] == aspect_key(cube.labeling, node)
+    assert r["n_actions"] == len(r["actions"]) == 1 and len(r["belief"]) == 2
+    assert r["reason"] == "action limit (1)" and not r["failed"]
+    assert r["belief"][1] > 1 / 30
+    assert r["symbolic"]["actions"] >= 1

@@ -207,3 +207,55 @@ def test_the_reposition_before_a_manual_skill_faces_the_nearest_face_and_undoes_
     # a cube on its side: the up-pointing face is never the one to face
     R = RotationMatrix.MakeXRotation(math.pi / 2).matrix()
     assert math.degrees(square_offset(R, to_camera)) == pytest.approx(0.0, abs=1e-9)
+
+
+def _dead_reckon(plan, x_start=0.0):
+    """The axle's pose after each phase of a plan, by the phases' own semantics (turns add to the
+    heading; a drive's amount is odometry travel since the skill began)."""
+    pos, psi, travelled, poses = np.zeros(2), 0.0, x_start, {}
+    for p in plan:
+        if p.kind == "turn":
+            psi += p.amount
+        elif p.kind == "drive":
+            pos = pos + (p.amount - travelled) * np.array([math.cos(psi), math.sin(psi)])
+            travelled = p.amount
+        poses[p.name] = (pos.copy(), psi)
+    return poses
+
+
+def test_a_pick_and_place_plan_carries_the_cube_above_its_target_and_backs_off_in_front_of_it(ubot6):
+    """Sec. 5.4.3's pick-and-place: dead-reckoning the plan's drives and turns puts the held cube
+    (STANDOFF ahead of the axle) on the target, the robot facing as it started, and the back-off
+    leaves it at the observing range in front of the placed cube; without a target it is refused."""
+    from ubot.systems.manipulation import STANDOFF, ManipulationRequest, manipulation_plan
+
+    model, home = ubot6
+    for place, bearing in (((1.0, 0.6), 0.0), ((0.9, -0.7), 0.1), ((0.2, 0.9), -0.05)):
+        req = ManipulationRequest(1, "PICK-AND-PLACE", 1.0, bearing, 0.25, 0.2, place)
+        plan = manipulation_plan(model, home, req)
+        poses = _dead_reckon(plan)
+        axle, psi = poses["carry in"]
+        held = axle + STANDOFF["PICK-AND-PLACE"] * np.array([math.cos(psi), math.sin(psi)])
+        assert np.linalg.norm(held - place) < 1e-9, (place, held)
+        assert psi == pytest.approx(bearing)  # it drives in along its first heading
+        final, _ = poses["back off"]
+        assert np.linalg.norm(np.asarray(place) - final) == pytest.approx(1.0)
+        names = [p.name for p in plan]
+        assert names.index("settle") < names.index("carry back") < names.index("steady") < names.index("lower")
+    with pytest.raises(ValueError, match="place"):
+        manipulation_plan(model, home, ManipulationRequest(1, "PICK-AND-PLACE", 1.0, height=0.25))
+
+
+@pytest.mark.slow
+def test_pick_and_place_carries_a_uniform_cube_to_the_other_table_upright_while_balancing():
+    from ubot.belief.arcube import named_model_set
+    from ubot.diagrams.skills import MakeSkillScene, SkillSceneConfig, run_skill
+
+    cube = next(c for c in named_model_set(30) if c.mass_face is None)
+    scene = MakeSkillScene(SkillSceneConfig(cube, camera=False, place_table=(1.0, 0.6)))
+    out = run_skill(scene, "PICK-AND-PLACE", timeout=120.0)
+    assert out.ok, out.status
+    assert out.place_error < 0.1, out.cube_xy  # measured 6 cm: the odometry's drift over the 1.2 m carried
+    assert out.place_tilt_deg < 10  # put down on the face it stood on
+    assert abs(out.cube_z - 0.25) < 0.01  # resting on the second table
+    assert out.max_pitch_error_deg < 10  # balanced throughout, the cube in the hands while driving

@@ -43,8 +43,10 @@ def cmd_simulate_skill(args) -> int:
     mass = None
     if args.mass_face is not None:
         mass = CubeMass("face", (args.mass_face,))
+    place = tuple(args.place) if args.name == "pick-and-place" else None
     scene = MakeSkillScene(SkillSceneConfig(names[args.cube], distance=args.distance,
-                                            cube_yaw=math.radians(args.cube_yaw), library_cubes=cubes, mass=mass),
+                                            cube_yaw=math.radians(args.cube_yaw), library_cubes=cubes, mass=mass,
+                                            place_table=place),
                            meshcat)
     if meshcat is not None:
         scene.station.visualizer.StartRecording(set_transforms_while_recording=False)
@@ -57,7 +59,7 @@ def cmd_simulate_skill(args) -> int:
         action = f"ORBIT+{45 * k}"
     else:
         action = args.name.upper()
-    out = run_skill(scene, action)
+    out = run_skill(scene, action, timeout=150.0 if place else 90.0)
     if meshcat is not None:
         scene.station.visualizer.StopRecording()
         scene.station.visualizer.PublishRecording()
@@ -68,6 +70,9 @@ def cmd_simulate_skill(args) -> int:
     print(f"  camera saw:    {out.camera_aspect_before} -> {out.camera_aspect_after}")
     print(f"  worst pitch error {out.max_pitch_error_deg:.1f} deg; robot at ({out.robot_xy[0]:.2f}, "
           f"{out.robot_xy[1]:.2f}) m facing {math.degrees(out.robot_yaw):.0f} deg")
+    if place:
+        print(f"  placed at ({out.cube_xy[0]:.3f}, {out.cube_xy[1]:.3f}) m: {100 * out.place_error:.1f} cm from the "
+              f"target, turned {out.place_tilt_deg:.0f} deg off its start face")
     if args.html:
         print(f"wrote {write_static_html(meshcat, args.html)}")
     return 0 if out.ok else 1
@@ -122,8 +127,12 @@ def add_simulate_skill_parser(scen) -> None:
                                     "camera). Exit 1 if the skill fails (fall, timeout, stalled, dropped cube, "
                                     "out of reach). The cube stands on a low table (the arms' reach while "
                                     "balancing).")
-    s.add_argument("name", choices=("orbit", "push", "lift", "flip"),
-                   help="the skill (PUSH, LIFT, FLIP: on the scene's cube, standing on a low table)")
+    s.add_argument("name", choices=("orbit", "push", "lift", "flip", "pick-and-place"),
+                   help="the skill (PUSH, LIFT, FLIP: on the scene's cube, standing on a low table; "
+                        "PICK-AND-PLACE: carry it to a second table, Sec. 5.4.3)")
+    s.add_argument("--place", type=_finite, nargs=2, default=(1.0, 0.6), metavar=("X", "Y"),
+                   help="pick-and-place: the second table's centre, world [m] (default 1.0 0.6; the robot starts "
+                        "at the origin facing +x)")
     s.add_argument("--theta", type=_finite, default=90.0, metavar="DEG", help="orbit angle in [-180, 180) (default 90)")
     s.add_argument("--cube", default="o_0", help="cube of the |M| = 30 set (default o_0)")
     s.add_argument("--distance", type=_finite, default=1.0, metavar="M", help="robot to cube [m] (default 1.0)")

@@ -107,6 +107,12 @@ def _true_node(world: PhysicalWorld, context) -> int:
     return node_of_view(view_rotation(X_WO.rotation().matrix(), X_WO.translation(), X_WB.translation()))[0]
 
 
+def _cube_height(world: PhysicalWorld, context) -> float:
+    plant = world.scene.station.plant
+    return float(plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context),
+                                           world.scene.station.cubes[0].body).translation()[2])
+
+
 def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory, max_actions: int = 8,
                              beta: float = 0.95, distance: float = 1.0, cube_yaw: float = 0.0, cube_bearing: float = 0.0,
                              cube_rotation: int = 0, max_time: float = 600.0, learned=None, observation=None, meshcat=None,
@@ -177,6 +183,10 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
             break
         if ex.failed:
             episode.reason = ex.failed
+            unfinished(ex)
+            break
+        if _cube_height(world, context) < world.scene.config.table_height - 0.05:  # judged from the poses, like a
+            episode.reason = "cube fell off the table"  # fall: it ends the episode, it is never an observation
             unfinished(ex)
             break
         if log.done:

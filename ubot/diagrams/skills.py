@@ -45,7 +45,7 @@ from ..perception.system import ArcubePerception
 from ..plant.generate import HEAD_SLIDE_PER_RAD
 from ..plant.postures import apply_posture, posture
 from ..systems.balancer import LqrBalancer
-from ..systems.manipulation import MANUAL_SKILLS, ManipulationRequest, ManipulationSkill
+from ..systems.manipulation import CARRY_SKILLS, MANUAL_SKILLS, SKILLS, ManipulationRequest, ManipulationSkill
 from ..systems.orbit import OrbitRequest, OrbitSkill
 from .balancing import FALL_PITCH, AddBalanceSensing, ConnectWheelTorques
 from ..systems.skill_executive import orbit_angle
@@ -80,6 +80,9 @@ class SkillSceneConfig:
     camera: bool = True
     table_height: float = TABLE_HEIGHT  # m; 0: the cube on the floor (no manual skill reaches it)
     mass: object | None = None  # CubeMass; None: the variant the ATG model describes
+    #: PICK-AND-PLACE: (x, y) [m, world] of a second table like the first (same height, turned with the cube),
+    #: whose centre is the place target; None: one table
+    place_table: tuple | None = None
 
     def validate(self) -> None:
         if not (math.isfinite(self.distance) and 0.45 <= self.distance <= 2.0):
@@ -92,6 +95,16 @@ class SkillSceneConfig:
                              f"0..{len(ROTATIONS) - 1} (arcube.ROTATIONS)")
         if not (math.isfinite(self.friction) and 0.1 <= self.friction <= 2.0):
             raise ValueError(f"SkillSceneConfig.friction = {self.friction} must be in [0.1, 2]")
+        if self.place_table is not None and (len(self.place_table) != 2
+                                             or not all(math.isfinite(v) for v in self.place_table)):
+            raise ValueError(f"SkillSceneConfig.place_table = {self.place_table!r} must be (x, y) finite [m]")
+        if self.place_table is not None:
+            b = self.cube_bearing
+            apart = math.dist(self.place_table, (self.distance * math.cos(b), self.distance * math.sin(b)))
+            if apart < TABLE_SIZE + 0.1:
+                raise ValueError(f"SkillSceneConfig.place_table = {tuple(self.place_table)} is {apart:.2f} m from the "
+                                 f"cube's table: the {TABLE_SIZE} m tables need {TABLE_SIZE + 0.1:.2f} m between "
+                                 "centres (room for the robot between them)")
         if not (math.isfinite(self.table_height) and 0.0 <= self.table_height <= 0.4):
             raise ValueError(f"SkillSceneConfig.table_height = {self.table_height} m must be in [0, 0.4]")
 
@@ -141,6 +154,9 @@ def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
     # the table turned with the cube: the robot faces a side of both when it squares up to the cube
     tables = [BoxObstacle("table", (TABLE_SIZE, TABLE_SIZE, h), (*xy, h / 2), friction=TABLE_FRICTION,
                           yaw=config.cube_yaw)] if h > 0 else []
+    if config.place_table is not None and h > 0:
+        tables.append(BoxObstacle("place_table", (TABLE_SIZE, TABLE_SIZE, h), (*config.place_table, h / 2),
+                                  friction=TABLE_FRICTION, yaw=config.cube_yaw, color=(0.35, 0.45, 0.3, 1.0)))
     station = MakeUbotStation(StationConfig(robots=[RobotConfig("ubot6", name="ubot",
                                                                 intermittent_torque_factor=ARM_TORQUE_FACTOR)],
                                             ground_friction=config.friction, obstacles=tables,
@@ -211,6 +227,8 @@ class SkillOutcome:
     max_pitch_error_deg: float
     cube_z: float = math.nan  # m, the cube centre's height after the skill
     load: float = math.nan  # N, what the wrists carried at the top of a LIFT / FLIP
+    place_error: float = math.nan  # m, PICK-AND-PLACE: horizontal distance of the cube centre from the target
+    place_tilt_deg: float = math.nan  # PICK-AND-PLACE: the cube's turn away from its start orientation, bar yaw
 
     @property
     def ok(self) -> bool:
@@ -252,6 +270,19 @@ def _request_geometry(scene: SkillScene, context) -> tuple[float, float, float]:
     return cfg.distance, 0.0, cfg.table_height + cfg.cube.edge / 2
 
 
+def _place_in_robot_frame(scene: SkillScene, context) -> tuple[float, float]:
+    """The place table's centre in the robot's frame (axle, heading): where the robot's own pose
+    estimate puts the target (wheel odometry on the robot; here its base pose)."""
+    plant = scene.station.plant
+    X_WB = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context), scene.model.base)
+    R = X_WB.rotation().matrix()
+    heading = np.cross(R[:, 1], [0, 0, 1.0])
+    psi = math.atan2(heading[1], heading[0])
+    d = np.asarray(scene.config.place_table, float) - X_WB.translation()[:2]
+    c, s = math.cos(psi), math.sin(psi)
+    return float(c * d[0] + s * d[1]), float(-s * d[0] + c * d[1])
+
+
 def run_skill(scene: SkillScene, action: str, settle: float = 0.6, timeout: float = 90.0,
               context=None, simulator: Simulator | None = None) -> SkillOutcome:
     """Execute one ATG action (``ORBIT+45k``, ``PUSH``, ``LIFT`` or ``FLIP``) from rest (or from
@@ -261,9 +292,11 @@ def run_skill(scene: SkillScene, action: str, settle: float = 0.6, timeout: floa
         context = diagram.CreateDefaultContext()
         apply_posture(scene.model, plant.GetMyMutableContextFromRoot(context), skill_posture(scene.model))
     radius = scene.config.distance
-    manual = action in MANUAL_SKILLS
+    manual = action in SKILLS
     if not manual and not action.startswith("ORBIT"):
-        raise ValueError(f"run_skill: unknown action {action!r}; expected ORBIT+45k or one of {MANUAL_SKILLS}")
+        raise ValueError(f"run_skill: unknown action {action!r}; expected ORBIT+45k or one of {SKILLS}")
+    if action in CARRY_SKILLS and scene.config.place_table is None:
+        raise ValueError(f"run_skill: {action} needs a scene with a place_table (SkillSceneConfig.place_table)")
     orbit_port, manip_port = diagram.GetInputPort("orbit_request"), diagram.GetInputPort("manipulation_request")
     if not orbit_port.HasValue(context):
         orbit_port.FixValue(context, OrbitRequest(0, 0.0, radius))
@@ -288,7 +321,10 @@ def run_skill(scene: SkillScene, action: str, settle: float = 0.6, timeout: floa
     if manual:
         rng, bearing, height = _request_geometry(scene, context)
         last = manip_port.Eval(context).id
-        request = ManipulationRequest(last + 1, action, rng, bearing, height, scene.config.cube.edge)
+        place = _place_in_robot_frame(scene, context) if action in CARRY_SKILLS else ()
+        request = ManipulationRequest(last + 1, action, rng, bearing, height, scene.config.cube.edge, place)
+        R_start = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context),
+                                            scene.station.cubes[0].body).rotation().matrix()
         manip_port.FixValue(context, request)
         status_port, sid = diagram.GetOutputPort("manipulation_status"), request.id
         name = action
@@ -320,13 +356,19 @@ def run_skill(scene: SkillScene, action: str, settle: float = 0.6, timeout: floa
         simulator.AdvanceTo(context.get_time() + period + 1e-3)  # one more camera frame at the end pose
     wall = time.perf_counter() - start
     node1, err, xy, yaw, cube_xy = _nodes(scene, context)
-    simulator.set_monitor(None)
+    simulator.clear_monitor()
     X_WO = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context), scene.station.cubes[0].body)
     if status == "done" and X_WO.translation()[2] < scene.config.table_height - 0.05:
         status = "failed: cube fell off the table"
+    place_error = tilt = math.nan
+    if action in CARRY_SKILLS:
+        place_error = float(np.linalg.norm(cube_xy - np.asarray(scene.config.place_table, float)))
+        up = R_start.T @ np.array([0.0, 0.0, 1.0])  # the world's up in the cube frame, before and after
+        tilt = math.degrees(math.acos(float(np.clip(up @ (X_WO.rotation().matrix().T @ np.array([0.0, 0.0, 1.0])),
+                                                    -1.0, 1.0))))
     return SkillOutcome(name, status, float(duration), wall, node0, node1, math.degrees(err), aspect0,
                         _camera_aspect(scene, context), xy, yaw, cube_xy, math.degrees(worst[0]),
-                        float(X_WO.translation()[2]), st.load if manual else math.nan)
+                        float(X_WO.translation()[2]), st.load if manual else math.nan, place_error, tilt)
 
 
 def run_orbit(scene: SkillScene, theta: float, settle: float = 0.6, timeout: float = 40.0,
@@ -340,6 +382,6 @@ def run_orbit(scene: SkillScene, theta: float, settle: float = 0.6, timeout: flo
 
 def run_manipulation(scene: SkillScene, skill: str, **kw) -> SkillOutcome:
     """Execute PUSH, LIFT or FLIP on the scene's cube and report the physical outcome."""
-    if skill not in MANUAL_SKILLS:
-        raise ValueError(f"run_manipulation: skill {skill!r} is not one of {MANUAL_SKILLS}")
+    if skill not in SKILLS:
+        raise ValueError(f"run_manipulation: skill {skill!r} is not one of {SKILLS}")
     return run_skill(scene, skill, **kw)

@@ -15,7 +15,11 @@ robot's frame through the cube's estimated pose: its range, bearing and height f
 * **LIFT / FLIP**: face, approach, open both hands beside the grasp points, close them to
   :data:`SQUEEZE` inside the cube's sides (the PD's error is the grip force), raise by
   :data:`RAISE`, lower until the wrists feel the table take the load, open, arms home, back off.
-  LIFT grasps above the geometric centre, FLIP near the front face (Sec. 5.2.1).
+  LIFT grasps above the geometric centre, FLIP near the front face (Sec. 5.2.1);
+* **PICK-AND-PLACE** (the structure copy's skill, Sec. 5.4.3): grasp and raise as LIFT, then carry
+  the cube while balancing and driving (back by :data:`CARRY_BACK`, turn, drive across, turn back,
+  drive in) until it hangs above the target (``ManipulationRequest.place``, the robot's frame),
+  lower, release, home, and back off to the observing range in front of where it was put.
 
 Every arm target comes from :func:`ubot.plant.reach.arm_reach` (Drake IK, the balancing pitch
 iterated).  A phase ends when its controller has converged, never on a timer: a drive when the
@@ -23,7 +27,8 @@ odometry says the distance is covered and the robot is still,
 an arm move when its interpolated target has arrived and the arm joints have stopped (closing on
 the cube they stall against it).  The skill fails, with the reason, when an arm cannot reach
 (``arm blocked``: stopped far from a free-space target), when the grasp holds nothing after the
-raise (``cube dropped``) or when it runs past :data:`PHASE_TIMEOUT` in one phase (``stalled``).
+raise of a PICK-AND-PLACE (``cube dropped``; a LIFT or FLIP that holds nothing lets go and reports
+``slipped``: the cube's new pose is an outcome) or when it runs past :data:`PHASE_TIMEOUT` in one phase (``stalled``).
 Nothing here reads the cube's true pose: the wrists' force sensors are the robot's only touch.
 """
 
@@ -42,12 +47,14 @@ from ..plant.reach import ReachError, arm_joints, arm_press, arm_reach
 from ..plant.specs import SIDES
 from .orbit import line_command, turn_command
 
-__all__ = ["MANUAL_SKILLS", "ManipulationRequest", "ManipulationStatus", "Phase", "manipulation_plan",
+__all__ = ["MANUAL_SKILLS", "CARRY_SKILLS", "SKILLS", "ManipulationRequest", "ManipulationStatus", "Phase", "manipulation_plan",
            "ManipulationSkill", "STANDOFF", "PUSH_DISTANCE", "PUSH_HEIGHT", "SQUEEZE", "RAISE"]
 
 MANUAL_SKILLS = ("PUSH", "LIFT", "FLIP")
+CARRY_SKILLS = ("PICK-AND-PLACE",)  # not an ARcube ATG action: the structure copy's (Sec. 5.4.3)
+SKILLS = MANUAL_SKILLS + CARRY_SKILLS
 #: cube centre ahead of the axle while acting [m]: the grasp points within reach (Sec. 5.2.1)
-STANDOFF = {"PUSH": 0.46, "LIFT": 0.44, "FLIP": 0.48}
+STANDOFF = {"PUSH": 0.46, "LIFT": 0.44, "FLIP": 0.48, "PICK-AND-PLACE": 0.44}
 PUSH_GAP = 0.03  # m, hand surface to the face before the push
 PUSH_HEIGHT = 0.08  # m above the cube's base: low, so the cube slides rather than tips (it tips above edge / 2 mu),
 #: and clear of the table top by the hand's radius and 3.5 cm of arm sag
@@ -65,11 +72,18 @@ SQUEEZE = 0.04  # m, the grip presses each hand this far into its side face: the
 #: above its start) before the cube passes 56 deg and swings under the grip (Sec. 5.2.1: the
 #: front face to the top), with a margin for the arms' sag under the load.  LIFT: high enough for
 #: a top-heavy cube's corners (0.90 edge from the grip line) to clear the table as it turns over.
-RAISE = {"FLIP": 0.10, "LIFT": 0.12}
+RAISE = {"FLIP": 0.10, "LIFT": 0.12, "PICK-AND-PLACE": 0.12}
+CARRY_BACK = 0.30  # m backed off with the cube before driving across: the wheels and the held cube clear the table
+CARRY_SPEED = 0.15  # m/s with the cube in the hands
+#: phases in which the wrists carry the cube: the balancer is told its weight (Sec. 3.4)
+CARRYING = ("raise", "settle", "carry back", "carry turn", "carry", "carry face", "carry in", "steady", "lower")
 ARM_SPEED = 0.8  # rad/s, the fastest joint's interpolation speed
 LIFT_SPEED = 0.25  # rad/s while the cube is in the hands: slow enough that it turns about the grip quasi-statically
 ARM_STOPPED = 0.04  # rad/s, every arm joint slower than this: the move has ended
 ARM_ARRIVED = 0.08  # rad, a free-space move that stops farther than this is blocked
+#: s: an arm move against the cube (guarded) whose target has arrived but whose joints still creep (a
+#: cube balanced on its edge in the grip, the base turning under it) has done what it can: go on
+CREEP_MAX = 3.0
 UNLOAD = 0.35  # lowering ends when the wrists carry less than this fraction of the lifted load
 DROPPED = 2.0  # N, a raised grasp carrying less than this holds nothing
 PHASE_TIMEOUT = 20.0  # s
@@ -99,6 +113,7 @@ class ManipulationRequest:
     bearing: float = 0.0
     height: float = 0.1
     edge: float = 0.2
+    place: tuple = ()  # PICK-AND-PLACE: (x, y) [m] of the cube centre's target, the robot's frame at the request
 
 
 @dataclass(frozen=True)
@@ -136,6 +151,7 @@ class ManipulationStatus:
     settle_force: tuple = ()  # the wrists' summed force when it last changed by more than SETTLED
     settle_t: float = 0.0
     pivot: float = 0.0  # m, the hands' anti-sway shift along the heading
+    slipped: bool = False  # the grasp held less than DROPPED after the raise: released where the cube lay
 
     @property
     def duration(self) -> float:
@@ -146,8 +162,10 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
     """The phases of ``req`` for a robot whose arms rest at ``home`` (see the module docstring).
 
     Raises :class:`~ubot.plant.reach.ReachError` if a grasp or push point is out of reach."""
-    if req.skill not in MANUAL_SKILLS:
-        raise ValueError(f"manipulation_plan: skill {req.skill!r} is not one of {MANUAL_SKILLS}")
+    if req.skill not in SKILLS:
+        raise ValueError(f"manipulation_plan: skill {req.skill!r} is not one of {SKILLS}")
+    if req.skill in CARRY_SKILLS and (len(req.place) != 2 or not np.all(np.isfinite(req.place))):
+        raise ValueError(f"manipulation_plan: {req.skill} needs place = (x, y) finite [m], got {req.place!r}")
     s, rh = req.edge / 2, model.layout.hand_radius
     xc, zc = STANDOFF[req.skill], req.height
     approach = req.range - xc
@@ -171,6 +189,8 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
                    arms("relax", reach, "push"), Phase("withdraw", "drive", approach, PUSH_SPEED), arms("back", clear),
                    arms("home", home), Phase("back off", "drive", 0.0)]
         return phases
+    # FLIP: near the front face; LIFT and PICK-AND-PLACE: above the centre, so a uniform cube hangs
+    # below the grip line (through the centre it would turn with the first touch of the table and stay turned)
     gx, gz = (xc - s / 2, zc) if req.skill == "FLIP" else (xc, zc + s / 2)
 
     def hands(y: float, dz: float = 0.0) -> dict[str, np.ndarray]:
@@ -183,10 +203,42 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
     raised = arm_press(model, arm_reach(model, touch, hands(s + rh, RAISE[req.skill])), inward)
     released = arm_reach(model, grip, hands(s + rh + OPEN))
     phases += [arms("open", opened), arms("grasp", grip, "grip"), arms("raise", raised, "grip", LIFT_SPEED),
-               replace(arms("settle", raised, "settle"), sway=_sway(model, raised)),
-               arms("lower", grip, "unload", LIFT_SPEED), arms("release", released), arms("home", home),
-               Phase("back off", "drive", 0.0)]
+               replace(arms("settle", raised, "settle"), sway=_sway(model, raised))]
+    back_off = 0.0
+    if req.skill in CARRY_SKILLS:
+        carry, back_off = _carry(req, approach, xc)
+        phases += carry + [replace(arms("steady", raised, "settle"), sway=_sway(model, raised))]
+    phases += [arms("lower", grip, "unload", LIFT_SPEED), arms("release", released), arms("home", home),
+               Phase("back off", "drive", back_off)]
     return phases
+
+
+def _carry(req: ManipulationRequest, approach: float, xc: float) -> tuple[list[Phase], float]:
+    """The drive that carries a raised cube from ``xc`` ahead of the axle (after ``approach``) to
+    hang above ``req.place``, the robot keeping its heading at the end, and the odometry travel to
+    back off to (the observing range in front of the placed cube).  In the frame after the
+    "face" turn: axle waypoints W0 = A - (b, 0), W1 = P - (b, 0), P = T - (xc, 0); drive amounts
+    are odometry travel since the skill began (:class:`Phase`)."""
+    c, s = math.cos(-req.bearing), math.sin(-req.bearing)
+    tx, ty = c * req.place[0] - s * req.place[1], s * req.place[0] + c * req.place[1]
+    b = CARRY_BACK
+    w0 = np.array([approach - b, 0.0])
+    w1 = np.array([tx - xc - b, ty])
+    d = w1 - w0
+    across = float(np.linalg.norm(d))
+    phi = math.atan2(d[1], d[0]) if across > 0.01 else 0.0
+    if abs(phi) > math.radians(100.0):  # the target lies behind: drive there backwards, still facing ahead
+        phi = math.remainder(phi + math.pi, 2 * math.pi)
+        across = -across
+    travel = approach - b
+    phases = [Phase("carry back", "drive", travel, CARRY_SPEED)]
+    if abs(across) > 0.01:
+        travel += across
+        phases += [Phase("carry turn", "turn", phi), Phase("carry", "drive", travel, CARRY_SPEED),
+                   Phase("carry face", "turn", -phi)]
+    travel += b
+    phases.append(Phase("carry in", "drive", travel, CARRY_SPEED))
+    return phases, travel - approach  # "steady" (a settle above the target) is added by the caller
 
 
 def _sway(model, q: dict[str, float], dx: float = 1e-3) -> tuple:
@@ -293,7 +345,7 @@ class ManipulationSkill(LeafSystem):
         x = np.array(context.get_discrete_state(0).value())
         n = len(self._arm)
         q_ref, cmd, rate, payload = x[2:2 + n].copy(), np.zeros(2), np.zeros(n), np.zeros(3)
-        if req.id > 0 and req.id != st.id and req.skill in MANUAL_SKILLS:
+        if req.id > 0 and req.id != st.id and req.skill in SKILLS:
             st = ManipulationStatus(id=req.id, skill=req.skill, phase=0, t_start=t, phase_t0=t, psi0=float(s[2]),
                                     x0=float(s[0]), x_start=float(s[0]), q_from=tuple(q_ref),
                                     pitch_from=balance_pitch(self._model, self._home, level_head=False))
@@ -313,7 +365,7 @@ class ManipulationSkill(LeafSystem):
             while st.phase < len(phases):
                 phase = phases[st.phase]
                 cmd, q_ref, rate, finished = self._control(phase, st, s, context, feel, t)
-                if phase.name in ("raise", "settle", "lower"):  # the cube in the hands: tell the balancer (Sec. 3.4)
+                if phase.name in CARRYING:  # the cube in the hands: tell the balancer (Sec. 3.4)
                     force, mid = feel()
                     payload = np.array([max(0.0, force[2] - st.load0) / GRAVITY, mid[0], mid[2]])
                 if st.failure:
@@ -325,9 +377,20 @@ class ManipulationSkill(LeafSystem):
                     break
                 if phase.name == "settle":
                     st.load = float(feel()[0][2]) - st.load0
-                    if st.load < DROPPED:
+                    if st.load < DROPPED and req.skill in CARRY_SKILLS:
                         st.failure, st.done, st.t_end = "cube dropped", True, t
                         break
+                    if st.load < DROPPED:  # the cube left the grip (or leans on the table, half held): an
+                        # outcome for the ATG to weigh, not a failure; let go of it where it lies
+                        st.slipped = True
+                        st.phase_times.append((phase.name, t))
+                        st.phase = next(i for i, p in enumerate(phases) if p.name == "release")
+                        st.phase_t0, st.psi0, st.x0, st.q_from = t, float(s[2]), float(s[0]), tuple(q_ref)
+                        st.pitch_from = phase.pitch
+                        continue
+                if phase.name == "carry in" and float(feel()[0][2]) - st.load0 < DROPPED:
+                    st.failure, st.done, st.t_end = "cube dropped while carried", True, t
+                    break
                 st.phase_times.append((phase.name, t))
                 st.phase += 1
                 st.phase_t0, st.psi0, st.x0, st.q_from = t, float(s[2]), float(s[0]), tuple(q_ref)
@@ -377,7 +440,7 @@ class ManipulationSkill(LeafSystem):
             return hold, q_ref, rate, False
         enc = self._enc.Eval(context)
         q, qd = enc[self._arm_in_encoders], enc[len(self._names) + np.asarray(self._arm_in_encoders)]
-        if np.max(np.abs(qd)) > ARM_STOPPED:
+        if np.max(np.abs(qd)) > ARM_STOPPED and not (phase.guard and t - st.phase_t0 - span > CREEP_MAX):
             return hold, q_ref, np.zeros(n), False
         aimed = goal.copy()  # where the PD is driving the arm: the shoulder rolls follow the lean
         aimed[self._roll_in_arm] += self._pitch_offset(st, s)

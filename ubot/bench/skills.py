@@ -9,6 +9,9 @@ real-time factor, KL(learned || hand-built) of each learned row, the worst balan
 error, and how often the camera's aspect after the skill equals the ground truth's.
 ORBIT only is uniform-mass here (mass does not enter an orbit).
 
+PICK-AND-PLACE (Sec. 5.4.3): --place-trials carries of a uniform cube to a second table; placement error
+and tilt from the poses.
+
 PUSH, LIFT and FLIP: --manual-trials per (skill, mass class) of :func:`ubot.diagrams.skill_trials.manual_trial`
 (uniform; a face insert: top for LIFT and FLIP, a side for PUSH; an edge insert beside it), a
 cube on the low table.  The expected outcome is Sec. 5.2.1's (the hand-built row's most likely
@@ -44,7 +47,19 @@ KEYS = {
        for k, d in (("success_rate", "fraction done (no fall, drop, stall)"),
                     ("expected_outcome_rate", "fraction ending in the outcome Sec. 5.2.1 describes"))},
     "manual_duration_median_s": "PUSH / LIFT / FLIP: median simulated duration [s] (thesis costs 30 / 45 / 45 s)",
+    "pick_and_place_trials": "PICK-AND-PLACE trials (a uniform cube carried to a second table 0.6-0.7 m aside)",
+    "pick_and_place_success_rate": "PICK-AND-PLACE: fraction done (no fall, drop, stall)",
+    "pick_and_place_error_median_m": "PICK-AND-PLACE: median distance of the placed cube's centre from the target [m]",
+    "pick_and_place_error_max_m": "PICK-AND-PLACE: largest placement error [m] over the trials done",
+    "pick_and_place_upright_rate": "PICK-AND-PLACE: fraction put down on the face it stood on (tilt < 10 deg)",
 }
+MANUAL_KEYS = {k for k in KEYS if k.split("_")[0] in ("push", "lift", "flip")} | {"manual_trials",
+                                                                                 "manual_duration_median_s"}
+PLACE_KEYS = {k for k in KEYS if k.startswith("pick_and_place")}
+
+
+def optional_keys(args) -> set:
+    return (set() if args.manual_trials else MANUAL_KEYS) | (set() if args.place_trials else PLACE_KEYS)
 
 
 def add_arguments(parser) -> None:
@@ -52,6 +67,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=7, help="base seed (default 7; learn-transitions uses 0)")
     parser.add_argument("--manual-trials", type=int, default=1,
                         help="trials per (PUSH | LIFT | FLIP, mass class) (default 1: 9 trials; 0: none)")
+    parser.add_argument("--place-trials", type=int, default=1,
+                        help="PICK-AND-PLACE trials (default 1; 0: none)")
 
 
 def run(args) -> BenchResult:
@@ -138,12 +155,33 @@ def run(args) -> BenchResult:
                                                      *(r["max_pitch_error_deg"] for r in manual)))
         figures["rtf_median"] = float(np.median([r["duration_s"] / r["wall_s"] for r in ok + ok_m
                                                  if r["wall_s"] > 0])) if ok + ok_m else 0.0
+    if args.place_trials < 0:
+        raise ValueError(f"--place-trials = {args.place_trials} must be >= 0")
+    if args.place_trials:
+        from ..diagrams.skill_trials import place_jobs, place_trial
+
+        places = [place_trial(c, s) for c, s in tqdm(place_jobs(args.place_trials, args.seed),
+                                                     desc="bench skills: PICK-AND-PLACE trials", unit="trial")]
+        done = [r for r in places if r["ok"]]
+        sr = len(done) / len(places)
+        errors = [r["place_error_m"] for r in done]
+        figures.update({"pick_and_place_trials": float(len(places)), "pick_and_place_success_rate": sr,
+                        "pick_and_place_error_median_m": float(np.median(errors)) if errors else 0.0,
+                        "pick_and_place_error_max_m": float(max(errors)) if errors else 0.0,
+                        "pick_and_place_upright_rate": sum(r["tilt_deg"] < 10 for r in done) / len(places)})
+        figures["success_rate_min"] = min(figures["success_rate_min"], sr)
+        figures["balance_pitch_max_deg"] = float(max(figures["balance_pitch_max_deg"],
+                                                     *(r["max_pitch_error_deg"] for r in places)))
+        rows.append(["PICK-AND-PLACE", len(places), sr, math.nan,
+                     " ".join(f"{100 * r['place_error_m']:.0f}cm/{r['tilt_deg']:.0f}deg" if r["ok"] else "failed"
+                              for r in places),
+                     float(np.median([r["duration_s"] for r in done])) if done else math.nan, math.nan, math.nan])
     notes = [f"success {succ:.0%} (goal >= 95%); commanded bin reached in "
              f"{figures['orbit_uniform_expected_outcome_rate']:.0%} (hand-built row: 60%); camera agreed with the "
              f"poses after {figures['camera_agreement_rate']:.0%} of orbits; worst pitch error "
              f"{figures['balance_pitch_max_deg']:.1f} deg",
              "outcome column: bin offset d:count (d = 0 is the commanded bin); for PUSH/LIFT/FLIP: expected "
-             "(Sec. 5.2.1's outcome), node N (another outcome), failed",
+             "(Sec. 5.2.1's outcome), node N (another outcome), failed; PICK-AND-PLACE: placement error / tilt",
              "rows 'SKILL|mass position': the outcomes of the learnable trials (uniform, face insert) and "
              "KL(posterior row || hand-built row)"]
     return BenchResult(["action", "trials", "success", "expected outcome", "outcomes", "median sim [s]",

@@ -21,6 +21,7 @@ from ..belief.arcube import aspect_key, manual_outcome_nodes, mass_position, nam
 from .skills import MakeSkillScene, SkillSceneConfig, run_orbit, run_skill
 
 __all__ = ["orbit_trial", "orbit_offset", "orbit_jobs", "orbit_summary", "ORBIT_CONFIGS", "MANUAL_CONFIGS",
+           "place_jobs", "place_trial",
            "manual_trial", "manual_jobs", "manual_summary", "expected_manual_outcomes", "MASS_CLASSES"]
 
 #: the grid of a learning run: every orbit angle from a square and from a diagonal start
@@ -168,3 +169,32 @@ def manual_summary(records: list[dict]) -> tuple[dict, dict, int, int]:
             continue
         counts[r["row"]][r["outcome"]] = counts[r["row"]].get(r["outcome"], 0) + 1
     return counts, durations, failed, unmodelled
+
+
+def place_jobs(trials: int, seed: int) -> list[tuple[dict, int]]:
+    """``trials`` seeded PICK-AND-PLACE trials (seeds apart from the other skills')."""
+    if trials < 0:
+        raise ValueError(f"pick-and-place trials = {trials} must be >= 0")
+    return [({"skill": "PICK-AND-PLACE"}, seed * 100_000 + 90_000 + j) for j in range(trials)]
+
+
+def place_trial(config: dict, seed: int) -> dict:
+    """One seeded PICK-AND-PLACE (Sec. 5.4.3): a uniform cube of the |M| = 30 set 0.95-1.05 m ahead,
+    yaw +-5 deg, carried to a second table 0.6-0.7 m to the left or right (floor friction 0.6-1.2);
+    the placement error and tilt from the poses."""
+    if config.get("skill") != "PICK-AND-PLACE":
+        raise ValueError(f"place_trial: config {config} needs skill PICK-AND-PLACE")
+    rng = np.random.default_rng(seed)
+    cubes = [c for c in named_model_set(30) if c.mass_face is None]
+    cube = cubes[int(rng.integers(len(cubes)))]
+    distance = float(rng.uniform(0.95, 1.05))
+    side = 1.0 if rng.integers(2) else -1.0
+    target = (distance, side * float(rng.uniform(0.6, 0.7)))
+    cfg = SkillSceneConfig(cube, distance=distance, cube_yaw=math.radians(rng.uniform(-5, 5)),
+                           friction=float(rng.uniform(0.6, 1.2)), camera=False, place_table=target)
+    out = run_skill(MakeSkillScene(cfg), "PICK-AND-PLACE", timeout=150.0)
+    return {"skill": "PICK-AND-PLACE", "seed": int(seed), "cube": cube.name, "status": out.status, "ok": out.ok,
+            "target": [round(v, 4) for v in target], "placed": [round(float(v), 4) for v in out.cube_xy],
+            "place_error_m": round(out.place_error, 4), "tilt_deg": round(out.place_tilt_deg, 2),
+            "duration_s": round(out.duration, 4), "wall_s": round(out.wall_time, 3),
+            "max_pitch_error_deg": round(out.max_pitch_error_deg, 3)}

@@ -73,6 +73,7 @@ SQUEEZE = 0.04  # m, the grip presses each hand this far into its side face: the
 #: front face to the top), with a margin for the arms' sag under the load.  LIFT: high enough for
 #: a top-heavy cube's corners (0.90 edge from the grip line) to clear the table as it turns over.
 RAISE = {"FLIP": 0.10, "LIFT": 0.12, "PICK-AND-PLACE": 0.12}
+CLEAR = 0.12  # m backed away with the hands open before they go home
 CARRY_BACK = 0.30  # m backed off with the cube before driving across: the wheels and the held cube clear the table
 CARRY_SPEED = 0.15  # m/s with the cube in the hands
 #: phases in which the wrists carry the cube: the balancer is told its weight (Sec. 3.4)
@@ -204,11 +205,15 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
     released = arm_reach(model, grip, hands(s + rh + OPEN))
     phases += [arms("open", opened), arms("grasp", grip, "grip"), arms("raise", raised, "grip", LIFT_SPEED),
                replace(arms("settle", raised, "settle"), sway=_sway(model, raised))]
-    back_off = 0.0
+    back_off, at_release = 0.0, approach
     if req.skill in CARRY_SKILLS:
         carry, back_off = _carry(req, approach, xc)
+        at_release = back_off + approach
         phases += carry + [replace(arms("steady", raised, "settle"), sway=_sway(model, raised))]
-    phases += [arms("lower", grip, "unload", LIFT_SPEED), arms("release", released), arms("home", home),
+    # the open hands back away from the cube before they swing home: a cube left leaning on a hand
+    # (a grasp that slipped) would otherwise block the arm
+    phases += [arms("lower", grip, "unload", LIFT_SPEED), arms("release", released),
+               Phase("clear", "drive", at_release - CLEAR, PUSH_SPEED), arms("home", home),
                Phase("back off", "drive", back_off)]
     return phases
 

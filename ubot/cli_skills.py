@@ -181,9 +181,19 @@ def cmd_simulate_recognition(args) -> int:
         print(f"  {step.sequence:2d} {step.action:<10} camera {str(step.camera_aspect):<9} truth {step.true_node} "
               f"({step.true_aspect})  t = {step.sim_time:6.1f} s", flush=True)
 
-    print(f"recognition of {args.cube} (|M| = 30, ABP restricted to the skills built in physics):")
+    label = "ABP" if args.method == "abp" else "random action selection"
+    print(f"recognition of {args.cube} (|M| = 30, {label}, the skills built in physics):")
     world_meshcat = meshcat
-    ep = run_physical_recognition(names[args.cube], cubes, lambda m, task: ActiveBeliefPlanner(m, task),
+    if args.method == "random":
+        import numpy as np
+
+        from .belief.sim import RandomPolicy
+
+        rng = np.random.default_rng(args.seed)
+        factory = lambda m, task: RandomPolicy(m, rng)  # noqa: E731
+    else:
+        factory = lambda m, task: ActiveBeliefPlanner(m, task)  # noqa: E731
+    ep = run_physical_recognition(names[args.cube], cubes, factory,
                                   max_actions=args.max_actions, learned=learned, observation=observation,
                                   meshcat=world_meshcat, progress=show)
     print(f"ended: {ep.reason}; {len(ep.steps) - 1} actions, {ep.sim_time:.1f} s simulated, {ep.wall_time:.0f} s wall")
@@ -191,12 +201,12 @@ def cmd_simulate_recognition(args) -> int:
         print(f"  after {s.action:<10} belief in {args.cube}: {s.object_belief:.3f}, entropy {s.entropy:.3f}")
     print("identified" if ep.success else "not identified", "(the true object most probable at the end)")
     if args.plot:
-        png = plot_rollout({"ABP (physics)": [(s.object_belief, s.entropy) for s in ep.steps]},
+        png = plot_rollout({f"{label} (physics)": [(s.object_belief, s.entropy) for s in ep.steps]},
                            f"{args.cube}: recognition in the contact simulation")
         print(f"wrote {atomic_write_bytes(args.plot, png)}")
     if args.html:
         print(f"wrote {write_static_html(meshcat, args.html)}")
-    return 0 if ep.reason not in ("robot fell",) and not ep.reason.startswith("skill") else 1
+    return 1 if ep.failed else 0
 
 
 def add_simulate_recognition_parser(scen) -> None:
@@ -206,6 +216,9 @@ def add_simulate_recognition_parser(scen) -> None:
                                     "if the robot falls or a skill fails.")
     s.add_argument("--cube", default="o_0", help="the true cube, of the |M| = 30 set (default o_0)")
     s.add_argument("--max-actions", type=int, default=6, help="action limit (default 6)")
+    s.add_argument("--method", choices=("abp", "random"), default="abp",
+                   help="the greedy ABP (default) or random action selection (Sec. 5.3.1)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the random policy (default 0)")
     s.add_argument("--learned", metavar="FILE", help="plan with learned transition tables (ubot learn-transitions)")
     s.add_argument("--measured-observations", action="store_true",
                    help="update the belief with the measured confusion matrix instead of eps = 0.01")

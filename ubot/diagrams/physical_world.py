@@ -97,6 +97,11 @@ class PhysicalEpisode:
     wall_time: float = 0.0
     success: bool = False  # the true object most probable at the end (Table 5.3's criterion)
 
+    @property
+    def failed(self) -> bool:
+        """Ended by the world (a fall, a failed skill, a lost cube, a timeout), not by the planner."""
+        return not (self.reason.startswith("task done") or self.reason.startswith("action limit"))
+
 
 def _true_node(world: PhysicalWorld, context) -> int:
     scene = world.scene

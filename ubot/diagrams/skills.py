@@ -45,7 +45,7 @@ from ..perception.system import ArcubePerception
 from ..plant.generate import HEAD_SLIDE_PER_RAD
 from ..plant.postures import apply_posture, posture
 from ..systems.balancer import LqrBalancer
-from ..systems.manipulation import CARRY_SKILLS, MANUAL_SKILLS, SKILLS, ManipulationRequest, ManipulationSkill
+from ..systems.manipulation import CARRY_SKILLS, SKILLS, ManipulationRequest, ManipulationSkill
 from ..systems.orbit import OrbitRequest, OrbitSkill
 from .balancing import FALL_PITCH, AddBalanceSensing, ConnectWheelTorques
 from ..systems.skill_executive import orbit_angle

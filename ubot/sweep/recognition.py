@@ -130,7 +130,6 @@ def trial(config: dict, seed: int) -> dict:
         start_node = node_index(int(r), int(view))
     symbolic = (_symbolic(model, recognition(model), cube.name, start_node, seed, max_actions)
                 if method == "abp" and start_node is not None else None)
-    fell = ep.reason == "robot fell"
     return {"cube": cube.name, "cube_index": pose["cube"], "eccentric": cube.mass_face is not None,
             "rotation": pose["rotation"], "yaw_deg": pose["yaw_deg"], "start_node": steps[0].true_node if steps else None,
             "actions": [s.action for s in steps[1:]], "camera": [s.camera_aspect for s in steps],
@@ -138,8 +137,7 @@ def trial(config: dict, seed: int) -> dict:
             "entropy": [s.entropy for s in steps], "n_actions": max(len(steps) - 1, 0),
             "object_belief": steps[-1].object_belief if steps else 1.0 / SIZE,
             "final_entropy": steps[-1].entropy if steps else math.log(SIZE),
-            "reason": ep.reason, "failed": fell or not (ep.reason.startswith("task done")
-                                                         or ep.reason.startswith("action limit")),
+            "reason": ep.reason, "failed": ep.failed,
             "correct": bool(ep.success), "sim_time_s": float(ep.sim_time), "symbolic": symbolic,
             "volatile": {"wall_s": float(ep.wall_time)}}
 

@@ -9,9 +9,12 @@ the planner code does not change.  Observations come from the camera; the ground
 cube's aspect node from the poses) is logged beside them by :func:`run_physical_recognition`,
 never fed to the planner.
 
-Only ORBIT is built in physics so far: the planner is restricted to it by the ABP's veto
-(Algorithm 2, lines 21-23).  Orbiting reveals views, not dynamics, so eccentric twins of a
-cube stay indistinguishable; the episode reports that plainly rather than hiding it.
+The planner is restricted to the skills the executive has (``BUILT_SKILLS``: ORBIT, PUSH, LIFT,
+FLIP) by the ABP's veto (Algorithm 2, lines 21-23).  An episode ends when the task is done, at the
+action limit, or when the world ends it: the robot fell, a skill failed, or the cube fell off its
+table (both judged from the state, like a fall, and never turned into an observation); the action
+that was under way counts as a step with no observation.  ``ubot.sweep.recognition`` runs
+Table 5.2 from these episodes.
 """
 
 from __future__ import annotations

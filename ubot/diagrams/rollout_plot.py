@@ -6,7 +6,23 @@ import io
 
 import numpy as np
 
-__all__ = ["plot_rollout"]
+__all__ = ["plot_rollout", "label_rollout_axes"]
+
+
+def label_rollout_axes(ax1, ax2, legend_size=None) -> None:
+    """Fig. 5.4's two panels: the true object's belief (left) and the entropy over objects (right) per action."""
+    ax1.set_xlabel("actions")
+    ax1.set_ylabel("belief in the true object")
+    ax1.set_ylim(0, 1.02)
+    ax2.set_xlabel("actions")
+    ax2.set_ylabel("entropy over objects [nats]")
+    ax2.set_ylim(bottom=0)
+    ax1.legend(loc="upper left", fontsize=legend_size)
+    from matplotlib.ticker import MaxNLocator
+
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # actions are counted
 
 
 def plot_rollout(episodes: dict, title: str = "") -> bytes:
@@ -23,15 +39,7 @@ def plot_rollout(episodes: dict, title: str = "") -> bytes:
         x = np.arange(len(steps))
         ax1.plot(x, steps[:, 0], "o-", label=label)
         ax2.plot(x, steps[:, 1], "o-", label=label)
-    ax1.set_xlabel("actions")
-    ax1.set_ylabel("belief in the true object")
-    ax1.set_ylim(0, 1.02)
-    ax2.set_xlabel("actions")
-    ax2.set_ylabel("entropy over objects [nats]")
-    ax2.set_ylim(bottom=0)
-    ax1.legend(loc="upper left")
-    for ax in (ax1, ax2):
-        ax.grid(alpha=0.3)
+    label_rollout_axes(ax1, ax2)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

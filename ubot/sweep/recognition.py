@@ -157,6 +157,7 @@ def plot(rows: list[dict], path) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..diagrams.rollout_plot import label_rollout_axes
     from .figures import save_figure
 
     groups = cells(rows)
@@ -179,15 +180,7 @@ def plot(rows: list[dict], path) -> dict:
             ax2.plot(range(len(h)), h, style, color=colour, alpha=0.25, lw=1)
         ax1.plot(range(n), np.nanmean(pad, axis=0), "o-", color=colour, lw=2.2, label=f"{label}, n = {len(recs)}")
         ax2.plot(range(n), np.nanmean(padh, axis=0), "o-", color=colour, lw=2.2, label=label)
-    ax1.set_xlabel("actions")
-    ax1.set_ylabel("belief in the true object")
-    ax1.set_ylim(0, 1.02)
-    ax2.set_xlabel("actions")
-    ax2.set_ylabel("entropy over objects [nats]")
-    ax2.set_ylim(bottom=0)
-    ax1.legend(fontsize=8, loc="upper left")
-    for ax in (ax1, ax2):
-        ax.grid(alpha=0.3)
+    label_rollout_axes(ax1, ax2, legend_size=8)
     fig.suptitle("Fig. 5.4 in the contact simulation (|M| = 30; thin: episodes, solid eccentric, dotted uniform; "
                  "thick: mean)", fontsize=10)
     fig.tight_layout()

@@ -385,14 +385,9 @@ class ManipulationSkill(LeafSystem):
                     if st.load < DROPPED and req.skill in CARRY_SKILLS:
                         st.failure, st.done, st.t_end = "cube dropped", True, t
                         break
-                    if st.load < DROPPED:  # the cube left the grip (or leans on the table, half held): an
-                        # outcome for the ATG to weigh, not a failure; let go of it where it lies
-                        st.slipped = True
-                        st.phase_times.append((phase.name, t))
-                        st.phase = next(i for i, p in enumerate(phases) if p.name == "release")
-                        st.phase_t0, st.psi0, st.x0, st.q_from = t, float(s[2]), float(s[0]), tuple(q_ref)
-                        st.pitch_from = phase.pitch
-                        continue
+                    # the cube left the grip (or leans on the table, half held): an outcome for the ATG to
+                    # weigh, not a failure; lower the hands all the way (no load to feel leave), let go
+                    st.slipped = st.load < DROPPED
                 if phase.name == "carry in" and float(feel()[0][2]) - st.load0 < DROPPED:
                     st.failure, st.done, st.t_end = "cube dropped while carried", True, t
                     break
@@ -428,7 +423,7 @@ class ManipulationSkill(LeafSystem):
         rate = (goal - q_from) / span if 0 < f < 1.0 else np.zeros(n)
         hold = np.zeros(2)  # stay put while the arms work: the balancer holds its reference (a commanded speed
         # would loosen its position band, :class:`~ubot.systems.balancer.BalanceController`)
-        if phase.guard == "unload" and feel()[0][2] - st.load0 < UNLOAD * st.load:
+        if phase.guard == "unload" and not st.slipped and feel()[0][2] - st.load0 < UNLOAD * st.load:
             return hold, q_ref, np.zeros(n), True  # the table carries the cube again
         if phase.guard == "settle":  # hold until the cube in the hands has stopped swinging (damping it)
             force = feel()[0]

@@ -13,23 +13,70 @@ Both grow in place (capacity doubling) since a solver adds one point or vector p
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from numba import njit
 
 from .pbvi import AlphaVectors, _undominated
-from .pomdp import POMDP
+from .pomdp import POMDP, back, clock_named
 
-__all__ = ["UpperBound", "LowerBound", "fast_informed_bound", "blind_policy_vectors"]
+__all__ = ["UpperBound", "LowerBound", "fast_informed_bound", "blind_policy_vectors", "qmdp_bound"]
 
 
-def fast_informed_bound(p: POMDP, tol: float = 1e-6, max_iter: int = 10_000) -> np.ndarray:
-    """``Q(a, s)`` of the FIB: ``R + gamma sum_z max_a' sum_s' T O Q(a', s')``, iterated from
-    ``max R / (1 - gamma)``; ``max_a Q[a] . b`` bounds ``V(b)`` from above."""
-    TO = p.T[:, :, :, None] * p.O[:, None, :, :]  # (A, S, S', Z)
-    Q = np.tile((p.R.max() / (1 - p.discount)), (p.n_actions, p.n_states))
+def qmdp_bound(p: POMDP, tol: float = 1e-6, max_iter: int = 100_000, deadline: float | None = None,
+               now=time.perf_counter) -> np.ndarray:
+    """``Q(a, s)`` of the underlying MDP (QMDP): ``R + gamma T_a max_a' Q(a', .)``, iterated
+    from ``max R / (1 - gamma)`` with sparse products on a sparse problem.  Every iterate
+    bounds the optimum from above (the iteration decreases from an upper bound), so it may
+    stop at ``deadline`` (on the clock ``now``) before ``tol``."""
+    Q = np.full((p.n_actions, p.n_states), p.R.max() / (1 - p.discount))
     for _ in range(max_iter):
-        inner = np.einsum("astz,bt->aszb", TO, Q, optimize=True).max(axis=3).sum(axis=2)
-        new = p.R + p.discount * inner
+        v = Q.max(axis=0)
+        new = p.R + p.discount * back(p, np.broadcast_to(v, Q.shape)[None])[0]
+        done = np.max(np.abs(new - Q)) < tol
+        Q = new
+        if done or (deadline is not None and now() > deadline):
+            break
+    return Q
+
+
+def _fib_operator(p: POMDP):
+    """``M`` with ``(M Q^T)[(a, z, s), a'] = sum_s' T(s, a, s') O(a, s', z) Q(a', s')``: an
+    (A Z S) x S matrix, sparse unless mostly nonzero; on a sparse problem it is built from
+    the nonzeros, so no dense A x S x S x Z array is ever formed there."""
+    from scipy import sparse
+
+    A, S, Z = p.n_actions, p.n_states, p.n_observations
+    if not p.sparse and A * Z * S * S <= 4_000_000:
+        M = np.einsum("ast,atz->azst", p.T, p.O).reshape(A * Z * S, S)
+        # even Hallway's is 92% zeros: a sparse product is then ~60x faster
+        return sparse.csr_matrix(M) if M.size > 10_000 and np.count_nonzero(M) < 0.25 * M.size else M
+
+    blocks = [p.T_csr[a].multiply(p.O[a, :, z][None, :]).tocsr() for a in range(A) for z in range(Z)]
+    return sparse.vstack(blocks, format="csr")
+
+
+def fast_informed_bound(p: POMDP, tol: float = 1e-6, max_iter: int = 10_000, time_budget: float | None = None,
+                        clock: str = "wall") -> np.ndarray:
+    """``Q(a, s)`` of the FIB (Hauskrecht 2000): ``R + gamma sum_z max_a' sum_s' T O Q(a', s')``;
+    ``max_a Q[a] . b`` bounds ``V(b)`` from above.
+
+    Iterated from the QMDP bound, which the FIB operator only lowers (it takes the max over
+    a' per observation, QMDP per state), so every iterate is an upper bound at least as
+    tight as QMDP: with ``time_budget`` [s] on ``clock`` ("wall" or "process") the
+    iteration (QMDP's included) stops when it is spent, before ``tol`` if need be.  The
+    products are sparse on a sparse problem (:func:`_fib_operator`)."""
+    now = clock_named(clock, "fast_informed_bound")
+    deadline = None if time_budget is None else now() + time_budget
+    A, S, Z = p.n_actions, p.n_states, p.n_observations
+    Q = qmdp_bound(p, tol, deadline=deadline, now=now)
+    M = _fib_operator(p)
+    for _ in range(max_iter):
+        if deadline is not None and now() > deadline:
+            break
+        inner = np.asarray(M @ Q.T).reshape(A, Z, S, A).max(axis=3).sum(axis=1)
+        new = np.minimum(p.R + p.discount * inner, Q)  # the min: round-off never loosens it
         if np.max(np.abs(new - Q)) < tol:
             return new
         Q = new
@@ -37,9 +84,17 @@ def fast_informed_bound(p: POMDP, tol: float = 1e-6, max_iter: int = 10_000) -> 
 
 
 def blind_policy_vectors(p: POMDP) -> AlphaVectors:
-    """``alpha_a = (I - gamma T_a)^-1 R_a``: the value of always doing a (a lower bound)."""
+    """``alpha_a = (I - gamma T_a)^-1 R_a``: the value of always doing a (a lower bound);
+    sparse LU solves on a sparse problem."""
     S = p.n_states
-    V = np.array([np.linalg.solve(np.eye(S) - p.discount * p.T[a], p.R[a]) for a in range(p.n_actions)])
+    if p.sparse:
+        from scipy import sparse
+        from scipy.sparse.linalg import spsolve
+
+        eye = sparse.identity(S, format="csc")
+        V = np.array([spsolve((eye - p.discount * p.T_csr[a]).tocsc(), p.R[a]) for a in range(p.n_actions)])
+    else:
+        V = np.array([np.linalg.solve(np.eye(S) - p.discount * p.T[a], p.R[a]) for a in range(p.n_actions)])
     return AlphaVectors(V, np.arange(p.n_actions))
 
 

@@ -43,6 +43,13 @@ budgets, either or both:
   reproducible runs: the search has no randomness, so the same trials give the same bounds
   on any machine.  ``time_budget=None, max_trials=n`` is a pure trial budget.
 
+Initialisation scales to large problems: on a sparse problem (``POMDP.sparse``: >= 200
+states, T at most 5% nonzeros) every transition product is sparse, the blind policies are
+sparse LU solves and the FIB is iterated with a sparse (A Z S) x S operator (no dense
+A x S x S x Z array), from the QMDP bound (tighter than the flat ``max R / (1 - gamma)``),
+for at most ``fib_budget`` seconds on ``clock`` (every iterate is an upper bound, so a cut
+iteration is still sound).  ``init_time`` reports what it took.
+
 ``pbvi_seed=(points, horizon)`` starts the lower bound from a short PBVI run at the first
 ``b0`` (its alpha-vectors are values of conditional plans, so they are valid lower
 bounds), inside half the time budget if there is one (else PBVI's own point budget).
@@ -58,7 +65,7 @@ import numpy as np
 from .abp import Decision
 from .bounds import LowerBound, UpperBound, blind_policy_vectors, fast_informed_bound
 from .pbvi import AlphaVectors
-from .pomdp import POMDP, PomdpPlanner, as_belief, clock_named
+from .pomdp import POMDP, PomdpPlanner, as_belief, back, clock_named, predict
 
 __all__ = ["HSVI", "HsviResult", "HsviPlanner", "fast_informed_bound", "blind_policy_vectors"]
 
@@ -87,7 +94,10 @@ class HsviResult:
 class HSVI:
     def __init__(self, p: POMDP, initial: AlphaVectors | None = None, max_depth: int = 200,
                  sawtooth_min_prob: float = 1e-3, pbvi_seed: tuple[int, int] | None = None,
-                 propagate_targets: bool = True, witness_pruning: bool = True, fib_vectors: bool = True):
+                 propagate_targets: bool = True, witness_pruning: bool = True, fib_vectors: bool = True,
+                 fib_budget: float | None = 5.0, clock: str = "wall"):
+        now = clock_named(clock, "HSVI")
+        start = now()
         self.p = p
         self.pbvi_seed, self._seeded = pbvi_seed, pbvi_seed is None
         self._initial = initial
@@ -99,10 +109,11 @@ class HSVI:
         if initial is not None:
             lb = AlphaVectors(np.vstack([lb.vectors, initial.vectors]), np.concatenate([lb.actions, initial.actions]))
         self._lower = LowerBound(lb)
-        self.upper = UpperBound(fast_informed_bound(p), fib_vectors)
+        self.upper = UpperBound(fast_informed_bound(p, time_budget=fib_budget, clock=clock), fib_vectors)
         self._roots: list[np.ndarray] = []
         self.trials = 0
         self._updates = 0
+        self.init_time = now() - start  # [s] on ``clock``: the bounds' initialisation
 
     # ------------------------------------------------------------ bounds
     @property
@@ -123,7 +134,7 @@ class HSVI:
         """p(z | b, a) (A, Z), the posteriors (A, Z, S) (zero rows for impossible z) and the
         unnormalised ``b T_a (.) O_a,z`` they come from."""
         p = self.p
-        joint = (b @ p.T)[:, None, :] * self._O_azt  # (A, Z, S')
+        joint = predict(p, b)[0][:, None, :] * self._O_azt  # (A, Z, S')
         pz = joint.sum(axis=2)
         with np.errstate(invalid="ignore", divide="ignore"):
             post = np.where(pz[..., None] > 0, joint / pz[..., None], 0.0)
@@ -137,7 +148,7 @@ class HSVI:
         A, Z, S = joint.shape
         best = np.argmax(joint.reshape(A * Z, S) @ V.T, axis=1).reshape(A, Z)
         W = np.einsum("azs,azs->as", self._O_azt, V[best])
-        alphas = p.R + p.discount * np.einsum("ast,at->as", p.T, W)
+        alphas = p.R + p.discount * back(p, W[None])[0]
         a = int(np.argmax(alphas @ b))
         return alphas[a], a
 

@@ -9,11 +9,16 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 __all__ = ["POMDP", "as_belief", "belief_update", "evaluate_policy", "PolicyEvaluation", "PomdpPlanner", "CLOCKS",
-           "clock_named"]
+           "clock_named", "predict", "back"]
+
+#: a problem is solved with sparse transition products from this many states, if T's
+#: density (nonzeros / (A S^2)) is at most SPARSE_DENSITY; below it dense numpy is faster
+SPARSE_STATES, SPARSE_DENSITY = 200, 0.05
 
 # The solvers' time budgets: "wall" time is what a caller waiting on a decision sees, but a
 # loaded machine stretches it; "process" is this process's CPU time, which a neighbour does
@@ -74,6 +79,43 @@ class POMDP:
                 setattr(self, name, M / sums)
         self.b0 = self.b0 / self.b0.sum()
 
+    @cached_property
+    def sparse(self) -> bool:
+        """Whether the solvers use sparse transition products (:data:`SPARSE_STATES`)."""
+        S = self.n_states
+        return S >= SPARSE_STATES and np.count_nonzero(self.T) <= SPARSE_DENSITY * self.n_actions * S * S
+
+    @cached_property
+    def T_csr(self) -> list:
+        """T_a as scipy CSR matrices (S x S), one per action."""
+        from scipy import sparse
+
+        return [sparse.csr_matrix(Ta) for Ta in self.T]
+
+    @cached_property
+    def _T_pred(self):
+        """``[T_0^T; T_1^T; ...]`` (A S x S), so ``pred @ B^T`` is every ``B T_a`` at once."""
+        from scipy import sparse
+
+        return sparse.vstack([Ta.T for Ta in self.T_csr], format="csr")
+
+    @cached_property
+    def _T_block(self):
+        """``diag(T_0, T_1, ...)`` (A S x A S), so one product gives every ``T_a w_a``."""
+        from scipy import sparse
+
+        return sparse.block_diag(self.T_csr, format="csr")
+
+    @cached_property
+    def cum_T(self) -> np.ndarray:
+        """``cumsum(T, axis=2)``, for sampling successors."""
+        return np.cumsum(self.T, axis=2)
+
+    @cached_property
+    def cum_O(self) -> np.ndarray:
+        """``cumsum(O, axis=2)``, for sampling observations."""
+        return np.cumsum(self.O, axis=2)
+
     @property
     def n_states(self) -> int:
         return len(self.states)
@@ -96,9 +138,26 @@ def as_belief(p: POMDP, b, who: str) -> np.ndarray:
     return b
 
 
+def predict(p: POMDP, B: np.ndarray) -> np.ndarray:
+    """``B T_a`` for every action: (n, S) -> (n, A, S) (sparse products on a sparse problem)."""
+    B = np.atleast_2d(B)
+    if p.sparse:
+        return np.asarray(p._T_pred.dot(B.T)).T.reshape(len(B), p.n_actions, p.n_states)
+    return np.transpose(B @ p.T, (1, 0, 2))
+
+
+def back(p: POMDP, W: np.ndarray) -> np.ndarray:
+    """``T_a w_a`` for every action and row: (n, A, S) -> (n, A, S), i.e. ``sum_s' T(s, a, s') w(a, s')``."""
+    n, A, S = W.shape
+    if p.sparse:
+        flat = np.transpose(W, (1, 2, 0)).reshape(A * S, n)
+        return np.transpose(np.asarray(p._T_block.dot(flat)).reshape(A, S, n), (2, 0, 1))
+    return (p.T[None] @ W[..., None])[..., 0]
+
+
 def belief_update(p: POMDP, b: np.ndarray, a: int, z: int) -> tuple[np.ndarray, float]:
     """tau(b, a, z) and p(z | b, a)."""
-    b_bar = b @ p.T[a]
+    b_bar = p.T_csr[a].T.dot(b) if p.sparse else b @ p.T[a]
     post = b_bar * p.O[a][:, z]
     pz = post.sum()
     if pz <= 0:
@@ -116,16 +175,20 @@ class PolicyEvaluation:
 
 def evaluate_policy(p: POMDP, act, runs: int = 1000, steps: int = 251, seed: int = 0) -> PolicyEvaluation:
     """Mean discounted reward (and its standard error) of ``act(belief) -> action index``,
-    simulated from the start distribution for ``steps`` steps per run."""
+    simulated from the start distribution for ``steps`` steps per run.  A run ends early in a
+    state that every action keeps with reward 0 (a terminal state): the rest is exactly 0."""
     rng = np.random.default_rng(seed)
     totals = np.empty(runs)
-    cumT = np.cumsum(p.T, axis=2)
-    cumO = np.cumsum(p.O, axis=2)
+    cumT, cumO = p.cum_T, p.cum_O
+    diag = p.T[:, np.arange(p.n_states), np.arange(p.n_states)]
+    terminal = np.all(diag == 1.0, axis=0) & np.all(p.R == 0.0, axis=0)
     for r in range(runs):
         s = int(rng.choice(p.n_states, p=p.b0))
         b = p.b0.copy()
         total, disc = 0.0, 1.0
         for _ in range(steps):
+            if terminal[s]:
+                break
             a = int(act(b))
             total += disc * p.R[a, s]
             s2 = min(int(np.searchsorted(cumT[a, s], rng.random())), p.n_states - 1)

@@ -82,6 +82,7 @@ def test_bench_pomdp_json_has_documented_keys(tmp_path, capsys):
 
     out = tmp_path / "pomdp.json"
     assert main(["bench", "pomdp", "--runs", "2", "--steps", "20", "--episodes", "1", "--hallway-budget", "0.5",
+                 "--large-budget", "0.6",
                  "--first-beliefs", "1", "--json", str(out)]) == 0
     figures = json.loads(out.read_text())
     assert set(figures) == set(bench_pomdp.KEYS)

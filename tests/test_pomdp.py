@@ -438,3 +438,118 @@ def test_hsvi_refuses_a_start_that_is_no_distribution(tiger):
     assert h.trials == 0 and len(h.upper) == 0, "a refused call changes nothing"
     with pytest.raises(ValueError, match="PBVI.solve: the belief must be a probability vector"):
         PBVI(tiger, 5, 5).solve(np.array([0.2, 0.2]))
+
+
+# ------------------------------------------------------------------ RockSample, budgets, returns
+def test_rocksample_is_the_problem_its_paper_describes():
+    """RockSample(5, 5) (Smith & Simmons 2004): 5 x 5 x 2^5 + 1 states; moves, sampling and the
+    exit as documented; a check is right with probability (1 + 2^(-d / 20)) / 2."""
+    from ubot.belief.rocksample import check_accuracy, rocksample
+
+    p = rocksample(5, 5)
+    assert (p.n_states, p.n_actions, p.n_observations) == (801, 10, 3) and p.sparse
+    assert np.allclose(p.T.sum(axis=2), 1) and np.allclose(p.O.sum(axis=2), 1)
+    assert len(set(p.rocks)) == 5 and (0, 2) not in p.rocks
+
+    def s(x, y, m):
+        return p.states.index(f"x{x}y{y}r{m:05b}")
+
+    start = [s(0, 2, m) for m in range(32)]
+    assert np.allclose(p.b0[start], 1 / 32) and p.b0.sum() == pytest.approx(1)
+    north, south, east, west, sample = range(5)
+    term = p.states.index("terminal")
+    m = 0b10110
+    assert p.T[north, s(2, 1, m), s(2, 2, m)] == 1 and p.T[west, s(0, 3, m), s(0, 3, m)] == 1  # a wall: stay
+    assert p.T[south, s(3, 0, m), s(3, 0, m)] == 1 and p.R[west, s(0, 3, m)] == 0
+    assert p.T[east, s(4, 1, m), term] == 1 and p.R[east, s(4, 1, m)] == 10  # the exit
+    assert np.all(p.T[:, term, term] == 1) and np.all(p.R[:, term] == 0)
+    for i, (rx, ry) in enumerate(p.rocks):
+        good, bad = m | (1 << i), m & ~(1 << i)
+        assert p.R[sample, s(rx, ry, good)] == 10 and p.T[sample, s(rx, ry, good), s(rx, ry, bad)] == 1
+        assert p.R[sample, s(rx, ry, bad)] == -10 and p.T[sample, s(rx, ry, bad), s(rx, ry, bad)] == 1
+        for x, y in ((0, 0), (4, 4), (rx, ry)):
+            acc = check_accuracy(np.hypot(x - rx, y - ry))
+            assert acc == pytest.approx(0.5 * (1 + 2 ** (-np.hypot(x - rx, y - ry) / 20)))
+            assert p.O[5 + i, s(x, y, good), 1] == pytest.approx(acc)  # "good" for a good rock
+            assert p.O[5 + i, s(x, y, bad), 2] == pytest.approx(acc)  # "bad" for a bad one
+            assert p.T[5 + i, s(x, y, good), s(x, y, good)] == 1 and p.R[5 + i, s(x, y, good)] == 0
+    assert check_accuracy(0.0) == 1.0 and check_accuracy(20.0) == 0.75
+    no_rock = next((x, y) for x in range(5) for y in range(5) if (x, y) not in p.rocks)
+    assert p.R[sample, s(*no_rock, m)] == -100
+    assert np.all(p.O[:5, :, 0] == 1), "moves and sampling observe 'none'"
+
+
+def test_pbvi_honours_its_budget_inside_a_round(monkeypatch):
+    """A budget on a clock that counts work (one unit per belief point backed up): PBVI stops
+    within one backup of it, not at the end of a round of ``horizon`` backups (the old check
+    overran by up to horizon x |B| units)."""
+    from ubot.belief import pbvi as pbvi_module
+    from ubot.belief import pomdp as pomdp_module
+
+    work = [0.0]
+    inner = pbvi_module._backup_points
+
+    def counted(p, B, V, O_azt):
+        work[0] += len(B)
+        return inner(p, B, V, O_azt)
+
+    monkeypatch.setattr(pbvi_module, "_backup_points", counted)
+    monkeypatch.setitem(pomdp_module.CLOCKS, "work", lambda: work[0])
+    p = read_pomdp(HALLWAY)
+    for budget in (50.0, 700.0, 1500.0):
+        solver = PBVI(p, n_points=64, horizon=60, time_budget=budget, clock="work")
+        work[0] = 0.0
+        solver.solve()
+        assert budget < solver.elapsed <= budget + len(solver.points), "stopped within one backup"
+        assert solver.elapsed <= 1.1 * budget or budget < 64
+    assert len(solver.points) > 8 and solver.backups < 60 * 7, "the budget, not the points, ended the solve"
+    with pytest.raises(ValueError, match="time_budget must be > 0"):
+        PBVI(p, 5, 5, time_budget=0.0)
+    with pytest.raises(ValueError, match="clock must be one of"):
+        PBVI(p, 5, 5, clock="cpu")
+
+
+def test_pbvi_backup_memory_is_bounded_by_chunks(monkeypatch, tiger):
+    """Chunked backups give the same vectors as one pass over all points."""
+    from ubot.belief import pbvi as pbvi_module
+
+    B = np.random.default_rng(0).dirichlet(np.ones(2), size=40)
+    V = PBVI(tiger, 10, 10).solve()
+    whole = point_backup(tiger, B, V)
+    monkeypatch.setattr(pbvi_module, "CHUNK_ENTRIES", 1)  # one point per chunk
+    chunked = point_backup(tiger, B, V)
+    assert np.allclose(whole.vectors, chunked.vectors) and np.array_equal(whole.actions, chunked.actions)
+
+
+def _tail(p, steps):
+    """What a run truncated at ``steps`` can leave out, at most (rewards from then on)."""
+    return max(float(p.R.max()), 0.0) * p.discount ** steps / (1 - p.discount)
+
+
+@pytest.fixture(scope="module")
+def rocksample55():
+    from ubot.belief.rocksample import rocksample
+
+    return rocksample(5, 5)
+
+
+@pytest.mark.parametrize("problem, points, horizon, trials, runs, steps", [
+    ("tiger", 20, 60, 30, 600, 100), ("hallway", 32, 30, 20, 300, 150), ("rocksample", 48, 25, 40, 300, 120)])
+def test_greedy_policies_earn_their_lower_bounds(problem, points, horizon, trials, runs, steps, tiger, rocksample55):
+    """The simulated return of the policy PBVI's vectors define (greedy in them) is at least
+    their value at b0 minus 3 standard errors (and what truncating the runs leaves out); the
+    same for HSVI's lower bound.  Point and trial budgets, so the same on any machine.
+
+    On RockSample(5, 5) plain PBVI's result (``solver.generation``, the last backup's 48
+    vectors) fails this: it claims 13.3 and its greedy policy earns 8.5 +- 0.4 (measured);
+    the union PBVI returns claims 17.6 and earns 21.2 +- 0.4."""
+    p = {"tiger": tiger, "hallway": read_pomdp(HALLWAY), "rocksample": rocksample55}[problem]
+    V = PBVI(p, points, horizon, seed=0).solve()
+    ev = evaluate_policy(p, V.action, runs=runs, steps=steps, seed=11)
+    assert ev.mean >= V.value(p.b0) - 3 * ev.stderr - _tail(p, steps), (ev, V.value(p.b0))
+    h = HSVI(p)
+    r = h.solve(time_budget=None, max_trials=trials, target_gap=1e-3)
+    assert r.lower == pytest.approx(h.lower.value(p.b0)) and r.lower > V.value(p.b0) - 0.2 * abs(V.value(p.b0))
+    ev = evaluate_policy(p, h.lower.action, runs=runs, steps=steps, seed=12)
+    assert ev.mean >= r.lower - 3 * ev.stderr - _tail(p, steps), (ev, r.lower)
+    assert ev.mean <= r.upper + 3 * ev.stderr

@@ -234,15 +234,19 @@ class UpperBound:
 
 
 class LowerBound:
-    """Alpha-vectors with their actions, grown in place."""
+    """Alpha-vectors with their actions, grown in place; kept both as rows and as columns
+    (``_VT``, S x capacity), so a product with a belief of small support reads only the
+    support's rows of ``_VT``."""
 
     def __init__(self, V: AlphaVectors):
         V = V.pruned()
         self._n = len(V.vectors)
         cap = max(16, 2 * self._n)
         self._V = np.zeros((cap, V.vectors.shape[1]))
+        self._VT = np.zeros((V.vectors.shape[1], cap))
         self._a = np.zeros(cap, dtype=np.int64)
         self._V[:self._n], self._a[:self._n] = V.vectors, V.actions
+        self._VT[:, :self._n] = V.vectors.T
 
     def __len__(self) -> int:
         return self._n
@@ -256,18 +260,29 @@ class LowerBound:
         """The vectors as rows (a view)."""
         return self._V[:self._n]
 
+    def columns(self, cols: np.ndarray) -> np.ndarray:
+        """The vectors' entries at the states ``cols``, as a len(cols) x k array."""
+        return self._VT[cols, :self._n]
+
     def values(self, B: np.ndarray) -> np.ndarray:
-        return np.max(np.atleast_2d(B) @ self._V[:self._n].T, axis=1)
+        """``max_k alpha_k . b`` per row b of B, over B's support only when it is small."""
+        B = np.atleast_2d(B)
+        if B.shape[1] >= 200:
+            cols = np.flatnonzero(B.any(axis=0))
+            if 2 * len(cols) < B.shape[1]:
+                return np.max(B[:, cols] @ self._VT[cols, :self._n], axis=1)
+        return np.max(B @ self._V[:self._n].T, axis=1)
 
     def value(self, b: np.ndarray) -> float:
-        return float(np.max(self._V[:self._n] @ b))
+        return float(self.values(b[None, :])[0])
 
     def add(self, alpha: np.ndarray, action: int) -> None:
         if self._n == len(self._V):
-            V, a = np.zeros((2 * self._n, self._V.shape[1])), np.zeros(2 * self._n, dtype=np.int64)
-            V[:self._n], a[:self._n] = self._V, self._a
-            self._V, self._a = V, a
-        self._V[self._n], self._a[self._n] = alpha, action
+            cap, S = 2 * self._n, self._V.shape[1]
+            V, VT, a = np.zeros((cap, S)), np.zeros((S, cap)), np.zeros(cap, dtype=np.int64)
+            V[:self._n], VT[:, :self._n], a[:self._n] = self._V, self._VT, self._a
+            self._V, self._VT, self._a = V, VT, a
+        self._V[self._n], self._VT[:, self._n], self._a[self._n] = alpha, alpha, action
         self._n += 1
 
     def prune(self, witnesses: np.ndarray | None = None) -> int:
@@ -283,5 +298,6 @@ class LowerBound:
         k = np.nonzero(keep)[0]
         dropped = self._n - len(k)
         self._V[:len(k)], self._a[:len(k)] = V[k], self._a[k]
+        self._VT[:, :len(k)] = self._V[:len(k)].T
         self._n = len(k)
         return dropped

@@ -51,8 +51,9 @@ for at most ``fib_budget`` seconds on ``clock`` (every iterate is an upper bound
 iteration is still sound).  ``init_time`` reports what it took.
 
 ``pbvi_seed=(points, horizon)`` starts the lower bound from a short PBVI run at the first
-``b0`` (its alpha-vectors are values of conditional plans, so they are valid lower
-bounds), inside half the time budget if there is one (else PBVI's own point budget).
+``b0`` (its last generation of alpha-vectors, one per point: values of conditional plans,
+so valid lower bounds), inside half the time budget if there is one (else PBVI's own
+point budget).
 """
 
 from __future__ import annotations
@@ -146,7 +147,12 @@ class HSVI:
         ``alpha_a = R_a + gamma T_a sum_z O_a,z (.) alpha_{a,z}`` and the best a at b."""
         p, V = self.p, self._lower.matrix
         A, Z, S = joint.shape
-        best = np.argmax(joint.reshape(A * Z, S) @ V.T, axis=1).reshape(A, Z)
+        flat = joint.reshape(A * Z, S)
+        cols = np.flatnonzero(flat.any(axis=0))  # the successors' support: small on a large problem
+        if 2 * len(cols) < S:
+            best = np.argmax(flat[:, cols] @ self._lower.columns(cols), axis=1).reshape(A, Z)
+        else:
+            best = np.argmax(flat @ V.T, axis=1).reshape(A, Z)
         W = np.einsum("azs,azs->as", self._O_azt, V[best])
         alphas = p.R + p.discount * back(p, W[None])[0]
         a = int(np.argmax(alphas @ b))
@@ -262,7 +268,9 @@ class HSVI:
 
             n, horizon = self.pbvi_seed
             seed_budget = None if time_budget is None else 0.5 * time_budget
-            V = PBVI(self.p, n, horizon, initial=self._initial, time_budget=seed_budget, clock=clock).solve(b0)
+            seeder = PBVI(self.p, n, horizon, initial=self._initial, time_budget=seed_budget, clock=clock)
+            seeder.solve(b0)
+            V = seeder.generation  # its last backup's vectors: the union of all would slow every backup here
             for alpha, a in zip(V.vectors, V.actions):
                 self._lower.add(alpha, int(a))
             self._lower.prune()

@@ -43,11 +43,19 @@ class AlphaVectors:
     def values(self, B: np.ndarray) -> np.ndarray:
         return np.max(np.atleast_2d(B) @ self.vectors.T, axis=1)
 
+    def _scores(self, b: np.ndarray) -> np.ndarray:
+        """``alpha_i . b`` for every vector, over b's support when it is small (a large problem)."""
+        if len(b) >= 200:
+            supp = np.flatnonzero(b)
+            if 2 * len(supp) < len(b):
+                return self.vectors[:, supp] @ b[supp]
+        return self.vectors @ b
+
     def value(self, b: np.ndarray) -> float:
-        return float(np.max(self.vectors @ b))
+        return float(np.max(self._scores(b)))
 
     def action(self, b: np.ndarray) -> int:
-        return int(self.actions[int(np.argmax(self.vectors @ b))])
+        return int(self.actions[int(np.argmax(self._scores(b)))])
 
     def pruned(self) -> "AlphaVectors":
         """Drop duplicates and vectors pointwise dominated by another (compiled)."""

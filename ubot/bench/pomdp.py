@@ -9,6 +9,14 @@ rate, actions to goal and planning time per action (PBVI at 10 belief points and
 7, against the thesis's ~55 s); and, for ``--first-beliefs`` episodes, the time a fresh HSVI
 takes to bring the relative bound gap at the episode's first belief (after the robot's
 first look) under 1% within a 2 s budget, plus the gap from the uniform prior after 2 s.
+A large generated problem, RockSample(5, 5) (``ubot.belief.rocksample``: 801 states, 10
+actions, 3 observations): HSVI's initialisation time (goal <= 10 s), its bounds after
+``--large-budget`` seconds, and PBVI on a time budget it must honour within 10%.
+
+Per problem: HSVI's time to a 5% and a 1% relative gap (from its trace; 1e6 = not reached
+within the run) and its relative gap at the end; PBVI's peak traced memory (tracemalloc, in
+a second, untimed run of the same solve).  Times are on ``--clock`` (wall by default;
+``process`` = this process's CPU time, fairer on a loaded machine).
 Goals: Tiger within 0.1% of 19.37; Hallway within 5% of ~1.0; ARcube PBVI under 0.5 s per
 action, HSVI gap under 1% in 2 s.
 """
@@ -74,6 +82,34 @@ KEYS = {
     "door_hsvi_s": "Sec. 6.5 door map: HSVI decision time at the start [s]",
     "door_hsvi_right": "1 if HSVI's first action is that optimal one",
     "door_hsvi_gap": "Sec. 6.5 door map: HSVI bound gap at the start after its decision",
+    "tiger_pbvi_peak_mib": "Tiger: PBVI's peak traced memory (tracemalloc, a second run of the same solve) [MiB]",
+    "tiger_hsvi_time_to_5pct_s": "Tiger: HSVI's time to a 5% relative gap [s] (1e6 = not within the run)",
+    "tiger_hsvi_time_to_1pct_s": "Tiger: HSVI's time to a 1% relative gap [s] (1e6 = not within the run)",
+    "tiger_hsvi_gap": "Tiger: HSVI's relative gap (upper - lower) / max(|lower|, |upper|) at the end of its run",
+    "hallway_pbvi_peak_mib": "Hallway: PBVI's peak traced memory (tracemalloc, a second run of the same solve) [MiB]",
+    "hallway_hsvi_time_to_5pct_s": "Hallway: HSVI's time to a 5% relative gap [s] (1e6 = not within the run)",
+    "hallway_hsvi_time_to_1pct_s": "Hallway: HSVI's time to a 1% relative gap [s] (1e6 = not within the run)",
+    "hallway_hsvi_gap": "Hallway: HSVI's relative gap (upper - lower) / max(|lower|, |upper|) at the end of its run",
+    "large_pbvi_peak_mib": "RockSample(5,5): PBVI's peak traced memory (tracemalloc, a second run of the same solve) [MiB]",
+    "large_hsvi_time_to_5pct_s": "RockSample(5,5): HSVI's time to a 5% relative gap [s] (1e6 = not within the run)",
+    "large_hsvi_time_to_1pct_s": "RockSample(5,5): HSVI's time to a 1% relative gap [s] (1e6 = not within the run)",
+    "large_hsvi_gap": "RockSample(5,5): HSVI's relative gap (upper - lower) / max(|lower|, |upper|) at the end of its run",
+    "large_states": "RockSample(5,5): states (5 x 5 cells x 2^5 rock qualities + the exit)",
+    "large_hsvi_init_s": "RockSample(5,5): HSVI's initialisation (blind policies, QMDP, FIB) [s] (goal <= 10 s)",
+    "large_hsvi_time_s": "RockSample(5,5): HSVI's solve time (--large-budget, or a 0.1% gap) [s]",
+    "large_hsvi_lower": "RockSample(5,5): HSVI lower bound at the start belief",
+    "large_hsvi_upper": "RockSample(5,5): HSVI upper bound at the start belief",
+    "large_hsvi_reward_mean": "RockSample(5,5): HSVI lower-bound policy's mean discounted reward",
+    "large_hsvi_reward_se": "RockSample(5,5): ... its standard error",
+    "large_pbvi_budget_s": "RockSample(5,5): PBVI's time budget (256 points, horizon 30: more than the budget allows) [s]",
+    "large_pbvi_time_s": "RockSample(5,5): PBVI's solve time [s]",
+    "large_pbvi_overrun": "RockSample(5,5): PBVI's solve time / its budget (goal <= 1.1)",
+    "large_pbvi_points": "RockSample(5,5): PBVI belief points when the budget ran out",
+    "large_pbvi_vectors": "RockSample(5,5): PBVI alpha-vectors (the pruned union)",
+    "large_pbvi_value": "RockSample(5,5): PBVI value (lower bound) at the start belief",
+    "large_pbvi_reward_mean": "RockSample(5,5): PBVI's greedy policy's mean discounted reward",
+    "large_pbvi_reward_se": "RockSample(5,5): ... its standard error",
+    "hallway_pbvi_vectors": "Hallway: PBVI alpha-vectors (the pruned union of its generations)",
     "runs": "simulated runs per evaluation",
 }
 
@@ -87,6 +123,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--steps", type=positive_int, default=251, help="steps per run (default 251)")
     parser.add_argument("--hallway-budget", type=finite_float(0.0, lo_open=True, what="--hallway-budget"), default=30.0,
                         help="HSVI time on Hallway [s] (default 30)")
+    parser.add_argument("--large-budget", type=finite_float(0.0, lo_open=True, what="--large-budget"), default=15.0,
+                        help="HSVI time on RockSample(5,5) [s] (default 15); PBVI gets a third of it")
+    parser.add_argument("--clock", choices=("wall", "process"), default="wall",
+                        help="the solvers' budget clock: wall time (default) or this process's CPU time")
     parser.add_argument("--episodes", type=positive_int, default=20,
                         help="ARcube ORIENT episodes per solver (default 20)")
     parser.add_argument("--first-beliefs", type=positive_int, default=24,
@@ -109,10 +149,11 @@ def run(args) -> BenchResult:
     folder = _shared(args)
     figures = {"runs": float(args.runs)}
     rows: list = []
-    bar = tqdm(total=8, desc="bench pomdp", leave=False)
+    bar = tqdm(total=10, desc="bench pomdp", leave=False)
+    _warm_up()
     # one problem at a time: each one's solvers are released (and collected) before the
     # next is timed; a 30 s Hallway solver left alive slowed the ARcube figures by ~15%
-    for section in (_tiger, _hallway, _arcube, _door):
+    for section in (_tiger, _hallway, _large, _arcube, _door):
         rows += section(args, folder, figures, bar)
         gc.collect()
     bar.close()
@@ -126,7 +167,12 @@ def run(args) -> BenchResult:
              f"at {100 * figures['arcube_hsvi_reached_1pct']:.0f}% of {args.first_beliefs} first beliefs within 2 s "
              f"(median {figures['arcube_hsvi_time_to_1pct_median']:.2f} s, slowest "
              f"{figures['arcube_hsvi_time_to_1pct_max']:.2f} s; goal < 1% in < 2 s); from the uniform prior "
-             f"{100 * figures['arcube_hsvi_prior_gap_2s']:.3f}% after {figures['arcube_hsvi_prior_time_s']:.2f} s"]
+             f"{100 * figures['arcube_hsvi_prior_gap_2s']:.3f}% after {figures['arcube_hsvi_prior_time_s']:.2f} s",
+             f"RockSample(5,5): {figures['large_states']:.0f} states, HSVI initialised in "
+             f"{figures['large_hsvi_init_s']:.2f} s (goal <= 10 s), gap {100 * figures['large_hsvi_gap']:.2f}% after "
+             f"{figures['large_hsvi_time_s']:.1f} s; PBVI took {figures['large_pbvi_overrun']:.3f}x its "
+             f"{figures['large_pbvi_budget_s']:.1f} s budget (goal <= 1.1)",
+             f"times on the {args.clock} clock"]
     return BenchResult(["problem", "solver", "time [s]", "points / bounds", "value", "discounted reward"],
                        rows, figures, notes)
 
@@ -160,6 +206,46 @@ def _hallway(args, folder, figures, bar) -> list:
                           pbvi=(64, 60, args.hallway_budget), hsvi=(args.hallway_budget, 0.01), digits=3)
 
 
+#: what a time-to-gap key holds when the gap was not reached within the run
+NOT_REACHED = 1e6
+
+
+def _warm_up() -> None:
+    """Load the solvers' compiled (numba) kernels before anything is timed."""
+    from ..belief.bounds import UpperBound
+    from ..belief.pbvi import AlphaVectors, _merge_masks
+
+    _merge_masks(np.zeros((1, 2)), np.ones((1, 2)))
+    AlphaVectors(np.eye(2), np.arange(2)).pruned()
+    UpperBound(np.zeros((1, 2))).values(np.full((1, 2), 0.5))
+
+
+def _time_to(trace, fraction: float) -> float:
+    """The first time in an HSVI trace at which the relative gap is under ``fraction``."""
+    for t, lo, hi in trace:
+        if hi - lo <= fraction * max(abs(lo), abs(hi), 1e-9):
+            return float(t)
+    return NOT_REACHED
+
+
+def _hsvi_figures(figures, key, r) -> None:
+    figures.update({f"{key}_hsvi_time_to_5pct_s": _time_to(r.trace, 0.05),
+                    f"{key}_hsvi_time_to_1pct_s": _time_to(r.trace, 0.01), f"{key}_hsvi_gap": r.relative_gap})
+
+
+def _pbvi_peak_mib(make) -> float:
+    """Peak memory traced while ``make().solve()`` runs (a second, untimed run) [MiB]."""
+    import tracemalloc
+
+    solver = make()
+    tracemalloc.start()
+    try:
+        solver.solve()
+        return tracemalloc.get_traced_memory()[1] / 2**20
+    finally:
+        tracemalloc.stop()
+
+
 def _pbvi_and_hsvi(args, path, name, figures, bar, pbvi, hsvi, digits) -> list:
     """PBVI (points, horizon, time budget) then HSVI (time budget, relative gap) on a file,
     each evaluated by simulation; figures under ``<name>_pbvi_*`` / ``<name>_hsvi_*``."""
@@ -168,24 +254,59 @@ def _pbvi_and_hsvi(args, path, name, figures, bar, pbvi, hsvi, digits) -> list:
     from ..belief.pomdp_file import read_pomdp
 
     p, key = read_pomdp(path), name.lower()
-    t0 = time.perf_counter()
-    solver = PBVI(p, pbvi[0], pbvi[1], time_budget=pbvi[2])
+    make = lambda: PBVI(p, pbvi[0], pbvi[1], time_budget=pbvi[2], clock=args.clock)  # noqa: E731
+    solver = make()
     V = solver.solve()
-    elapsed = time.perf_counter() - t0
     ev = _evaluate(args, p, V)
-    figures.update({f"{key}_pbvi_time_s": elapsed, f"{key}_pbvi_value": V.value(p.b0),
+    figures.update({f"{key}_pbvi_time_s": solver.elapsed, f"{key}_pbvi_value": V.value(p.b0),
                     f"{key}_pbvi_points": float(len(solver.points)), f"{key}_pbvi_reward_mean": ev.mean,
-                    f"{key}_pbvi_reward_se": ev.stderr})
+                    f"{key}_pbvi_reward_se": ev.stderr, f"{key}_pbvi_peak_mib": _pbvi_peak_mib(make)})
+    if f"{key}_pbvi_vectors" in KEYS:
+        figures[f"{key}_pbvi_vectors"] = float(len(V.vectors))
     rows = [[name, "PBVI", figures[f"{key}_pbvi_time_s"], f"{len(V.vectors)} vectors, {len(solver.points)} points",
              f"V(b0) = {V.value(p.b0):.{digits}f}", f"{ev.mean:.3f} +- {ev.stderr:.3f}"]]
     bar.update()
-    h = HSVI(p)
-    r = h.solve(time_budget=hsvi[0], target_gap=hsvi[1])
+    h = HSVI(p, clock=args.clock)
+    r = h.solve(time_budget=hsvi[0], target_gap=hsvi[1], clock=args.clock)
     ev = _evaluate(args, p, h.lower)
     figures.update({f"{key}_hsvi_time_s": r.time, f"{key}_hsvi_lower": r.lower, f"{key}_hsvi_upper": r.upper,
                     f"{key}_hsvi_reward_mean": ev.mean, f"{key}_hsvi_reward_se": ev.stderr})
+    _hsvi_figures(figures, key, r)
     rows.append([name, "HSVI", r.time, f"[{r.lower:.{digits}f}, {r.upper:.{digits}f}]", f"gap {r.gap:.{digits}f}",
                  f"{ev.mean:.3f} +- {ev.stderr:.3f}"])
+    bar.update()
+    return rows
+
+
+def _large(args, folder, figures, bar) -> list:
+    """RockSample(5, 5): HSVI's initialisation and bounds, PBVI on a budget it must honour."""
+    from ..belief.hsvi import HSVI
+    from ..belief.pbvi import PBVI
+    from ..belief.rocksample import rocksample
+
+    p = rocksample(5, 5)
+    budget = args.large_budget / 3
+    make = lambda: PBVI(p, 256, 30, time_budget=budget, clock=args.clock)  # noqa: E731
+    solver = make()
+    V = solver.solve()
+    ev = _evaluate(args, p, V)
+    figures.update(large_states=float(p.n_states), large_pbvi_budget_s=budget, large_pbvi_time_s=solver.elapsed,
+                   large_pbvi_overrun=solver.elapsed / budget, large_pbvi_points=float(len(solver.points)),
+                   large_pbvi_vectors=float(len(V.vectors)), large_pbvi_value=V.value(p.b0),
+                   large_pbvi_reward_mean=ev.mean, large_pbvi_reward_se=ev.stderr,
+                   large_pbvi_peak_mib=_pbvi_peak_mib(make))
+    rows = [["RockSample(5,5)", "PBVI", solver.elapsed, f"{len(V.vectors)} vectors, {len(solver.points)} points "
+             f"({solver.elapsed / budget:.3f}x its {budget:.1f} s budget)", f"V(b0) = {V.value(p.b0):.3f}",
+             f"{ev.mean:.3f} +- {ev.stderr:.3f}"]]
+    bar.update()
+    h = HSVI(p, clock=args.clock)
+    r = h.solve(time_budget=args.large_budget, target_gap=0.001, clock=args.clock)
+    ev = _evaluate(args, p, h.lower)
+    figures.update(large_hsvi_init_s=h.init_time, large_hsvi_time_s=r.time, large_hsvi_lower=r.lower,
+                   large_hsvi_upper=r.upper, large_hsvi_reward_mean=ev.mean, large_hsvi_reward_se=ev.stderr)
+    _hsvi_figures(figures, "large", r)
+    rows.append(["RockSample(5,5)", "HSVI", r.time, f"[{r.lower:.3f}, {r.upper:.3f}] (initialised in "
+                 f"{h.init_time:.2f} s)", f"gap {100 * r.relative_gap:.2f}%", f"{ev.mean:.3f} +- {ev.stderr:.3f}"])
     bar.update()
     return rows
 
@@ -204,7 +325,7 @@ def _arcube(args, folder, figures, bar) -> list:
     ap = atg_pomdp(model, orient(model, faces_mask(model, top=4, front=0)))
     for name, make in (("pbvi", lambda: PbviPlanner(ap.pomdp, 10, 7, initial=ap.initial, to_state=ap.to_state)),
                        ("hsvi", lambda: HsviPlanner(ap.pomdp, time_budget=0.5, target_gap=0.01, initial=ap.initial,
-                                                    to_state=ap.to_state, pbvi_seed=ARCUBE_SEED))):
+                                                    to_state=ap.to_state, pbvi_seed=ARCUBE_SEED, clock=args.clock))):
         outs = []
         for e in range(args.episodes):
             rng = np.random.default_rng([e, 7])
@@ -220,12 +341,12 @@ def _arcube(args, folder, figures, bar) -> list:
         rng = np.random.default_rng(e)
         sim = AtgSimulator(model, 0, int(rng.integers(48)), rng)
         b = ap.to_state(observation_update(model, uniform_prior(model), sim.observe()))
-        r = HSVI(ap.pomdp, ap.initial, pbvi_seed=ARCUBE_SEED).solve(b, 2.0, 0.01)
+        r = HSVI(ap.pomdp, ap.initial, pbvi_seed=ARCUBE_SEED).solve(b, 2.0, 0.01, clock=args.clock)
         times.append(r.time)
         gaps.append(r.relative_gap)
         if e == 0:
             figures["arcube_hsvi_lower_2s"], figures["arcube_hsvi_upper_2s"] = r.lower, r.upper
-    r = HSVI(ap.pomdp, ap.initial, pbvi_seed=ARCUBE_SEED).solve(ap.pomdp.b0, 2.0, 0.01)
+    r = HSVI(ap.pomdp, ap.initial, pbvi_seed=ARCUBE_SEED).solve(ap.pomdp.b0, 2.0, 0.01, clock=args.clock)
     figures.update(arcube_hsvi_time_to_1pct_median=float(np.median(times)), arcube_hsvi_time_to_1pct_max=max(times),
                    arcube_hsvi_reached_1pct=float(np.mean(np.array(gaps) <= 0.01)), arcube_hsvi_gap_2s=max(gaps),
                    arcube_hsvi_prior_gap_2s=r.relative_gap, arcube_hsvi_prior_time_s=r.time,

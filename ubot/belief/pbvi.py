@@ -271,7 +271,11 @@ class PBVI:
         out_of_time = False
         while not out_of_time:
             for _ in range(self.horizon):
-                gen = self._with_initial(point_backup(self.p, B, gen, self._cache, deadline, now))
+                new = point_backup(self.p, B, gen, self._cache, deadline, now)
+                # a backup cut short by the deadline covers only some points: the others keep theirs
+                full = len(new.vectors) == len(B)
+                new = self._with_initial(new)
+                gen = new if full else self._merge(gen, new)
                 V = self._merge(V, gen)
                 self.backups += 1
                 out_of_time = deadline is not None and now() > deadline

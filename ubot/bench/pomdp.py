@@ -299,6 +299,7 @@ def _large(args, folder, figures, bar) -> list:
              f"({solver.elapsed / budget:.3f}x its {budget:.1f} s budget)", f"V(b0) = {V.value(p.b0):.3f}",
              f"{ev.mean:.3f} +- {ev.stderr:.3f}"]]
     bar.update()
+    p = rocksample(5, 5)  # afresh, so that the initialisation includes the sparse matrices' construction
     h = HSVI(p, clock=args.clock)
     r = h.solve(time_budget=args.large_budget, target_gap=0.001, clock=args.clock)
     ev = _evaluate(args, p, h.lower)

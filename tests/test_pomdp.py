@@ -553,3 +553,25 @@ def test_greedy_policies_earn_their_lower_bounds(problem, points, horizon, trial
     ev = evaluate_policy(p, h.lower.action, runs=runs, steps=steps, seed=12)
     assert ev.mean >= r.lower - 3 * ev.stderr - _tail(p, steps), (ev, r.lower)
     assert ev.mean <= r.upper + 3 * ev.stderr
+
+
+def test_corner_updates_lower_the_sawtooth_soundly(tiger):
+    """Tiger's corners are backed up after every trial: they fall far below the FIB's, the
+    bound still matches its formula (the corners' interpolation included) and stays above
+    a valid lower bound everywhere on the belief line."""
+    h = HSVI(tiger)
+    h.solve(time_budget=None, max_trials=20, target_gap=1e-3)
+    up = h.upper
+    assert np.all(up.corner < up.fib.max(axis=0) - 10), up.corner
+    B = np.stack([np.linspace(0, 1, 101), 1 - np.linspace(0, 1, 101)], axis=1)
+    expect = []
+    for b in B:
+        best = min(b @ up.corner, max(up.fib @ b))
+        for bi, vi in zip(up.points, up.point_values):
+            s = bi > 0
+            best = min(best, b @ up.corner + np.min(b[s] / bi[s]) * (vi - bi @ up.corner))
+        expect.append(best)
+    assert np.allclose(h.upper_values(B), expect)
+    ref = HSVI(tiger, corner_updates=False)
+    ref.solve(time_budget=None, max_trials=80, target_gap=1e-4)
+    assert np.all(h.upper_values(B) >= ref.lower.values(B) - 1e-9)

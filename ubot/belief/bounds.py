@@ -123,7 +123,7 @@ def _upper_bound(B, fib, corner, idx, val, drop, order):
                 v += B[r, s] * fib[a, s]
             if v > f:
                 f = v
-        best = f - cb  # <= 0: the correction the FIB already achieves
+        best = min(f - cb, 0.0)  # the correction the FIB (or the corners alone) already achieves
         for k in range(order.shape[0]):
             i = order[k]
             d = drop[i]
@@ -202,6 +202,19 @@ class UpperBound:
         pos = np.searchsorted(self._drop[self._order], self._drop[i], side="right")
         self._order = np.insert(self._order, pos, i)
         self._n += 1
+
+    def lower_corners(self, states: np.ndarray, values: np.ndarray) -> int:
+        """Lower the corner values ``c_s`` at ``states`` to ``values`` where that is lower
+        (each must bound ``V(e_s)`` from above); every stored point's drop is recomputed.
+        Returns how many corners went down."""
+        lower = values < self.corner[states] - 1e-12
+        if not lower.any():
+            return 0
+        self.corner[states[lower]] = values[lower]
+        n = self._n
+        self._drop[:n] = self._v[:n] - self._b[:n] @ self.corner
+        self._order = np.argsort(self._drop[:n], kind="stable")
+        return int(lower.sum())
 
     def _grow(self, rows: int, width: int) -> None:
         S = len(self.corner)

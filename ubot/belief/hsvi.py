@@ -21,10 +21,14 @@ Sec. 5.5 suggests beyond PBVI, with SARSOP's target propagation and pruning
   so the child z may stop at ``(G / gamma - sum_{z' != z} p(z') gap_z') / p(z)``.  A rare
   observation gets a large target and the trial stops there, instead of following an
   unlikely branch (or an action that keeps failing into the same belief) to the depth limit.
+* Corners (``corner_updates``, problems of at most ``CORNER_STATES`` states): after each
+  trial both bounds are backed up at every corner ``e_s`` and the sawtooth's corner values
+  lowered to the backed-up ones (any upper bounds at the corners keep it an upper bound).
 * Pruning: pointwise-dominated vectors, and (``witness_pruning``) vectors that are best at
   no stored belief; upper-bound points that the others already bound.
 
-Each can be switched off (``fib_vectors``, ``propagate_targets``, ``witness_pruning``).  On
+Each can be switched off (``fib_vectors``, ``propagate_targets``, ``witness_pruning``,
+``corner_updates``).  On
 the ARcube ORIENT task (six first beliefs and the uniform prior, median / slowest time to
 a 1% gap) all three give 0.44 / 1.3 s; without the FIB's vectors 1.2 / 4.8 s, without
 targets 0.9 / 3.5 s, without witness pruning 0.6 / 2.4 s (``notebooks/pomdp_solvers.ipynb``).
@@ -70,6 +74,12 @@ from .pomdp import POMDP, PomdpPlanner, as_belief, back, clock_named, predict
 
 __all__ = ["HSVI", "HsviResult", "HsviPlanner", "fast_informed_bound", "blind_policy_vectors"]
 
+#: corner backups after each trial, on problems of at most this many states (see
+#: ``HSVI._update_corners``): Tiger closes to 1% in 51 trials instead of 59; on Hallway (60
+#: states) the 60 backups per trial cost more than they gain (12 CPU-s: gap 0.285 with them,
+#: 0.261 without), on the ARcube ORIENT task (50) about break even
+CORNER_STATES = 16
+
 
 @dataclass
 class HsviResult:
@@ -96,7 +106,7 @@ class HSVI:
     def __init__(self, p: POMDP, initial: AlphaVectors | None = None, max_depth: int = 200,
                  sawtooth_min_prob: float = 1e-3, pbvi_seed: tuple[int, int] | None = None,
                  propagate_targets: bool = True, witness_pruning: bool = True, fib_vectors: bool = True,
-                 fib_budget: float | None = 5.0, clock: str = "wall"):
+                 fib_budget: float | None = 5.0, clock: str = "wall", corner_updates: bool = True):
         now = clock_named(clock, "HSVI")
         start = now()
         self.p = p
@@ -105,6 +115,7 @@ class HSVI:
         self.sawtooth_min_prob = sawtooth_min_prob
         self.max_depth = max_depth
         self.propagate_targets, self.witness_pruning = propagate_targets, witness_pruning
+        self.corner_updates = corner_updates
         self._O_azt = np.ascontiguousarray(np.transpose(p.O, (0, 2, 1)))
         lb = blind_policy_vectors(p)
         if initial is not None:
@@ -206,6 +217,27 @@ class HSVI:
         witnesses = np.vstack([self.upper.points, *self._roots]) if self.witness_pruning else None
         self._lower.prune(witnesses)
 
+    def _update_corners(self, b0: np.ndarray) -> None:
+        """Back both bounds up at the corners ``e_s``, on a problem of at most
+        :data:`CORNER_STATES` states: a lower corner value lowers the sawtooth everywhere b
+        has weight on s, not only near one stored point (HSVI2 and SARSOP keep the corners
+        among their upper-bound points and back them up too)."""
+        S = self.p.n_states
+        if S > CORNER_STATES:
+            return
+        states = np.arange(S)
+        values = np.empty(len(states))
+        for k, s in enumerate(states):
+            e = np.zeros(S)
+            e[s] = 1.0
+            pz, post, joint = self._successors(e)
+            q, _ = self._upper_q(e, pz, post)
+            values[k] = np.max(q)
+            alpha, a = self._lower_backup(e, joint)
+            if alpha[s] > self._lower.value(e) + 1e-12:
+                self._lower.add(alpha, a)
+        self.upper.lower_corners(states, values)
+
     # ------------------------------------------------------------ search
     def _explore(self, b: np.ndarray, eps: float, t: int, deadline: float | None, target: float,
                  gap: float | None = None, now=time.perf_counter) -> None:
@@ -284,6 +316,8 @@ class HSVI:
                     (max_trials is not None and trials >= max_trials):
                 break
             self._explore(b0, goal, 0, deadline, goal, None, now)
+            if self.corner_updates:
+                self._update_corners(b0)
             trials += 1
             self.trials += 1
         self._lower.prune()

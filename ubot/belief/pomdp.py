@@ -3,6 +3,11 @@
 ``T[a, s, s']``, ``O[a, s', z]`` (the observation after arriving in s'), expected
 reward ``R[a, s]`` and the start distribution ``b0``.  Every planner over it has
 ``plan(belief) -> Decision`` and ``update(belief, action, z) -> belief``, like the ABP.
+
+A large problem with a sparse T (``POMDP.sparse``) is solved with scipy sparse products
+(:func:`predict`, :func:`back`); those matrices, like the cumulative sums the simulators
+sample from, are built once on first use and cached, so a POMDP's arrays are not to be
+changed in place after it has been solved.
 """
 
 from __future__ import annotations

@@ -287,6 +287,8 @@ class LowerBound:
         return np.max(B @ self._V[:self._n].T, axis=1)
 
     def value(self, b: np.ndarray) -> float:
+        if len(b) < 200:
+            return float(np.max(self._V[:self._n] @ b))
         return float(self.values(b[None, :])[0])
 
     def add(self, alpha: np.ndarray, action: int) -> None:

@@ -148,8 +148,7 @@ class HSVI:
         p = self.p
         joint = predict(p, b)[0][:, None, :] * self._O_azt  # (A, Z, S')
         pz = joint.sum(axis=2)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            post = np.where(pz[..., None] > 0, joint / pz[..., None], 0.0)
+        post = np.divide(joint, pz[..., None], out=np.zeros_like(joint), where=pz[..., None] > 0)
         return pz, post, joint
 
     def _lower_backup(self, b: np.ndarray, joint: np.ndarray) -> tuple[np.ndarray, int]:
@@ -159,8 +158,8 @@ class HSVI:
         p, V = self.p, self._lower.matrix
         A, Z, S = joint.shape
         flat = joint.reshape(A * Z, S)
-        cols = np.flatnonzero(flat.any(axis=0))  # the successors' support: small on a large problem
-        if 2 * len(cols) < S:
+        cols = np.flatnonzero(flat.any(axis=0)) if S >= 200 else None  # the support: small on a large problem
+        if cols is not None and 2 * len(cols) < S:
             best = np.argmax(flat[:, cols] @ self._lower.columns(cols), axis=1).reshape(A, Z)
         else:
             best = np.argmax(flat @ V.T, axis=1).reshape(A, Z)

@@ -179,6 +179,8 @@ def point_backup(p: POMDP, B: np.ndarray, V: AlphaVectors, cache: _Cache | None 
     B = np.atleast_2d(B)
     O_azt = np.transpose(p.O, (0, 2, 1))
     step = _chunk(p, len(V.vectors))
+    if step >= len(B):
+        return _backup_points(p, B, V, O_azt)
     parts = []
     for i in range(0, len(B), step):
         if parts and deadline is not None and now() > deadline:
@@ -301,6 +303,8 @@ class PBVI:
     def _merge(V: AlphaVectors, new: AlphaVectors) -> AlphaVectors:
         """The union without dominated or duplicate vectors (see the class docstring)."""
         kV, kW = _merge_masks(np.ascontiguousarray(V.vectors), np.ascontiguousarray(new.vectors))
+        if not kW.any() and kV.all():
+            return V
         return AlphaVectors(np.vstack([new.vectors[kW], V.vectors[kV]]), np.concatenate([new.actions[kW], V.actions[kV]]))
 
 

@@ -309,7 +309,9 @@ class PBVI:
 
 
 class PbviPlanner(PomdpPlanner):
-    """Online PBVI with the ABP's interface: each ``plan(b)`` solves from ``b``."""
+    """Online PBVI with the ABP's interface: each ``plan(b)`` solves from ``b``, within
+    ``n_points`` / ``horizon`` and, if given, ``time_budget`` seconds on ``clock`` ("wall":
+    ``time.perf_counter``; "process": this process's CPU time, ``time.process_time``)."""
 
     def __init__(self, p: POMDP, n_points: int = 10, horizon: int = 7, seed: int = 0,
                  initial: AlphaVectors | None = None, to_state=None, from_state=None,

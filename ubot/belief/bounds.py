@@ -13,23 +13,70 @@ Both grow in place (capacity doubling) since a solver adds one point or vector p
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from numba import njit
 
 from .pbvi import AlphaVectors, _undominated
-from .pomdp import POMDP
+from .pomdp import POMDP, back, clock_named
 
-__all__ = ["UpperBound", "LowerBound", "fast_informed_bound", "blind_policy_vectors"]
+__all__ = ["UpperBound", "LowerBound", "fast_informed_bound", "blind_policy_vectors", "qmdp_bound"]
 
 
-def fast_informed_bound(p: POMDP, tol: float = 1e-6, max_iter: int = 10_000) -> np.ndarray:
-    """``Q(a, s)`` of the FIB: ``R + gamma sum_z max_a' sum_s' T O Q(a', s')``, iterated from
-    ``max R / (1 - gamma)``; ``max_a Q[a] . b`` bounds ``V(b)`` from above."""
-    TO = p.T[:, :, :, None] * p.O[:, None, :, :]  # (A, S, S', Z)
-    Q = np.tile((p.R.max() / (1 - p.discount)), (p.n_actions, p.n_states))
+def qmdp_bound(p: POMDP, tol: float = 1e-6, max_iter: int = 100_000, deadline: float | None = None,
+               now=time.perf_counter) -> np.ndarray:
+    """``Q(a, s)`` of the underlying MDP (QMDP): ``R + gamma T_a max_a' Q(a', .)``, iterated
+    from ``max R / (1 - gamma)`` with sparse products on a sparse problem.  Every iterate
+    bounds the optimum from above (the iteration decreases from an upper bound), so it may
+    stop at ``deadline`` (on the clock ``now``) before ``tol``."""
+    Q = np.full((p.n_actions, p.n_states), p.R.max() / (1 - p.discount))
     for _ in range(max_iter):
-        inner = np.einsum("astz,bt->aszb", TO, Q, optimize=True).max(axis=3).sum(axis=2)
-        new = p.R + p.discount * inner
+        v = Q.max(axis=0)
+        new = p.R + p.discount * back(p, np.broadcast_to(v, Q.shape)[None])[0]
+        done = np.max(np.abs(new - Q)) < tol
+        Q = new
+        if done or (deadline is not None and now() > deadline):
+            break
+    return Q
+
+
+def _fib_operator(p: POMDP):
+    """``M`` with ``(M Q^T)[(a, z, s), a'] = sum_s' T(s, a, s') O(a, s', z) Q(a', s')``: an
+    (A Z S) x S matrix, sparse unless mostly nonzero; on a sparse problem it is built from
+    the nonzeros, so no dense A x S x S x Z array is ever formed there."""
+    from scipy import sparse
+
+    A, S, Z = p.n_actions, p.n_states, p.n_observations
+    if not p.sparse and A * Z * S * S <= 4_000_000:
+        M = np.einsum("ast,atz->azst", p.T, p.O).reshape(A * Z * S, S)
+        # even Hallway's is 92% zeros: a sparse product is then ~60x faster
+        return sparse.csr_matrix(M) if M.size > 10_000 and np.count_nonzero(M) < 0.25 * M.size else M
+
+    blocks = [p.T_csr[a].multiply(p.O[a, :, z][None, :]).tocsr() for a in range(A) for z in range(Z)]
+    return sparse.vstack(blocks, format="csr")
+
+
+def fast_informed_bound(p: POMDP, tol: float = 1e-6, max_iter: int = 10_000, time_budget: float | None = None,
+                        clock: str = "wall") -> np.ndarray:
+    """``Q(a, s)`` of the FIB (Hauskrecht 2000): ``R + gamma sum_z max_a' sum_s' T O Q(a', s')``;
+    ``max_a Q[a] . b`` bounds ``V(b)`` from above.
+
+    Iterated from the QMDP bound, which the FIB operator only lowers (it takes the max over
+    a' per observation, QMDP per state), so every iterate is an upper bound at least as
+    tight as QMDP: with ``time_budget`` [s] on ``clock`` ("wall" or "process") the
+    iteration (QMDP's included) stops when it is spent, before ``tol`` if need be.  The
+    products are sparse on a sparse problem (:func:`_fib_operator`)."""
+    now = clock_named(clock, "fast_informed_bound")
+    deadline = None if time_budget is None else now() + time_budget
+    A, S, Z = p.n_actions, p.n_states, p.n_observations
+    Q = qmdp_bound(p, tol, deadline=deadline, now=now)
+    M = _fib_operator(p)
+    for _ in range(max_iter):
+        if deadline is not None and now() > deadline:
+            break
+        inner = np.asarray(M @ Q.T).reshape(A, Z, S, A).max(axis=3).sum(axis=1)
+        new = np.minimum(p.R + p.discount * inner, Q)  # the min: round-off never loosens it
         if np.max(np.abs(new - Q)) < tol:
             return new
         Q = new
@@ -37,9 +84,17 @@ def fast_informed_bound(p: POMDP, tol: float = 1e-6, max_iter: int = 10_000) -> 
 
 
 def blind_policy_vectors(p: POMDP) -> AlphaVectors:
-    """``alpha_a = (I - gamma T_a)^-1 R_a``: the value of always doing a (a lower bound)."""
+    """``alpha_a = (I - gamma T_a)^-1 R_a``: the value of always doing a (a lower bound);
+    sparse LU solves on a sparse problem."""
     S = p.n_states
-    V = np.array([np.linalg.solve(np.eye(S) - p.discount * p.T[a], p.R[a]) for a in range(p.n_actions)])
+    if p.sparse:
+        from scipy import sparse
+        from scipy.sparse.linalg import spsolve
+
+        eye = sparse.identity(S, format="csc")
+        V = np.array([spsolve((eye - p.discount * p.T_csr[a]).tocsc(), p.R[a]) for a in range(p.n_actions)])
+    else:
+        V = np.array([np.linalg.solve(np.eye(S) - p.discount * p.T[a], p.R[a]) for a in range(p.n_actions)])
     return AlphaVectors(V, np.arange(p.n_actions))
 
 
@@ -68,7 +123,7 @@ def _upper_bound(B, fib, corner, idx, val, drop, order):
                 v += B[r, s] * fib[a, s]
             if v > f:
                 f = v
-        best = f - cb  # <= 0: the correction the FIB already achieves
+        best = min(f - cb, 0.0)  # the correction the FIB (or the corners alone) already achieves
         for k in range(order.shape[0]):
             i = order[k]
             d = drop[i]
@@ -148,6 +203,19 @@ class UpperBound:
         self._order = np.insert(self._order, pos, i)
         self._n += 1
 
+    def lower_corners(self, states: np.ndarray, values: np.ndarray) -> int:
+        """Lower the corner values ``c_s`` at ``states`` to ``values`` where that is lower
+        (each must bound ``V(e_s)`` from above); every stored point's drop is recomputed.
+        Returns how many corners went down."""
+        lower = values < self.corner[states] - 1e-12
+        if not lower.any():
+            return 0
+        self.corner[states[lower]] = values[lower]
+        n = self._n
+        self._drop[:n] = self._v[:n] - self._b[:n] @ self.corner
+        self._order = np.argsort(self._drop[:n], kind="stable")
+        return int(lower.sum())
+
     def _grow(self, rows: int, width: int) -> None:
         S = len(self.corner)
         n = self._n
@@ -179,15 +247,19 @@ class UpperBound:
 
 
 class LowerBound:
-    """Alpha-vectors with their actions, grown in place."""
+    """Alpha-vectors with their actions, grown in place; kept both as rows and as columns
+    (``_VT``, S x capacity), so a product with a belief of small support reads only the
+    support's rows of ``_VT``."""
 
     def __init__(self, V: AlphaVectors):
         V = V.pruned()
         self._n = len(V.vectors)
         cap = max(16, 2 * self._n)
         self._V = np.zeros((cap, V.vectors.shape[1]))
+        self._VT = np.zeros((V.vectors.shape[1], cap))
         self._a = np.zeros(cap, dtype=np.int64)
         self._V[:self._n], self._a[:self._n] = V.vectors, V.actions
+        self._VT[:, :self._n] = V.vectors.T
 
     def __len__(self) -> int:
         return self._n
@@ -201,18 +273,31 @@ class LowerBound:
         """The vectors as rows (a view)."""
         return self._V[:self._n]
 
+    def columns(self, cols: np.ndarray) -> np.ndarray:
+        """The vectors' entries at the states ``cols``, as a len(cols) x k array."""
+        return self._VT[cols, :self._n]
+
     def values(self, B: np.ndarray) -> np.ndarray:
-        return np.max(np.atleast_2d(B) @ self._V[:self._n].T, axis=1)
+        """``max_k alpha_k . b`` per row b of B, over B's support only when it is small."""
+        B = np.atleast_2d(B)
+        if B.shape[1] >= 200:
+            cols = np.flatnonzero(B.any(axis=0))
+            if 2 * len(cols) < B.shape[1]:
+                return np.max(B[:, cols] @ self._VT[cols, :self._n], axis=1)
+        return np.max(B @ self._V[:self._n].T, axis=1)
 
     def value(self, b: np.ndarray) -> float:
-        return float(np.max(self._V[:self._n] @ b))
+        if len(b) < 200:
+            return float(np.max(self._V[:self._n] @ b))
+        return float(self.values(b[None, :])[0])
 
     def add(self, alpha: np.ndarray, action: int) -> None:
         if self._n == len(self._V):
-            V, a = np.zeros((2 * self._n, self._V.shape[1])), np.zeros(2 * self._n, dtype=np.int64)
-            V[:self._n], a[:self._n] = self._V, self._a
-            self._V, self._a = V, a
-        self._V[self._n], self._a[self._n] = alpha, action
+            cap, S = 2 * self._n, self._V.shape[1]
+            V, VT, a = np.zeros((cap, S)), np.zeros((S, cap)), np.zeros(cap, dtype=np.int64)
+            V[:self._n], VT[:, :self._n], a[:self._n] = self._V, self._VT, self._a
+            self._V, self._VT, self._a = V, VT, a
+        self._V[self._n], self._VT[:, self._n], self._a[self._n] = alpha, alpha, action
         self._n += 1
 
     def prune(self, witnesses: np.ndarray | None = None) -> int:
@@ -228,5 +313,6 @@ class LowerBound:
         k = np.nonzero(keep)[0]
         dropped = self._n - len(k)
         self._V[:len(k)], self._a[:len(k)] = V[k], self._a[k]
+        self._VT[:, :len(k)] = self._V[:len(k)].T
         self._n = len(k)
         return dropped

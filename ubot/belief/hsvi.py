@@ -21,10 +21,14 @@ Sec. 5.5 suggests beyond PBVI, with SARSOP's target propagation and pruning
   so the child z may stop at ``(G / gamma - sum_{z' != z} p(z') gap_z') / p(z)``.  A rare
   observation gets a large target and the trial stops there, instead of following an
   unlikely branch (or an action that keeps failing into the same belief) to the depth limit.
+* Corners (``corner_updates``, problems of at most ``CORNER_STATES`` states): after each
+  trial both bounds are backed up at every corner ``e_s`` and the sawtooth's corner values
+  lowered to the backed-up ones (any upper bounds at the corners keep it an upper bound).
 * Pruning: pointwise-dominated vectors, and (``witness_pruning``) vectors that are best at
   no stored belief; upper-bound points that the others already bound.
 
-Each can be switched off (``fib_vectors``, ``propagate_targets``, ``witness_pruning``).  On
+Each can be switched off (``fib_vectors``, ``propagate_targets``, ``witness_pruning``,
+``corner_updates``).  On
 the ARcube ORIENT task (six first beliefs and the uniform prior, median / slowest time to
 a 1% gap) all three give 0.44 / 1.3 s; without the FIB's vectors 1.2 / 4.8 s, without
 targets 0.9 / 3.5 s, without witness pruning 0.6 / 2.4 s (``notebooks/pomdp_solvers.ipynb``).
@@ -43,9 +47,17 @@ budgets, either or both:
   reproducible runs: the search has no randomness, so the same trials give the same bounds
   on any machine.  ``time_budget=None, max_trials=n`` is a pure trial budget.
 
+Initialisation scales to large problems: on a sparse problem (``POMDP.sparse``: >= 200
+states, T at most 5% nonzeros) every transition product is sparse, the blind policies are
+sparse LU solves and the FIB is iterated with a sparse (A Z S) x S operator (no dense
+A x S x S x Z array), from the QMDP bound (tighter than the flat ``max R / (1 - gamma)``),
+for at most ``fib_budget`` seconds on ``clock`` (every iterate is an upper bound, so a cut
+iteration is still sound).  ``init_time`` reports what it took.
+
 ``pbvi_seed=(points, horizon)`` starts the lower bound from a short PBVI run at the first
-``b0`` (its alpha-vectors are values of conditional plans, so they are valid lower
-bounds), inside half the time budget if there is one (else PBVI's own point budget).
+``b0`` (its last generation of alpha-vectors, one per point: values of conditional plans,
+so valid lower bounds), inside half the time budget if there is one (else PBVI's own
+point budget).
 """
 
 from __future__ import annotations
@@ -58,9 +70,15 @@ import numpy as np
 from .abp import Decision
 from .bounds import LowerBound, UpperBound, blind_policy_vectors, fast_informed_bound
 from .pbvi import AlphaVectors
-from .pomdp import POMDP, PomdpPlanner, as_belief, clock_named
+from .pomdp import POMDP, PomdpPlanner, as_belief, back, clock_named, predict
 
 __all__ = ["HSVI", "HsviResult", "HsviPlanner", "fast_informed_bound", "blind_policy_vectors"]
+
+#: corner backups after each trial, on problems of at most this many states (see
+#: ``HSVI._update_corners``): Tiger closes to 1% in 51 trials instead of 59; on Hallway (60
+#: states) the 60 backups per trial cost more than they gain (12 CPU-s: gap 0.285 with them,
+#: 0.261 without), on the ARcube ORIENT task (50) about break even
+CORNER_STATES = 16
 
 
 @dataclass
@@ -87,22 +105,27 @@ class HsviResult:
 class HSVI:
     def __init__(self, p: POMDP, initial: AlphaVectors | None = None, max_depth: int = 200,
                  sawtooth_min_prob: float = 1e-3, pbvi_seed: tuple[int, int] | None = None,
-                 propagate_targets: bool = True, witness_pruning: bool = True, fib_vectors: bool = True):
+                 propagate_targets: bool = True, witness_pruning: bool = True, fib_vectors: bool = True,
+                 fib_budget: float | None = 5.0, clock: str = "wall", corner_updates: bool = True):
+        now = clock_named(clock, "HSVI")
+        start = now()
         self.p = p
         self.pbvi_seed, self._seeded = pbvi_seed, pbvi_seed is None
         self._initial = initial
         self.sawtooth_min_prob = sawtooth_min_prob
         self.max_depth = max_depth
         self.propagate_targets, self.witness_pruning = propagate_targets, witness_pruning
+        self.corner_updates = corner_updates
         self._O_azt = np.ascontiguousarray(np.transpose(p.O, (0, 2, 1)))
         lb = blind_policy_vectors(p)
         if initial is not None:
             lb = AlphaVectors(np.vstack([lb.vectors, initial.vectors]), np.concatenate([lb.actions, initial.actions]))
         self._lower = LowerBound(lb)
-        self.upper = UpperBound(fast_informed_bound(p), fib_vectors)
+        self.upper = UpperBound(fast_informed_bound(p, time_budget=fib_budget, clock=clock), fib_vectors)
         self._roots: list[np.ndarray] = []
         self.trials = 0
         self._updates = 0
+        self.init_time = now() - start  # [s] on ``clock``: the bounds' initialisation
 
     # ------------------------------------------------------------ bounds
     @property
@@ -123,10 +146,9 @@ class HSVI:
         """p(z | b, a) (A, Z), the posteriors (A, Z, S) (zero rows for impossible z) and the
         unnormalised ``b T_a (.) O_a,z`` they come from."""
         p = self.p
-        joint = (b @ p.T)[:, None, :] * self._O_azt  # (A, Z, S')
+        joint = predict(p, b)[0][:, None, :] * self._O_azt  # (A, Z, S')
         pz = joint.sum(axis=2)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            post = np.where(pz[..., None] > 0, joint / pz[..., None], 0.0)
+        post = np.divide(joint, pz[..., None], out=np.zeros_like(joint), where=pz[..., None] > 0)
         return pz, post, joint
 
     def _lower_backup(self, b: np.ndarray, joint: np.ndarray) -> tuple[np.ndarray, int]:
@@ -135,9 +157,14 @@ class HSVI:
         ``alpha_a = R_a + gamma T_a sum_z O_a,z (.) alpha_{a,z}`` and the best a at b."""
         p, V = self.p, self._lower.matrix
         A, Z, S = joint.shape
-        best = np.argmax(joint.reshape(A * Z, S) @ V.T, axis=1).reshape(A, Z)
+        flat = joint.reshape(A * Z, S)
+        cols = np.flatnonzero(flat.any(axis=0)) if S >= 200 else None  # the support: small on a large problem
+        if cols is not None and 2 * len(cols) < S:
+            best = np.argmax(flat[:, cols] @ self._lower.columns(cols), axis=1).reshape(A, Z)
+        else:
+            best = np.argmax(flat @ V.T, axis=1).reshape(A, Z)
         W = np.einsum("azs,azs->as", self._O_azt, V[best])
-        alphas = p.R + p.discount * np.einsum("ast,at->as", p.T, W)
+        alphas = p.R + p.discount * back(p, W[None])[0]
         a = int(np.argmax(alphas @ b))
         return alphas[a], a
 
@@ -188,6 +215,27 @@ class HSVI:
     def _prune_lower(self) -> None:
         witnesses = np.vstack([self.upper.points, *self._roots]) if self.witness_pruning else None
         self._lower.prune(witnesses)
+
+    def _update_corners(self, b0: np.ndarray) -> None:
+        """Back both bounds up at the corners ``e_s``, on a problem of at most
+        :data:`CORNER_STATES` states: a lower corner value lowers the sawtooth everywhere b
+        has weight on s, not only near one stored point (HSVI2 and SARSOP keep the corners
+        among their upper-bound points and back them up too)."""
+        S = self.p.n_states
+        if S > CORNER_STATES:
+            return
+        states = np.arange(S)
+        values = np.empty(len(states))
+        for k, s in enumerate(states):
+            e = np.zeros(S)
+            e[s] = 1.0
+            pz, post, joint = self._successors(e)
+            q, _ = self._upper_q(e, pz, post)
+            values[k] = np.max(q)
+            alpha, a = self._lower_backup(e, joint)
+            if alpha[s] > self._lower.value(e) + 1e-12:
+                self._lower.add(alpha, a)
+        self.upper.lower_corners(states, values)
 
     # ------------------------------------------------------------ search
     def _explore(self, b: np.ndarray, eps: float, t: int, deadline: float | None, target: float,
@@ -251,7 +299,9 @@ class HSVI:
 
             n, horizon = self.pbvi_seed
             seed_budget = None if time_budget is None else 0.5 * time_budget
-            V = PBVI(self.p, n, horizon, initial=self._initial, time_budget=seed_budget, clock=clock).solve(b0)
+            seeder = PBVI(self.p, n, horizon, initial=self._initial, time_budget=seed_budget, clock=clock)
+            seeder.solve(b0)
+            V = seeder.generation  # its last backup's vectors: the union of all would slow every backup here
             for alpha, a in zip(V.vectors, V.actions):
                 self._lower.add(alpha, int(a))
             self._lower.prune()
@@ -265,6 +315,8 @@ class HSVI:
                     (max_trials is not None and trials >= max_trials):
                 break
             self._explore(b0, goal, 0, deadline, goal, None, now)
+            if self.corner_updates:
+                self._update_corners(b0)
             trials += 1
             self.trials += 1
         self._lower.prune()

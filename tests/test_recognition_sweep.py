@@ -63,3 +63,11 @@ def test_a_physical_trial_starts_at_its_seeds_node_and_counts_its_actions():
     assert r["reason"] == "action limit (1)" and not r["failed"]
     assert r["belief"][1] > 1 / 30
     assert r["symbolic"]["actions"] >= 1
+
+
+def test_node_names_parse_back_to_their_nodes_and_bad_ones_are_named():
+    from ubot.belief.arcube import N_NODES, node_from_name
+
+    assert [node_from_name(node_name(n)) for n in range(N_NODES)] == list(range(N_NODES))
+    with pytest.raises(ValueError, match="R24-sq"):
+        node_from_name("R24-sq")

@@ -41,7 +41,7 @@ from .compiled import BlockClass, CompiledModel
 
 __all__ = ["FACE_NORMALS", "VIEW_POSITIONS", "ROTATIONS", "ACTIONS", "ARCube", "n_visually_distinct",
            "canonical_labeling", "distinct_labelings", "arcube_blocks", "arcube_atg", "compile_arcube_set",
-           "make_model_set", "named_model_set", "NAMED_SETS", "node_name", "EDGE_LENGTH", "N_NODES",
+           "make_model_set", "named_model_set", "NAMED_SETS", "node_name", "node_from_name", "EDGE_LENGTH", "N_NODES",
            "action_parameters", "aspect_features", "aspect_key", "TAG_SIGMA", "view_rotation", "node_of_view",
            "outcome_distribution", "MANUAL_OUTCOMES", "MASS_POSITIONS", "mass_position", "manual_outcome_nodes",
            "hand_built_manual_row"]
@@ -93,6 +93,14 @@ def node_index(r: int, view: int) -> int:
 
 def node_name(n: int) -> str:
     return f"R{n // 2:02d}-{'sq' if n % 2 == 0 else 'diag'}"
+
+
+def node_from_name(name: str) -> int:
+    """The inverse of :func:`node_name`: ``"R21-diag"`` -> 43."""
+    r, view = name[1:].split("-")
+    if view not in ("sq", "diag") or not r.isdigit() or not 0 <= int(r) < 24:
+        raise ValueError(f"aspect node name {name!r}: expected R00-sq .. R23-diag")
+    return node_index(int(r), int(view == "diag"))
 
 
 def face_at(r: int, position: str) -> int:

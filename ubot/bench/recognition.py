@@ -83,6 +83,7 @@ def run(args) -> BenchResult:
     wanted = {s.key for s in specs}
     rows = [r for r in read_rows(args.results, sweep="recognition") if r["key"] in wanted]
     groups = cells(rows)
+    #: the cells the thesis has a row for (Table 5.2 ran the hand-built model), by their key prefix
     thesis_row = {("abp", "handbuilt"): "abp", ("random", "handbuilt"): "random"}
     columns = ["method", "model", "world", "n", "obj. bel", "entropy", "actions", "time [s]", "accuracy",
                "failed", "ended by"]
@@ -102,7 +103,7 @@ def run(args) -> BenchResult:
             reasons[short] = reasons.get(short, 0) + 1
         table.append([key[0], key[1], "physics", len(recs), f"{ob[0]:.2f} +- {ob[1]:.2f}", f"{h[0]:.2f} +- {h[1]:.2f}",
                       acts, t, acc, failed, ", ".join(f"{k} {v}" for k, v in sorted(reasons.items()))])
-        prefix = {("abp", "handbuilt"): "abp", ("random", "handbuilt"): "random"}.get(key)
+        prefix = thesis_row.get(key)
         if prefix:
             fig.update({f"{prefix}_accuracy": acc, f"{prefix}_actions_mean": acts, f"{prefix}_time_mean_s": t,
                         f"{prefix}_object_belief_mean": ob[0]})
@@ -111,8 +112,8 @@ def run(args) -> BenchResult:
                 fig["abp_actions_mean_handbuilt"] = acts
         if key == ("abp", "learned"):
             fig["abp_actions_mean_learned"], fig["abp_accuracy_learned"] = acts, acc
-        if key in thesis_row:
-            m = thesis_row[key]
+        if prefix:
+            m = prefix
             th = THESIS_TABLE_5_2[m]
             table.append([m, "handbuilt", "thesis robot", 10, f"{th[0]:.2f} +- {th[1]:.2f}",
                           f"{th[2]:.2f} +- {th[3]:.2f}", th[4], th[5], THESIS_ACCURACY[m], "", "Table 5.2 / 5.3"])

@@ -235,15 +235,19 @@ class SkillOutcome:
         return self.status == "done"
 
 
+def _heading(X_WB) -> float:
+    """The robot's heading [rad]: the wheel axle's normal in the floor plane (robust to the lean)."""
+    heading = np.cross(X_WB.rotation().matrix()[:, 1], [0, 0, 1.0])
+    return math.atan2(heading[1], heading[0])
+
+
 def _nodes(scene: SkillScene, context) -> tuple[int, float, np.ndarray, float, np.ndarray]:
     plant = scene.station.plant
     pc = plant.GetMyContextFromRoot(context)
     X_WO = plant.EvalBodyPoseInWorld(pc, scene.station.cubes[0].body)
     X_WB = plant.EvalBodyPoseInWorld(pc, scene.model.base)
     node, err = node_of_view(view_rotation(X_WO.rotation().matrix(), X_WO.translation(), X_WB.translation()))
-    R = X_WB.rotation().matrix()
-    heading = np.cross(R[:, 1], [0, 0, 1.0])  # the wheel axle's normal in the floor plane (robust to the lean)
-    return node, err, X_WB.translation()[:2], math.atan2(heading[1], heading[0]), X_WO.translation()[:2]
+    return node, err, X_WB.translation()[:2], _heading(X_WB), X_WO.translation()[:2]
 
 
 def _camera_aspect(scene: SkillScene, context) -> str | None:
@@ -275,9 +279,7 @@ def _place_in_robot_frame(scene: SkillScene, context) -> tuple[float, float]:
     estimate puts the target (wheel odometry on the robot; here its base pose)."""
     plant = scene.station.plant
     X_WB = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context), scene.model.base)
-    R = X_WB.rotation().matrix()
-    heading = np.cross(R[:, 1], [0, 0, 1.0])
-    psi = math.atan2(heading[1], heading[0])
+    psi = _heading(X_WB)
     d = np.asarray(scene.config.place_table, float) - X_WB.translation()[:2]
     c, s = math.cos(psi), math.sin(psi)
     return float(c * d[0] + s * d[1]), float(-s * d[0] + c * d[1])

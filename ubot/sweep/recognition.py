@@ -103,7 +103,7 @@ def _symbolic(model, task, cube_name: str, start_node: int, seed: int, max_actio
 
 
 def trial(config: dict, seed: int) -> dict:
-    from ..belief.arcube import named_model_set, node_index
+    from ..belief.arcube import named_model_set, node_from_name
     from ..belief.abp import ActiveBeliefPlanner
     from ..belief.sim import RandomPolicy
     from ..belief.tasks import recognition
@@ -124,10 +124,7 @@ def trial(config: dict, seed: int) -> dict:
     ep = run_physical_recognition(cube, cubes, factory, max_actions=max_actions, cube_yaw=math.radians(pose["yaw_deg"]),
                                   cube_rotation=pose["rotation"], max_time=90.0 * max_actions, learned=learned)
     steps = ep.steps
-    start_node = None
-    if steps:
-        r, view = steps[0].true_node[1:3], steps[0].true_node.endswith("diag")
-        start_node = node_index(int(r), int(view))
+    start_node = node_from_name(steps[0].true_node) if steps else None
     symbolic = (_symbolic(model, recognition(model), cube.name, start_node, seed, max_actions)
                 if method == "abp" and start_node is not None else None)
     return {"cube": cube.name, "cube_index": pose["cube"], "eccentric": cube.mass_face is not None,

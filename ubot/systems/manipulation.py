@@ -203,13 +203,14 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
     grip = arm_press(model, touch, inward)
     raised = arm_press(model, arm_reach(model, touch, hands(s + rh, RAISE[req.skill])), inward)
     released = arm_reach(model, grip, hands(s + rh + OPEN))
+    sway = _sway(model, raised)
     phases += [arms("open", opened), arms("grasp", grip, "grip"), arms("raise", raised, "grip", LIFT_SPEED),
-               replace(arms("settle", raised, "settle"), sway=_sway(model, raised))]
+               replace(arms("settle", raised, "settle"), sway=sway)]
     back_off, at_release = 0.0, approach
     if req.skill in CARRY_SKILLS:
         carry, back_off = _carry(req, approach, xc)
         at_release = back_off + approach
-        phases += carry + [replace(arms("steady", raised, "settle"), sway=_sway(model, raised))]
+        phases += carry + [replace(arms("steady", raised, "settle"), sway=sway)]
     # the open hands back away from the cube before they swing home: a cube left leaning on a hand
     # (a grasp that slipped) would otherwise block the arm
     phases += [arms("lower", grip, "unload", LIFT_SPEED), arms("release", released),

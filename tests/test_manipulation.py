@@ -246,6 +246,25 @@ def test_a_pick_and_place_plan_carries_the_cube_above_its_target_and_backs_off_i
         manipulation_plan(model, home, ManipulationRequest(1, "PICK-AND-PLACE", 1.0, height=0.25))
 
 
+@pytest.mark.parametrize("skill", ["LIFT", "FLIP", "PICK-AND-PLACE"])
+def test_the_open_hands_back_away_from_the_cube_before_they_swing_home(ubot6, skill):
+    """A cube left leaning on a hand (a grasp that slipped) blocked the arm's way home in a Table 5.2
+    episode: after the release the robot backs off along its heading first, at least a hand's
+    width (the hands sit beside the cube's sides), and only then moves the arms."""
+    from ubot.systems.manipulation import ManipulationRequest, manipulation_plan
+
+    model, home = ubot6
+    req = ManipulationRequest(1, skill, 1.0, 0.0, 0.25, 0.2, (1.0, 0.6) if skill == "PICK-AND-PLACE" else ())
+    plan = manipulation_plan(model, home, req)
+    names = [p.name for p in plan]
+    i = names.index("release")
+    assert plan[i + 1].kind == "drive" and names.index("home") > i + 1
+    poses = _dead_reckon(plan)
+    (at_release, psi), (cleared, _) = poses["release"], poses[names[i + 1]]
+    back = float((at_release - cleared) @ np.array([math.cos(psi), math.sin(psi)]))
+    assert back > 2 * model.layout.hand_radius, back
+
+
 @pytest.mark.slow
 def test_pick_and_place_carries_a_uniform_cube_to_the_other_table_upright_while_balancing():
     from ubot.belief.arcube import named_model_set

@@ -8,6 +8,12 @@ fields (key, config, seed, record) agree bit for bit.  Scheduler overhead per tr
 path (the results file's write and fsync alone).  Goal: >= 1.7x with 2 workers on
 2 cores; on a machine shared with other jobs the speedup is bounded by the idle cores,
 so the 1-minute load average is reported beside it.
+
+The ceiling the hardware sets: the same trials split over two plain processes
+(``multiprocessing``, no Dask, no results file), warmed the same way.  On this 2-vCPU
+machine a trial of ``table51`` (numpy on small arrays, cache-bound) runs slower when another
+runs beside it, so even two bare processes stay well below 2x; ``dask_vs_bare`` is the
+share of that ceiling the Dask path keeps.
 """
 
 from __future__ import annotations
@@ -29,6 +35,9 @@ KEYS = {
     "trials_per_s_1_worker": "1 local Dask worker [trials/s]",
     "trials_per_s_2_workers": "2 local Dask workers [trials/s]",
     "trials_per_s_2_workers_chunk_1": "2 workers, one trial per task [trials/s]",
+    "trials_per_s_2_processes_bare": "the trials split over 2 plain processes, no Dask, no file [trials/s]",
+    "speedup_2_processes_bare": "2 bare processes / serial throughput: the ceiling of this machine",
+    "dask_vs_bare": "2 Dask workers / 2 bare processes throughput",
     "speedup_2_workers": "2 workers / serial throughput (goal >= 1.7)",
     "speedup_2_vs_1_worker": "2 workers / 1 worker throughput",
     "scaling_efficiency": "2-worker throughput / (2 x 1-worker throughput)",
@@ -52,6 +61,43 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
     parser.add_argument("--repeats", type=int, default=3, help="runs of each path; the median wall time counts "
                                                                "(default 3)")
+
+
+def _bare_warm(configs: list[dict]) -> None:
+    from ..sweep.worker import warm
+
+    warm("table51", configs)
+
+
+def _bare_chunk(specs: list[dict]) -> float:
+    from ..sweep.worker import run_chunk
+
+    start = time.perf_counter()
+    run_chunk("table51", specs)
+    return time.perf_counter() - start
+
+
+def _bare_two_processes(specs: list[dict], configs: list[dict]) -> float:
+    """Wall time [s] of the trials dealt alternately to two warmed plain processes."""
+    import multiprocessing
+
+    from ..sweep.driver import WORKER_ENV
+
+    ctx = multiprocessing.get_context("spawn")
+    saved = {k: os.environ.get(k) for k in WORKER_ENV}
+    os.environ.update(WORKER_ENV)  # the same single-threaded BLAS as the Dask workers
+    try:
+        with ctx.Pool(2, initializer=_bare_warm, initargs=(configs,)) as pool:
+            pool.map(_bare_chunk, [[], []])  # both started and warm before the clock
+            start = time.perf_counter()
+            pool.map(_bare_chunk, [specs[0::2], specs[1::2]], chunksize=1)
+            return time.perf_counter() - start
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def run(args) -> BenchResult:
@@ -87,23 +133,27 @@ def run(args) -> BenchResult:
 
         table51.warm(configs)
         trial_ms = []
-        for w in (1, 2):  # one cluster at a time; the serial runs interleaved with its runs
-            start = time.perf_counter()
-            client, cluster = local_client(w)
-            try:
-                client.wait_for_workers(w, timeout=120)
-                if w == 2:
-                    figures["cluster_start_s"] = time.perf_counter() - start
-                client.run(warm, "table51", configs)
-                for rep in range(args.repeats):  # a burst of other load hits every path alike
-                    serial_rows = once("serial", f"{w}-{rep}", workers=0)
-                    trial_ms.append(1e3 * sum(r["wall_s"] for r in serial_rows) / n)
+        dicts = [sp.as_dict() for sp in specs]
+        bare = []
+        for rep in range(args.repeats):  # interleaved: a burst of other load hits every path alike
+            # serial with no cluster alive (a live Client's thread would take the GIL from the trials)
+            serial_rows = once("serial", rep, workers=0)
+            trial_ms.append(1e3 * sum(r["wall_s"] for r in serial_rows) / n)
+            bare.append(_bare_two_processes(dicts, configs))
+            for w in (1, 2):  # one cluster at a time, started and warmed before the clock
+                start = time.perf_counter()
+                client, cluster = local_client(w)
+                try:
+                    client.wait_for_workers(w, timeout=120)
+                    if w == 2:
+                        figures.setdefault("cluster_start_s", time.perf_counter() - start)
+                    client.run(warm, "table51", configs)
                     once(f"{w}_worker", rep, client=client)
                     if w == 2:
                         once("2_worker_chunk_1", rep, client=client, chunk_=1)
-            finally:
-                client.close()
-                cluster.close()
+                finally:
+                    client.close()
+                    cluster.close()
     figures["trial_mean_ms"] = statistics.median(trial_ms)
     walls = {k: statistics.median(v) for k, v in walls.items()}
     figures["load_1min_after"] = os.getloadavg()[0]
@@ -111,7 +161,10 @@ def run(args) -> BenchResult:
     figures["trials_per_s_1_worker"] = n / walls["1_worker"]
     figures["trials_per_s_2_workers"] = n / walls["2_worker"]
     figures["trials_per_s_2_workers_chunk_1"] = n / walls["2_worker_chunk_1"]
+    figures["trials_per_s_2_processes_bare"] = n / statistics.median(bare)
     figures["speedup_2_workers"] = figures["trials_per_s_2_workers"] / figures["trials_per_s_serial"]
+    figures["speedup_2_processes_bare"] = figures["trials_per_s_2_processes_bare"] / figures["trials_per_s_serial"]
+    figures["dask_vs_bare"] = figures["trials_per_s_2_workers"] / figures["trials_per_s_2_processes_bare"]
     figures["speedup_2_vs_1_worker"] = figures["trials_per_s_2_workers"] / figures["trials_per_s_1_worker"]
     figures["scaling_efficiency"] = figures["speedup_2_vs_1_worker"] / 2
     figures["overhead_ms_per_trial"] = 1e3 * statistics.median(outside["1_worker"]) / n
@@ -122,8 +175,11 @@ def run(args) -> BenchResult:
     rows = [[label.replace("_", " "), walls[label], n / walls[label],
              (n / walls[label]) / figures["trials_per_s_serial"], "yes" if same[label] else "NO"]
             for label in ("serial", "1_worker", "2_worker", "2_worker_chunk_1")]
+    rows.append(["2 bare processes", statistics.median(bare), figures["trials_per_s_2_processes_bare"],
+                 figures["speedup_2_processes_bare"], "(not compared)"])
     notes = [f"speedup with 2 workers: {figures['speedup_2_workers']:.2f}x over serial (goal >= 1.7), "
-             f"{figures['speedup_2_vs_1_worker']:.2f}x over 1 worker; time outside the trials "
+             f"{figures['speedup_2_vs_1_worker']:.2f}x over 1 worker, {figures['dask_vs_bare']:.2f} of two bare "
+             f"processes ({figures['speedup_2_processes_bare']:.2f}x serial: this machine's ceiling); time outside the trials "
              f"{figures['overhead_ms_per_trial']:.2f} ms per trial with 1 worker at {chunk} trials per task, "
              f"{figures['serial_outside_trials_ms_per_trial']:.2f} ms serial (writing + fsync); "
              f"load average {figures['load_1min_before']:.2f} -> {figures['load_1min_after']:.2f} "

@@ -60,6 +60,10 @@ class SweepReport:
 
 #: worker processes' environment: single-threaded BLAS (see :func:`local_client`)
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+#: Dask settings for the local workers: no statistical profiler (it samples every thread's
+#: stack every 10 ms, which a trial of pure Python pays for in the GIL) and no GIL monitor
+WORKER_DASK_CONFIG = {"distributed.worker.profile.enabled": False,
+                      "distributed.admin.system-monitor.gil.enabled": False}
 
 
 def local_client(n_workers: int):
@@ -70,8 +74,11 @@ def local_client(n_workers: int):
     # the scheduler's HTTP status server on a free loopback port (not 8787, which another cluster may hold);
     # one BLAS thread per worker: each worker is one trial at a time on one core, and OpenBLAS's own
     # threads would fight the other worker for it (measured: 1.51x -> 1.67x with 2 workers on 2 cores)
-    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address="127.0.0.1:0", env=dict(WORKER_ENV))
+    import dask
+
+    with dask.config.set(WORKER_DASK_CONFIG):  # the nannies hand this config to their workers
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address="127.0.0.1:0", env=dict(WORKER_ENV))
     try:
         return Client(cluster), cluster
     except BaseException:

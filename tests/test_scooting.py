@@ -105,3 +105,26 @@ def test_scooting_turns_at_the_commanded_radius(ubot6, height, radius):
     assert r.fitted_radius() == pytest.approx(radius, rel=0.10)
     assert r.elbow_slip < 0.1, f"elbow wheels slip sideways at {r.elbow_slip:.3f} m/s"
     assert r.arm_drift_deg < 10.0
+
+
+def test_the_kinematic_turn_radius_is_not_always_drivable(ubot6):
+    """Fig. 3.18 in physics: at H = 0.30 m the tightest turn the joint limits allow puts the
+    outer forearm on the floor and the robot stalls; at H = 0.46 m it holds."""
+    from ubot.diagrams.turn_radius import try_turn
+
+    model = ubot6[2]
+    low = try_turn("ubot6", 0.30, min_turn_radius(model, 0.30), speed=0.5, duration=3.0)
+    assert not low.holds
+    assert any("forearm" in k for k in low.floor_contacts), low.reason
+    high = try_turn("ubot6", 0.46, min_turn_radius(model, 0.46), speed=0.5, duration=3.0)
+    assert high.holds, high.reason
+    assert not high.floor_contacts
+
+
+def test_turn_radius_sweep_rejects_heights_outside_the_stance():
+    import argparse
+
+    from ubot.sweep import turn_radius
+
+    with pytest.raises(ValueError, match="--heights"):
+        turn_radius.configs(argparse.Namespace(heights=[0.6], r_max=4.0, tol=0.05))

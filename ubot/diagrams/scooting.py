@@ -110,6 +110,9 @@ class ScootResult:
     #: largest change of either shoulder pitch (theta_2) from its start [deg]: an arm
     #: swung in by its leading elbow wheel shows here
     arm_drift_deg: float = 0.0
+    #: bodies other than the four wheels touching the floor at the end, with their normal
+    #: force [N] (e.g. a steered forearm, or the base at the lowest heights)
+    floor_contacts: dict = None
 
     @property
     def heading_change_deg(self) -> float:
@@ -150,6 +153,7 @@ def simulate_scoot(variant: str = "ubot6", body_height: float = 0.30, speed: flo
     station.diagram.GetInputPort(f"{variant}.actuation").FixValue(
         station.diagram.GetMyMutableContextFromRoot(context), np.zeros(plant.num_actuated_dofs(model.instance)))
     Simulator(diagram, context).AdvanceTo(duration)
+    floor = _floor_contacts(plant, plant.GetMyContextFromRoot(context), model)
     data = log.FindLog(context).data()
     ctx = plant.CreateDefaultContext()
     xy, yaw, slip, theta2 = [], [], [], []
@@ -169,4 +173,26 @@ def simulate_scoot(variant: str = "ubot6", body_height: float = 0.30, speed: flo
     theta2 = np.array(theta2)
     return ScootResult(log.FindLog(context).sample_times(), xy, np.unwrap(np.array(yaw)), float(np.mean(slip)),
                        float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1))), radius,
-                       float(np.degrees(np.max(np.abs(theta2 - theta2[0])))))
+                       float(np.degrees(np.max(np.abs(theta2 - theta2[0])))), floor)
+
+
+WHEELS = ("left_wheel_link", "right_wheel_link", "left_elbow_wheel_link", "right_elbow_wheel_link")
+
+
+def _floor_contacts(plant, plant_context, model) -> dict:
+    """{body name: normal force [N]} of the robot's bodies other than its wheels that
+    touch the world (the floor) in ``plant_context``."""
+    world = plant.world_body().index()
+    mine = set(plant.GetBodyIndices(model.instance))
+    out: dict = {}
+    results = plant.get_contact_results_output_port().Eval(plant_context)
+    for i in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(i)
+        a, b = info.bodyA_index(), info.bodyB_index()
+        if world not in (a, b):
+            continue
+        body = b if a == world else a
+        name = plant.get_body(body).name()
+        if body in mine and name not in WHEELS:
+            out[name] = out.get(name, 0.0) + float(np.linalg.norm(info.contact_force()))
+    return out

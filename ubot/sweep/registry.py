@@ -24,6 +24,7 @@ SWEEPS = {
     "perception": "ubot.sweep.perception",
     "transitions": "ubot.sweep.transitions",
     "recognition": "ubot.sweep.recognition",
+    "turn-radius": "ubot.sweep.turn_radius",
 }
 
 

@@ -9,9 +9,13 @@ ground is flat.  A cell affords
 * ``prone`` (low prone-scooting) if ``clearance >= 0.50`` m,
 
 and from that every posture gets an obstacle map dilated by its footprint so that the
-robot can be treated as a point (Sec. 6.2.2): a disc of 0.35 m upright (half the body
-width plus margin) and of 0.55 m prone (the prone footprint, arms reaching forward, is
-longer).
+robot can be treated as a point (Sec. 6.2.2): a disc of 0.45 m upright and of 0.55 m
+prone (the prone footprint, arms reaching forward, is longer).  The upright disc is
+measured on the plant: in the balancing posture every collision geometry of uBot-6 lies
+within 0.38 m of the axle's midpoint (the forearms, 50 degrees off the heading), plus
+0.07 m for tracking and dead-reckoning error when a plan is driven
+(:mod:`ubot.diagrams.mobility`: 0.03-0.06 m cross-track, 0.07 m odometry drift over S1).
+It was 0.35 m, an estimate, and the executed plans touched walls with it.
 
 File format (:func:`save_world` / :func:`load_world`): ``NAME.pgm``, a binary 8-bit PGM
 image, one pixel per cell (row 0 at the top, i.e. the largest y), and ``NAME.json``::
@@ -47,7 +51,7 @@ class PostureSpec:
 
 
 POSTURE_SPECS = {
-    "balancing": PostureSpec("balancing", 0.90, True, 0.35),
+    "balancing": PostureSpec("balancing", 0.90, True, 0.45),
     "prone": PostureSpec("prone", 0.50, False, 0.55),
 }
 POSTURES = ("balancing", "prone")

@@ -12,10 +12,12 @@ headings; a balancing uBot follows it through the balancer's ``command`` ``[v, o
   beyond the point of the path closest to the estimate; with ``alpha`` its bearing in the
   robot frame, ``omega = 2 v sin(alpha) / lookahead`` at the plan's speed ``v`` (Table
   6.1: 0.3 m in 0.6 s, the experiments' 0.5 m/s, Sec. 3.3.4.1), slowing to a stop over
-  the last ``slow_down`` metres.  A bearing beyond ``turn_in_place`` (the path's in-place
+  the end at ``decel`` (``v <= sqrt(2 decel d)``, d shortened by the distance the robot
+  covers in ``stop_lead`` at its present speed: a balancer must lean back before it slows).  A bearing beyond ``turn_in_place`` (the path's in-place
   rotations, or a start facing away) is turned in place at the plan's 0.6 rad/s first.
-* **Done** when the estimate is within ``goal_tol`` of the path's end and the robot is
-  still (never on a timer: the duration emerges from the controllers).
+* **Done** when the estimate has reached the line through the path's end across its last
+  segment (within ``goal_tol / 2``) and the robot is still (never on a timer: the
+  duration emerges from the controllers).
 
 The follower also reports the cross-track error (estimate to the nearest path point) and
 the path's remaining length; :mod:`ubot.diagrams.mobility` re-plans when the error passes
@@ -33,7 +35,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from .balancer import EXPERIMENT_SPEED, EXPERIMENT_TURN_RATE
 
-__all__ = ["PursuitParams", "PathFollower", "FollowerStatus", "pursuit_command", "path_arclength", "closest_on_path"]
+__all__ = ["PursuitParams", "PathFollower", "FollowerStatus", "pursuit_command", "path_arclength", "closest_on_path",
+           "point_at", "to_go"]
 
 
 @dataclass(frozen=True)
@@ -41,11 +44,12 @@ class PursuitParams:
     speed: float = EXPERIMENT_SPEED  # m/s
     turn_rate: float = EXPERIMENT_TURN_RATE  # rad/s, turning in place
     lookahead: float = 0.4  # m
-    slow_down: float = 0.5  # m before the end
-    min_speed: float = 0.06  # m/s, the slowest approach
+    decel: float = 0.4  # m/s^2, the approach: v <= sqrt(2 decel d) at d metres from the end
+    stop_lead: float = 0.4  # s, the balancer's lag behind its speed reference (d is shortened by it)
+    min_speed: float = 0.08  # m/s, the slowest approach
     turn_in_place: float = math.radians(50.0)
     heading_gain: float = 2.0  # 1/s, the in-place turn's proportional gain below the rate limit
-    goal_tol: float = 0.04  # m, the path's end reached (estimate)
+    goal_tol: float = 0.08  # m: stop within half of it before the end line (estimate)
     still_speed: float = 0.03  # m/s
 
 
@@ -91,15 +95,34 @@ def closest_on_path(path: np.ndarray, s: np.ndarray, p: np.ndarray, start: int =
 
 
 def point_at(path: np.ndarray, s: np.ndarray, arc: float) -> np.ndarray:
-    arc = min(max(arc, 0.0), float(s[-1]))
-    return np.array([np.interp(arc, s, path[:, 0]), np.interp(arc, s, path[:, 1])])
+    """The path's point at arc length ``arc``; beyond the end, on the last segment's line."""
+    if arc <= float(s[-1]) or len(path) < 2:
+        arc = min(max(arc, 0.0), float(s[-1]))
+        return np.array([np.interp(arc, s, path[:, 0]), np.interp(arc, s, path[:, 1])])
+    return path[-1] + (arc - float(s[-1])) * end_direction(path)
 
 
-def pursuit_command(pose, path: np.ndarray, s: np.ndarray, arc: float, p: PursuitParams) -> tuple[float, float]:
+def end_direction(path: np.ndarray) -> np.ndarray:
+    """Unit direction of the path's last segment of non-zero length (+x for a single point)."""
+    for k in range(len(path) - 1, 0, -1):
+        d = path[k] - path[k - 1]
+        n = float(np.linalg.norm(d))
+        if n > 1e-9:
+            return d / n
+    return np.array([1.0, 0.0])
+
+
+def to_go(pose, path: np.ndarray) -> float:
+    """Signed distance [m] to the path's end along its last direction (< 0: past the end line)."""
+    return float((path[-1] - np.asarray(pose[:2])) @ end_direction(path))
+
+
+def pursuit_command(pose, path: np.ndarray, s: np.ndarray, arc: float, p: PursuitParams,
+                    speed_now: float = 0.0) -> tuple[float, float]:
     """``(v, omega)`` towards the point ``lookahead`` beyond arc length ``arc`` (see the
-    module docstring); the goal itself once less than ``lookahead`` remains."""
+    module docstring); past the path's end the target runs on along its last segment, so
+    the steering stays calm while the robot stops on the end line."""
     x, y, yaw = pose
-    remaining = float(s[-1]) - arc
     target = point_at(path, s, arc + p.lookahead)
     dx, dy = target[0] - x, target[1] - y
     dist = math.hypot(dx, dy)
@@ -107,12 +130,13 @@ def pursuit_command(pose, path: np.ndarray, s: np.ndarray, arc: float, p: Pursui
         return 0.0, 0.0
     alpha = math.atan2(dy, dx) - yaw
     alpha = (alpha + math.pi) % (2 * math.pi) - math.pi
-    if abs(alpha) > p.turn_in_place and (remaining > p.goal_tol or dist > p.goal_tol):
+    if abs(alpha) > p.turn_in_place:
         return 0.0, float(np.clip(p.heading_gain * alpha, -p.turn_rate, p.turn_rate))
-    to_end = math.hypot(path[-1, 0] - x, path[-1, 1] - y)
-    v = p.speed * min(1.0, max(to_end, 0.0) / p.slow_down) if remaining < p.slow_down + p.lookahead else p.speed
+    remaining = float(s[-1]) - arc if float(s[-1]) - arc > p.lookahead else to_go(pose, path)
+    remaining = max(remaining - abs(speed_now) * p.stop_lead, 0.0)  # where the robot will be once it reacts
+    v = min(p.speed, math.sqrt(2.0 * p.decel * remaining))
     v = max(v, p.min_speed) * math.cos(alpha)  # slow while the bearing is large
-    omega = 2.0 * v * math.sin(alpha) / max(min(dist, p.lookahead), 1e-3)
+    omega = 2.0 * v * math.sin(alpha) / dist
     return float(v), float(np.clip(omega, -p.turn_rate * 2, p.turn_rate * 2))
 
 
@@ -175,11 +199,11 @@ class PathFollower(LeafSystem):
         to_end = float(np.linalg.norm(st.path[-1] - here))
         if st.done:
             v, w = 0.0, 0.0
-        elif to_end <= p.goal_tol and float(st.s[-1]) - arc <= p.lookahead:
-            v, w = 0.0, 0.0
+        elif (to_go(st.pose, st.path) <= p.goal_tol / 2 and to_end <= p.lookahead) or to_end <= p.goal_tol / 4:
+            v, w = 0.0, 0.0  # on (or past) the end line, or on the end point
             if abs(xdot) < p.still_speed and abs(psidot) < 0.05:
                 st.done, st.t_done = True, float(context.get_time())
         else:
-            v, w = pursuit_command(st.pose, st.path, st.s, arc, p)
+            v, w = pursuit_command(st.pose, st.path, st.s, arc, p, xdot)
         state.get_mutable_abstract_state(self._status).set_value(st)
         state.get_mutable_discrete_state(self._command).set_value(np.array([v, w]))

@@ -1,0 +1,78 @@
+"""Plans driven in the contact simulation (issue 15): pure pursuit on dead reckoning,
+re-planning, the map's walls as geometry."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ubot.navigation.world import World
+from ubot.systems.path_follower import PursuitParams, path_arclength, pursuit_command
+
+
+def _room(nx=125, ny=75, crate=False) -> World:
+    c = np.full((ny, nx), np.inf)  # 5 m x 3 m with walls
+    c[:3, :] = c[-3:, :] = 0
+    c[:, :3] = c[:, -3:] = 0
+    if crate:
+        c[30:45, 60:68] = 0  # 0.32 m x 0.6 m across the line y = 1.5 m at x = 2.4-2.7 m
+    return World(c, np.ones(c.shape, bool), 0.04, (0.0, 0.0), "room+crate" if crate else "room")
+
+
+def test_pure_pursuit_steers_back_to_the_path_and_turns_in_place_when_it_faces_away():
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    s = path_arclength(path)
+    p = PursuitParams()
+    v, w = pursuit_command((0.5, 0.1, 0.0), path, s, 0.5, p)  # left of the path, heading along it
+    assert v > 0.3 and w < 0, "drives on and steers right, back to the path"
+    v, w = pursuit_command((0.5, -0.1, 0.0), path, s, 0.5, p)
+    assert w > 0
+    v, w = pursuit_command((0.5, 0.0, math.pi), path, s, 0.5, p)  # facing back along the path
+    assert v == 0.0 and abs(w) == pytest.approx(p.turn_rate)
+    v_near, _ = pursuit_command((1.9, 0.0, 0.0), path, s, 1.9, p)  # slows down before the end
+    assert 0 < v_near < 0.7 * p.speed
+
+
+def test_a_straight_plan_is_driven_with_bounded_cross_track_error():
+    from ubot.diagrams.mobility import execute_plan
+
+    ex = execute_plan(_room(100), (0.8, 1.5, 0.0), (3.0, 1.5))
+    assert ex.reached, ex.reason
+    assert ex.final_error < 0.1
+    assert ex.max_cross_track < 0.1
+    assert ex.replans == 0
+    # the duration emerges from the balancer: longer than the plan's Table 6.1 time (it leans
+    # before it moves and slows before it stops), but within the issue's 1.5x
+    assert ex.planned_time < ex.executed_time < 1.5 * ex.planned_time
+
+
+def test_an_obstacle_reported_after_planning_makes_the_robot_replan_around_it():
+    from ubot.diagrams.mobility import execute_plan
+
+    truth = _room(crate=True)
+    ex = execute_plan(truth, (0.8, 1.5, 0.0), (4.2, 1.5), known_map=_room(), map_updates=[(1.0, truth)])
+    assert ex.replans == 1 and "map changed" in ex.replan_reasons[0]
+    assert ex.reached, ex.reason  # and so it never touched the crate (a touch ends the run)
+    first, second = ex.paths[0], ex.paths[1]
+    assert np.abs(first[:, 1] - 1.5).max() < 0.1, "the first plan ran straight through the crate"
+    assert np.abs(second[:, 1] - 1.5).max() > 0.5, "the new plan goes round it"
+
+
+def test_without_the_report_the_robot_drives_into_the_crate_and_the_run_says_so():
+    from ubot.diagrams.mobility import execute_plan
+
+    ex = execute_plan(_room(crate=True), (0.8, 1.5, 0.0), (4.2, 1.5), known_map=_room())
+    assert not ex.reached
+    assert "touched wall_" in ex.reason, ex.reason
+
+
+def test_plans_with_posture_transitions_are_refused_by_name():
+    from ubot.diagrams.mobility import plan_path_xy
+    from ubot.navigation.astar import plan_lattice
+    from ubot.navigation.scenarios import GOAL, START, scenario
+
+    w = scenario("S2")
+    plan = plan_lattice(w, START, GOAL)
+    assert plan.transitions == 2
+    with pytest.raises(NotImplementedError, match="S2.*changes posture"):
+        plan_path_xy(w, plan)

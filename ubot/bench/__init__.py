@@ -23,7 +23,8 @@ BENCHMARKS = {"plant": "ubot.bench.plant", "balance": "ubot.bench.balance", "abp
               "skills": "ubot.bench.skills",
               "recognition": "ubot.bench.recognition",
               "fuzz": "ubot.bench.fuzz",
-              "sweep": "ubot.bench.sweep"}
+              "sweep": "ubot.bench.sweep",
+              "mobility": "ubot.bench.mobility"}
 
 
 @dataclass

@@ -1,0 +1,138 @@
+"""Plans executed in the contact simulation, and the scooting turn radius (issue 15, Ch. 6, Fig. 3.18).
+
+Execution (:func:`ubot.diagrams.mobility.execute_plan`): uBot-6 balances along the lattice
+A* path on map S1 (Fig. 6.2: room A to room B through the angled hallway, no transition)
+from ``--seeds`` start poses (the scenario's start perturbed by up to 5 cm and 5 degrees,
+seeded), and once on a 5 m room where a crate is reported after planning (the robot must
+re-plan round it).  Per run: goal reached (within 0.2 m of the goal, judged from the
+plant's state), final error, executed (simulated) / planned (Table 6.1 costs) time,
+re-plans, real-time factor.  Goals: every run reaches the goal within 0.2 m, executed /
+planned time <= 1.5.  Maps with posture changes (S2, S3) are not executed yet.
+
+Turn radius (:func:`ubot.diagrams.turn_radius.driven_min_turn_radius`): the smallest
+prone-scooting turn that holds in physics at H = 0.24, 0.30 and 0.46 m beside the
+kinematic bound and the thesis (Sec. 3.3.2.2: 1.2 m at the lowest height, 0.68 m at the
+highest; Fig. 3.18's value at 0.30 m is read off the figure's trend, not tabulated, so
+no thesis figure is printed there).  Goal: within 25% of the thesis.  A radius of -1
+means no turn held up to 4 m.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from . import BenchResult
+
+DESCRIPTION = __doc__
+HEIGHTS = (0.24, 0.30, 0.46)
+KEYS = {
+    "exec_runs": "executed runs (S1 seeds + the crate room)",
+    "exec_goal_reached_rate": "share of runs that ended within 0.2 m of the goal without a fall or a touch",
+    "exec_final_error_max_m": "largest distance of the base to the goal at the end [m] (true pose)",
+    "exec_vs_planned_time_max": "largest executed (simulated) / planned (first plan's cost) time",
+    "exec_replans_mean": "mean re-plans per run",
+    "exec_rtf_min": "smallest real-time factor of a run (simulated s per wall s)",
+    "S1_planned_time_s": "S1: the plan's cost [s] (Table 6.1 primitive costs)",
+    "S1_executed_time_mean_s": "S1: mean simulated time to the goal [s]",
+    "S1_final_error_mean_m": "S1: mean final error [m]",
+    "S1_estimate_error_mean_m": "S1: mean distance of the dead-reckoned pose from the true one at the end [m]",
+    "S1_cross_track_max_m": "S1: largest cross-track error of the estimate [m]",
+    "crate_replans": "crate room: re-plans (1 expected: the crate reported at t = 1 s)",
+    "crate_reached": "crate room: 1 if the goal was reached",
+    "rmin_h024_m": "driven minimal turn radius at H = 0.24 m [m] (-1: none held)",
+    "rmin_h030_m": "driven minimal turn radius at H = 0.30 m [m]",
+    "rmin_h046_m": "driven minimal turn radius at H = 0.46 m [m]",
+    "rmin_kinematic_h024_m": "kinematic bound (joint limits) at H = 0.24 m [m]",
+    "rmin_kinematic_h030_m": "kinematic bound at H = 0.30 m [m]",
+    "rmin_kinematic_h046_m": "kinematic bound at H = 0.46 m [m]",
+}
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--seeds", type=int, default=3, help="S1 runs from perturbed starts (default 3)")
+    parser.add_argument("--seed", type=int, default=0, help="root seed of the start perturbations (default 0)")
+    parser.add_argument("--no-turn-radius", action="store_true", help="skip the turn-radius measurement")
+
+
+def _crate_room(crate: bool):
+    from ..navigation.world import World
+
+    c = np.full((75, 125), np.inf)
+    c[:3, :] = c[-3:, :] = 0
+    c[:, :3] = c[:, -3:] = 0
+    if crate:
+        c[30:45, 60:68] = 0
+    return World(c, np.ones(c.shape, bool), 0.04, (0.0, 0.0), "crate room" if crate else "room")
+
+
+def run(args) -> BenchResult:
+    from ..diagrams.mobility import execute_plan
+    from ..diagrams.turn_radius import THESIS_RMIN, driven_min_turn_radius
+    from ..navigation.scenarios import GOAL, START, scenario
+    from ..plant.build import make_plant
+
+    if not 1 <= args.seeds <= 100:
+        raise ValueError(f"--seeds = {args.seeds} must be in 1..100")
+    rng = np.random.default_rng(args.seed)
+    starts = [START] + [(START[0] + rng.uniform(-0.05, 0.05), START[1] + rng.uniform(-0.05, 0.05),
+                         START[2] + math.radians(rng.uniform(-5, 5))) for _ in range(args.seeds - 1)]
+    runs, rows = [], []
+    s1 = scenario("S1")
+    for k, start in enumerate(tqdm(starts, desc="S1 runs", unit="run")):
+        w0 = time.perf_counter()
+        ex = execute_plan(s1, start, GOAL)
+        runs.append(ex)
+        rows.append([f"S1 #{k}", "yes" if ex.reached else "NO", ex.final_error, ex.planned_time, ex.executed_time,
+                     ex.time_ratio, ex.replans, ex.real_time_factor, time.perf_counter() - w0, ex.reason or "-"])
+    truth = _crate_room(True)
+    crate = execute_plan(truth, (0.8, 1.5, 0.0), (4.2, 1.5), known_map=_crate_room(False), map_updates=[(1.0, truth)])
+    rows.append(["crate room", "yes" if crate.reached else "NO", crate.final_error, crate.planned_time,
+                 crate.executed_time, crate.time_ratio, crate.replans, crate.real_time_factor, crate.sim_wall_s,
+                 crate.reason or "; ".join(crate.replan_reasons)])
+    every = runs + [crate]
+    s1_runs = runs
+    f = {
+        "exec_runs": float(len(every)),
+        "exec_goal_reached_rate": float(np.mean([e.reached for e in every])),
+        "exec_final_error_max_m": float(max(e.final_error for e in every)),
+        "exec_vs_planned_time_max": float(max(e.time_ratio for e in every)),
+        "exec_replans_mean": float(np.mean([e.replans for e in every])),
+        "exec_rtf_min": float(min(e.real_time_factor for e in every)),
+        "S1_planned_time_s": float(s1_runs[0].planned_time),
+        "S1_executed_time_mean_s": float(np.mean([e.executed_time for e in s1_runs])),
+        "S1_final_error_mean_m": float(np.mean([e.final_error for e in s1_runs])),
+        "S1_estimate_error_mean_m": float(np.mean([e.estimate_error for e in s1_runs])),
+        "S1_cross_track_max_m": float(max(e.max_cross_track for e in s1_runs)),
+        "crate_replans": float(crate.replans),
+        "crate_reached": float(crate.reached),
+    }
+    notes = [f"executed: {sum(e.reached for e in every)}/{len(every)} runs reached the goal within 0.2 m "
+             f"(goal: all), largest error {f['exec_final_error_max_m']:.3f} m, executed / planned time at most "
+             f"{f['exec_vs_planned_time_max']:.2f} (goal <= 1.5); S2 and S3 need posture transitions, not executed yet"]
+    tables = [rows]
+    if not args.no_turn_radius:
+        _, _, model = make_plant("ubot6")
+        thesis = dict(THESIS_RMIN)
+        trows = []
+        for H in tqdm(HEIGHTS, desc="turn radius", unit="height"):
+            r = driven_min_turn_radius(model, H)
+            key = f"h{round(100 * H):03d}"
+            f[f"rmin_{key}_m"] = -1.0 if math.isinf(r.driven) else float(r.driven)
+            f[f"rmin_kinematic_{key}_m"] = -1.0 if math.isinf(r.kinematic) else float(r.kinematic)
+            th = thesis.get(H)
+            rel = "" if th is None or math.isinf(r.driven) else f"{r.driven / th:.2f}"
+            driven = "none held" if math.isinf(r.driven) else f"{r.driven:.2f} m"
+            trows.append([f"R_min H = {H:.2f} m", "", "", "", "", "", "", "", "",
+                          f"driven {driven}, kinematic {r.kinematic:.2f} m, thesis "
+                          + ("-" if th is None else f"{th} m") + (f", ours/thesis {rel}" if rel else "")])
+            notes.append(f"R_min at H = {H:.2f} m: {r.reason}")
+        tables.append(trows)
+        notes.append("turn radius: ours / thesis within 25% is the goal; at H = 0.24 m the base rests on the floor "
+                     "in this model's 4-point elbow stance, so it does not scoot at all")
+    columns = ["run", "reached", "final error [m]", "planned [s]", "executed [s]", "exec/plan", "re-plans", "RTF",
+               "wall [s]", "reason / re-plans"]
+    return BenchResult(columns, [r for t in tables for r in t], f, notes)

@@ -99,23 +99,25 @@ def test_bad_duration_is_an_error(capsys):
     assert "--duration" in capsys.readouterr().err
 
 
-def test_demo_scoots_under_the_table_and_writes_its_pages(tmp_path, capsys):
+def test_demo_plans_fig_6_1_drives_it_and_writes_its_pages(tmp_path, capsys):
     from ubot.demo import run_demo
 
     assert run_demo(tmp_path / "demo.html") == 0
     out = capsys.readouterr().out
     assert (tmp_path / "demo.html").stat().st_size > 1_000_000  # a recording, not an empty scene
     assert (tmp_path / "postures.html").exists() and (tmp_path / "balance.html").exists()
-    # the summary: seven phases, each checked, the planned time beside the measured one
-    assert out.count(" ok") >= 7 and "FAILED" not in out and "MISMATCH" not in out and "fell: False" in out
-    assert "scoot under the table" in out and "planned [s]" in out and "contacts reached [s]" in out
-    import re
+    # the pieces the plan made, each with its planned time beside the simulated one
+    assert out.count("balancing ") >= 2 and "prone crossing" in out, out
+    assert "planned [s]" in out and "simulated [s]" in out and "reached the goal" in out
+    assert "FAILED" not in out and "MISMATCH" not in out and "fell: False" in out
 
-    m = re.search(r"down to 4-point elbow: contacts reached after ([0-9.]+) s \(planned ([0-9.]+) s", out)
-    assert m, out
-    measured, planned = map(float, m.groups())
-    # measured from the contact results: the stance holds before the schedule ends, not long before
-    assert 0.5 * planned < measured <= planned + 1e-9, (measured, planned)
+
+def test_demo_fails_with_a_reason_when_the_table_is_too_low_to_pass(tmp_path, capsys):
+    from ubot.demo import run_demo
+
+    assert run_demo(tmp_path / "demo.html", extra_pages=False, table_height=0.3) == 1
+    out = capsys.readouterr().out
+    assert "demo FAILED" in out and "no plan" in out
 
 
 def _bench_names():

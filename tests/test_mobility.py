@@ -66,13 +66,47 @@ def test_without_the_report_the_robot_drives_into_the_crate_and_the_run_says_so(
     assert "touched wall_" in ex.reason, ex.reason
 
 
-def test_plans_with_posture_transitions_are_refused_by_name():
-    from ubot.diagrams.mobility import plan_path_xy
+def test_curved_prone_paths_are_refused_by_name():
+    from ubot.diagrams.mobility import _chord, split_plan
     from ubot.navigation.astar import plan_lattice
     from ubot.navigation.scenarios import GOAL, START, scenario
 
-    w = scenario("S2")
+    w = scenario("S2")  # scoots the whole angled hallway
     plan = plan_lattice(w, START, GOAL)
-    assert plan.transitions == 2
-    with pytest.raises(NotImplementedError, match="S2.*changes posture"):
-        plan_path_xy(w, plan)
+    pieces = split_plan(w, plan)
+    assert [p.kind for p in pieces] == ["balancing", "prone crossing", "balancing"]
+    with pytest.raises(NotImplementedError, match="S2.*bends"):
+        _chord(w, pieces[1])
+
+
+@pytest.fixture(scope="module")
+def fig_6_1():
+    from ubot.diagrams.mobility import execute_plan
+    from ubot.navigation.astar import plan_lattice
+    from ubot.navigation.scenarios import TABLE_GOAL, TABLE_START, table_world
+
+    w = table_world()
+    return w, plan_lattice(w, TABLE_START, TABLE_GOAL), execute_plan(w, TABLE_START, TABLE_GOAL)
+
+
+def test_the_planned_transitions_happen_at_the_planned_cells(fig_6_1):
+    w, plan, ex = fig_6_1
+    assert ex.reached, ex.reason
+    assert [s.kind for s in ex.segments] == ["balancing", "prone crossing", "balancing"]
+    k_down = next(k for k, s in enumerate(plan.states) if s[0] == 1)
+    k_up = max(k for k, s in enumerate(plan.states) if s[0] == 1)
+    D, U = np.array(w.point(*plan.states[k_down][1:3])), np.array(w.point(*plan.states[k_up][1:3]))
+    crossing = ex.segments[1]
+    assert np.linalg.norm(np.array(crossing.start[:2]) - D) < 0.1, (crossing.start, D)  # went down where planned
+    assert np.linalg.norm(np.array(crossing.end[:2]) - U) < 0.15, (crossing.end, U)  # and stood up there
+    assert D[0] > 2.8 and U[0] < 6.6, "the planner went down after the narrow corridor and up before the next"
+    assert ex.final_error < 0.2
+
+
+def test_fig_6_1_drives_within_1_5x_of_its_plan(fig_6_1):
+    _, plan, ex = fig_6_1
+    assert ex.planned_time == pytest.approx(plan.cost)
+    assert ex.executed_time < 1.5 * ex.planned_time
+    for s in ex.segments:  # each piece's simulated time is its own, not the plan's copied
+        assert s.executed_time > 0 and s.executed_time != s.planned_time
+    assert len(ex.frames) > 30 * ex.executed_time * 0.9  # a replay frame every 1/30 s

@@ -36,7 +36,8 @@ def cmd_demo(args) -> int:
     if args.table_height is not None and not (0.2 <= args.table_height <= 2.0):
         print(f"ubot demo: --table-height = {args.table_height} m must be within [0.2, 2.0]", file=sys.stderr)
         return 2
-    return run_demo(Path(args.out), serve=args.serve, extra_pages=not args.only_main, table_height=args.table_height)
+    return run_demo(Path(args.out), serve=args.serve, extra_pages=not args.only_main, table_height=args.table_height,
+                    scripted=args.scripted)
 
 
 def cmd_view(args) -> int:
@@ -222,14 +223,17 @@ def build_parser() -> argparse.ArgumentParser:
                         help="on an internal error print the traceback (may also follow the subcommand)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("demo", help="the main job: uBot-6 scoots under a table (Fig. 6.1), as MeshCat pages",
-                       description="Simulate Fig. 6.1: uBot-6 balancing in front of a 50 cm table goes "
-                                   "down to the 4-point elbow stance (Table 3.3's transitions), scoots "
-                                   "under the table and gets back up to balancing on the far side; "
-                                   "prints the times per phase and writes a standalone MeshCat page. "
-                                   "Beside it: postures.html (both robots in every named posture) and "
-                                   "balance.html (uBot-7 balancing through a push). Exit 1 if the robot "
-                                   "falls, misses a posture or touches the table.")
+    p = sub.add_parser("demo", help="the main job: Fig. 6.1 planned and driven (uBot-6 scoots under a table)",
+                       description="Fig. 6.1, planned: the lattice A* planner finds a way for uBot-6 from a "
+                                   "narrow corridor past a 50 cm table across a room to the goal (where to go "
+                                   "down, how far to scoot, where to get up), and the full contact simulation "
+                                   "drives it: balancing by pure pursuit, Table 3.3's transitions, a prone "
+                                   "scoot under the table. Prints each piece's planned time beside the "
+                                   "simulated one and writes a standalone MeshCat page (the run, the planned "
+                                   "path, the driven trace). Beside it: postures.html (both robots in every "
+                                   "named posture) and balance.html (uBot-7 balancing through a push). Exit 1 "
+                                   "if no plan exists, the robot falls, misses a posture, touches the table or "
+                                   "a wall, or ends more than 0.2 m from the goal.")
     p.add_argument("--out", type=output_file, default="out/demo.html",
                    help="page to write (default: out/demo.html)")
     p.add_argument("--serve", type=finite_float(0.0, what="--serve"), default=0.0, metavar="SECONDS",
@@ -237,6 +241,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--only-main", action="store_true", help="skip the posture-tour and balancing pages")
     p.add_argument("--table-height", type=finite_float(what="--table-height"), default=None, metavar="M",
                    help="height of the table top [m] (default 0.50; lower it to see the demo refuse)")
+    p.add_argument("--scripted", action="store_true",
+                   help="run the fixed sequence in front of the table instead (no planner)")
     p.set_defaults(func=cmd_demo)
 
     from .plant.postures import POSTURES

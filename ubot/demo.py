@@ -1,15 +1,21 @@
-"""The main job (``ubot demo`` / ``make demo``): Fig. 6.1, "scoot under the table".
+"""The main job (``ubot demo`` / ``make demo``): Fig. 6.1 planned and driven.
 
-uBot-6 balances in front of a 50 cm table, goes down to the 4-point elbow stance through
-Table 3.3's transitions, prone-scoots under the table and comes back up to balancing on
-the far side (:mod:`ubot.diagrams.under_table`), all in the full Drake contact
-simulation, recorded to ``out/demo.html`` (a standalone MeshCat page) with a summary of
-the times per phase.  It then writes two more pages beside it: both robots in every
-named posture (``postures.html``) and uBot-7 balancing under the MPC through a 60 N
-push (``balance.html``).
+uBot-6 stands in a narrow corridor (too narrow to scoot in) that opens into a room with a
+50 cm table across its whole width, beyond which another corridor leads to the goal
+(:func:`ubot.navigation.scenarios.table_world`).  The lattice A* planner (Ch. 6) decides
+where to go down, how far to scoot and where to get up; the contact simulation drives
+the plan (:func:`ubot.diagrams.mobility.execute_plan`): balancing along the path by pure
+pursuit, Table 3.3's transitions down, a prone scoot under the table, the transitions up,
+balancing on to the goal.  It prints each piece's planned time (Table 6.1's costs) beside
+the simulated one and writes ``out/demo.html`` (a standalone MeshCat page: the replayed
+run, the planned path and the driven trace), then two more pages beside it: both robots
+in every named posture (``postures.html``) and uBot-7 balancing under the MPC through a
+60 N push (``balance.html``).
 
-Exit status 1 (and a message saying what went wrong) if the robot falls, misses a
-posture, touches the table, or a page's check fails.
+Exit status 1 (and a message saying what went wrong) if no plan exists, the robot falls,
+misses a posture, touches the table or a wall, ends more than 0.2 m from the goal, or a
+page's check fails.  ``--scripted`` runs the former fixed sequence instead (the robot in
+front of the table, the steps planned from its kinematics; also a regression test).
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ from tqdm import tqdm
 from .bench import format_table
 from .diagrams.visualize import start_meshcat, write_static_html
 
-__all__ = ["run_demo", "under_table_rows"]
+__all__ = ["run_demo", "run_scripted_demo", "under_table_rows", "segment_rows"]
 
 #: camera framing the table scene (position, target)
 SCENE_CAMERA = ((0.9, -3.6, 1.7), (0.9, 0.0, 0.3))
@@ -47,8 +53,69 @@ def under_table_rows(run) -> list[list]:
     return rows
 
 
+#: camera framing the whole Fig. 6.1 map
+MAP_CAMERA = ((4.8, -5.2, 5.0), (4.8, 1.6, 0.0))
+
+
+def segment_rows(ex) -> list[list]:
+    """One row per executed piece: what it was, planned (Table 6.1) and simulated time, where."""
+    rows = []
+    for s in ex.segments:
+        rows.append([s.kind, round(s.planned_time, 2), round(s.executed_time, 2),
+                     round(s.executed_time / s.planned_time, 2) if s.planned_time > 0 else "-",
+                     f"({s.start[0]:.2f}, {s.start[1]:.2f}) -> ({s.end[0]:.2f}, {s.end[1]:.2f})", s.note or "-"])
+    return rows
+
+
 def run_demo(out: Path = Path("out/demo.html"), serve: float = 0.0, extra_pages: bool = True,
-             table_height: float | None = None) -> int:
+             table_height: float | None = None, scripted: bool = False) -> int:
+    if scripted:
+        return run_scripted_demo(out, serve, extra_pages, table_height)
+    from .diagrams.mobility import execute_plan, replay
+    from .navigation.scenarios import TABLE_GOAL, TABLE_START, table_world
+
+    out = Path(out)
+    height = 0.5 if table_height is None else float(table_height)
+    world = table_world(height=height)
+    print(f"Fig. 6.1, planned: uBot-6 from {TABLE_START[:2]} to {TABLE_GOAL} past a {100 * height:.0f} cm table "
+          "(lattice A*, then the full contact simulation)", flush=True)
+    bar = tqdm(desc="executing", unit="piece", leave=False)
+
+    def progress(seg):
+        bar.set_postfix_str(f"{seg.kind} done, {seg.executed_time:.1f} s simulated")
+        bar.update()
+
+    try:
+        ex = execute_plan(world, TABLE_START, TABLE_GOAL, progress=progress)
+    except ValueError as e:  # no plan
+        bar.close()
+        print(f"demo FAILED: {e}")
+        return 1
+    bar.close()
+    print(format_table(["piece", "planned [s]", "simulated [s]", "ratio", "from -> to (true pose)", "notes"],
+                       segment_rows(ex)))
+    print(f"total: planned {ex.planned_time:.1f} s, simulated {ex.executed_time:.1f} s "
+          f"({ex.time_ratio:.2f}x); ended {ex.final_error:.3f} m from the goal (dead reckoning off by "
+          f"{ex.estimate_error:.3f} m); {ex.replans} re-plans; {ex.sim_wall_s:.0f} s wall")
+    meshcat = start_meshcat(camera=MAP_CAMERA)
+    replay(meshcat, world, ex)
+    path = write_static_html(meshcat, out)
+    print(f"wrote {path.resolve()} ({path.stat().st_size / 1e6:.1f} MB): open it in a browser and press play")
+    if not ex.reached:
+        print(f"demo FAILED: {ex.reason}")
+        return 1
+    print("reached the goal")
+    if serve > 0:
+        print(f"live MeshCat at {meshcat.web_url()} for {serve:.0f} s", flush=True)
+        time.sleep(serve)
+    if not extra_pages:
+        return 0
+    return _posture_page(out.with_name("postures.html")) or _balance_page(out.with_name("balance.html"))
+
+
+def run_scripted_demo(out: Path = Path("out/demo.html"), serve: float = 0.0, extra_pages: bool = True,
+                      table_height: float | None = None) -> int:
+    """The fixed Fig. 6.1 sequence (:mod:`ubot.diagrams.under_table`): no planner."""
     from .diagrams.under_table import TABLE_HEIGHT, UnderTableFailure, run_under_the_table
 
     out = Path(out)

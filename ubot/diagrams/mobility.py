@@ -1,28 +1,35 @@
-"""Plans executed: uBot-6 balances along a lattice A* path through the map's walls (issue 15,
-Ch. 6).
+"""Plans executed: uBot-6 drives a lattice A* plan through the map's walls, balancing and
+prone (issue 15, Ch. 6, Fig. 6.1).
 
-``MakeMobilityScene`` builds the station from the planner's own map (its walls and
-overhangs as welded boxes, :mod:`.map_geometry`), uBot-6 balancing at the plan's start
-pose, and
+The planner's map is the plant's geometry (its walls and overhangs as welded boxes,
+:mod:`.map_geometry`).  ``execute_plan`` plans with :func:`ubot.navigation.astar.plan_lattice`,
+splits the plan into balancing pieces and prone crossings (:func:`split_plan`) and runs
+each in the contact simulation, handing the robot's state from one diagram to the next:
 
-    station -> BalanceEstimator -> PathFollower (dead reckoning + pure pursuit) -> LqrBalancer -> wheels
+* **balancing** (``MakeMobilityScene``)::
 
-``execute_plan`` is the executive.  It plans with :func:`ubot.navigation.astar.plan_lattice`
-from the start, then advances the simulation in ``check_period`` steps and between them
+      station -> BalanceEstimator -> PathFollower (dead reckoning + pure pursuit) -> LqrBalancer -> wheels
 
-* ends the run when the robot falls (pitch error beyond ``FALL_PITCH``), touches an
-  obstacle (a contact between a robot body and a ``wall_``/``overhang_`` box) or runs out
-  of time (``timeout_factor`` x the planned time + 10 s);
-* applies the map updates it was given (``(t, World)``: what a perception system would
-  report), and re-plans from the pose estimate when the rest of the path crosses an
-  obstacle of the new map;
-* re-plans when the cross-track error of the estimate passes ``replan_error`` (0.15 m;
-  the planner's balancing footprint keeps 0.07 m beyond the plant's own 0.38 m, so a
-  robot this far off its path may be close to touching).
+  advanced in ``check_period`` steps; between them the run ends on a fall (pitch error
+  beyond ``FALL_PITCH``), a touch (a robot body against a ``wall_``/``overhang_`` box) or a
+  timeout (``timeout_factor`` x the planned time + 10 s); map updates ``(t, World)`` (what a
+  perception system would report) are applied, and the robot re-plans from its pose
+  estimate when the rest of its path crosses an obstacle of the new map or the
+  cross-track error passes ``replan_error`` (0.15 m; the planner's balancing footprint
+  keeps 0.07 m beyond the plant's own 0.38 m).  A piece before a prone crossing ends
+  turned in place to face along it.
+* **prone crossing** (:mod:`.postures`): Table 3.3's transitions down to the 4-point
+  elbow stance at the plan's transition cell D, a straight scoot, and the transitions
+  back up at U.  The lattice treats transitions as in place; our transitions roll the
+  base back 0.85 m going down and forward 0.86 m going up (the hands stay where they
+  land), so the scoot covers |U - D| plus the difference, and the robot stands up at U.
+  The transitions still follow their schedule (Table 3.3's times); only the drives'
+  durations emerge from the controllers so far.
 
-The robot knows only its dead-reckoned pose; the final error, the contacts and the fall
-are judged from the simulation's state.  Only balancing plans are executed so far: a plan
-with a posture transition raises :class:`NotImplementedError` naming it.
+The robot knows only its dead-reckoned pose (wheel odometry, through the prone crossing
+too); the final error, the contacts and the falls are judged from the simulation's state.
+Curved prone paths, and plans that start or end prone, raise :class:`NotImplementedError`
+naming them.
 """
 
 from __future__ import annotations
@@ -38,7 +45,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from ..navigation.astar import LatticePlan, plan_lattice
-from ..navigation.lattice import BALANCING
+from ..navigation.lattice import BALANCING, PRONE, TRANSITION_COST
 from ..navigation.world import World
 from ..plant.postures import apply_posture, posture
 from ..systems.balancer import LqrBalancer
@@ -47,9 +54,11 @@ from .balancing import FALL_PITCH, AddBalanceSensing, ConnectWheelTorques
 from .map_geometry import map_boxes
 from .station import MakeUbotStation, RobotConfig, StationConfig, pd_targets
 
-__all__ = ["MobilityScene", "MakeMobilityScene", "Execution", "execute_plan", "plan_path_xy", "REPLAN_ERROR"]
+__all__ = ["MobilityScene", "MakeMobilityScene", "Execution", "SegmentResult", "execute_plan", "plan_path_xy",
+           "split_plan", "rolled", "replay", "REPLAN_ERROR"]
 
 REPLAN_ERROR = 0.15  # m
+FRAME_RATE = 30.0  # replay frames per simulated second
 
 
 @dataclass
@@ -61,6 +70,7 @@ class MobilityScene:
     world: World
     start: tuple
     logger: object
+    state_logger: object = None  # the robot's [q; v] at FRAME_RATE, for replays
 
 
 def plan_path_xy(world: World, plan: LatticePlan) -> np.ndarray:
@@ -79,7 +89,7 @@ def plan_path_xy(world: World, plan: LatticePlan) -> np.ndarray:
 
 
 def MakeMobilityScene(world: World, start: tuple[float, float, float], path_xy, meshcat=None,
-                      params: PursuitParams = PursuitParams()) -> MobilityScene:
+                      params: PursuitParams = PursuitParams(), final_yaw: float | None = None) -> MobilityScene:
     station = MakeUbotStation(StationConfig(robots=[RobotConfig("ubot6", name="ubot")], obstacles=map_boxes(world)),
                               meshcat)
     builder = DiagramBuilder()
@@ -92,7 +102,7 @@ def MakeMobilityScene(world: World, start: tuple[float, float, float], path_xy, 
     builder.Connect(estimator.GetOutputPort("planar_state"), controller.GetInputPort("planar_state"))
     builder.Connect(compensator.GetOutputPort("planar_params"), controller.GetInputPort("planar_params"))
     builder.Connect(compensator.GetOutputPort("pitch_setpoint"), controller.GetInputPort("pitch_setpoint"))
-    follower = builder.AddNamedSystem("follower", PathFollower(path_xy, start, params))
+    follower = builder.AddNamedSystem("follower", PathFollower(path_xy, start, params, final_yaw=final_yaw))
     builder.Connect(estimator.GetOutputPort("planar_state"), follower.GetInputPort("planar_state"))
     builder.Connect(follower.GetOutputPort("command"), controller.GetInputPort("command"))
     ConnectWheelTorques(builder, station, "ubot", controller.GetOutputPort("wheel_torque"))
@@ -102,9 +112,10 @@ def MakeMobilityScene(world: World, start: tuple[float, float, float], path_xy, 
     builder.ExportOutput(compensator.GetOutputPort("pitch_setpoint"), "pitch_setpoint")
     builder.ExportOutput(sd.GetOutputPort("contact_results"), "contact_results")
     logger = LogVectorOutput(follower.GetOutputPort("pose_estimate"), builder, 0.1)
+    state_logger = LogVectorOutput(sd.GetOutputPort("ubot.state"), builder, 1.0 / FRAME_RATE)
     diagram = builder.Build()
     diagram.set_name("mobility_scene")
-    return MobilityScene(diagram, station, follower, model, world, tuple(start), logger)
+    return MobilityScene(diagram, station, follower, model, world, tuple(start), logger, state_logger)
 
 
 def _X_start(start) -> RigidTransform:
@@ -128,6 +139,8 @@ class Execution:
     sim_wall_s: float = 0.0  # [s] simulating
     trace: np.ndarray = None  # (T, 3) true (x, y, yaw) at the check points
     paths: list = field(default_factory=list)  # every path followed, (N, 2)
+    segments: list = field(default_factory=list)  # SegmentResult per piece driven
+    frames: list = field(default_factory=list)  # (t, robot positions q) for replays, ~FRAME_RATE per second
 
     @property
     def time_ratio(self) -> float:
@@ -175,14 +188,75 @@ def _path_blocked(world: World, path_xy: np.ndarray, from_index: int) -> bool:
     return False
 
 
+@dataclass
+class SegmentResult:
+    """One piece of an executed plan: a balancing drive or a prone crossing (down, scoot, up)."""
+    kind: str  # "balancing" or "prone crossing"
+    planned_time: float  # [s] the plan's cost of the piece (Table 6.1)
+    executed_time: float  # [s] simulated
+    start: tuple  # true (x, y, yaw) at its start
+    end: tuple
+    note: str = ""
+
+
+@dataclass
+class _Piece:
+    kind: str
+    states: list  # the plan's lattice states of the piece
+    planned_time: float
+
+
+def split_plan(world: World, plan: LatticePlan) -> list[_Piece]:
+    """The plan as balancing pieces and prone crossings (each with its two transitions)."""
+    pieces: list[_Piece] = []
+    k = 0
+    st, mv = plan.states, plan.moves
+    while k < len(st):
+        p = st[k][0]
+        j = k
+        cost = 0.0
+        while j + 1 < len(st) and st[j + 1][0] == p:
+            cost += mv[j].cost
+            j += 1
+        if p == BALANCING:
+            pieces.append(_Piece("balancing", st[k:j + 1], cost))
+        else:
+            if k == 0 or j == len(st) - 1:
+                raise NotImplementedError(f"map '{world.name}': the plan starts or ends prone; only prone "
+                                          "crossings between two balancing pieces are executed")
+            down, up = TRANSITION_COST[(BALANCING, PRONE)], TRANSITION_COST[(PRONE, BALANCING)]
+            pieces.append(_Piece("prone crossing", st[k:j + 1], cost + down + up))
+        k = j + 1
+    return pieces
+
+
+def _chord(world: World, piece: _Piece, tol: float = 0.12) -> tuple[np.ndarray, np.ndarray]:
+    """(D, U): where a prone crossing goes down and up; the plan's prone states must lie
+    within ``tol`` of the straight line between them (curved prone paths are not driven yet)."""
+    pts = np.array([world.point(x, y) for _, x, y, _ in piece.states], dtype=float)
+    D, U = pts[0], pts[-1]
+    d = U - D
+    L = float(np.linalg.norm(d))
+    if L < 1e-9:
+        raise NotImplementedError(f"map '{world.name}': a prone crossing of zero length at {tuple(D)}")
+    n = np.array([-d[1], d[0]]) / L
+    off = float(np.max(np.abs((pts - D) @ n)))
+    if off > tol:
+        raise NotImplementedError(f"map '{world.name}': the prone path from {tuple(D)} to {tuple(U)} bends "
+                                  f"{off:.2f} m off its chord; only straight prone crossings are driven so far")
+    return D, U
+
+
 def execute_plan(world: World, start: tuple[float, float, float], goal: tuple[float, float], *,
                  known_map: World | None = None, map_updates: list[tuple[float, World]] = (),
                  replan_error: float = REPLAN_ERROR,
                  check_period: float = 0.25, timeout_factor: float = 2.5, goal_tol: float = 0.2,
-                 params: PursuitParams = PursuitParams(), meshcat=None, max_replans: int = 10) -> Execution:
+                 params: PursuitParams = PursuitParams(), meshcat=None, max_replans: int = 10,
+                 progress=None) -> Execution:
     """Plan and drive the plan in the contact simulation (module docstring).  ``world`` is
     the plant's geometry (the truth), ``known_map`` the robot's first map (default: the
-    truth), ``map_updates`` the later maps it is told of; the robot plans on what it knows."""
+    truth), ``map_updates`` the later maps it is told of; the robot plans on what it knows.
+    ``progress(segment_result)`` is called after each piece."""
     if not (replan_error > 0 and check_period > 0 and timeout_factor >= 1 and goal_tol > 0):
         raise ValueError(f"replan_error = {replan_error}, check_period = {check_period}, goal_tol = {goal_tol} "
                          f"must be > 0 and timeout_factor = {timeout_factor} >= 1")
@@ -195,83 +269,233 @@ def execute_plan(world: World, start: tuple[float, float, float], goal: tuple[fl
     plan_wall = time.perf_counter() - t0
     if not plan.found:
         raise ValueError(f"map '{current.name}': no plan from {start} to {goal}")
-    path = plan_path_xy(current, plan)
-    scene = MakeMobilityScene(world, start, path, meshcat, params)
-    diagram = scene.diagram
-    context = diagram.CreateDefaultContext()
-    plant = scene.station.plant
-    pc = plant.GetMyMutableContextFromRoot(context)
-    apply_posture(scene.model, pc, posture(scene.model, "balancing"), _X_start(start))
-    simulator = Simulator(diagram, context)
-    simulator.Initialize()
-    fctx = scene.follower.GetMyMutableContextFromRoot(context)
-    updates = sorted(map_updates, key=lambda u: u[0])
-    ex = Execution(world.name, False, "", float(plan.cost), 0.0, math.nan, math.nan, 0, paths=[path])
+    pieces = split_plan(current, plan)
+    run = _Run(world, current, sorted(map_updates, key=lambda u: u[0]), goal, replan_error, check_period,
+               params, meshcat, max_replans, progress)
+    run.plan_wall = plan_wall
+    run.ex = Execution(world.name, False, "", float(plan.cost), 0.0, math.nan, math.nan, 0)
     timeout = timeout_factor * plan.cost + 10.0
-    trace = [_true_pose(scene, context)]
-    sim_wall = 0.0
-    if meshcat is not None:
-        _draw_path(meshcat, "plan/0", path, (0.1, 0.4, 0.9, 1.0))
-    while True:
-        t = context.get_time()
-        w0 = time.perf_counter()
-        simulator.AdvanceTo(t + check_period)
-        sim_wall += time.perf_counter() - w0
-        t = context.get_time()
-        trace.append(_true_pose(scene, context))
-        st = scene.follower.status(fctx)
-        s = diagram.GetOutputPort("planar_state").Eval(context)
-        sp = diagram.GetOutputPort("pitch_setpoint").Eval(context)
-        if abs(s[1] - sp[0]) > FALL_PITCH:
-            ex.reason = f"the robot fell at t = {t:.2f} s"
-            break
-        touched = _touching(scene, context)
-        if touched:
-            ex.reason = f"the robot touched {', '.join(touched)} at t = {t:.2f} s"
-            break
-        if st.done:
-            break
-        if t > timeout:
-            ex.reason = f"timed out at t = {t:.1f} s (planned {plan.cost:.1f} s)"
-            break
-        why = ""
-        while updates and updates[0][0] <= t:
-            current = updates.pop(0)[1]
-            if _path_blocked(current, st.path, st.index):
-                why = f"the map changed under the path at t = {t:.2f} s"
-        if not why and st.cross_track > replan_error:
-            why = f"cross-track error {st.cross_track:.2f} m > {replan_error} m at t = {t:.2f} s"
-        if why:
-            if ex.replans >= max_replans:
-                ex.reason = f"gave up after {max_replans} re-plans ({why})"
-                break
-            w0 = time.perf_counter()
-            new = plan_lattice(current, st.pose, goal)
-            plan_wall += time.perf_counter() - w0
-            if not new.found:
-                ex.reason = f"no plan from the estimate {tuple(round(v, 2) for v in st.pose)} ({why})"
-                break
-            path = plan_path_xy(current, new)
-            scene.follower.set_path(fctx, path)
-            ex.replans += 1
-            ex.replan_reasons.append(why)
-            ex.paths.append(path)
-            if meshcat is not None:
-                _draw_path(meshcat, f"plan/{ex.replans}", path, (0.9, 0.5, 0.1, 1.0))
-    st = scene.follower.status(fctx)
-    x, y, _ = trace[-1]
+    estimate, state = tuple(float(v) for v in start), None
+    k = 0
+    while k < len(pieces) and not run.ex.reason:
+        piece = pieces[k]
+        if piece.kind == "balancing":
+            nxt = pieces[k + 1] if k + 1 < len(pieces) else None
+            final_yaw = None
+            if nxt is not None:
+                D, U = _chord(run.map, nxt)
+                final_yaw = math.atan2(U[1] - D[1], U[0] - D[0])
+            path = np.array([run.map.point(x, y) for _, x, y, _ in piece.states], dtype=float)
+            keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-9])
+            state, estimate, new_plan = run.drive(path[keep], piece, estimate, state, final_yaw, timeout)
+            if new_plan is not None:
+                pieces, k = split_plan(run.map, new_plan), 0
+                continue
+        else:
+            state, estimate = run.cross_prone(piece, estimate, state)
+        k += 1
+    ex = run.ex
+    x, y, _ = run.trace[-1]
     ex.final_error = float(math.hypot(x - goal[0], y - goal[1]))
-    ex.estimate_error = float(math.hypot(x - st.pose[0], y - st.pose[1]))
-    ex.executed_time = float(st.t_done if st.done else context.get_time())
-    ex.max_cross_track = float(st.max_cross_track)
+    ex.estimate_error = float(math.hypot(x - estimate[0], y - estimate[1]))
+    ex.executed_time = run.t
     if not ex.reason and ex.final_error > goal_tol:
         ex.reason = f"ended {ex.final_error:.2f} m from the goal (> {goal_tol} m)"
     ex.reached = not ex.reason
-    ex.plan_wall_s, ex.sim_wall_s = plan_wall, sim_wall
-    ex.trace = np.array(trace)
+    ex.plan_wall_s, ex.sim_wall_s = run.plan_wall, run.sim_wall
+    ex.trace = np.array(run.trace)
     if meshcat is not None:
         _draw_path(meshcat, "driven", ex.trace[:, :2], (0.1, 0.7, 0.2, 1.0))
     return ex
+
+
+class _Run:
+    """The executive's state across pieces: simulated time, map, trace, result."""
+
+    def __init__(self, world, current, updates, goal, replan_error, check_period, params, meshcat, max_replans,
+                 progress):
+        self.world, self.map, self.updates, self.goal = world, current, updates, goal
+        self.replan_error, self.check_period, self.params = replan_error, check_period, params
+        self.meshcat, self.max_replans, self.progress = meshcat, max_replans, progress
+        self.t = 0.0  # simulated time so far [s]
+        self.sim_wall = 0.0
+        self.plan_wall = 0.0
+        self.trace: list = []
+        self.ex: Execution | None = None
+
+    def _segment(self, kind, planned, t_start, start_pose, note="") -> None:
+        seg = SegmentResult(kind, planned, self.t - t_start, start_pose, tuple(self.trace[-1]), note)
+        self.ex.segments.append(seg)
+        if self.progress is not None:
+            self.progress(seg)
+
+    def drive(self, path, piece, estimate, state, final_yaw, timeout):
+        """Balance along ``path``; returns (final robot state, estimate, a new plan with
+        transitions to switch to or None).  Sets ``ex.reason`` on a fall, touch or timeout."""
+        ex = self.ex
+        scene = MakeMobilityScene(self.world, estimate, path, self.meshcat, self.params, final_yaw=final_yaw)
+        diagram = scene.diagram
+        context = diagram.CreateDefaultContext()
+        plant = scene.station.plant
+        pc = plant.GetMyMutableContextFromRoot(context)
+        if state is None:
+            apply_posture(scene.model, pc, posture(scene.model, "balancing"), _X_start(estimate))
+        else:
+            plant.SetPositionsAndVelocities(pc, scene.model.instance, state)
+        simulator = Simulator(diagram, context)
+        simulator.Initialize()
+        fctx = scene.follower.GetMyMutableContextFromRoot(context)
+        ex.paths.append(path)
+        if self.meshcat is not None:
+            _draw_path(self.meshcat, f"plan/{len(ex.paths) - 1}", path, (0.1, 0.4, 0.9, 1.0))
+        t_start, start_pose = self.t, _true_pose(scene, context)
+        if not self.trace:
+            self.trace.append(start_pose)
+        new_plan = None
+        planned = piece.planned_time
+        while True:
+            w0 = time.perf_counter()
+            simulator.AdvanceTo(context.get_time() + self.check_period)
+            self.sim_wall += time.perf_counter() - w0
+            t = t_start + context.get_time()
+            self.trace.append(_true_pose(scene, context))
+            st = scene.follower.status(fctx)
+            s = diagram.GetOutputPort("planar_state").Eval(context)
+            sp = diagram.GetOutputPort("pitch_setpoint").Eval(context)
+            if abs(s[1] - sp[0]) > FALL_PITCH:
+                ex.reason = f"the robot fell at t = {t:.2f} s"
+                break
+            touched = _touching(scene, context)
+            if touched:
+                ex.reason = f"the robot touched {', '.join(touched)} at t = {t:.2f} s"
+                break
+            if st.done:
+                break
+            if t > timeout:
+                ex.reason = f"timed out at t = {t:.1f} s (planned {ex.planned_time:.1f} s)"
+                break
+            why = ""
+            while self.updates and self.updates[0][0] <= t:
+                self.map = self.updates.pop(0)[1]
+                if _path_blocked(self.map, st.path, st.index):
+                    why = f"the map changed under the path at t = {t:.2f} s"
+            if not why and st.cross_track > self.replan_error:
+                why = f"cross-track error {st.cross_track:.2f} m > {self.replan_error} m at t = {t:.2f} s"
+            if why:
+                if ex.replans >= self.max_replans:
+                    ex.reason = f"gave up after {self.max_replans} re-plans ({why})"
+                    break
+                w0 = time.perf_counter()
+                plan = plan_lattice(self.map, st.pose, self.goal)
+                self.plan_wall += time.perf_counter() - w0
+                if not plan.found:
+                    ex.reason = f"no plan from the estimate {tuple(round(v, 2) for v in st.pose)} ({why})"
+                    break
+                ex.replans += 1
+                ex.replan_reasons.append(why)
+                if plan.transitions:
+                    new_plan = plan
+                    break
+                path = plan_path_xy(self.map, plan)
+                scene.follower.set_path(fctx, path)
+                planned = plan.cost
+                ex.paths.append(path)
+                if self.meshcat is not None:
+                    _draw_path(self.meshcat, f"plan/{len(ex.paths) - 1}", path, (0.9, 0.5, 0.1, 1.0))
+        st = scene.follower.status(fctx)
+        log = scene.state_logger.FindLog(context)
+        nq = plant.num_positions(scene.model.instance)
+        ex.frames.extend((t_start + float(tk), log.data()[:nq, k].copy()) for k, tk in enumerate(log.sample_times()))
+        ex.max_cross_track = max(ex.max_cross_track, float(st.max_cross_track))
+        self.t = t_start + (st.t_done if st.done else context.get_time())
+        self._segment("balancing", planned, t_start, start_pose,
+                      "; ".join(ex.replan_reasons[-1:]) if new_plan is not None else "")
+        return plant.GetPositionsAndVelocities(pc, scene.model.instance).copy(), tuple(st.pose), new_plan
+
+    def cross_prone(self, piece, estimate, state):
+        """Go down at D, scoot straight to U, get up (Table 3.3's transitions, Sec. 3.3.2)."""
+        from ..plant.build import make_plant
+        from ..systems.transitions import TransitionLibrary
+        from .postures import simulate_steps
+
+        ex = self.ex
+        D, U = _chord(self.map, piece)
+        _, _, model = make_plant("ubot6")
+        lib = TransitionLibrary(model, None)
+        down = [lib.plan("balancing", "four_point_hand"), lib.plan("four_point_hand", "prone"),
+                lib.plan("prone", "four_point_elbow")]
+        up = [lib.plan("four_point_elbow", "prone"), lib.plan("prone", "four_point_hand"),
+              lib.plan("four_point_hand", "balancing")]
+        back, forward = -rolled(lib, down), rolled(lib, up)  # the base rolls back going down, forward going up
+        distance = float(np.linalg.norm(U - D)) + back - forward
+        if distance <= 0.05:
+            raise NotImplementedError(f"map '{self.world.name}': a prone crossing of {np.linalg.norm(U - D):.2f} m "
+                                      f"is shorter than the transitions' own travel ({back:.2f} m back, "
+                                      f"{forward:.2f} m forward)")
+        steps = down + [lib.scoot(distance, label="scoot (planned prone path)")] + up
+        start_pose = tuple(self.trace[-1])
+        w0 = time.perf_counter()
+        pr = simulate_steps("ubot6", steps, map_boxes(self.world), initial_state=state, stop_on_failure=True)
+        self.sim_wall += time.perf_counter() - w0
+        t_start = self.t
+        self.t += pr.end_time
+        nq = model.plant.num_positions(model.instance)
+        every = max(1, int(round((pr.t[1] - pr.t[0]) ** -1 / FRAME_RATE))) if len(pr.t) > 1 else 1
+        ex.frames.extend((t_start + float(pr.t[k]), pr.robot_state[:nq, k].copy()) for k in range(0, len(pr.t), every))
+        # dead reckoning through the crossing from the balance estimator's log (travel x, heading psi)
+        x, psi = pr.planar_state[0], pr.planar_state[2]
+        X, Y, yaw = estimate
+        yaw0 = yaw - psi[0]
+        for k in range(1, len(x)):
+            mid = yaw0 + 0.5 * (psi[k] + psi[k - 1])
+            X, Y = X + (x[k] - x[k - 1]) * math.cos(mid), Y + (x[k] - x[k - 1]) * math.sin(mid)
+        estimate = (X, Y, yaw0 + psi[-1])
+        plant = model.plant
+        ctx = plant.CreateDefaultContext()
+        plant.SetPositionsAndVelocities(ctx, model.instance, pr.final_state)
+        Xb = plant.EvalBodyPoseInWorld(ctx, model.base)
+        fwd = Xb.rotation().matrix()[:, 0]
+        self.trace.append((float(Xb.translation()[0]), float(Xb.translation()[1]), float(math.atan2(fwd[1], fwd[0]))))
+        problems = pr.failures()
+        if problems:
+            ex.reason = "prone crossing failed: " + "; ".join(problems)
+        scheduled = sum(s.planned_duration for s in pr.steps if s.source != s.target)
+        self._segment("prone crossing", piece.planned_time, t_start, start_pose,
+                      f"down at ({D[0]:.2f}, {D[1]:.2f}), scoot {distance:.2f} m, up at ({U[0]:.2f}, {U[1]:.2f}); "
+                      f"the 6 transitions on Table 3.3's schedule ({scheduled:.1f} s)")
+        return pr.final_state, estimate
+
+
+def rolled(lib, steps) -> float:
+    """Base travel [m] of the roll phases of ``steps`` (the wheels' rolling targets)."""
+    r = lib.model.layout.wheel_radius
+    wheel = lib.names.index("left_wheel")
+    return float(sum(ph.trajectory.value(ph.trajectory.end_time())[wheel, 0] * r
+                     for step in steps for ph in step.phases if ph.wheels == "roll"))
+
+
+def replay(meshcat, world: World, ex: Execution) -> None:
+    """Publish ``ex`` as one MeshCat recording: the map's boxes, the robot at every frame of
+    every piece (the pieces ran in separate diagrams), the plans (blue, re-plans orange)
+    and the driven trace (green)."""
+    station = MakeUbotStation(StationConfig(robots=[RobotConfig("ubot6", name="ubot")], obstacles=map_boxes(world),
+                                            sensors=False), meshcat)
+    vis = station.visualizer
+    context = station.diagram.CreateDefaultContext()
+    plant, model = station.plant, station.models["ubot"]
+    pc = plant.GetMyMutableContextFromRoot(context)
+    vctx = vis.GetMyContextFromRoot(context)
+    vis.StartRecording(set_transforms_while_recording=False)
+    for t, q in ex.frames:
+        context.SetTime(t)
+        plant.SetPositions(pc, model.instance, q)
+        vis.ForcedPublish(vctx)
+    vis.StopRecording()
+    vis.PublishRecording()
+    for k, path in enumerate(ex.paths):
+        _draw_path(meshcat, f"plan/{k}", path, (0.1, 0.4, 0.9, 1.0) if k == 0 else (0.9, 0.5, 0.1, 1.0))
+    if ex.trace is not None:
+        _draw_path(meshcat, "driven", ex.trace[:, :2], (0.1, 0.7, 0.2, 1.0))
 
 
 def _draw_path(meshcat, name: str, xy: np.ndarray, rgba) -> None:

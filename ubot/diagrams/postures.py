@@ -264,6 +264,8 @@ class PostureRun:
     names: list = field(default_factory=list)
     #: the contact monitor's samples: (t, robot geometries on the floor, on obstacles)
     contact_samples: list = field(default_factory=list)
+    final_state: np.ndarray | None = None  # the robot's [q; v] at the end
+    end_time: float = 0.0  # [s] simulated
 
     @property
     def ok(self) -> bool:
@@ -285,8 +287,11 @@ class PostureRun:
 
 def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObstacle] | None = None,
                    meshcat=None, record: bool = False, settle: float = 0.3, progress=None,
-                   stop_on_failure: bool = False, ground_friction: float = 1.0) -> PostureRun:
-    """Simulate ``steps`` from the first step's source posture; ``settle`` [s] of hold is
+                   stop_on_failure: bool = False, ground_friction: float = 1.0,
+                   initial_state: np.ndarray | None = None) -> PostureRun:
+    """Simulate ``steps`` from the first step's source posture (or from ``initial_state``,
+    the robot's ``[q; v]`` as the plant orders them, e.g. where another diagram left it);
+    ``settle`` [s] of hold is
     added after the last step before the final contact set is measured.  ``progress(k,
     step_result)`` is called after each step; ``stop_on_failure`` ends the run after the
     first step that fails (the result then has fewer steps than asked for)."""
@@ -295,6 +300,8 @@ def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObs
     context = pd.diagram.CreateDefaultContext()
     pc = plant.GetMyMutableContextFromRoot(context)
     apply_posture(model, pc, posture(model, steps[0].source))
+    if initial_state is not None:
+        plant.SetPositionsAndVelocities(pc, model.instance, np.asarray(initial_state, dtype=float))
     simulator = Simulator(pd.diagram, context)
     vis = pd.station.visualizer
     if record and vis is not None:
@@ -354,4 +361,5 @@ def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObs
             step.rms_torque_ratio[name] = float(np.sqrt(np.mean(tau[i, m] ** 2)) / cont)
     return PostureRun(variant, out, t, logs["state"].data()[:, :n], logs["status"].data()[:, :n],
                       logs["wheel_torque"].data()[:, :n], logs["planar_state"].data()[:, :n], tau, names,
-                      pd.monitor.samples(pd.monitor.GetMyContextFromRoot(context)))
+                      pd.monitor.samples(pd.monitor.GetMyContextFromRoot(context)),
+                      plant.GetPositionsAndVelocities(pc, model.instance).copy(), float(context.get_time()))

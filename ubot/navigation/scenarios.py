@@ -25,7 +25,7 @@ import numpy as np
 
 from .world import World
 
-__all__ = ["scenario", "SCENARIOS", "START", "GOAL"]
+__all__ = ["scenario", "SCENARIOS", "START", "GOAL", "table_world", "TABLE_START", "TABLE_GOAL"]
 
 SIZE = (15.0, 10.0)
 RES = 0.04
@@ -77,3 +77,32 @@ def scenario(name: str) -> World:
         exit_ = hall & (along >= 2.3) & (along <= 2.9) & (X > BEND[0])
         clearance[entrance | exit_] = 0.6
     return World(clearance, np.ones(X.shape, dtype=bool), RES, (0.0, 0.0), name)
+
+
+#: Fig. 6.1's map: start and goal on either side of the table [m, m, rad]
+TABLE_START = (1.0, 1.6, 0.0)
+TABLE_GOAL = (8.8, 1.6)
+
+
+def table_world(table_x: tuple[float, float] = (4.2, 5.0), height: float = 0.5) -> World:
+    """Fig. 6.1 as a map, 9.6 m x 3.2 m: the robot starts in a narrow corridor (x < 2.8 m, 0.96 m
+    wide: wide enough to balance through, too narrow for the prone footprint), which
+    opens into a room 2.56 m wide with a table across its whole width (top ``height`` above
+    the floor between ``table_x``: too low to pass balancing, 0.90 m, high enough to scoot
+    under, 0.50 m), and leaves it by another narrow corridor (x > 6.6 m) to the goal.  So
+    the plan must go down after the first corridor, scoot under the table and get up
+    before the second; where exactly is the planner's choice."""
+    if not (2.8 < table_x[0] < table_x[1] < 6.6) or not (0.0 < height < 0.9):
+        raise ValueError(f"table_x = {table_x} must lie in (2.8, 6.6) m, increasing, and height = {height} "
+                         "in (0, 0.9) m")
+    nx, ny = int(round(9.6 / RES)), int(round(3.2 / RES))
+    c = np.full((ny, nx), np.inf)
+    X, Y = np.arange(nx) * RES, np.arange(ny) * RES
+    wall = 0.32
+    c[(Y < wall) | (Y > 3.2 - wall - 1e-9), :] = 0.0
+    c[:, (X < wall) | (X > 9.6 - wall - 1e-9)] = 0.0
+    narrow = (X < 2.8) | (X > 6.6)
+    c[np.ix_((Y < 1.12 - 1e-9) | (Y > 2.08 + 1e-9), narrow)] = 0.0
+    room = (Y >= wall) & (Y <= 3.2 - wall)
+    c[np.ix_(room, (X >= table_x[0]) & (X <= table_x[1]))] = height
+    return World(c, np.ones(c.shape, dtype=bool), RES, (0.0, 0.0), "table")

@@ -16,7 +16,8 @@ headings; a balancing uBot follows it through the balancer's ``command`` ``[v, o
   covers in ``stop_lead`` at its present speed: a balancer must lean back before it slows).  A bearing beyond ``turn_in_place`` (the path's in-place
   rotations, or a start facing away) is turned in place at the plan's 0.6 rad/s first.
 * **Done** when the estimate has reached the line through the path's end across its last
-  segment (within ``goal_tol / 2``) and the robot is still (never on a timer: the
+  segment (within ``goal_tol / 2``), has turned in place to ``final_yaw`` if one is asked
+  for (e.g. to face along a posture segment), and the robot is still (never on a timer: the
   duration emerges from the controllers).
 
 The follower also reports the cross-track error (estimate to the nearest path point) and
@@ -51,6 +52,7 @@ class PursuitParams:
     heading_gain: float = 2.0  # 1/s, the in-place turn's proportional gain below the rate limit
     goal_tol: float = 0.08  # m: stop within half of it before the end line (estimate)
     still_speed: float = 0.03  # m/s
+    yaw_tol: float = math.radians(1.5)  # the final heading reached
 
 
 @dataclass
@@ -67,6 +69,8 @@ class FollowerStatus:
     max_cross_track: float = 0.0
     t_done: float = math.nan
     revision: int = 0  # bumped by every new path
+    final_yaw: float | None = None  # turn in place to this heading [rad] at the end (None: as it arrives)
+    at_end: bool = False  # the end line reached; turning to final_yaw if one is set
 
 
 def path_arclength(path: np.ndarray) -> np.ndarray:
@@ -145,7 +149,8 @@ class PathFollower(LeafSystem):
     and ``pose_estimate`` ``[X, Y, yaw]``.  The path lives in the abstract state: set it
     with :meth:`set_path` (from a diagram context), e.g. after a re-plan."""
 
-    def __init__(self, path_xy, start_pose, params: PursuitParams = PursuitParams(), period: float = 0.01):
+    def __init__(self, path_xy, start_pose, params: PursuitParams = PursuitParams(), period: float = 0.01,
+                 final_yaw: float | None = None):
         super().__init__()
         self.params = params
         self.period = float(period)
@@ -153,7 +158,8 @@ class PathFollower(LeafSystem):
         if len(path) < 1 or not np.isfinite(path).all():
             raise ValueError(f"path of {len(path)} waypoints: needs >= 1 finite (x, y)")
         self._state_in = self.DeclareVectorInputPort("planar_state", 6)
-        status = FollowerStatus(path, path_arclength(path), pose=tuple(float(v) for v in start_pose))
+        status = FollowerStatus(path, path_arclength(path), pose=tuple(float(v) for v in start_pose),
+                                final_yaw=final_yaw)
         self._status = self.DeclareAbstractState(AbstractValue.Make(status))
         self._command = self.DeclareDiscreteState(2)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._update)
@@ -165,12 +171,13 @@ class PathFollower(LeafSystem):
     def status(self, context) -> FollowerStatus:
         return context.get_abstract_state(self._status).get_value()
 
-    def set_path(self, context, path_xy) -> None:
-        """Follow ``path_xy`` from now on (the pose estimate carries over)."""
+    def set_path(self, context, path_xy, final_yaw: float | None = None) -> None:
+        """Follow ``path_xy`` from now on (the pose estimate carries over), ending turned
+        to ``final_yaw`` [rad] if given."""
         old = self.status(context)
         path = np.asarray(path_xy, dtype=float).reshape(-1, 2)
         new = FollowerStatus(path, path_arclength(path), 0, old.pose, old.last_x, old.last_psi,
-                             revision=old.revision + 1)
+                             revision=old.revision + 1, final_yaw=final_yaw)
         context.get_mutable_abstract_state(self._status).set_value(new)
 
     def _initialise(self, context, state) -> None:
@@ -199,9 +206,13 @@ class PathFollower(LeafSystem):
         to_end = float(np.linalg.norm(st.path[-1] - here))
         if st.done:
             v, w = 0.0, 0.0
-        elif (to_go(st.pose, st.path) <= p.goal_tol / 2 and to_end <= p.lookahead) or to_end <= p.goal_tol / 4:
-            v, w = 0.0, 0.0  # on (or past) the end line, or on the end point
-            if abs(xdot) < p.still_speed and abs(psidot) < 0.05:
+        elif st.at_end or (to_go(st.pose, st.path) <= p.goal_tol / 2 and to_end <= p.lookahead) \
+                or to_end <= p.goal_tol / 4:
+            st.at_end = True  # on (or past) the end line, or on the end point
+            err = 0.0 if st.final_yaw is None else (st.final_yaw - st.pose[2] + math.pi) % (2 * math.pi) - math.pi
+            v = 0.0
+            w = 0.0 if abs(err) < p.yaw_tol else float(np.clip(p.heading_gain * err, -p.turn_rate, p.turn_rate))
+            if w == 0.0 and abs(xdot) < p.still_speed and abs(psidot) < 0.05:
                 st.done, st.t_done = True, float(context.get_time())
         else:
             v, w = pursuit_command(st.pose, st.path, st.s, arc, p, xdot)

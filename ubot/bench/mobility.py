@@ -3,11 +3,13 @@
 Execution (:func:`ubot.diagrams.mobility.execute_plan`): uBot-6 balances along the lattice
 A* path on map S1 (Fig. 6.2: room A to room B through the angled hallway, no transition)
 from ``--seeds`` start poses (the scenario's start perturbed by up to 5 cm and 5 degrees,
-seeded), and once on a 5 m room where a crate is reported after planning (the robot must
-re-plan round it).  Per run: goal reached (within 0.2 m of the goal, judged from the
+seeded), once on a 5 m room where a crate is reported after planning (the robot must
+re-plan round it), and on Fig. 6.1's map (``table_world``: a table across a room between
+two narrow corridors; the plan goes down, scoots under the table and gets up).  Per run: goal reached (within 0.2 m of the goal, judged from the
 plant's state), final error, executed (simulated) / planned (Table 6.1 costs) time,
 re-plans, real-time factor.  Goals: every run reaches the goal within 0.2 m, executed /
-planned time <= 1.5.  Maps with posture changes (S2, S3) are not executed yet.
+planned time <= 1.5.  S2 and S3 scoot round the hallway's bend: curved prone paths are
+not executed yet.
 
 Turn radius (:func:`ubot.diagrams.turn_radius.driven_min_turn_radius`): the smallest
 prone-scooting turn that holds in physics at H = 0.24, 0.30 and 0.46 m beside the
@@ -30,7 +32,7 @@ from . import BenchResult
 DESCRIPTION = __doc__
 HEIGHTS = (0.24, 0.30, 0.46)
 KEYS = {
-    "exec_runs": "executed runs (S1 seeds + the crate room)",
+    "exec_runs": "executed runs (S1 seeds + the crate room + Fig. 6.1's table map)",
     "exec_goal_reached_rate": "share of runs that ended within 0.2 m of the goal without a fall or a touch",
     "exec_final_error_max_m": "largest distance of the base to the goal at the end [m] (true pose)",
     "exec_vs_planned_time_max": "largest executed (simulated) / planned (first plan's cost) time",
@@ -43,6 +45,10 @@ KEYS = {
     "S1_cross_track_max_m": "S1: largest cross-track error of the estimate [m]",
     "crate_replans": "crate room: re-plans (1 expected: the crate reported at t = 1 s)",
     "crate_reached": "crate room: 1 if the goal was reached",
+    "table_reached": "Fig. 6.1 map: 1 if the goal was reached (two posture transitions on the way)",
+    "table_planned_time_s": "Fig. 6.1 map: the plan's cost [s]",
+    "table_executed_time_s": "Fig. 6.1 map: simulated time to the goal [s]",
+    "table_final_error_m": "Fig. 6.1 map: final error [m]",
     "rmin_h024_m": "driven minimal turn radius at H = 0.24 m [m] (-1: none held)",
     "rmin_h030_m": "driven minimal turn radius at H = 0.30 m [m]",
     "rmin_h046_m": "driven minimal turn radius at H = 0.46 m [m]",
@@ -93,7 +99,14 @@ def run(args) -> BenchResult:
     rows.append(["crate room", "yes" if crate.reached else "NO", crate.final_error, crate.planned_time,
                  crate.executed_time, crate.time_ratio, crate.replans, crate.real_time_factor, crate.sim_wall_s,
                  crate.reason or "; ".join(crate.replan_reasons)])
-    every = runs + [crate]
+    from ..navigation.scenarios import TABLE_GOAL, TABLE_START, table_world
+
+    table = execute_plan(table_world(), TABLE_START, TABLE_GOAL)
+    rows.append(["Fig. 6.1 map", "yes" if table.reached else "NO", table.final_error, table.planned_time,
+                 table.executed_time, table.time_ratio, table.replans, table.real_time_factor, table.sim_wall_s,
+                 table.reason or " / ".join(f"{g.kind} {g.executed_time:.1f} of {g.planned_time:.1f} s"
+                                            for g in table.segments)])
+    every = runs + [crate, table]
     s1_runs = runs
     f = {
         "exec_runs": float(len(every)),
@@ -109,10 +122,15 @@ def run(args) -> BenchResult:
         "S1_cross_track_max_m": float(max(e.max_cross_track for e in s1_runs)),
         "crate_replans": float(crate.replans),
         "crate_reached": float(crate.reached),
+        "table_reached": float(table.reached),
+        "table_planned_time_s": float(table.planned_time),
+        "table_executed_time_s": float(table.executed_time),
+        "table_final_error_m": float(table.final_error),
     }
     notes = [f"executed: {sum(e.reached for e in every)}/{len(every)} runs reached the goal within 0.2 m "
              f"(goal: all), largest error {f['exec_final_error_max_m']:.3f} m, executed / planned time at most "
-             f"{f['exec_vs_planned_time_max']:.2f} (goal <= 1.5); S2 and S3 need posture transitions, not executed yet"]
+             f"{f['exec_vs_planned_time_max']:.2f} (goal <= 1.5); the transitions follow Table 3.3's schedule (not "
+             "emergent yet); S2 and S3 scoot round a bend (curved prone paths not executed yet)"]
     tables = [rows]
     if not args.no_turn_radius:
         _, _, model = make_plant("ubot6")

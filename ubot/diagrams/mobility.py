@@ -90,8 +90,8 @@ def plan_path_xy(world: World, plan: LatticePlan) -> np.ndarray:
 
 def MakeMobilityScene(world: World, start: tuple[float, float, float], path_xy, meshcat=None,
                       params: PursuitParams = PursuitParams(), final_yaw: float | None = None) -> MobilityScene:
-    station = MakeUbotStation(StationConfig(robots=[RobotConfig("ubot6", name="ubot")], obstacles=map_boxes(world)),
-                              meshcat)
+    station = MakeUbotStation(StationConfig(robots=[RobotConfig("ubot6", name="ubot")], obstacles=map_boxes(world),
+                                            obstacles_on_welded_body=True), meshcat)
     builder = DiagramBuilder()
     builder.AddNamedSystem("station", station.diagram)
     sd, plant, model = station.diagram, station.plant, station.models["ubot"]
@@ -435,7 +435,8 @@ class _Run:
         steps = down + [lib.scoot(distance, label="scoot (planned prone path)")] + up
         start_pose = tuple(self.trace[-1])
         w0 = time.perf_counter()
-        pr = simulate_steps("ubot6", steps, map_boxes(self.world), initial_state=state, stop_on_failure=True)
+        pr = simulate_steps("ubot6", steps, map_boxes(self.world), initial_state=state, stop_on_failure=True,
+                            obstacles_on_welded_body=True)
         self.sim_wall += time.perf_counter() - w0
         t_start = self.t
         self.t += pr.end_time
@@ -479,7 +480,7 @@ def replay(meshcat, world: World, ex: Execution) -> None:
     every piece (the pieces ran in separate diagrams), the plans (blue, re-plans orange)
     and the driven trace (green)."""
     station = MakeUbotStation(StationConfig(robots=[RobotConfig("ubot6", name="ubot")], obstacles=map_boxes(world),
-                                            sensors=False), meshcat)
+                                            sensors=False, obstacles_on_welded_body=True), meshcat)
     vis = station.visualizer
     context = station.diagram.CreateDefaultContext()
     plant, model = station.plant, station.models["ubot"]

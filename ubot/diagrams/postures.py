@@ -148,12 +148,13 @@ def table_obstacles(x_near: float, depth: float = 0.8, width: float = 1.2, heigh
 
 
 def MakePostureDiagram(variant: str, steps: list[Transition], obstacles: list[BoxObstacle] | None = None,
-                       meshcat=None, log_period: float = 0.01, ground_friction: float = 1.0) -> PostureDiagram:
+                       meshcat=None, log_period: float = 0.01, ground_friction: float = 1.0,
+                       obstacles_on_welded_body: bool = False) -> PostureDiagram:
     builder = DiagramBuilder()
     obstacles = list(obstacles or [])
     robot = RobotConfig(variant, name="ubot", intermittent_torque_factor=INTERMITTENT_TORQUE)
-    station = MakeUbotStation(StationConfig(robots=[robot], obstacles=obstacles, ground_friction=ground_friction),
-                              meshcat)
+    station = MakeUbotStation(StationConfig(robots=[robot], obstacles=obstacles, ground_friction=ground_friction,
+                                            obstacles_on_welded_body=obstacles_on_welded_body), meshcat)
     builder.AddNamedSystem("station", station.diagram)
     sd, model, plant = station.diagram, station.models["ubot"], station.plant
     scratch = plant.CreateDefaultContext()
@@ -288,14 +289,15 @@ class PostureRun:
 def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObstacle] | None = None,
                    meshcat=None, record: bool = False, settle: float = 0.3, progress=None,
                    stop_on_failure: bool = False, ground_friction: float = 1.0,
-                   initial_state: np.ndarray | None = None) -> PostureRun:
+                   initial_state: np.ndarray | None = None, obstacles_on_welded_body: bool = False) -> PostureRun:
     """Simulate ``steps`` from the first step's source posture (or from ``initial_state``,
     the robot's ``[q; v]`` as the plant orders them, e.g. where another diagram left it);
     ``settle`` [s] of hold is
     added after the last step before the final contact set is measured.  ``progress(k,
     step_result)`` is called after each step; ``stop_on_failure`` ends the run after the
     first step that fails (the result then has fewer steps than asked for)."""
-    pd = MakePostureDiagram(variant, steps, obstacles, meshcat, ground_friction=ground_friction)
+    pd = MakePostureDiagram(variant, steps, obstacles, meshcat, ground_friction=ground_friction,
+                            obstacles_on_welded_body=obstacles_on_welded_body)
     model, plant = pd.model, pd.station.plant
     context = pd.diagram.CreateDefaultContext()
     pc = plant.GetMyMutableContextFromRoot(context)

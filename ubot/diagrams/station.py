@@ -24,6 +24,7 @@ import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import AddMultibodyPlant
+from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import DiagramBuilder
 
 from ..plant.build import AddBoxObstacle, AddGround, AddUbot, UbotModel, plant_config, set_pd_gains
@@ -87,6 +88,12 @@ class StationConfig:
     ground_friction: float = 1.0
     sensors: bool = True
     obstacles: list[BoxObstacle] = field(default_factory=list)
+    #: put the obstacles' geometry on one body welded to the world instead of on the world
+    #: body.  Needed for maps (:mod:`.map_geometry`): with the half-space floor, a hundred or
+    #: so grid-aligned anchored boxes make Drake 1.51.1 crash (SIGSEGV) copying its FCL
+    #: broadphase tree in ``CreateDefaultContext`` (measured: S1's 135 boxes, 4 of 4 runs;
+    #: none with a box floor, with random boxes, or with the boxes on a welded body).
+    obstacles_on_welded_body: bool = False
     cubes: list[CubeConfig] = field(default_factory=list)
     camera: bool = False  # the head camera (rendered: ~0.1-0.5 s a frame, evaluated only when asked)
     camera_seed: int = 0  # depth noise seed
@@ -142,9 +149,14 @@ def MakeUbotStation(config: StationConfig | None = None, meshcat: Meshcat | None
                              RigidTransform(RollPitchYaw(r, p, yaw), [x, y, z]))
         models[model.name] = model
     AddGround(plant, config.ground_friction)
+    holder = None
+    if config.obstacles_on_welded_body and config.obstacles:
+        holder = plant.AddRigidBody("obstacles", plant.AddModelInstance("obstacles"),
+                                    SpatialInertia.SolidBoxWithMass(1.0, 1.0, 1.0, 1.0))
+        plant.WeldFrames(plant.world_frame(), holder.body_frame())
     for ob in config.obstacles:
         ob.validate()
-        AddBoxObstacle(plant, ob, config.ground_friction if ob.friction is None else ob.friction)
+        AddBoxObstacle(plant, ob, config.ground_friction if ob.friction is None else ob.friction, holder)
     cube_bodies = _add_cubes(plant, config.cubes, config.ground_friction)
     plant.Finalize()
 

@@ -193,16 +193,18 @@ def AddGround(plant: MultibodyPlant, mu: float = 1.0) -> None:
                                  "ground_visual", np.array([0.85, 0.85, 0.8, 1.0]))
 
 
-def AddBoxObstacle(plant: MultibodyPlant, obstacle, mu: float = 1.0) -> None:
-    """Weld ``obstacle`` (a :class:`~ubot.diagrams.station.BoxObstacle`) to the world."""
+def AddBoxObstacle(plant: MultibodyPlant, obstacle, mu: float = 1.0, body=None) -> None:
+    """Weld ``obstacle`` (a :class:`~ubot.diagrams.station.BoxObstacle`) to the world (its
+    geometry on ``body``, a body welded to the world; default the world body itself)."""
     props = ProximityProperties()
     AddContactMaterial(dissipation=20.0, point_stiffness=2.0e5, friction=CoulombFriction(mu, mu),
                        properties=props)
     props.AddProperty("material", "relaxation_time", 0.002)
     X = RigidTransform(RotationMatrix.MakeZRotation(obstacle.yaw), list(obstacle.center))
     shape = Box(*obstacle.size)
-    plant.RegisterCollisionGeometry(plant.world_body(), X, shape, obstacle.name, props)
-    plant.RegisterVisualGeometry(plant.world_body(), X, shape, f"{obstacle.name}_visual", np.array(obstacle.color))
+    body = plant.world_body() if body is None else body
+    plant.RegisterCollisionGeometry(body, X, shape, obstacle.name, props)
+    plant.RegisterVisualGeometry(body, X, shape, f"{obstacle.name}_visual", np.array(obstacle.color))
 
 
 def default_pd_gains(model: UbotModel) -> dict[str, tuple[float, float]]:

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from ubot.navigation.astar import cost_to_go, plan_lattice
-from ubot.navigation.heuristic import grid_move_costs, heading_heuristic_table, heuristic_table
+from ubot.navigation.astar import cost_to_go, plan_lattice, search_heuristic
+from ubot.navigation.heuristic import grid_move_costs
 from ubot.navigation.lattice import (BALANCING, N_HEADINGS, PRONE, Primitive, PrimitiveError, PrimitiveSet, make_primitives,
                                      validate_primitives)
 from ubot.navigation.scenarios import GOAL, START, scenario
@@ -88,27 +88,47 @@ def test_astar_is_optimal_against_exhaustive_search():
 
 @pytest.mark.parametrize("goal_posture", [BALANCING, PRONE])
 def test_heuristics_are_admissible_at_every_state(goal_posture):
-    """Issue 17: the 2-D table and the heading-aware table (its max with the free-space table)
-    against the exact lattice cost-to-go of every state of a small world (a Dijkstra backwards
-    over the whole lattice), for a goal in either posture."""
+    """Issue 17: every heuristic the search can use -- the 2-D table, the heading-aware table (its
+    max with the free-space table) and the corridor table (the default), each exactly as
+    ``plan_lattice`` evaluates it (``search_heuristic``) -- against the exact lattice cost-to-go of
+    every state of a small world (a Dijkstra backwards over the whole lattice), for a goal in
+    either posture and a start in either posture."""
     w = _small_world()
-    goal = (3.0, 1.8) if goal_posture == BALANCING else (1.8, 1.8)
+    start, goal = (0.6, 0.6, 0.0), ((3.0, 1.8) if goal_posture == BALANCING else (1.8, 1.8))
     exact = cost_to_go(w, goal, goal_posture, PRIMS)
     reachable = np.isfinite(exact)
     assert reachable.sum() > 50_000
-    flat = heuristic_table(w, PRIMS, w.cell(*goal), goal_posture)
-    heading = heading_heuristic_table(w, PRIMS, w.cell(*goal), goal_posture, flat)
-    for name, table in (("2-D", np.broadcast_to(flat[..., None], exact.shape)), ("heading", heading)):
-        excess = np.full(exact.shape, -np.inf)
-        np.subtract(table, exact, out=excess, where=reachable)
-        worst = np.unravel_index(np.argmax(excess), excess.shape)
-        assert excess.max() <= 1e-9, f"{name} table overestimates by {excess.max():.3g} s at {worst}"
+
+    def excess(table):
+        out = np.full(exact.shape, -np.inf)
+        np.subtract(table, exact, out=out, where=reachable)
+        return out
+
+    tables = {}
+    for start_posture in (BALANCING, PRONE):
+        for name, kw in (("2d", {}), ("heading", {}), ("corridor", {}), ("corridor", {"slack": 0.3}),
+                         ("corridor", {"slack": 6.0})):
+            table = search_heuristic(w, start, goal, start_posture, goal_posture, PRIMS, name, **kw)
+            worst = excess(table)
+            where = np.unravel_index(np.argmax(worst), worst.shape)
+            assert worst.max() <= 1e-9, f"{name} {kw} overestimates by {worst.max():.3g} s at {where}"
+            tables[name, start_posture, kw.get("slack")] = table
+        # a corridor over the whole map is the exact cost-to-go
+        whole = search_heuristic(w, start, goal, start_posture, goal_posture, PRIMS, "corridor", slack=np.inf)
+        assert np.allclose(whole[reachable], exact[reachable], rtol=0, atol=1e-9)
+    flat, heading = tables["2d", BALANCING, None], tables["heading", BALANCING, None]
     # the headings add information: facing away from the goal costs more than the 2-D table says
-    assert (heading > flat[..., None] + 0.5).sum() > 1000
-    # and tight where they should be: a free cell next to the goal square costs one move
+    assert (heading > flat + 0.5).sum() > 1000
+    # and the corridor more: exact at the states on cells whose 2-D path cost is within the slack
+    corridor = tables["corridor", BALANCING, 6.0]
+    tight = np.isclose(corridor, exact) & reachable
+    assert tight.sum() > 2 * (np.isclose(heading, exact) & reachable).sum()
+    assert (corridor >= heading - 1e-12).all() and (tables["corridor", BALANCING, 0.3] <= corridor + 1e-9).all()
+    # tight where they should be: a free cell next to the goal square costs one move
     gx, gy = w.cell(*goal)
-    near = [(y, x) for y, x in ((gy, gx + 2), (gy, gx - 2), (gy + 2, gx), (gy - 2, gx)) if np.isfinite(flat[goal_posture, y, x])]
-    assert near and all(flat[goal_posture, y, x] == pytest.approx(grid_move_costs(PRIMS, goal_posture)[(1, 0)])
+    flat2 = flat[..., 0]
+    near = [(y, x) for y, x in ((gy, gx + 2), (gy, gx - 2), (gy + 2, gx), (gy - 2, gx)) if flat2[goal_posture, y, x] < 1e17]
+    assert near and all(flat2[goal_posture, y, x] == pytest.approx(grid_move_costs(PRIMS, goal_posture)[(1, 0)])
                         for y, x in near)
 
 

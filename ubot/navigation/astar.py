@@ -17,12 +17,12 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .heuristic import free_space_table, heuristic_table
-from .packed import backward_costs, heap_pop as _pop, heap_push as _push, pack_primitives, reversed_primitives
+from .heuristic import CORRIDOR_SLACK, corridor_table, free_space_table, heuristic_table, relaxed_graph
+from .packed import backward_costs, heap_pop2 as _pop, heap_push2 as _push, pack_primitives, reversed_primitives
 from .lattice import BALANCING, N_HEADINGS, POSTURE_NAMES, TRANSITION_COST, PrimitiveSet, make_primitives
 from .world import World
 
-__all__ = ["LatticePlan", "plan_lattice", "local_search", "PackedPrimitives", "cost_to_go"]
+__all__ = ["LatticePlan", "plan_lattice", "search_heuristic", "local_search", "PackedPrimitives", "cost_to_go"]
 
 
 @njit(cache=True, inline="always")
@@ -34,10 +34,16 @@ def _h(htab, lut, lut_x0, lut_y0, lut_nx, lut_ny, p, y, x, h):
     return v
 
 
+@njit(cache=True, inline="always")
+def _q(f):
+    """f rounded to 1e-7 s, so that equal costs summed in different orders compare equal."""
+    return np.floor(f * 1e7 + 0.5) * 1e-7
+
+
 @njit(cache=True)
 def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost,
             max_expansions, f_bound=np.inf, prim_posture=-1, goal_tol=1, goal_free=np.zeros((0, 0), np.uint8),
-            lut=np.zeros((0, 0, 0, 36)), lut_x0=0, lut_y0=0):
+            lut=np.zeros((0, 0, 0, 36)), lut_x0=0, lut_y0=0, tie=1):
     """A*; with ``prim_posture >= 0`` the search is single-posture: occ/htab have one layer
     (index 0) and that posture's primitives are used.  The heuristic is ``htab[p, y, x]``, or its
     max with ``lut[p, y - lut_y0, x - lut_x0, heading]`` inside the window of a free-space table."""
@@ -47,21 +53,24 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
     n = P * ny * nx * H
     g = np.full(n, np.inf)
     closed = np.zeros(n, dtype=np.uint8)
-    parent = np.full(n, -1, dtype=np.int64)
-    how = np.full(n, -1, dtype=np.int64)  # primitive index, or -2 for a transition
+    parent = np.empty(n, dtype=np.int64)  # set with g (read only where g is finite)
+    how = np.empty(n, dtype=np.int64)  # primitive index, or -2 for a transition
+    parent[start] = -1
+    how[start] = -1
     heap_f = np.empty(1 << 16)
+    heap_t = np.empty(1 << 16)
     heap_s = np.empty(1 << 16, dtype=np.int64)
     size = 0
     g[start] = 0.0
     sx = (start // H) % nx
     sy = (start // (H * nx)) % ny
     sp = start // (H * nx * ny)
-    heap_f, heap_s, size = _push(heap_f, heap_s, size, _h(htab, lut, lut_x0, lut_y0, lut_nx, lut_ny, sp, sy, sx,
-                                                      start % H), start)
+    heap_f, heap_t, heap_s, size = _push(heap_f, heap_t, heap_s, size, _q(_h(htab, lut, lut_x0, lut_y0, lut_nx, lut_ny,
+                                                                           sp, sy, sx, start % H)), 0.0, start)
     expansions = 0
     found = -1
     while size > 0:
-        f, s, size = _pop(heap_f, heap_s, size)
+        f, s, size = _pop(heap_f, heap_t, heap_s, size)
         if closed[s]:
             continue
         closed[s] = 1
@@ -99,7 +108,7 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
                 g[s2] = g2
                 parent[s2] = s
                 how[s2] = j
-                heap_f, heap_s, size = _push(heap_f, heap_s, size, g2 + h_2, s2)
+                heap_f, heap_t, heap_s, size = _push(heap_f, heap_t, heap_s, size, _q(g2 + h_2), -tie * g2, s2)
         q = 1 - p
         if prim_posture < 0 and tcost[p] < np.inf and not occ[q, y, x]:
             s2 = ((q * ny + y) * nx + x) * H + h
@@ -109,8 +118,8 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
                 g[s2] = g2
                 parent[s2] = s
                 how[s2] = -2
-                heap_f, heap_s, size = _push(heap_f, heap_s, size, g2 + _h(htab, lut, lut_x0, lut_y0, lut_nx, lut_ny,
-                                                                           q, y, x, h), s2)
+                h_2 = _h(htab, lut, lut_x0, lut_y0, lut_nx, lut_ny, q, y, x, h)
+                heap_f, heap_t, heap_s, size = _push(heap_f, heap_t, heap_s, size, _q(g2 + h_2), -tie * g2, s2)
     return found, expansions, g, parent, how, closed
 
 
@@ -146,16 +155,52 @@ class LatticePlan:
         return self.expansions / max(self.search_time, 1e-12)
 
 
+def _heuristic_arrays(world, ps, start_cell, start_posture, goal_cell, goal_posture, heuristic, slack):
+    """What :func:`_search` evaluates: the 2-D table (inf -> 1e18) and a per-heading table with the
+    offset of its window (the free-space table around the goal, or the corridor table's whole map)."""
+    gx, gy = goal_cell
+    graph = relaxed_graph(world, ps)
+    htab = heuristic_table(world, ps, goal_cell, goal_posture, graph=graph)
+    lut, lut_x0, lut_y0 = np.zeros((0, 0, 0, N_HEADINGS)), 0, 0
+    if heuristic == "heading":
+        lut = free_space_table(ps, goal_posture)
+        lut_x0, lut_y0 = gx - (lut.shape[2] // 2), gy - (lut.shape[1] // 2)
+    elif heuristic == "corridor":  # the whole map, heading by heading
+        lut, _ = corridor_table(world, ps, start_cell, start_posture, goal_cell, goal_posture, slack, htab, graph)
+    return np.where(np.isfinite(htab), htab, 1e18), lut, lut_x0, lut_y0
+
+
+def search_heuristic(world: World, start: tuple[float, float, float], goal: tuple[float, float],
+                     start_posture: int = BALANCING, goal_posture: int = BALANCING,
+                     primitives: PrimitiveSet | None = None, heuristic: str = "corridor",
+                     slack: float = CORRIDOR_SLACK) -> np.ndarray:
+    """(2, ny, nx, 36): the heuristic :func:`plan_lattice` evaluates at every state for these
+    arguments, as one array (for the tests against the exact cost-to-go)."""
+    ps = primitives or make_primitives(world.resolution)
+    ny, nx = world.shape
+    htab, lut, x0, y0 = _heuristic_arrays(world, ps, world.cell(start[0], start[1]), start_posture,
+                                          world.cell(goal[0], goal[1]), goal_posture, heuristic, slack)
+    out = np.repeat(htab[..., None], N_HEADINGS, axis=3)
+    ly, lx = lut.shape[1:3]
+    if ly == 0:
+        return out
+    ys, xs = slice(max(0, y0), min(ny, y0 + ly)), slice(max(0, x0), min(nx, x0 + lx))
+    sub = lut[:, ys.start - y0:ys.stop - y0, xs.start - x0:xs.stop - x0]
+    np.maximum(out[:, ys, xs], sub, out=out[:, ys, xs])
+    return out
+
+
 def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[float, float],
                  start_posture: int = BALANCING, goal_posture: int = BALANCING,
                  primitives: PrimitiveSet | None = None, max_expansions: int = 50_000_000,
-                 use_heuristic: bool = True, heuristic: str = "heading") -> LatticePlan:
+                 use_heuristic: bool = True, heuristic: str = "corridor",
+                 slack: float = CORRIDOR_SLACK) -> LatticePlan:
     """A* on the state lattice from ``start`` = (x, y, heading rad) to the ``goal`` cell
     (``use_heuristic=False``: Dijkstra, the exhaustive reference).  ``heuristic``: "heading"
     (the 2-D table and the free-space table per heading, :mod:`.heuristic`) or "2d" (the 2-D
     table alone)."""
-    if heuristic not in ("heading", "2d"):
-        raise ValueError(f"heuristic = {heuristic!r} must be 'heading' or '2d'")
+    if heuristic not in ("corridor", "heading", "2d"):
+        raise ValueError(f"heuristic = {heuristic!r} must be 'corridor', 'heading' or '2d'")
     ps = primitives or make_primitives(world.resolution)
     occ = np.stack([world.obstacles("balancing"), world.obstacles("prone")]).astype(np.uint8)
     sx, sy = world.cell(start[0], start[1])
@@ -170,13 +215,12 @@ def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[fl
             raise ValueError(f"{what} cell ({x}, {y}) is in collision in the {POSTURE_NAMES[p]} map")
     h0 = int(round(start[2] / (2 * math.pi / N_HEADINGS))) % N_HEADINGS
     t0 = time.perf_counter()
-    htab = heuristic_table(world, ps, (gx, gy), goal_posture)
-    lut, lut_x0, lut_y0 = np.zeros((0, 0, 0, N_HEADINGS)), 0, 0
-    if heuristic == "heading" and use_heuristic:
-        lut = free_space_table(ps, goal_posture)
-        lut_x0, lut_y0 = gx - (lut.shape[2] // 2), gy - (lut.shape[1] // 2)
+    if use_heuristic:
+        htab, lut, lut_x0, lut_y0 = _heuristic_arrays(world, ps, (sx, sy), start_posture, (gx, gy), goal_posture,
+                                                      heuristic, slack)
+    else:
+        htab, lut, lut_x0, lut_y0 = np.zeros((2, ny, nx)), np.zeros((0, 0, 0, N_HEADINGS)), 0, 0
     t_h = time.perf_counter() - t0
-    htab = np.where(np.isfinite(htab), htab, 1e18) if use_heuristic else np.zeros_like(htab)
     offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, prims = pack_primitives(ps)
     tcost = np.array([TRANSITION_COST[(0, 1)], TRANSITION_COST[(1, 0)]])
     start_state = ((start_posture * ny + sy) * nx + sx) * N_HEADINGS + h0

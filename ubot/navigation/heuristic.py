@@ -43,18 +43,21 @@ import math
 
 import numpy as np
 from scipy.sparse import coo_matrix
+from scipy.ndimage import maximum_filter
 from scipy.sparse.csgraph import dijkstra
 
 from .lattice import BALANCING, N_HEADINGS, PRONE, TRANSITION_COST, PrimitiveSet
 from .world import World
 
-__all__ = ["heuristic_table", "heading_heuristic_table", "free_space_table", "grid_move_costs", "FREE_SPACE_WINDOW",
-           "MOVES"]
+__all__ = ["heuristic_table", "heading_heuristic_table", "free_space_table", "corridor_table", "relaxed_graph",
+           "grid_move_costs", "FREE_SPACE_WINDOW", "CORRIDOR_SLACK", "MOVES"]
 
 #: the 16-connected grid moves (one of each +- pair)
 MOVES = ((0, 1), (1, 0), (1, 1), (1, -1), (1, 2), (2, 1), (1, -2), (2, -1))
 #: half-width [cells] of the free-space table's window (2.4 m at 4 cm)
 FREE_SPACE_WINDOW = 60
+#: how far [s] beyond the 2-D table's estimate of the start a cell's 2-D path cost may lie and stay in the corridor
+CORRIDOR_SLACK = 2.0
 
 
 def _gauge(D: np.ndarray, C: np.ndarray, v: np.ndarray) -> float:
@@ -92,9 +95,10 @@ def grid_move_costs(primitives: PrimitiveSet, posture: int) -> dict:
     return cache[posture]
 
 
-def heuristic_table(world: World, primitives: PrimitiveSet, goal_cell: tuple[int, int],
-                    goal_posture: int = BALANCING, goal_tol: int = 1) -> np.ndarray:
-    """(2, ny, nx) cost-to-goal lower bounds [s] (inf where the goal is unreachable)."""
+def relaxed_graph(world: World, primitives: PrimitiveSet):
+    """The relaxed (x, y, posture) graph of the 2-D table as a CSR matrix over the 2 * ny * nx
+    nodes ``posture * ny * nx + y * nx + x``: gauge-costed 16-connected moves within each posture's
+    free cells, and the transitions where both postures fit."""
     ny, nx = world.shape
     free = [~world.obstacles("balancing"), ~world.obstacles("prone")]
     n_cells = ny * nx
@@ -117,12 +121,22 @@ def heuristic_table(world: World, primitives: PrimitiveSet, goal_cell: tuple[int
         rows.append(cells + p * n_cells)
         cols.append(cells + q * n_cells)
         vals.append(np.full(len(cells), cost))
-    graph = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(2 * n_cells, 2 * n_cells)).tocsr()
+    return coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(2 * n_cells, 2 * n_cells)).tocsr()
+
+
+def heuristic_table(world: World, primitives: PrimitiveSet, goal_cell: tuple[int, int],
+                    goal_posture: int = BALANCING, goal_tol: int = 1, graph=None) -> np.ndarray:
+    """(2, ny, nx) cost-to-goal lower bounds [s] (inf where the goal is unreachable)."""
+    ny, nx = world.shape
+    if graph is None:
+        graph = relaxed_graph(world, primitives)
+    free = ~world.obstacles(("balancing", "prone")[goal_posture])
     gx, gy = goal_cell
     # a plan ends anywhere within one cell of the goal: every free cell of that square is a source
     square = [(y, x) for y in range(gy - goal_tol, gy + goal_tol + 1) for x in range(gx - goal_tol, gx + goal_tol + 1)
-              if 0 <= y < ny and 0 <= x < nx and free[goal_posture][y, x]]
+              if 0 <= y < ny and 0 <= x < nx and free[y, x]]
+    n_cells = ny * nx
     goals = [goal_posture * n_cells + y * nx + x for y, x in square] or [goal_posture * n_cells + gy * nx + gx]
     # cost-to-goal = distance from the goal in the reversed graph
     dist = dijkstra(graph.T.tocsr(), directed=True, indices=goals, min_only=True)
@@ -168,3 +182,35 @@ def heading_heuristic_table(world: World, primitives: PrimitiveSet, goal_cell: t
     sub = free[:, y0 - gy + window:y1 - gy + window, x0 - gx + window:x1 - gx + window]
     np.maximum(out[:, y0:y1, x0:x1], sub, out=out[:, y0:y1, x0:x1])
     return out
+
+
+def corridor_table(world: World, primitives: PrimitiveSet, start_cell: tuple[int, int], start_posture: int,
+                   goal_cell: tuple[int, int], goal_posture: int = BALANCING, slack: float = CORRIDOR_SLACK,
+                   table: np.ndarray | None = None, graph=None, goal_tol: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """(2, ny, nx, 36) cost-to-goal lower bounds [s] -- :func:`heading_heuristic_table`, raised in the
+    corridor to the lattice's cost-to-go there (module docstring) -- and the corridor, (2, ny, nx) bool.
+    ``table``: the 2-D table, ``graph``: its :func:`relaxed_graph`, if already built."""
+    from .packed import corridor_costs, pack_primitives, reversed_primitives
+
+    ny, nx = world.shape
+    if graph is None:
+        graph = relaxed_graph(world, primitives)
+    if table is None:
+        table = heuristic_table(world, primitives, goal_cell, goal_posture, goal_tol, graph)
+    out = heading_heuristic_table(world, primitives, goal_cell, goal_posture, table)
+    sx, sy = start_cell
+    from_start = dijkstra(graph, directed=True, indices=start_posture * ny * nx + sy * nx + sx).reshape(2, ny, nx)
+    occ = np.stack([world.obstacles("balancing"), world.obstacles("prone")]).astype(np.uint8)
+    inside = (occ == 0) & (from_start + table <= table[start_posture, sy, sx] + slack)
+    if inside.any():
+        offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(primitives)
+        order, roff, h0of = reversed_primitives(offset, pdh)
+        reach = int(max(np.abs(pdx).max(), np.abs(pdy).max()))
+        outside = ~inside
+        near = inside & (maximum_filter(outside, size=(1, 2 * reach + 1, 2 * reach + 1), mode="constant", cval=True)
+                         | outside[::-1])
+        tcost = np.array([TRANSITION_COST[(BALANCING, PRONE)], TRANSITION_COST[(PRONE, BALANCING)]])
+        corridor_costs(occ, inside.astype(np.uint8), near.astype(np.uint8), out, goal_cell[0], goal_cell[1],
+                       goal_posture, goal_tol, offset, order, roff, h0of, pdx, pdy, pdh, pcost, cell_off, cdx, cdy,
+                       tcost)
+    return out, inside

@@ -14,7 +14,8 @@ from numba import njit
 
 from .lattice import N_HEADINGS, PrimitiveSet
 
-__all__ = ["pack_primitives", "reversed_primitives", "heap_push", "heap_pop", "backward_costs"]
+__all__ = ["pack_primitives", "reversed_primitives", "heap_push", "heap_pop", "heap_push2", "heap_pop2",
+           "backward_costs"]
 
 
 def pack_primitives(ps: PrimitiveSet):
@@ -73,6 +74,56 @@ def heap_pop(heap_f, heap_s, size):
         heap_f[m], heap_f[i] = heap_f[i], heap_f[m]
         heap_s[m], heap_s[i] = heap_s[i], heap_s[m]
         i = m
+    return f, s, size
+
+
+@njit(cache=True, inline="always")
+def _before(f1, t1, f2, t2):
+    return f1 < f2 or (f1 == f2 and t1 < t2)
+
+
+@njit(cache=True)
+def heap_push2(heap_f, heap_t, heap_s, size, f, t, s):
+    """Push state ``s`` with the key (f, t), ordered lexicographically (``t`` breaks ties in ``f``)."""
+    if size >= len(heap_f):
+        nf = np.empty(2 * len(heap_f))
+        nt = np.empty(2 * len(heap_t))
+        ns = np.empty(2 * len(heap_s), dtype=np.int64)
+        nf[:size] = heap_f[:size]
+        nt[:size] = heap_t[:size]
+        ns[:size] = heap_s[:size]
+        heap_f, heap_t, heap_s = nf, nt, ns
+    i = size
+    while i > 0:
+        parent = (i - 1) >> 1
+        if not _before(f, t, heap_f[parent], heap_t[parent]):
+            break
+        heap_f[i], heap_t[i], heap_s[i] = heap_f[parent], heap_t[parent], heap_s[parent]
+        i = parent
+    heap_f[i], heap_t[i], heap_s[i] = f, t, s
+    return heap_f, heap_t, heap_s, size + 1
+
+
+@njit(cache=True)
+def heap_pop2(heap_f, heap_t, heap_s, size):
+    """Pop the state with the least key (f, t): (f, s, size)."""
+    f, s = heap_f[0], heap_s[0]
+    size -= 1
+    lf, lt, ls = heap_f[size], heap_t[size], heap_s[size]
+    i = 0
+    while True:
+        l = 2 * i + 1
+        if l >= size:
+            break
+        r = l + 1
+        m = l
+        if r < size and _before(heap_f[r], heap_t[r], heap_f[l], heap_t[l]):
+            m = r
+        if not _before(heap_f[m], heap_t[m], lf, lt):
+            break
+        heap_f[i], heap_t[i], heap_s[i] = heap_f[m], heap_t[m], heap_s[m]
+        i = m
+    heap_f[i], heap_t[i], heap_s[i] = lf, lt, ls
     return f, s, size
 
 
@@ -145,3 +196,153 @@ def backward_costs(occ, goal_x, goal_y, goal_p, goal_tol, order, roff, h0of, pdx
                 g[s2] = f + tcost[q]
                 heap_f, heap_s, size = heap_push(heap_f, heap_s, size, g[s2], s2)
     return g.reshape(P, ny, nx, H)
+
+
+@njit(cache=True)
+def corridor_costs(occ, inside, near, term, goal_x, goal_y, goal_p, goal_tol, offset, order, roff, h0of, pdx, pdy, pdh,
+                   pcost, cell_off, cdx, cdy, tcost):
+    """Dijkstra backwards from the goal square over the lattice states whose (posture, cell) is
+    ``inside`` (P, ny, nx); a state may also end its path by a move to a state q outside,
+    at that move's cost plus ``term[q]`` (``term``: (P, ny, nx, 36), a lower bound on q's
+    cost-to-go).  Only the cells in ``near`` (inside, within a move of the outside) are scanned
+    for such exits.  Raises ``term`` in place, inside, to these costs (inf: no path), which are
+    lower bounds on the cost-to-go wherever ``term`` is one (see ``heuristic.corridor_table``);
+    returns the number of states inside."""
+    H = 36
+    P, ny, nx = occ.shape
+    ids = np.full((P, ny, nx), -1, dtype=np.int64)
+    m = 0
+    for p in range(P):
+        for y in range(ny):
+            for x in range(nx):
+                if inside[p, y, x]:
+                    ids[p, y, x] = m
+                    m += 1
+    cp = np.empty(m, dtype=np.int64)
+    cy = np.empty(m, dtype=np.int64)
+    cx = np.empty(m, dtype=np.int64)
+    for p in range(P):
+        for y in range(ny):
+            for x in range(nx):
+                i = ids[p, y, x]
+                if i >= 0:
+                    cp[i], cy[i], cx[i] = p, y, x
+    n = m * H
+    g = np.full(n, np.inf)
+    closed = np.zeros(n, dtype=np.uint8)
+    for y in range(max(0, goal_y - goal_tol), min(ny, goal_y + goal_tol + 1)):
+        for x in range(max(0, goal_x - goal_tol), min(nx, goal_x + goal_tol + 1)):
+            i = ids[goal_p, y, x]
+            if i >= 0 and not occ[goal_p, y, x]:
+                for h in range(H):
+                    g[i * H + h] = 0.0
+    # the exits: a move (or a transition) from a state inside to one outside
+    for i in range(m):
+        p, y, x = cp[i], cy[i], cx[i]
+        if not near[p, y, x]:
+            continue
+        q = 1 - p
+        for h in range(H):
+            s = i * H + h
+            best = g[s]
+            for j in range(offset[p * H + h], offset[p * H + h + 1]):
+                x2, y2 = x + pdx[j], y + pdy[j]
+                if x2 < 0 or y2 < 0 or x2 >= nx or y2 >= ny or inside[p, y2, x2]:
+                    continue
+                c = pcost[j] + term[p, y2, x2, (h + pdh[j]) % H]
+                if c >= best:
+                    continue
+                ok = True
+                for k in range(cell_off[j], cell_off[j + 1]):
+                    ux, uy = x + cdx[k], y + cdy[k]
+                    if ux < 0 or uy < 0 or ux >= nx or uy >= ny or occ[p, uy, ux]:
+                        ok = False
+                        break
+                if ok:
+                    best = c
+            if P == 2 and not inside[q, y, x] and not occ[q, y, x]:
+                best = min(best, tcost[p] + term[q, y, x, h])
+            g[s] = best
+    # Dial's buckets of width w below the cheapest move: a state in bucket b can only lower
+    # states into buckets > b, so each bucket's states are final when it is reached
+    w = 0.999 * min(pcost.min(), tcost.min())
+    top = 0.0
+    for s in range(n):
+        if g[s] < np.inf and g[s] > top:
+            top = g[s]
+    nb = int(top / w) + 2
+    head = np.full(nb, -1, dtype=np.int64)
+    ent_s = np.empty(max(n, 1), dtype=np.int64)
+    ent_next = np.empty(max(n, 1), dtype=np.int64)
+    ne = 0
+    for s in range(n):
+        if g[s] < np.inf:
+            b = int(g[s] / w)
+            ent_s[ne], ent_next[ne], head[b] = s, head[b], ne
+            ne += 1
+    b = 0
+    while b < nb:
+        e = head[b]
+        if e < 0:
+            b += 1
+            continue
+        head[b] = ent_next[e]
+        s = ent_s[e]
+        if closed[s]:
+            continue
+        closed[s] = 1
+        f = g[s]
+        h = s % H
+        i = s // H
+        p, y, x = cp[i], cy[i], cx[i]
+        for k in range(roff[p * H + h], roff[p * H + h + 1]):  # primitives ending at this heading
+            j = order[k]
+            xs, ys = x - pdx[j], y - pdy[j]
+            if xs < 0 or ys < 0 or xs >= nx or ys >= ny:
+                continue
+            i2 = ids[p, ys, xs]
+            if i2 < 0:
+                continue
+            s2 = i2 * H + h0of[j]
+            if f + pcost[j] >= g[s2]:
+                continue
+            ok = True
+            for c in range(cell_off[j], cell_off[j + 1]):
+                ux, uy = xs + cdx[c], ys + cdy[c]
+                if ux < 0 or uy < 0 or ux >= nx or uy >= ny or occ[p, uy, ux]:
+                    ok = False
+                    break
+            if ok:
+                g[s2] = f + pcost[j]
+                b2 = int(g[s2] / w)
+                if b2 >= nb:
+                    grown = np.full(2 * b2 + 2, -1, dtype=np.int64)
+                    grown[:nb] = head
+                    head, nb = grown, 2 * b2 + 2
+                if ne >= len(ent_s):
+                    ent_s = np.concatenate((ent_s, np.empty(len(ent_s), dtype=np.int64)))
+                    ent_next = np.concatenate((ent_next, np.empty(len(ent_next), dtype=np.int64)))
+                ent_s[ne], ent_next[ne], head[b2] = s2, head[b2], ne
+                ne += 1
+        q = 1 - p
+        if P == 2 and not occ[q, y, x]:
+            i2 = ids[q, y, x]
+            if i2 >= 0:
+                s2 = i2 * H + h
+                if f + tcost[q] < g[s2]:
+                    g[s2] = f + tcost[q]
+                    b2 = int(g[s2] / w)
+                    if b2 >= nb:
+                        grown = np.full(2 * b2 + 2, -1, dtype=np.int64)
+                        grown[:nb] = head
+                        head, nb = grown, 2 * b2 + 2
+                    if ne >= len(ent_s):
+                        ent_s = np.concatenate((ent_s, np.empty(len(ent_s), dtype=np.int64)))
+                        ent_next = np.concatenate((ent_next, np.empty(len(ent_next), dtype=np.int64)))
+                    ent_s[ne], ent_next[ne], head[b2] = s2, head[b2], ne
+                    ne += 1
+    for i in range(m):
+        for h in range(H):
+            if g[i * H + h] > term[cp[i], cy[i], cx[i], h]:
+                term[cp[i], cy[i], cx[i], h] = g[i * H + h]
+    return n

@@ -78,11 +78,13 @@ def test_astar_is_optimal_against_exhaustive_search():
     w = _small_world()
     start, goal = (0.6, 0.6, 0.0), (3.0, 1.8)
     a = plan_lattice(w, start, goal, primitives=PRIMS)
+    heading = plan_lattice(w, start, goal, primitives=PRIMS, heuristic="heading")
     flat = plan_lattice(w, start, goal, primitives=PRIMS, heuristic="2d")
     d = plan_lattice(w, start, goal, primitives=PRIMS, use_heuristic=False)
     assert a.found and d.found
-    assert a.cost == pytest.approx(d.cost) and flat.cost == pytest.approx(d.cost)
-    assert a.expansions <= flat.expansions < d.expansions
+    assert a.cost == pytest.approx(d.cost) and heading.cost == pytest.approx(d.cost) and flat.cost == pytest.approx(d.cost)
+    assert a.expansions < heading.expansions <= flat.expansions < d.expansions
+    assert a.heuristic_states > 0 and heading.heuristic_states == 0
     assert a.transitions == 2, "the bar at x = 2.2 m is passed scooting"
 
 
@@ -134,14 +136,18 @@ def test_heuristics_are_admissible_at_every_state(goal_posture):
 
 def test_paths_never_cross_obstacles_and_scenarios_transitions():
     expected = {"S1": 0, "S2": 2, "S3": 4}  # Sec. 6.2.1
-    # expansions with the gauge-costed, goal-square 2-D table and the free-space table (issue 17;
-    # the former table expanded 199,223 / 162,970 / 1,021,312 for the same optimal costs)
-    most = {"S1": 90_000, "S2": 55_000, "S3": 1_100_000}
+    # expansions with the corridor heuristic and ties broken towards the larger g, against Table
+    # 6.2's 7,327 and 22,850 (issue 17; the heading table expanded 80,897 / 49,962 / 1,006,831 and
+    # the first 2-D table 199,223 / 162,970 / 1,021,312, for the same optimal costs); S3's
+    # depression stays (Sec. 6.2.3.3)
+    most = {"S1": 7_327, "S2": 22_850, "S3": 1_100_000}
+    cost = {"S1": 24.6, "S2": 57.46, "S3": 95.24}
     for name, transitions in expected.items():
         w = scenario(name)
         plan = plan_lattice(w, START, GOAL, primitives=PRIMS)
         assert plan.found and plan.transitions == transitions, (name, plan.transitions)
         assert plan.expansions <= most[name], (name, plan.expansions)
+        assert plan.cost == pytest.approx(cost[name], abs=1e-6), (name, plan.cost)
         for (p, x, y, h), move in zip(plan.states, plan.moves):
             if move == "transition":
                 assert not w.obstacles("balancing")[y, x] and not w.obstacles("prone")[y, x]

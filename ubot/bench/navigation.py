@@ -2,9 +2,11 @@
 the planners on the environment ATGs with a door (Sec. 6.5).
 
 For each scenario: A*'s search time, expansions, path cost and transitions against
-Table 6.2 (0.21 s / 7,327; 0.51 s / 22,850; 192.73 s / 4,798,315; A* runs with the
-heading-aware heuristic of ``ubot.navigation.heuristic``, whose free-space table is built
-once per primitive set and timed apart), and HA*'s time,
+Table 6.2 (0.21 s / 7,327; 0.51 s / 22,850; 192.73 s / 4,798,315; A* runs with the corridor
+heuristic of ``ubot.navigation.heuristic`` -- the lattice's cost-to-go, found by a backward search
+over the states of a corridor around the 2-D route, whose time is in A*'s and whose states are
+reported beside A*'s expansions, since the thesis's heuristic was a 2-D table alone; its
+free-space table is built once per primitive set and timed apart), and HA*'s time,
 abstract expansions, local searches and path cost against Table 6.3 (1.82 s / 28,
 6.54 s / 73, 13.01 s / 144) and against the optimal A* cost.  Then the door map (13
 places, 2 ATGs): a flat A* on each ATG, the ABP-style expectimax, PBVI and HSVI -- their
@@ -29,6 +31,8 @@ KEYS = {}
 for _s in ("S1", "S2", "S3"):
     for _k, _d in (("astar_time_s", "A* search time incl. the heuristic table [s]"),
                    ("astar_expansions", "A* expanded states"), ("astar_cost_s", "A* path cost (time) [s]"),
+                   ("astar_heuristic_s", "A*'s heuristic tables, part of the A* time [s]"),
+                   ("astar_heuristic_states", "lattice states the corridor heuristic's backward search covered"),
                    ("astar_transitions", "A* postural transitions"),
                    ("astar_expansions_per_s", "A* expansions per second (compiled search)"),
                    ("hastar_time_s", "HA* time: subgoals, abstract search with local searches, refinement [s]"),
@@ -103,13 +107,15 @@ def run(args) -> BenchResult:
         th, h = timed(lambda: plan_hierarchical(w, START, GOAL, packed=packed))
         figures[f"{name}_hastar_query_s"] = h.time_abstract + h.time_refine
         figures.update({f"{name}_astar_time_s": ta, f"{name}_astar_expansions": float(a.expansions),
+                        f"{name}_astar_heuristic_s": a.heuristic_time,
+                        f"{name}_astar_heuristic_states": float(a.heuristic_states),
                         f"{name}_astar_cost_s": a.cost, f"{name}_astar_transitions": float(a.transitions),
                         f"{name}_astar_expansions_per_s": a.expansions_per_second,
                         f"{name}_hastar_time_s": th, f"{name}_hastar_expansions": float(h.abstract_expansions),
                         f"{name}_hastar_local_searches": float(h.local_searches), f"{name}_hastar_cost_s": h.cost,
                         f"{name}_hastar_transitions": float(h.transitions), f"{name}_hastar_cost_ratio": h.cost / a.cost,
                         f"{name}_hastar_speedup": ta / th})
-        rows.append([name, "A*", ta, f"{a.expansions:,}", a.cost, a.transitions,
+        rows.append([name, "A*", ta, f"{a.expansions:,} (heuristic {a.heuristic_states:,})", a.cost, a.transitions,
                      f"{THESIS_62[name][0]} s / {THESIS_62[name][1]:,}"])
         rows.append([name, "HA*", th, f"{h.abstract_expansions} ({h.local_searches} local)", h.cost, h.transitions,
                      f"{THESIS_63[name][0]} s / {THESIS_63[name][1]}"])

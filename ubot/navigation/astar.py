@@ -5,7 +5,23 @@ The environment (the world's per-posture obstacle maps and the motion primitives
 arrays and runs :func:`_search`, an A* with a binary heap compiled by numba (pure
 Python manages tens of thousands of expansions per second; the goal here is 250,000).
 States are ``(posture, y, x, heading)``; the goal is a cell (within one cell) in a
-posture, any heading.
+posture, any heading.  The heuristic is :mod:`.heuristic`'s corridor table by default.
+
+The queue orders states by f = g + h (rounded to 1e-7 s, so that equal sums of the same
+costs compare equal), and among equal f the larger g first: with a heuristic that is exact
+along the optimal path every state on it has f = C*, and this order follows the path down
+instead of expanding the other states that tie with it.  Measured on S1 / S2 with the corridor
+table: 42 / 45 expansions, against 1,442 / 738 in the heap's own order among ties and 7,721 /
+6,108 with the smaller g first; with the former heading table 76,922 on S1 (the former heap:
+80,897), as nearly all of those states had f < C*.
+Optimality is kept: the goal leaves the queue only when no state has a smaller f.
+
+*Expansions* count the states taken off the queue to generate their successors (the goal
+state, when it is taken off, included): a state whose entry is stale (it was improved and
+pushed again, or already closed) is skipped and not counted; a state that the search
+re-opens (the 2-D table is admissible but not everywhere consistent) counts each time it is
+expanded.  States generated but never expanded do not count.  The thesis does not say which
+it counted for Table 6.2; "expanded states" is read as this.
 """
 
 from __future__ import annotations
@@ -32,6 +48,9 @@ def _h(htab, lut, lut_x0, lut_y0, lut_nx, lut_ny, p, y, x, h):
     if 0 <= ly < lut_ny and 0 <= lx < lut_nx:
         v = max(v, lut[p, ly, lx, h])
     return v
+
+
+_NO_LUT = np.zeros((0, 0, 0, N_HEADINGS))
 
 
 @njit(cache=True, inline="always")
@@ -149,6 +168,7 @@ class LatticePlan:
     search_time: float  # s (the compiled search only)
     heuristic_time: float  # s
     expanded_cells: np.ndarray  # (2, ny, nx) bool: cells with an expanded state, per posture
+    heuristic_states: int = 0  # lattice states the corridor heuristic's backward search covered
 
     @property
     def expansions_per_second(self) -> float:
@@ -157,8 +177,10 @@ class LatticePlan:
 
 def _heuristic_arrays(world, ps, start_cell, start_posture, goal_cell, goal_posture, heuristic, slack):
     """What :func:`_search` evaluates: the 2-D table (inf -> 1e18) and a per-heading table with the
-    offset of its window (the free-space table around the goal, or the corridor table's whole map)."""
+    offset of its window (the free-space table around the goal, or the corridor table's whole map);
+    and the number of corridor states."""
     gx, gy = goal_cell
+    states = 0
     graph = relaxed_graph(world, ps)
     htab = heuristic_table(world, ps, goal_cell, goal_posture, graph=graph)
     lut, lut_x0, lut_y0 = np.zeros((0, 0, 0, N_HEADINGS)), 0, 0
@@ -166,8 +188,9 @@ def _heuristic_arrays(world, ps, start_cell, start_posture, goal_cell, goal_post
         lut = free_space_table(ps, goal_posture)
         lut_x0, lut_y0 = gx - (lut.shape[2] // 2), gy - (lut.shape[1] // 2)
     elif heuristic == "corridor":  # the whole map, heading by heading
-        lut, _ = corridor_table(world, ps, start_cell, start_posture, goal_cell, goal_posture, slack, htab, graph)
-    return np.where(np.isfinite(htab), htab, 1e18), lut, lut_x0, lut_y0
+        lut, inside = corridor_table(world, ps, start_cell, start_posture, goal_cell, goal_posture, slack, htab, graph)
+        states = int(inside.sum()) * N_HEADINGS
+    return np.where(np.isfinite(htab), htab, 1e18), lut, lut_x0, lut_y0, states
 
 
 def search_heuristic(world: World, start: tuple[float, float, float], goal: tuple[float, float],
@@ -178,8 +201,8 @@ def search_heuristic(world: World, start: tuple[float, float, float], goal: tupl
     arguments, as one array (for the tests against the exact cost-to-go)."""
     ps = primitives or make_primitives(world.resolution)
     ny, nx = world.shape
-    htab, lut, x0, y0 = _heuristic_arrays(world, ps, world.cell(start[0], start[1]), start_posture,
-                                          world.cell(goal[0], goal[1]), goal_posture, heuristic, slack)
+    htab, lut, x0, y0, _ = _heuristic_arrays(world, ps, world.cell(start[0], start[1]), start_posture,
+                                             world.cell(goal[0], goal[1]), goal_posture, heuristic, slack)
     out = np.repeat(htab[..., None], N_HEADINGS, axis=3)
     ly, lx = lut.shape[1:3]
     if ly == 0:
@@ -196,9 +219,10 @@ def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[fl
                  use_heuristic: bool = True, heuristic: str = "corridor",
                  slack: float = CORRIDOR_SLACK) -> LatticePlan:
     """A* on the state lattice from ``start`` = (x, y, heading rad) to the ``goal`` cell
-    (``use_heuristic=False``: Dijkstra, the exhaustive reference).  ``heuristic``: "heading"
-    (the 2-D table and the free-space table per heading, :mod:`.heuristic`) or "2d" (the 2-D
-    table alone)."""
+    (``use_heuristic=False``: Dijkstra, the exhaustive reference).  ``heuristic``: "corridor"
+    (the default: the lattice's cost-to-go in a corridor of ``slack`` s around the 2-D route,
+    the heading table elsewhere), "heading" (the 2-D table and the free-space table per
+    heading) or "2d" (the 2-D table alone), all :mod:`.heuristic`'s."""
     if heuristic not in ("corridor", "heading", "2d"):
         raise ValueError(f"heuristic = {heuristic!r} must be 'corridor', 'heading' or '2d'")
     ps = primitives or make_primitives(world.resolution)
@@ -216,10 +240,10 @@ def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[fl
     h0 = int(round(start[2] / (2 * math.pi / N_HEADINGS))) % N_HEADINGS
     t0 = time.perf_counter()
     if use_heuristic:
-        htab, lut, lut_x0, lut_y0 = _heuristic_arrays(world, ps, (sx, sy), start_posture, (gx, gy), goal_posture,
-                                                      heuristic, slack)
+        htab, lut, lut_x0, lut_y0, h_states = _heuristic_arrays(world, ps, (sx, sy), start_posture, (gx, gy),
+                                                                goal_posture, heuristic, slack)
     else:
-        htab, lut, lut_x0, lut_y0 = np.zeros((2, ny, nx)), np.zeros((0, 0, 0, N_HEADINGS)), 0, 0
+        htab, lut, lut_x0, lut_y0, h_states = np.zeros((2, ny, nx)), _NO_LUT, 0, 0, 0
     t_h = time.perf_counter() - t0
     offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, prims = pack_primitives(ps)
     tcost = np.array([TRANSITION_COST[(0, 1)], TRANSITION_COST[(1, 0)]])
@@ -227,11 +251,11 @@ def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[fl
     t0 = time.perf_counter()
     found, expansions, g, parent, how, closed = _search(occ, htab, start_state, gx, gy, goal_posture, offset, pdx,
                                                         pdy, pdh, pcost, cell_off, cdx, cdy, tcost, max_expansions,
-                                                        np.inf, -1, 1, np.zeros((0, 0), np.uint8), lut, lut_x0, lut_y0)
+                                                        np.inf, -1, 1, np.zeros((0, 0), np.uint8), lut, lut_x0, lut_y0, 1)
     t_s = time.perf_counter() - t0
     expanded = closed.reshape(2, ny, nx, N_HEADINGS).any(axis=3)
     if found < 0:
-        return LatticePlan(False, math.inf, [], [], 0, int(expansions), t_s, t_h, expanded)
+        return LatticePlan(False, math.inf, [], [], 0, int(expansions), t_s, t_h, expanded, h_states)
     states, moves, s = [], [], found
     while s >= 0:
         if parent[s] >= 0:
@@ -245,7 +269,8 @@ def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[fl
     states.reverse()
     moves.reverse()
     transitions = sum(1 for a, b in zip(states, states[1:]) if a[0] != b[0])
-    return LatticePlan(True, float(g[found]), states, moves, transitions, int(expansions), t_s, t_h, expanded)
+    return LatticePlan(True, float(g[found]), states, moves, transitions, int(expansions), t_s, t_h, expanded,
+                       h_states)
 
 
 class PackedPrimitives:
@@ -284,7 +309,7 @@ def local_search(occ_p: np.ndarray, posture: int, start: tuple[int, int, int], g
         sub, htab, start_state, gx - x0, gy - y0, 0, packed.offset, packed.dx, packed.dy, packed.dh,
         packed.cost, packed.cell_off, packed.cdx, packed.cdy, np.array([np.inf, np.inf]), 10_000_000, bound, posture,
         goal_tol, np.zeros((0, 0), np.uint8) if goal_free is None
-        else np.ascontiguousarray(goal_free[y0:y1, x0:x1]).astype(np.uint8))
+        else np.ascontiguousarray(goal_free[y0:y1, x0:x1]).astype(np.uint8), _NO_LUT, 0, 0, 1)
     if found < 0:
         return np.inf, [], [], int(expansions)
     wy, wx = sub.shape[1], sub.shape[2]

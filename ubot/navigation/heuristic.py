@@ -35,6 +35,33 @@ square (:func:`free_space_table`).  Obstacles only remove paths, so it is a lowe
 any world, except that it counts only paths that stay in its window: a path that leaves
 the window (``|q|_inf > W`` at some state q) travels at least ``2W + 1 - |D|_inf`` cells at the
 fastest rate of any primitive, and the table is capped by that.
+
+Both tables are loose where the search goes on S1 and S2.  The relaxation's cheapest diagonal
+is the backward 0.1 m step, snapped to a 0.113 m diagonal (1.77 s/m), which the robot can
+only drive facing away from where it goes; so along the hallway's 40 degree leg the 2-D table
+charges 0.575 s for each 0.6 s forward step, and it puts S1's start at 23.5 s of 24.6 s (S2:
+56.38 of 57.46 s).  The free-space table does not help there: it ignores the walls that force
+the hallway route (its exact obstacle-free cost from S1's start is 23.4 s).  A* expands every
+state with f < C*: 77 k of S1's 81 k expansions (measured).
+
+:func:`corridor_table`, the search's default, is therefore the lattice's own cost-to-go inside
+a *corridor*: the cells (posture, x, y) whose cheapest 2-D path through them,
+``from_start + table``, lies within ``slack`` of the 2-D estimate at the start, where a backward
+Dijkstra over every state of the corridor (all 36 headings, the real primitives with their
+swept cells, the transitions; :func:`~ubot.navigation.packed.corridor_costs`) lets a state also
+end its path by a move out of the corridor, at that move's cost plus the heading table at the
+state q it reaches.  Admissible: an optimal path from a corridor state s either stays in the
+corridor, and is a path of that Dijkstra, or its first move out, from e' to e, costs c and the
+rest at least ``heading(e)``, so the path costs at least ``cost(s -> e') + c + heading(e)``, which
+the Dijkstra counted.  Outside the corridor the table is the heading table; with
+``slack = inf`` it is the exact cost-to-go (both checked against the exact cost-to-go at every
+state of a small world, ``tests/test_navigation.py``).  A* only expands states on cells with
+``from_start + table <= C*``, so a slack of at least ``C* - table(start)`` (1.1 s on S1 and S2)
+covers all of them; :data:`CORRIDOR_SLACK` = 1.5 s.  The price is the backward search: about
+0.5-0.8 M corridor states on S1-S3 (bucketed, ~0.2 s; the A* it guides then expands 42 and 45
+states there).  S3's heuristic depression is not removed: the corridor follows the 2-D route
+through the bend that the scooting robot cannot take, so A* still explores the depression
+(Sec. 6.2.3.3) -- that is HA*'s job (Sec. 6.2.4).
 """
 
 from __future__ import annotations
@@ -56,8 +83,9 @@ __all__ = ["heuristic_table", "heading_heuristic_table", "free_space_table", "co
 MOVES = ((0, 1), (1, 0), (1, 1), (1, -1), (1, 2), (2, 1), (1, -2), (2, -1))
 #: half-width [cells] of the free-space table's window (2.4 m at 4 cm)
 FREE_SPACE_WINDOW = 60
-#: how far [s] beyond the 2-D table's estimate of the start a cell's 2-D path cost may lie and stay in the corridor
-CORRIDOR_SLACK = 2.0
+#: how far [s] beyond the 2-D table's estimate at the start a cell's 2-D path cost may lie and stay in the
+#: corridor (module docstring: S1 and S2 need 1.1 s)
+CORRIDOR_SLACK = 1.5
 
 
 def _gauge(D: np.ndarray, C: np.ndarray, v: np.ndarray) -> float:
@@ -189,7 +217,8 @@ def corridor_table(world: World, primitives: PrimitiveSet, start_cell: tuple[int
                    table: np.ndarray | None = None, graph=None, goal_tol: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(2, ny, nx, 36) cost-to-goal lower bounds [s] -- :func:`heading_heuristic_table`, raised in the
     corridor to the lattice's cost-to-go there (module docstring) -- and the corridor, (2, ny, nx) bool.
-    ``table``: the 2-D table, ``graph``: its :func:`relaxed_graph`, if already built."""
+    ``table``: the 2-D table, ``graph``: its :func:`relaxed_graph`, if already built.  The start
+    cell and posture only shape the corridor: the table is a lower bound from every state."""
     from .packed import corridor_costs, pack_primitives, reversed_primitives
 
     ny, nx = world.shape
@@ -210,7 +239,9 @@ def corridor_table(world: World, primitives: PrimitiveSet, start_cell: tuple[int
         near = inside & (maximum_filter(outside, size=(1, 2 * reach + 1, 2 * reach + 1), mode="constant", cval=True)
                          | outside[::-1])
         tcost = np.array([TRANSITION_COST[(BALANCING, PRONE)], TRANSITION_COST[(PRONE, BALANCING)]])
-        corridor_costs(occ, inside.astype(np.uint8), near.astype(np.uint8), out, goal_cell[0], goal_cell[1],
+        sweep = int(max(np.abs(cdx).max(), np.abs(cdy).max()))
+        clear = maximum_filter(occ, size=(1, 2 * sweep + 1, 2 * sweep + 1), mode="constant", cval=1) == 0
+        corridor_costs(occ, clear.astype(np.uint8), inside.astype(np.uint8), near.astype(np.uint8), out, goal_cell[0], goal_cell[1],
                        goal_posture, goal_tol, offset, order, roff, h0of, pdx, pdy, pdh, pcost, cell_off, cdx, cdy,
                        tcost)
     return out, inside

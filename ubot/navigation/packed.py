@@ -2,9 +2,11 @@
 
 :func:`pack_primitives` lays the motion primitives out by (posture, start heading);
 :func:`reversed_primitives` indexes them by end heading for searches backwards from a goal;
-:func:`heap_push` / :func:`heap_pop` are the compiled binary heap both searches use, and
+:func:`heap_push` / :func:`heap_pop` are the compiled binary heap of the backward searches,
+:func:`heap_push2` / :func:`heap_pop2` the one with a tie-breaking second key that A* uses;
 :func:`backward_costs` is the Dijkstra backwards from a goal square (the exact cost-to-go, and
-the free-space heading table).
+the free-space heading table), :func:`corridor_costs` the one restricted to a corridor (the
+corridor heuristic).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from numba import njit
 from .lattice import N_HEADINGS, PrimitiveSet
 
 __all__ = ["pack_primitives", "reversed_primitives", "heap_push", "heap_pop", "heap_push2", "heap_pop2",
-           "backward_costs"]
+           "backward_costs", "corridor_costs"]
 
 
 def pack_primitives(ps: PrimitiveSet):
@@ -199,15 +201,16 @@ def backward_costs(occ, goal_x, goal_y, goal_p, goal_tol, order, roff, h0of, pdx
 
 
 @njit(cache=True)
-def corridor_costs(occ, inside, near, term, goal_x, goal_y, goal_p, goal_tol, offset, order, roff, h0of, pdx, pdy, pdh,
-                   pcost, cell_off, cdx, cdy, tcost):
+def corridor_costs(occ, clear, inside, near, term, goal_x, goal_y, goal_p, goal_tol, offset, order, roff, h0of, pdx, pdy,
+                   pdh, pcost, cell_off, cdx, cdy, tcost):
     """Dijkstra backwards from the goal square over the lattice states whose (posture, cell) is
     ``inside`` (P, ny, nx); a state may also end its path by a move to a state q outside,
     at that move's cost plus ``term[q]`` (``term``: (P, ny, nx, 36), a lower bound on q's
     cost-to-go).  Only the cells in ``near`` (inside, within a move of the outside) are scanned
-    for such exits.  Raises ``term`` in place, inside, to these costs (inf: no path), which are
+    for such exits.  A move from a cell that is ``clear`` (no obstacle or map edge within the
+    primitives' reach) is not collision-checked.  Raises ``term`` in place, inside, to these costs (inf: no path), which are
     lower bounds on the cost-to-go wherever ``term`` is one (see ``heuristic.corridor_table``);
-    returns the number of states inside."""
+    returns the number of states inside.  The queue is Dial's buckets (no heap)."""
     H = 36
     P, ny, nx = occ.shape
     ids = np.full((P, ny, nx), -1, dtype=np.int64)
@@ -268,7 +271,9 @@ def corridor_costs(occ, inside, near, term, goal_x, goal_y, goal_p, goal_tol, of
     w = 0.999 * min(pcost.min(), tcost.min())
     top = 0.0
     for s in range(n):
-        if g[s] < np.inf and g[s] > top:
+        if g[s] >= 1e17:  # an exit to a state the 2-D table cannot connect to the goal
+            g[s] = np.inf
+        elif g[s] > top:
             top = g[s]
     nb = int(top / w) + 2
     head = np.full(nb, -1, dtype=np.int64)
@@ -307,7 +312,7 @@ def corridor_costs(occ, inside, near, term, goal_x, goal_y, goal_p, goal_tol, of
             if f + pcost[j] >= g[s2]:
                 continue
             ok = True
-            for c in range(cell_off[j], cell_off[j + 1]):
+            for c in range(cell_off[j], cell_off[j + 1] if not clear[p, ys, xs] else cell_off[j]):
                 ux, uy = xs + cdx[c], ys + cdy[c]
                 if ux < 0 or uy < 0 or ux >= nx or uy >= ny or occ[p, uy, ux]:
                     ok = False

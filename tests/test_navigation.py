@@ -82,7 +82,7 @@ def test_astar_is_optimal_against_exhaustive_search():
     flat = plan_lattice(w, start, goal, primitives=PRIMS, heuristic="2d")
     d = plan_lattice(w, start, goal, primitives=PRIMS, use_heuristic=False)
     assert a.found and d.found
-    assert a.cost == pytest.approx(d.cost) and heading.cost == pytest.approx(d.cost) and flat.cost == pytest.approx(d.cost)
+    assert all(p.cost == pytest.approx(d.cost) for p in (a, heading, flat))
     assert a.expansions < heading.expansions <= flat.expansions < d.expansions
     assert a.heuristic_states > 0 and heading.heuristic_states == 0
     assert a.transitions == 2, "the bar at x = 2.2 m is passed scooting"

@@ -34,41 +34,30 @@ import numpy as np
 from numba import njit
 
 from .heuristic import CORRIDOR_SLACK, corridor_table, free_space_table, heuristic_table, relaxed_graph
-from .packed import backward_costs, heap_pop2 as _pop, heap_push2 as _push, pack_primitives, reversed_primitives
+from .packed import (backward_costs, heuristic_at as _h, key_pop as _pop, key_push as _push, pack_primitives,
+                     queue_key, reversed_primitives)
 from .lattice import BALANCING, N_HEADINGS, POSTURE_NAMES, TRANSITION_COST, PrimitiveSet, make_primitives
 from .world import World
 
 __all__ = ["LatticePlan", "plan_lattice", "search_heuristic", "local_search", "PackedPrimitives", "cost_to_go"]
 
 
-@njit(cache=True, inline="always")
-def _h(htab, lut, lut_x0, lut_y0, lut_nx, lut_ny, p, y, x, h):
-    v = htab[p, y, x]
-    ly, lx = y - lut_y0, x - lut_x0
-    if 0 <= ly < lut_ny and 0 <= lx < lut_nx:
-        v = max(v, lut[p, ly, lx, h])
-    return v
-
-
 _NO_LUT = np.zeros((0, 0, 0, N_HEADINGS))
-
-
-@njit(cache=True, inline="always")
-def _q(f):
-    """f rounded to 1e-7 s, so that equal costs summed in different orders compare equal."""
-    return np.floor(f * 1e7 + 0.5) * 1e-7
+_NO_IDS = np.full((0, 0, 0), -1, dtype=np.int64)
+_NO_VALS = np.zeros(0)
 
 
 @njit(cache=True)
 def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost,
             max_expansions, f_bound=np.inf, prim_posture=-1, goal_tol=1, goal_free=np.zeros((0, 0), np.uint8),
-            lut=np.zeros((0, 0, 0, 36)), lut_x0=0, lut_y0=0, tie=1):
+            lut=np.zeros((0, 0, 0, 36)), lut_x0=0, lut_y0=0, cids=np.full((0, 0, 0), -1, np.int64), cvals=np.zeros(0),
+            tie=1):
     """A*; with ``prim_posture >= 0`` the search is single-posture: occ/htab have one layer
-    (index 0) and that posture's primitives are used.  The heuristic is ``htab[p, y, x]``, or its
-    max with ``lut[p, y - lut_y0, x - lut_x0, heading]`` inside the window of a free-space table."""
+    (index 0) and that posture's primitives are used.  The heuristic is
+    :func:`~ubot.navigation.packed.heuristic_at`: ``htab[p, y, x]``, its max with the free-space
+    table ``lut`` in its window and with the corridor's ``cvals`` on the corridor's cells ``cids``."""
     P, ny, nx = occ.shape
     H = 36
-    lut_ny, lut_nx = lut.shape[1], lut.shape[2]
     n = P * ny * nx * H
     g = np.full(n, np.inf)
     closed = np.zeros(n, dtype=np.uint8)
@@ -76,20 +65,20 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
     how = np.empty(n, dtype=np.int64)  # primitive index, or -2 for a transition
     parent[start] = -1
     how[start] = -1
-    heap_f = np.empty(1 << 16)
-    heap_t = np.empty(1 << 16)
+    heap_k = np.empty(1 << 16, dtype=np.int64)
     heap_s = np.empty(1 << 16, dtype=np.int64)
     size = 0
     g[start] = 0.0
     sx = (start // H) % nx
     sy = (start // (H * nx)) % ny
     sp = start // (H * nx * ny)
-    heap_f, heap_t, heap_s, size = _push(heap_f, heap_t, heap_s, size, _q(_h(htab, lut, lut_x0, lut_y0, lut_nx, lut_ny,
-                                                                           sp, sy, sx, start % H)), 0.0, start)
+    heap_k, heap_s, size = _push(heap_k, heap_s, size,
+                                 queue_key(_h(htab, lut, lut_x0, lut_y0, cids, cvals, sp, sy, sx, start % H), 0.0, tie),
+                                 start)
     expansions = 0
     found = -1
     while size > 0:
-        f, s, size = _pop(heap_f, heap_t, heap_s, size)
+        _, s, size = _pop(heap_k, heap_s, size)
         if closed[s]:
             continue
         closed[s] = 1
@@ -121,13 +110,13 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
             h2 = (h + pdh[j]) % H
             s2 = ((p * ny + y2) * nx + x2) * H + h2
             g2 = gs + pcost[j]
-            h_2 = _h(htab, lut, lut_x0, lut_y0, lut_nx, lut_ny, p, y2, x2, h2)
+            h_2 = _h(htab, lut, lut_x0, lut_y0, cids, cvals, p, y2, x2, h2)
             if g2 < g[s2] and g2 + h_2 <= f_bound:
                 closed[s2] = 0  # re-open: the lattice heuristic is admissible, not exactly consistent
                 g[s2] = g2
                 parent[s2] = s
                 how[s2] = j
-                heap_f, heap_t, heap_s, size = _push(heap_f, heap_t, heap_s, size, _q(g2 + h_2), -tie * g2, s2)
+                heap_k, heap_s, size = _push(heap_k, heap_s, size, queue_key(g2 + h_2, g2, tie), s2)
         q = 1 - p
         if prim_posture < 0 and tcost[p] < np.inf and not occ[q, y, x]:
             s2 = ((q * ny + y) * nx + x) * H + h
@@ -137,8 +126,8 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
                 g[s2] = g2
                 parent[s2] = s
                 how[s2] = -2
-                h_2 = _h(htab, lut, lut_x0, lut_y0, lut_nx, lut_ny, q, y, x, h)
-                heap_f, heap_t, heap_s, size = _push(heap_f, heap_t, heap_s, size, _q(g2 + h_2), -tie * g2, s2)
+                h_2 = _h(htab, lut, lut_x0, lut_y0, cids, cvals, q, y, x, h)
+                heap_k, heap_s, size = _push(heap_k, heap_s, size, queue_key(g2 + h_2, g2, tie), s2)
     return found, expansions, g, parent, how, closed
 
 
@@ -176,21 +165,21 @@ class LatticePlan:
 
 
 def _heuristic_arrays(world, ps, start_cell, start_posture, goal_cell, goal_posture, heuristic, slack):
-    """What :func:`_search` evaluates: the 2-D table (inf -> 1e18) and a per-heading table with the
-    offset of its window (the free-space table around the goal, or the corridor table's whole map);
-    and the number of corridor states."""
+    """What :func:`_search` evaluates: the 2-D table (inf -> 1e18), the free-space table with the
+    offset of its window (empty for "2d"), the corridor's cell ids and values (empty but for
+    "corridor"), and the number of corridor states."""
     gx, gy = goal_cell
-    states = 0
     graph = relaxed_graph(world, ps)
     htab = heuristic_table(world, ps, goal_cell, goal_posture, graph=graph)
-    lut, lut_x0, lut_y0 = np.zeros((0, 0, 0, N_HEADINGS)), 0, 0
-    if heuristic == "heading":
+    lut, lut_x0, lut_y0, cids, cvals, states = _NO_LUT, 0, 0, _NO_IDS, _NO_VALS, 0
+    if heuristic in ("heading", "corridor"):
         lut = free_space_table(ps, goal_posture)
         lut_x0, lut_y0 = gx - (lut.shape[2] // 2), gy - (lut.shape[1] // 2)
-    elif heuristic == "corridor":  # the whole map, heading by heading
-        lut, inside = corridor_table(world, ps, start_cell, start_posture, goal_cell, goal_posture, slack, htab, graph)
+    if heuristic == "corridor":
+        cids, cvals, inside = corridor_table(world, ps, start_cell, start_posture, goal_cell, goal_posture, slack,
+                                             htab, graph)
         states = int(inside.sum()) * N_HEADINGS
-    return np.where(np.isfinite(htab), htab, 1e18), lut, lut_x0, lut_y0, states
+    return np.where(np.isfinite(htab), htab, 1e18), lut, lut_x0, lut_y0, cids, cvals, states
 
 
 def search_heuristic(world: World, start: tuple[float, float, float], goal: tuple[float, float],
@@ -201,15 +190,17 @@ def search_heuristic(world: World, start: tuple[float, float, float], goal: tupl
     arguments, as one array (for the tests against the exact cost-to-go)."""
     ps = primitives or make_primitives(world.resolution)
     ny, nx = world.shape
-    htab, lut, x0, y0, _ = _heuristic_arrays(world, ps, world.cell(start[0], start[1]), start_posture,
-                                             world.cell(goal[0], goal[1]), goal_posture, heuristic, slack)
+    htab, lut, x0, y0, cids, cvals, _ = _heuristic_arrays(world, ps, world.cell(start[0], start[1]), start_posture,
+                                                          world.cell(goal[0], goal[1]), goal_posture, heuristic, slack)
     out = np.repeat(htab[..., None], N_HEADINGS, axis=3)
     ly, lx = lut.shape[1:3]
-    if ly == 0:
-        return out
-    ys, xs = slice(max(0, y0), min(ny, y0 + ly)), slice(max(0, x0), min(nx, x0 + lx))
-    sub = lut[:, ys.start - y0:ys.stop - y0, xs.start - x0:xs.stop - x0]
-    np.maximum(out[:, ys, xs], sub, out=out[:, ys, xs])
+    if ly:
+        ys, xs = slice(max(0, y0), min(ny, y0 + ly)), slice(max(0, x0), min(nx, x0 + lx))
+        sub = lut[:, ys.start - y0:ys.stop - y0, xs.start - x0:xs.stop - x0]
+        np.maximum(out[:, ys, xs], sub, out=out[:, ys, xs])
+    if cids.shape[0]:
+        inside = cids >= 0
+        out[inside] = np.maximum(out[inside], cvals.reshape(-1, N_HEADINGS))
     return out
 
 
@@ -240,10 +231,10 @@ def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[fl
     h0 = int(round(start[2] / (2 * math.pi / N_HEADINGS))) % N_HEADINGS
     t0 = time.perf_counter()
     if use_heuristic:
-        htab, lut, lut_x0, lut_y0, h_states = _heuristic_arrays(world, ps, (sx, sy), start_posture, (gx, gy),
-                                                                goal_posture, heuristic, slack)
+        htab, lut, lut_x0, lut_y0, cids, cvals, h_states = _heuristic_arrays(world, ps, (sx, sy), start_posture,
+                                                                             (gx, gy), goal_posture, heuristic, slack)
     else:
-        htab, lut, lut_x0, lut_y0, h_states = np.zeros((2, ny, nx)), _NO_LUT, 0, 0, 0
+        htab, lut, lut_x0, lut_y0, cids, cvals, h_states = np.zeros((2, ny, nx)), _NO_LUT, 0, 0, _NO_IDS, _NO_VALS, 0
     t_h = time.perf_counter() - t0
     offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, prims = pack_primitives(ps)
     tcost = np.array([TRANSITION_COST[(0, 1)], TRANSITION_COST[(1, 0)]])
@@ -251,7 +242,8 @@ def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[fl
     t0 = time.perf_counter()
     found, expansions, g, parent, how, closed = _search(occ, htab, start_state, gx, gy, goal_posture, offset, pdx,
                                                         pdy, pdh, pcost, cell_off, cdx, cdy, tcost, max_expansions,
-                                                        np.inf, -1, 1, np.zeros((0, 0), np.uint8), lut, lut_x0, lut_y0, 1)
+                                                        np.inf, -1, 1, np.zeros((0, 0), np.uint8), lut, lut_x0, lut_y0,
+                                                        cids, cvals, 1)
     t_s = time.perf_counter() - t0
     expanded = closed.reshape(2, ny, nx, N_HEADINGS).any(axis=3)
     if found < 0:
@@ -309,7 +301,7 @@ def local_search(occ_p: np.ndarray, posture: int, start: tuple[int, int, int], g
         sub, htab, start_state, gx - x0, gy - y0, 0, packed.offset, packed.dx, packed.dy, packed.dh,
         packed.cost, packed.cell_off, packed.cdx, packed.cdy, np.array([np.inf, np.inf]), 10_000_000, bound, posture,
         goal_tol, np.zeros((0, 0), np.uint8) if goal_free is None
-        else np.ascontiguousarray(goal_free[y0:y1, x0:x1]).astype(np.uint8), _NO_LUT, 0, 0, 1)
+        else np.ascontiguousarray(goal_free[y0:y1, x0:x1]).astype(np.uint8), _NO_LUT, 0, 0, _NO_IDS, _NO_VALS, 1)
     if found < 0:
         return np.inf, [], [], int(expansions)
     wy, wx = sub.shape[1], sub.shape[2]

@@ -214,11 +214,13 @@ def heading_heuristic_table(world: World, primitives: PrimitiveSet, goal_cell: t
 
 def corridor_table(world: World, primitives: PrimitiveSet, start_cell: tuple[int, int], start_posture: int,
                    goal_cell: tuple[int, int], goal_posture: int = BALANCING, slack: float = CORRIDOR_SLACK,
-                   table: np.ndarray | None = None, graph=None, goal_tol: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """(2, ny, nx, 36) cost-to-goal lower bounds [s] -- :func:`heading_heuristic_table`, raised in the
-    corridor to the lattice's cost-to-go there (module docstring) -- and the corridor, (2, ny, nx) bool.
-    ``table``: the 2-D table, ``graph``: its :func:`relaxed_graph`, if already built.  The start
-    cell and posture only shape the corridor: the table is a lower bound from every state."""
+                   table: np.ndarray | None = None, graph=None, goal_tol: int = 1):
+    """The corridor's cost-to-goal lower bounds (module docstring): (ids, vals, inside), where
+    ``inside`` (2, ny, nx) bool is the corridor, ``ids`` numbers its cells (-1 outside) and
+    ``vals[ids[p, y, x] * 36 + h]`` [s] is the bound at state (p, x, y, h) -- the max of the
+    lattice's cost-to-go there and :func:`heading_heuristic_table`; outside the corridor the
+    heading table is the bound.  ``table``: the 2-D table, ``graph``: its :func:`relaxed_graph`,
+    if already built.  The start only shapes the corridor: the bounds hold from every state."""
     from .packed import corridor_costs, pack_primitives, reversed_primitives
 
     ny, nx = world.shape
@@ -226,22 +228,22 @@ def corridor_table(world: World, primitives: PrimitiveSet, start_cell: tuple[int
         graph = relaxed_graph(world, primitives)
     if table is None:
         table = heuristic_table(world, primitives, goal_cell, goal_posture, goal_tol, graph)
-    out = heading_heuristic_table(world, primitives, goal_cell, goal_posture, table)
     sx, sy = start_cell
     from_start = dijkstra(graph, directed=True, indices=start_posture * ny * nx + sy * nx + sx).reshape(2, ny, nx)
     occ = np.stack([world.obstacles("balancing"), world.obstacles("prone")]).astype(np.uint8)
     inside = (occ == 0) & (from_start + table <= table[start_posture, sy, sx] + slack)
-    if inside.any():
-        offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(primitives)
-        order, roff, h0of = reversed_primitives(offset, pdh)
-        reach = int(max(np.abs(pdx).max(), np.abs(pdy).max()))
-        outside = ~inside
-        near = inside & (maximum_filter(outside, size=(1, 2 * reach + 1, 2 * reach + 1), mode="constant", cval=True)
-                         | outside[::-1])
-        tcost = np.array([TRANSITION_COST[(BALANCING, PRONE)], TRANSITION_COST[(PRONE, BALANCING)]])
-        sweep = int(max(np.abs(cdx).max(), np.abs(cdy).max()))
-        clear = maximum_filter(occ, size=(1, 2 * sweep + 1, 2 * sweep + 1), mode="constant", cval=1) == 0
-        corridor_costs(occ, clear.astype(np.uint8), inside.astype(np.uint8), near.astype(np.uint8), out, goal_cell[0], goal_cell[1],
-                       goal_posture, goal_tol, offset, order, roff, h0of, pdx, pdy, pdh, pcost, cell_off, cdx, cdy,
-                       tcost)
-    return out, inside
+    offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(primitives)
+    order, roff, h0of = reversed_primitives(offset, pdh)
+    reach = int(max(np.abs(pdx).max(), np.abs(pdy).max()))
+    outside = ~inside
+    near = inside & (maximum_filter(outside, size=(1, 2 * reach + 1, 2 * reach + 1), mode="constant", cval=True)
+                     | outside[::-1])
+    sweep = int(max(np.abs(cdx).max(), np.abs(cdy).max()))
+    clear = maximum_filter(occ, size=(1, 2 * sweep + 1, 2 * sweep + 1), mode="constant", cval=1) == 0
+    lut = free_space_table(primitives, goal_posture)
+    w = lut.shape[1] // 2
+    tcost = np.array([TRANSITION_COST[(BALANCING, PRONE)], TRANSITION_COST[(PRONE, BALANCING)]])
+    ids, vals = corridor_costs(occ, clear.astype(np.uint8), inside.astype(np.uint8), near.astype(np.uint8), table, lut,
+                               goal_cell[0] - w, goal_cell[1] - w, goal_cell[0], goal_cell[1], goal_posture, goal_tol,
+                               offset, order, roff, h0of, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost)
+    return ids, vals, inside

@@ -3,7 +3,8 @@
 :func:`pack_primitives` lays the motion primitives out by (posture, start heading);
 :func:`reversed_primitives` indexes them by end heading for searches backwards from a goal;
 :func:`heap_push` / :func:`heap_pop` are the compiled binary heap of the backward searches,
-:func:`heap_push2` / :func:`heap_pop2` the one with a tie-breaking second key that A* uses;
+:func:`key_push` / :func:`key_pop` the one A* uses, on int64 keys that break ties in f
+(:func:`queue_key`); :func:`heuristic_at` is A*'s heuristic, looked up state by state;
 :func:`backward_costs` is the Dijkstra backwards from a goal square (the exact cost-to-go, and
 the free-space heading table), :func:`corridor_costs` the one restricted to a corridor (the
 corridor heuristic).
@@ -16,8 +17,8 @@ from numba import njit
 
 from .lattice import N_HEADINGS, PrimitiveSet
 
-__all__ = ["pack_primitives", "reversed_primitives", "heap_push", "heap_pop", "heap_push2", "heap_pop2",
-           "backward_costs", "corridor_costs"]
+__all__ = ["pack_primitives", "reversed_primitives", "heap_push", "heap_pop", "queue_key", "key_push", "key_pop",
+           "heuristic_at", "backward_costs", "corridor_costs", "TIE_BITS"]
 
 
 def pack_primitives(ps: PrimitiveSet):
@@ -79,54 +80,80 @@ def heap_pop(heap_f, heap_s, size):
     return f, s, size
 
 
+#: bits of an A* queue key below the rounded f: the tie-breaking rank
+TIE_BITS = 24
+_F_MAX = (1 << (62 - TIE_BITS)) - 1  # f beyond ~27,000 s all share the last rank
+
+
 @njit(cache=True, inline="always")
-def _before(f1, t1, f2, t2):
-    return f1 < f2 or (f1 == f2 and t1 < t2)
+def queue_key(f, g, tie):
+    """One int64 A* queue key: f rounded to 1e-7 s (so that equal costs summed in different
+    orders compare equal) in the high bits, and below it the rank among equal f: ``tie`` = 1
+    the larger g first, -1 the smaller g first, 0 none (g in 1e-4 s, up to ~1,677 s)."""
+    fq = np.int64(f * 1e7 + 0.5) if f < _F_MAX * 1e-7 else np.int64(_F_MAX)
+    t = np.int64(0)
+    if tie != 0:
+        gq = np.int64(g * 1e4) if g < 1677.0 else np.int64((1 << TIE_BITS) - 1)
+        t = (np.int64((1 << TIE_BITS) - 1) - gq) if tie > 0 else gq
+    return (fq << TIE_BITS) | t
 
 
 @njit(cache=True)
-def heap_push2(heap_f, heap_t, heap_s, size, f, t, s):
-    """Push state ``s`` with the key (f, t), ordered lexicographically (``t`` breaks ties in ``f``)."""
-    if size >= len(heap_f):
-        nf = np.empty(2 * len(heap_f))
-        nt = np.empty(2 * len(heap_t))
+def key_push(heap_k, heap_s, size, k, s):
+    """Push state ``s`` with the int64 key ``k`` (see :func:`queue_key`)."""
+    if size >= len(heap_k):
+        nk = np.empty(2 * len(heap_k), dtype=np.int64)
         ns = np.empty(2 * len(heap_s), dtype=np.int64)
-        nf[:size] = heap_f[:size]
-        nt[:size] = heap_t[:size]
+        nk[:size] = heap_k[:size]
         ns[:size] = heap_s[:size]
-        heap_f, heap_t, heap_s = nf, nt, ns
+        heap_k, heap_s = nk, ns
     i = size
     while i > 0:
         parent = (i - 1) >> 1
-        if not _before(f, t, heap_f[parent], heap_t[parent]):
+        if heap_k[parent] <= k:
             break
-        heap_f[i], heap_t[i], heap_s[i] = heap_f[parent], heap_t[parent], heap_s[parent]
+        heap_k[i], heap_s[i] = heap_k[parent], heap_s[parent]
         i = parent
-    heap_f[i], heap_t[i], heap_s[i] = f, t, s
-    return heap_f, heap_t, heap_s, size + 1
+    heap_k[i], heap_s[i] = k, s
+    return heap_k, heap_s, size + 1
 
 
 @njit(cache=True)
-def heap_pop2(heap_f, heap_t, heap_s, size):
-    """Pop the state with the least key (f, t): (f, s, size)."""
-    f, s = heap_f[0], heap_s[0]
+def key_pop(heap_k, heap_s, size):
+    """Pop the state with the least key: (key, s, size)."""
+    k, s = heap_k[0], heap_s[0]
     size -= 1
-    lf, lt, ls = heap_f[size], heap_t[size], heap_s[size]
+    lk, ls = heap_k[size], heap_s[size]
     i = 0
     while True:
         l = 2 * i + 1
         if l >= size:
             break
-        r = l + 1
         m = l
-        if r < size and _before(heap_f[r], heap_t[r], heap_f[l], heap_t[l]):
-            m = r
-        if not _before(heap_f[m], heap_t[m], lf, lt):
+        if l + 1 < size and heap_k[l + 1] < heap_k[l]:
+            m = l + 1
+        if heap_k[m] >= lk:
             break
-        heap_f[i], heap_t[i], heap_s[i] = heap_f[m], heap_t[m], heap_s[m]
+        heap_k[i], heap_s[i] = heap_k[m], heap_s[m]
         i = m
-    heap_f[i], heap_t[i], heap_s[i] = lf, lt, ls
-    return f, s, size
+    heap_k[i], heap_s[i] = lk, ls
+    return k, s, size
+
+
+@njit(cache=True, inline="always")
+def heuristic_at(htab, lut, lut_x0, lut_y0, cids, cvals, p, y, x, h):
+    """The search's heuristic at state (p, y, x, h): the 2-D table ``htab[p, y, x]``, its max with
+    the free-space table ``lut[p, y - lut_y0, x - lut_x0, h]`` inside that window, and with the
+    corridor's ``cvals[cids[p, y, x] * 36 + h]`` on a corridor cell (``cids`` >= 0)."""
+    v = htab[p, y, x]
+    ly, lx = y - lut_y0, x - lut_x0
+    if 0 <= ly < lut.shape[1] and 0 <= lx < lut.shape[2]:
+        v = max(v, lut[p, ly, lx, h])
+    if cids.shape[0] > 0:
+        i = cids[p, y, x]
+        if i >= 0:
+            v = max(v, cvals[i * 36 + h])
+    return v
 
 
 def reversed_primitives(offset: np.ndarray, pdh: np.ndarray):
@@ -201,16 +228,17 @@ def backward_costs(occ, goal_x, goal_y, goal_p, goal_tol, order, roff, h0of, pdx
 
 
 @njit(cache=True)
-def corridor_costs(occ, clear, inside, near, term, goal_x, goal_y, goal_p, goal_tol, offset, order, roff, h0of, pdx, pdy,
-                   pdh, pcost, cell_off, cdx, cdy, tcost):
+def corridor_costs(occ, clear, inside, near, htab, lut, lut_x0, lut_y0, goal_x, goal_y, goal_p, goal_tol, offset, order,
+                   roff, h0of, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost):
     """Dijkstra backwards from the goal square over the lattice states whose (posture, cell) is
     ``inside`` (P, ny, nx); a state may also end its path by a move to a state q outside,
-    at that move's cost plus ``term[q]`` (``term``: (P, ny, nx, 36), a lower bound on q's
-    cost-to-go).  Only the cells in ``near`` (inside, within a move of the outside) are scanned
-    for such exits.  A move from a cell that is ``clear`` (no obstacle or map edge within the
-    primitives' reach) is not collision-checked.  Raises ``term`` in place, inside, to these costs (inf: no path), which are
-    lower bounds on the cost-to-go wherever ``term`` is one (see ``heuristic.corridor_table``);
-    returns the number of states inside.  The queue is Dial's buckets (no heap)."""
+    at that move's cost plus the heading table at q (:func:`heuristic_at` of ``htab`` and the
+    free-space window ``lut``, a lower bound on q's cost-to-go).  Only the cells in ``near``
+    (inside, within a move of the outside) are scanned for such exits.  A move from a cell that
+    is ``clear`` (no obstacle or map edge within the primitives' reach) is not collision-checked.
+    The queue is Dial's buckets (no heap).  Returns (ids, vals): ``ids`` (P, ny, nx) numbers the
+    cells inside (-1 outside), ``vals[id * 36 + h]`` is the max of the state's cost-to-go found
+    here (inf: none) and the heading table -- lower bounds (see ``heuristic.corridor_table``)."""
     H = 36
     P, ny, nx = occ.shape
     ids = np.full((P, ny, nx), -1, dtype=np.int64)
@@ -233,6 +261,8 @@ def corridor_costs(occ, clear, inside, near, term, goal_x, goal_y, goal_p, goal_
     n = m * H
     g = np.full(n, np.inf)
     closed = np.zeros(n, dtype=np.uint8)
+    no_ids = np.full((0, 0, 0), -1, dtype=np.int64)
+    no_vals = np.zeros(0)
     for y in range(max(0, goal_y - goal_tol), min(ny, goal_y + goal_tol + 1)):
         for x in range(max(0, goal_x - goal_tol), min(nx, goal_x + goal_tol + 1)):
             i = ids[goal_p, y, x]
@@ -252,7 +282,7 @@ def corridor_costs(occ, clear, inside, near, term, goal_x, goal_y, goal_p, goal_
                 x2, y2 = x + pdx[j], y + pdy[j]
                 if x2 < 0 or y2 < 0 or x2 >= nx or y2 >= ny or inside[p, y2, x2]:
                     continue
-                c = pcost[j] + term[p, y2, x2, (h + pdh[j]) % H]
+                c = pcost[j] + heuristic_at(htab, lut, lut_x0, lut_y0, no_ids, no_vals, p, y2, x2, (h + pdh[j]) % H)
                 if c >= best:
                     continue
                 ok = True
@@ -264,7 +294,7 @@ def corridor_costs(occ, clear, inside, near, term, goal_x, goal_y, goal_p, goal_
                 if ok:
                     best = c
             if P == 2 and not inside[q, y, x] and not occ[q, y, x]:
-                best = min(best, tcost[p] + term[q, y, x, h])
+                best = min(best, tcost[p] + heuristic_at(htab, lut, lut_x0, lut_y0, no_ids, no_vals, q, y, x, h))
             g[s] = best
     # Dial's buckets of width w below the cheapest move: a state in bucket b can only lower
     # states into buckets > b, so each bucket's states are final when it is reached
@@ -348,6 +378,6 @@ def corridor_costs(occ, clear, inside, near, term, goal_x, goal_y, goal_p, goal_
                     ne += 1
     for i in range(m):
         for h in range(H):
-            if g[i * H + h] > term[cp[i], cy[i], cx[i], h]:
-                term[cp[i], cy[i], cx[i], h] = g[i * H + h]
-    return n
+            g[i * H + h] = max(g[i * H + h], heuristic_at(htab, lut, lut_x0, lut_y0, no_ids, no_vals, cp[i], cy[i],
+                                                          cx[i], h))
+    return ids, g

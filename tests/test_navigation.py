@@ -88,6 +88,20 @@ def test_astar_is_optimal_against_exhaustive_search():
     assert a.transitions == 2, "the bar at x = 2.2 m is passed scooting"
 
 
+def test_an_unreachable_goal_ends_the_search_at_once():
+    """A wall across the small world: the 2-D table has no path, so no state is queued (with every
+    f at the 2-D table's 1e18 the search used to wander, re-opening states: 2 M expansions of a
+    389 k-state lattice, 50 M with ties broken by g) and no corridor is searched."""
+    w = _small_world()
+    clearance = w.clearance.copy()
+    clearance[:, 40:44] = 0.0
+    cut = World(clearance, np.ones_like(clearance, dtype=bool), 0.04, (0.0, 0.0), "cut")
+    for heuristic in ("corridor", "heading", "2d"):
+        plan = plan_lattice(cut, (0.6, 0.6, 0.0), (3.0, 1.8), primitives=PRIMS, heuristic=heuristic)
+        assert not plan.found and plan.cost == math.inf
+        assert plan.expansions == 1 and plan.heuristic_states == 0, (heuristic, plan.expansions)
+
+
 @pytest.mark.parametrize("goal_posture", [BALANCING, PRONE])
 def test_heuristics_are_admissible_at_every_state(goal_posture):
     """Issue 17: every heuristic the search can use -- the 2-D table, the heading-aware table (its

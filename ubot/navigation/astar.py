@@ -20,7 +20,9 @@ Optimality is kept: the goal leaves the queue only when no state has a smaller f
 state, when it is taken off, included): a state whose entry is stale (it was improved and
 pushed again, or already closed) is skipped and not counted; a state that the search
 re-opens (the 2-D table is admissible but not everywhere consistent) counts each time it is
-expanded.  States generated but never expanded do not count.  The thesis does not say which
+expanded.  States generated but never expanded do not count, and a successor whose heuristic
+says it cannot reach the goal at all (the 2-D table's inf, stored as 1e18: the relaxation has
+no path, so neither has the lattice) is not queued.  The thesis does not say which
 it counted for Table 6.2; "expanded states" is read as this.
 """
 
@@ -43,6 +45,8 @@ __all__ = ["LatticePlan", "plan_lattice", "search_heuristic", "local_search", "P
 
 
 _NO_LUT = np.zeros((0, 0, 0, N_HEADINGS))
+#: heuristic values from here up mean "no path to the goal" (the 2-D table's inf is stored as 1e18)
+_NO_PATH = 1e17
 _NO_IDS = np.full((0, 0, 0), -1, dtype=np.int64)
 _NO_VALS = np.zeros(0)
 
@@ -111,7 +115,7 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
             s2 = ((p * ny + y2) * nx + x2) * H + h2
             g2 = gs + pcost[j]
             h_2 = _h(htab, lut, lut_x0, lut_y0, cids, cvals, p, y2, x2, h2)
-            if g2 < g[s2] and g2 + h_2 <= f_bound:
+            if g2 < g[s2] and g2 + h_2 <= f_bound and h_2 < _NO_PATH:  # (no path from there: not queued)
                 closed[s2] = 0  # re-open: the lattice heuristic is admissible, not exactly consistent
                 g[s2] = g2
                 parent[s2] = s
@@ -121,12 +125,12 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
         if prim_posture < 0 and tcost[p] < np.inf and not occ[q, y, x]:
             s2 = ((q * ny + y) * nx + x) * H + h
             g2 = gs + tcost[p]
-            if g2 < g[s2]:
+            h_2 = _h(htab, lut, lut_x0, lut_y0, cids, cvals, q, y, x, h)
+            if g2 < g[s2] and h_2 < _NO_PATH:
                 closed[s2] = 0
                 g[s2] = g2
                 parent[s2] = s
                 how[s2] = -2
-                h_2 = _h(htab, lut, lut_x0, lut_y0, cids, cvals, q, y, x, h)
                 heap_k, heap_s, size = _push(heap_k, heap_s, size, queue_key(g2 + h_2, g2, tie), s2)
     return found, expansions, g, parent, how, closed
 

@@ -232,6 +232,8 @@ def corridor_table(world: World, primitives: PrimitiveSet, start_cell: tuple[int
     from_start = dijkstra(graph, directed=True, indices=start_posture * ny * nx + sy * nx + sx).reshape(2, ny, nx)
     occ = np.stack([world.obstacles("balancing"), world.obstacles("prone")]).astype(np.uint8)
     inside = (occ == 0) & (from_start + table <= table[start_posture, sy, sx] + slack)
+    if not np.isfinite(table[start_posture, sy, sx]):  # the goal is out of reach: no corridor to search
+        inside[:] = False
     offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(primitives)
     order, roff, h0of = reversed_primitives(offset, pdh)
     reach = int(max(np.abs(pdx).max(), np.abs(pdy).max()))

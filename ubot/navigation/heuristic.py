@@ -59,7 +59,7 @@ state of a small world, ``tests/test_navigation.py``).  A* only expands states o
 ``from_start + table <= C*``, so a slack of at least ``C* - table(start)`` (1.1 s on S1 and S2)
 covers all of them; :data:`CORRIDOR_SLACK` = 1.5 s.  The price is the backward search: about
 0.5-0.8 M corridor states on S1-S3 (bucketed, ~0.2 s; the A* it guides then expands 42 and 45
-states there).  S3's heuristic depression is not removed: the corridor follows the 2-D route
+states on S1 and S2).  S3's heuristic depression is not removed: the corridor follows the 2-D route
 through the bend that the scooting robot cannot take, so A* still explores the depression
 (Sec. 6.2.3.3) -- that is HA*'s job (Sec. 6.2.4).
 """

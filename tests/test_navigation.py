@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from ubot.navigation.astar import cost_to_go, plan_lattice
-from ubot.navigation.heuristic import grid_move_costs, heading_heuristic_table, heuristic_table
+from ubot.navigation.astar import cost_to_go, plan_lattice, search_heuristic
+from ubot.navigation.heuristic import grid_move_costs
 from ubot.navigation.lattice import (BALANCING, N_HEADINGS, PRONE, Primitive, PrimitiveError, PrimitiveSet, make_primitives,
                                      validate_primitives)
 from ubot.navigation.scenarios import GOAL, START, scenario
@@ -78,50 +78,90 @@ def test_astar_is_optimal_against_exhaustive_search():
     w = _small_world()
     start, goal = (0.6, 0.6, 0.0), (3.0, 1.8)
     a = plan_lattice(w, start, goal, primitives=PRIMS)
+    heading = plan_lattice(w, start, goal, primitives=PRIMS, heuristic="heading")
     flat = plan_lattice(w, start, goal, primitives=PRIMS, heuristic="2d")
     d = plan_lattice(w, start, goal, primitives=PRIMS, use_heuristic=False)
     assert a.found and d.found
-    assert a.cost == pytest.approx(d.cost) and flat.cost == pytest.approx(d.cost)
-    assert a.expansions <= flat.expansions < d.expansions
+    assert all(p.cost == pytest.approx(d.cost) for p in (a, heading, flat))
+    assert a.expansions < heading.expansions <= flat.expansions < d.expansions
+    assert a.heuristic_states > 0 and heading.heuristic_states == 0
     assert a.transitions == 2, "the bar at x = 2.2 m is passed scooting"
+
+
+def test_an_unreachable_goal_ends_the_search_at_once():
+    """A wall across the small world: the 2-D table has no path, so no state is queued (with every
+    f at the 2-D table's 1e18 the search used to wander, re-opening states: 2 M expansions of a
+    389 k-state lattice, 50 M with ties broken by g) and no corridor is searched."""
+    w = _small_world()
+    clearance = w.clearance.copy()
+    clearance[:, 40:44] = 0.0
+    cut = World(clearance, np.ones_like(clearance, dtype=bool), 0.04, (0.0, 0.0), "cut")
+    for heuristic in ("corridor", "heading", "2d"):
+        plan = plan_lattice(cut, (0.6, 0.6, 0.0), (3.0, 1.8), primitives=PRIMS, heuristic=heuristic)
+        assert not plan.found and plan.cost == math.inf
+        assert plan.expansions == 1 and plan.heuristic_states == 0, (heuristic, plan.expansions)
 
 
 @pytest.mark.parametrize("goal_posture", [BALANCING, PRONE])
 def test_heuristics_are_admissible_at_every_state(goal_posture):
-    """Issue 17: the 2-D table and the heading-aware table (its max with the free-space table)
-    against the exact lattice cost-to-go of every state of a small world (a Dijkstra backwards
-    over the whole lattice), for a goal in either posture."""
+    """Issue 17: every heuristic the search can use -- the 2-D table, the heading-aware table (its
+    max with the free-space table) and the corridor table (the default), each exactly as
+    ``plan_lattice`` evaluates it (``search_heuristic``) -- against the exact lattice cost-to-go of
+    every state of a small world (a Dijkstra backwards over the whole lattice), for a goal in
+    either posture and a start in either posture."""
     w = _small_world()
-    goal = (3.0, 1.8) if goal_posture == BALANCING else (1.8, 1.8)
+    start, goal = (0.6, 0.6, 0.0), ((3.0, 1.8) if goal_posture == BALANCING else (1.8, 1.8))
     exact = cost_to_go(w, goal, goal_posture, PRIMS)
     reachable = np.isfinite(exact)
     assert reachable.sum() > 50_000
-    flat = heuristic_table(w, PRIMS, w.cell(*goal), goal_posture)
-    heading = heading_heuristic_table(w, PRIMS, w.cell(*goal), goal_posture, flat)
-    for name, table in (("2-D", np.broadcast_to(flat[..., None], exact.shape)), ("heading", heading)):
-        excess = np.full(exact.shape, -np.inf)
-        np.subtract(table, exact, out=excess, where=reachable)
-        worst = np.unravel_index(np.argmax(excess), excess.shape)
-        assert excess.max() <= 1e-9, f"{name} table overestimates by {excess.max():.3g} s at {worst}"
+
+    def excess(table):
+        out = np.full(exact.shape, -np.inf)
+        np.subtract(table, exact, out=out, where=reachable)
+        return out
+
+    tables = {}
+    for start_posture in (BALANCING, PRONE):
+        for name, kw in (("2d", {}), ("heading", {}), ("corridor", {}), ("corridor", {"slack": 0.3}),
+                         ("corridor", {"slack": 6.0})):
+            table = search_heuristic(w, start, goal, start_posture, goal_posture, PRIMS, name, **kw)
+            worst = excess(table)
+            where = np.unravel_index(np.argmax(worst), worst.shape)
+            assert worst.max() <= 1e-9, f"{name} {kw} overestimates by {worst.max():.3g} s at {where}"
+            tables[name, start_posture, kw.get("slack")] = table
+        # a corridor over the whole map is the exact cost-to-go
+        whole = search_heuristic(w, start, goal, start_posture, goal_posture, PRIMS, "corridor", slack=np.inf)
+        assert np.allclose(whole[reachable], exact[reachable], rtol=0, atol=1e-9)
+    flat, heading = tables["2d", BALANCING, None], tables["heading", BALANCING, None]
     # the headings add information: facing away from the goal costs more than the 2-D table says
-    assert (heading > flat[..., None] + 0.5).sum() > 1000
-    # and tight where they should be: a free cell next to the goal square costs one move
+    assert (heading > flat + 0.5).sum() > 1000
+    # and the corridor more: exact at the states on cells whose 2-D path cost is within the slack
+    corridor = tables["corridor", BALANCING, 6.0]
+    tight = np.isclose(corridor, exact) & reachable
+    assert tight.sum() > 2 * (np.isclose(heading, exact) & reachable).sum()
+    assert (corridor >= heading - 1e-12).all() and (tables["corridor", BALANCING, 0.3] <= corridor + 1e-9).all()
+    # tight where they should be: a free cell next to the goal square costs one move
     gx, gy = w.cell(*goal)
-    near = [(y, x) for y, x in ((gy, gx + 2), (gy, gx - 2), (gy + 2, gx), (gy - 2, gx)) if np.isfinite(flat[goal_posture, y, x])]
-    assert near and all(flat[goal_posture, y, x] == pytest.approx(grid_move_costs(PRIMS, goal_posture)[(1, 0)])
+    flat2 = flat[..., 0]
+    near = [(y, x) for y, x in ((gy, gx + 2), (gy, gx - 2), (gy + 2, gx), (gy - 2, gx)) if flat2[goal_posture, y, x] < 1e17]
+    assert near and all(flat2[goal_posture, y, x] == pytest.approx(grid_move_costs(PRIMS, goal_posture)[(1, 0)])
                         for y, x in near)
 
 
 def test_paths_never_cross_obstacles_and_scenarios_transitions():
     expected = {"S1": 0, "S2": 2, "S3": 4}  # Sec. 6.2.1
-    # expansions with the gauge-costed, goal-square 2-D table and the free-space table (issue 17;
-    # the former table expanded 199,223 / 162,970 / 1,021,312 for the same optimal costs)
-    most = {"S1": 90_000, "S2": 55_000, "S3": 1_100_000}
+    # expansions with the corridor heuristic and ties broken towards the larger g, against Table
+    # 6.2's 7,327 and 22,850 (issue 17; the heading table expanded 80,897 / 49,962 / 1,006,831 and
+    # the first 2-D table 199,223 / 162,970 / 1,021,312, for the same optimal costs); S3's
+    # depression stays (Sec. 6.2.3.3)
+    most = {"S1": 7_327, "S2": 22_850, "S3": 1_100_000}
+    cost = {"S1": 24.6, "S2": 57.46, "S3": 95.24}
     for name, transitions in expected.items():
         w = scenario(name)
         plan = plan_lattice(w, START, GOAL, primitives=PRIMS)
         assert plan.found and plan.transitions == transitions, (name, plan.transitions)
         assert plan.expansions <= most[name], (name, plan.expansions)
+        assert plan.cost == pytest.approx(cost[name], abs=1e-6), (name, plan.cost)
         for (p, x, y, h), move in zip(plan.states, plan.moves):
             if move == "transition":
                 assert not w.obstacles("balancing")[y, x] and not w.obstacles("prone")[y, x]

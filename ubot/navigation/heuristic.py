@@ -35,6 +35,33 @@ square (:func:`free_space_table`).  Obstacles only remove paths, so it is a lowe
 any world, except that it counts only paths that stay in its window: a path that leaves
 the window (``|q|_inf > W`` at some state q) travels at least ``2W + 1 - |D|_inf`` cells at the
 fastest rate of any primitive, and the table is capped by that.
+
+Both tables are loose where the search goes on S1 and S2.  The relaxation's cheapest diagonal
+is the backward 0.1 m step, snapped to a 0.113 m diagonal (1.77 s/m), which the robot can
+only drive facing away from where it goes; so along the hallway's 40 degree leg the 2-D table
+charges 0.575 s for each 0.6 s forward step, and it puts S1's start at 23.5 s of 24.6 s (S2:
+56.38 of 57.46 s).  The free-space table does not help there: it ignores the walls that force
+the hallway route (its exact obstacle-free cost from S1's start is 23.4 s).  A* expands every
+state with f < C*: 77 k of S1's 81 k expansions (measured).
+
+:func:`corridor_table`, the search's default, is therefore the lattice's own cost-to-go inside
+a *corridor*: the cells (posture, x, y) whose cheapest 2-D path through them,
+``from_start + table``, lies within ``slack`` of the 2-D estimate at the start, where a backward
+Dijkstra over every state of the corridor (all 36 headings, the real primitives with their
+swept cells, the transitions; :func:`~ubot.navigation.packed.corridor_costs`) lets a state also
+end its path by a move out of the corridor, at that move's cost plus the heading table at the
+state q it reaches.  Admissible: an optimal path from a corridor state s either stays in the
+corridor, and is a path of that Dijkstra, or its first move out, from e' to e, costs c and the
+rest at least ``heading(e)``, so the path costs at least ``cost(s -> e') + c + heading(e)``, which
+the Dijkstra counted.  Outside the corridor the table is the heading table; with
+``slack = inf`` it is the exact cost-to-go (both checked against the exact cost-to-go at every
+state of a small world, ``tests/test_navigation.py``).  A* only expands states on cells with
+``from_start + table <= C*``, so a slack of at least ``C* - table(start)`` (1.1 s on S1 and S2)
+covers all of them; :data:`CORRIDOR_SLACK` = 1.5 s.  The price is the backward search: about
+0.5-0.8 M corridor states on S1-S3 (bucketed, ~0.2 s; the A* it guides then expands 42 and 45
+states on S1 and S2).  S3's heuristic depression is not removed: the corridor follows the 2-D route
+through the bend that the scooting robot cannot take, so A* still explores the depression
+(Sec. 6.2.3.3) -- that is HA*'s job (Sec. 6.2.4).
 """
 
 from __future__ import annotations
@@ -43,18 +70,22 @@ import math
 
 import numpy as np
 from scipy.sparse import coo_matrix
+from scipy.ndimage import maximum_filter
 from scipy.sparse.csgraph import dijkstra
 
 from .lattice import BALANCING, N_HEADINGS, PRONE, TRANSITION_COST, PrimitiveSet
 from .world import World
 
-__all__ = ["heuristic_table", "heading_heuristic_table", "free_space_table", "grid_move_costs", "FREE_SPACE_WINDOW",
-           "MOVES"]
+__all__ = ["heuristic_table", "heading_heuristic_table", "free_space_table", "corridor_table", "relaxed_graph",
+           "grid_move_costs", "FREE_SPACE_WINDOW", "CORRIDOR_SLACK", "MOVES"]
 
 #: the 16-connected grid moves (one of each +- pair)
 MOVES = ((0, 1), (1, 0), (1, 1), (1, -1), (1, 2), (2, 1), (1, -2), (2, -1))
 #: half-width [cells] of the free-space table's window (2.4 m at 4 cm)
 FREE_SPACE_WINDOW = 60
+#: how far [s] beyond the 2-D table's estimate at the start a cell's 2-D path cost may lie and stay in the
+#: corridor (module docstring: S1 and S2 need 1.1 s)
+CORRIDOR_SLACK = 1.5
 
 
 def _gauge(D: np.ndarray, C: np.ndarray, v: np.ndarray) -> float:
@@ -92,9 +123,10 @@ def grid_move_costs(primitives: PrimitiveSet, posture: int) -> dict:
     return cache[posture]
 
 
-def heuristic_table(world: World, primitives: PrimitiveSet, goal_cell: tuple[int, int],
-                    goal_posture: int = BALANCING, goal_tol: int = 1) -> np.ndarray:
-    """(2, ny, nx) cost-to-goal lower bounds [s] (inf where the goal is unreachable)."""
+def relaxed_graph(world: World, primitives: PrimitiveSet):
+    """The relaxed (x, y, posture) graph of the 2-D table as a CSR matrix over the 2 * ny * nx
+    nodes ``posture * ny * nx + y * nx + x``: gauge-costed 16-connected moves within each posture's
+    free cells, and the transitions where both postures fit."""
     ny, nx = world.shape
     free = [~world.obstacles("balancing"), ~world.obstacles("prone")]
     n_cells = ny * nx
@@ -117,12 +149,22 @@ def heuristic_table(world: World, primitives: PrimitiveSet, goal_cell: tuple[int
         rows.append(cells + p * n_cells)
         cols.append(cells + q * n_cells)
         vals.append(np.full(len(cells), cost))
-    graph = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(2 * n_cells, 2 * n_cells)).tocsr()
+    return coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(2 * n_cells, 2 * n_cells)).tocsr()
+
+
+def heuristic_table(world: World, primitives: PrimitiveSet, goal_cell: tuple[int, int],
+                    goal_posture: int = BALANCING, goal_tol: int = 1, graph=None) -> np.ndarray:
+    """(2, ny, nx) cost-to-goal lower bounds [s] (inf where the goal is unreachable)."""
+    ny, nx = world.shape
+    if graph is None:
+        graph = relaxed_graph(world, primitives)
+    free = ~world.obstacles(("balancing", "prone")[goal_posture])
     gx, gy = goal_cell
     # a plan ends anywhere within one cell of the goal: every free cell of that square is a source
     square = [(y, x) for y in range(gy - goal_tol, gy + goal_tol + 1) for x in range(gx - goal_tol, gx + goal_tol + 1)
-              if 0 <= y < ny and 0 <= x < nx and free[goal_posture][y, x]]
+              if 0 <= y < ny and 0 <= x < nx and free[y, x]]
+    n_cells = ny * nx
     goals = [goal_posture * n_cells + y * nx + x for y, x in square] or [goal_posture * n_cells + gy * nx + gx]
     # cost-to-goal = distance from the goal in the reversed graph
     dist = dijkstra(graph.T.tocsr(), directed=True, indices=goals, min_only=True)
@@ -168,3 +210,42 @@ def heading_heuristic_table(world: World, primitives: PrimitiveSet, goal_cell: t
     sub = free[:, y0 - gy + window:y1 - gy + window, x0 - gx + window:x1 - gx + window]
     np.maximum(out[:, y0:y1, x0:x1], sub, out=out[:, y0:y1, x0:x1])
     return out
+
+
+def corridor_table(world: World, primitives: PrimitiveSet, start_cell: tuple[int, int], start_posture: int,
+                   goal_cell: tuple[int, int], goal_posture: int = BALANCING, slack: float = CORRIDOR_SLACK,
+                   table: np.ndarray | None = None, graph=None, goal_tol: int = 1):
+    """The corridor's cost-to-goal lower bounds (module docstring): (ids, vals, inside), where
+    ``inside`` (2, ny, nx) bool is the corridor, ``ids`` numbers its cells (-1 outside) and
+    ``vals[ids[p, y, x] * 36 + h]`` [s] is the bound at state (p, x, y, h) -- the max of the
+    lattice's cost-to-go there and :func:`heading_heuristic_table`; outside the corridor the
+    heading table is the bound.  ``table``: the 2-D table, ``graph``: its :func:`relaxed_graph`,
+    if already built.  The start only shapes the corridor: the bounds hold from every state."""
+    from .packed import corridor_costs, pack_primitives, reversed_primitives
+
+    ny, nx = world.shape
+    if graph is None:
+        graph = relaxed_graph(world, primitives)
+    if table is None:
+        table = heuristic_table(world, primitives, goal_cell, goal_posture, goal_tol, graph)
+    sx, sy = start_cell
+    from_start = dijkstra(graph, directed=True, indices=start_posture * ny * nx + sy * nx + sx).reshape(2, ny, nx)
+    occ = np.stack([world.obstacles("balancing"), world.obstacles("prone")]).astype(np.uint8)
+    inside = (occ == 0) & (from_start + table <= table[start_posture, sy, sx] + slack)
+    if not np.isfinite(table[start_posture, sy, sx]):  # the goal is out of reach: no corridor to search
+        inside[:] = False
+    offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(primitives)
+    order, roff, h0of = reversed_primitives(offset, pdh)
+    reach = int(max(np.abs(pdx).max(), np.abs(pdy).max()))
+    outside = ~inside
+    near = inside & (maximum_filter(outside, size=(1, 2 * reach + 1, 2 * reach + 1), mode="constant", cval=True)
+                     | outside[::-1])
+    sweep = int(max(np.abs(cdx).max(), np.abs(cdy).max()))
+    clear = maximum_filter(occ, size=(1, 2 * sweep + 1, 2 * sweep + 1), mode="constant", cval=1) == 0
+    lut = free_space_table(primitives, goal_posture)
+    w = lut.shape[1] // 2
+    tcost = np.array([TRANSITION_COST[(BALANCING, PRONE)], TRANSITION_COST[(PRONE, BALANCING)]])
+    ids, vals = corridor_costs(occ, clear.astype(np.uint8), inside.astype(np.uint8), near.astype(np.uint8), table, lut,
+                               goal_cell[0] - w, goal_cell[1] - w, goal_cell[0], goal_cell[1], goal_posture, goal_tol,
+                               offset, order, roff, h0of, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost)
+    return ids, vals, inside

@@ -2,9 +2,12 @@
 
 :func:`pack_primitives` lays the motion primitives out by (posture, start heading);
 :func:`reversed_primitives` indexes them by end heading for searches backwards from a goal;
-:func:`heap_push` / :func:`heap_pop` are the compiled binary heap both searches use, and
+:func:`heap_push` / :func:`heap_pop` are the compiled binary heap of the backward searches,
+:func:`key_push` / :func:`key_pop` the one A* uses, on int64 keys that break ties in f
+(:func:`queue_key`); :func:`heuristic_at` is A*'s heuristic, looked up state by state;
 :func:`backward_costs` is the Dijkstra backwards from a goal square (the exact cost-to-go, and
-the free-space heading table).
+the free-space heading table), :func:`corridor_costs` the one restricted to a corridor (the
+corridor heuristic).
 """
 
 from __future__ import annotations
@@ -14,7 +17,8 @@ from numba import njit
 
 from .lattice import N_HEADINGS, PrimitiveSet
 
-__all__ = ["pack_primitives", "reversed_primitives", "heap_push", "heap_pop", "backward_costs"]
+__all__ = ["pack_primitives", "reversed_primitives", "heap_push", "heap_pop", "queue_key", "key_push", "key_pop",
+           "heuristic_at", "backward_costs", "corridor_costs", "TIE_BITS"]
 
 
 def pack_primitives(ps: PrimitiveSet):
@@ -74,6 +78,82 @@ def heap_pop(heap_f, heap_s, size):
         heap_s[m], heap_s[i] = heap_s[i], heap_s[m]
         i = m
     return f, s, size
+
+
+#: bits of an A* queue key below the rounded f: the tie-breaking rank
+TIE_BITS = 24
+_F_MAX = (1 << (62 - TIE_BITS)) - 1  # f beyond ~27,000 s all share the last rank
+
+
+@njit(cache=True, inline="always")
+def queue_key(f, g, tie):
+    """One int64 A* queue key: f rounded to 1e-7 s (so that equal costs summed in different
+    orders compare equal) in the high bits, and below it the rank among equal f: ``tie`` = 1
+    the larger g first, -1 the smaller g first, 0 none (g in 1e-4 s, up to ~1,677 s)."""
+    fq = np.int64(f * 1e7 + 0.5) if f < _F_MAX * 1e-7 else np.int64(_F_MAX)
+    t = np.int64(0)
+    if tie != 0:
+        gq = np.int64(g * 1e4) if g < 1677.0 else np.int64((1 << TIE_BITS) - 1)
+        t = (np.int64((1 << TIE_BITS) - 1) - gq) if tie > 0 else gq
+    return (fq << TIE_BITS) | t
+
+
+@njit(cache=True)
+def key_push(heap_k, heap_s, size, k, s):
+    """Push state ``s`` with the int64 key ``k`` (see :func:`queue_key`)."""
+    if size >= len(heap_k):
+        nk = np.empty(2 * len(heap_k), dtype=np.int64)
+        ns = np.empty(2 * len(heap_s), dtype=np.int64)
+        nk[:size] = heap_k[:size]
+        ns[:size] = heap_s[:size]
+        heap_k, heap_s = nk, ns
+    i = size
+    while i > 0:
+        parent = (i - 1) >> 1
+        if heap_k[parent] <= k:
+            break
+        heap_k[i], heap_s[i] = heap_k[parent], heap_s[parent]
+        i = parent
+    heap_k[i], heap_s[i] = k, s
+    return heap_k, heap_s, size + 1
+
+
+@njit(cache=True)
+def key_pop(heap_k, heap_s, size):
+    """Pop the state with the least key: (key, s, size)."""
+    k, s = heap_k[0], heap_s[0]
+    size -= 1
+    lk, ls = heap_k[size], heap_s[size]
+    i = 0
+    while True:
+        l = 2 * i + 1
+        if l >= size:
+            break
+        m = l
+        if l + 1 < size and heap_k[l + 1] < heap_k[l]:
+            m = l + 1
+        if heap_k[m] >= lk:
+            break
+        heap_k[i], heap_s[i] = heap_k[m], heap_s[m]
+        i = m
+    heap_k[i], heap_s[i] = lk, ls
+    return k, s, size
+
+
+@njit(cache=True, inline="always")
+def heuristic_at(htab, lut, lut_x0, lut_y0, cids, cvals, p, y, x, h):
+    """The search's heuristic at state (p, y, x, h): the 2-D table ``htab[p, y, x]``, its max with
+    the free-space table ``lut[p, y - lut_y0, x - lut_x0, h]`` inside that window, and with the
+    corridor's ``cvals[cids[p, y, x] * 36 + h]`` on a corridor cell (``cids`` >= 0)."""
+    v = htab[p, y, x]
+    ly, lx = y - lut_y0, x - lut_x0
+    if 0 <= ly < lut.shape[1] and 0 <= lx < lut.shape[2]:
+        v = max(v, lut[p, ly, lx, h])
+    if cids.shape[0] > 0:
+        i = cids[p, y, x]
+        if i >= 0:
+            v = max(v, cvals[i * 36 + h])
+    return v
 
 
 def reversed_primitives(offset: np.ndarray, pdh: np.ndarray):
@@ -145,3 +225,159 @@ def backward_costs(occ, goal_x, goal_y, goal_p, goal_tol, order, roff, h0of, pdx
                 g[s2] = f + tcost[q]
                 heap_f, heap_s, size = heap_push(heap_f, heap_s, size, g[s2], s2)
     return g.reshape(P, ny, nx, H)
+
+
+@njit(cache=True)
+def corridor_costs(occ, clear, inside, near, htab, lut, lut_x0, lut_y0, goal_x, goal_y, goal_p, goal_tol, offset, order,
+                   roff, h0of, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost):
+    """Dijkstra backwards from the goal square over the lattice states whose (posture, cell) is
+    ``inside`` (P, ny, nx); a state may also end its path by a move to a state q outside,
+    at that move's cost plus the heading table at q (:func:`heuristic_at` of ``htab`` and the
+    free-space window ``lut``, a lower bound on q's cost-to-go).  Only the cells in ``near``
+    (inside, within a move of the outside) are scanned for such exits.  A move from a cell that
+    is ``clear`` (no obstacle or map edge within the primitives' reach) is not collision-checked.
+    The queue is Dial's buckets (no heap).  Returns (ids, vals): ``ids`` (P, ny, nx) numbers the
+    cells inside (-1 outside), ``vals[id * 36 + h]`` is the max of the state's cost-to-go found
+    here (inf: none) and the heading table -- lower bounds (see ``heuristic.corridor_table``)."""
+    H = 36
+    P, ny, nx = occ.shape
+    ids = np.full((P, ny, nx), -1, dtype=np.int64)
+    m = 0
+    for p in range(P):
+        for y in range(ny):
+            for x in range(nx):
+                if inside[p, y, x]:
+                    ids[p, y, x] = m
+                    m += 1
+    cp = np.empty(m, dtype=np.int64)
+    cy = np.empty(m, dtype=np.int64)
+    cx = np.empty(m, dtype=np.int64)
+    for p in range(P):
+        for y in range(ny):
+            for x in range(nx):
+                i = ids[p, y, x]
+                if i >= 0:
+                    cp[i], cy[i], cx[i] = p, y, x
+    n = m * H
+    g = np.full(n, np.inf)
+    closed = np.zeros(n, dtype=np.uint8)
+    no_ids = np.full((0, 0, 0), -1, dtype=np.int64)
+    no_vals = np.zeros(0)
+    for y in range(max(0, goal_y - goal_tol), min(ny, goal_y + goal_tol + 1)):
+        for x in range(max(0, goal_x - goal_tol), min(nx, goal_x + goal_tol + 1)):
+            i = ids[goal_p, y, x]
+            if i >= 0 and not occ[goal_p, y, x]:
+                for h in range(H):
+                    g[i * H + h] = 0.0
+    # the exits: a move (or a transition) from a state inside to one outside
+    for i in range(m):
+        p, y, x = cp[i], cy[i], cx[i]
+        if not near[p, y, x]:
+            continue
+        q = 1 - p
+        for h in range(H):
+            s = i * H + h
+            best = g[s]
+            for j in range(offset[p * H + h], offset[p * H + h + 1]):
+                x2, y2 = x + pdx[j], y + pdy[j]
+                if x2 < 0 or y2 < 0 or x2 >= nx or y2 >= ny or inside[p, y2, x2]:
+                    continue
+                c = pcost[j] + heuristic_at(htab, lut, lut_x0, lut_y0, no_ids, no_vals, p, y2, x2, (h + pdh[j]) % H)
+                if c >= best:
+                    continue
+                ok = True
+                for k in range(cell_off[j], cell_off[j + 1]):
+                    ux, uy = x + cdx[k], y + cdy[k]
+                    if ux < 0 or uy < 0 or ux >= nx or uy >= ny or occ[p, uy, ux]:
+                        ok = False
+                        break
+                if ok:
+                    best = c
+            if P == 2 and not inside[q, y, x] and not occ[q, y, x]:
+                best = min(best, tcost[p] + heuristic_at(htab, lut, lut_x0, lut_y0, no_ids, no_vals, q, y, x, h))
+            g[s] = best
+    # Dial's buckets of width w below the cheapest move: a state in bucket b can only lower
+    # states into buckets > b, so each bucket's states are final when it is reached
+    w = 0.999 * min(pcost.min(), tcost.min())
+    top = 0.0
+    for s in range(n):
+        if g[s] >= 1e17:  # an exit to a state the 2-D table cannot connect to the goal
+            g[s] = np.inf
+        elif g[s] > top:
+            top = g[s]
+    nb = int(top / w) + 2
+    head = np.full(nb, -1, dtype=np.int64)
+    ent_s = np.empty(max(n, 1), dtype=np.int64)
+    ent_next = np.empty(max(n, 1), dtype=np.int64)
+    ne = 0
+    for s in range(n):
+        if g[s] < np.inf:
+            b = int(g[s] / w)
+            ent_s[ne], ent_next[ne], head[b] = s, head[b], ne
+            ne += 1
+    b = 0
+    while b < nb:
+        e = head[b]
+        if e < 0:
+            b += 1
+            continue
+        head[b] = ent_next[e]
+        s = ent_s[e]
+        if closed[s]:
+            continue
+        closed[s] = 1
+        f = g[s]
+        h = s % H
+        i = s // H
+        p, y, x = cp[i], cy[i], cx[i]
+        for k in range(roff[p * H + h], roff[p * H + h + 1]):  # primitives ending at this heading
+            j = order[k]
+            xs, ys = x - pdx[j], y - pdy[j]
+            if xs < 0 or ys < 0 or xs >= nx or ys >= ny:
+                continue
+            i2 = ids[p, ys, xs]
+            if i2 < 0:
+                continue
+            s2 = i2 * H + h0of[j]
+            if f + pcost[j] >= g[s2]:
+                continue
+            ok = True
+            for c in range(cell_off[j], cell_off[j + 1] if not clear[p, ys, xs] else cell_off[j]):
+                ux, uy = xs + cdx[c], ys + cdy[c]
+                if ux < 0 or uy < 0 or ux >= nx or uy >= ny or occ[p, uy, ux]:
+                    ok = False
+                    break
+            if ok:
+                g[s2] = f + pcost[j]
+                b2 = int(g[s2] / w)
+                if b2 >= nb:
+                    grown = np.full(2 * b2 + 2, -1, dtype=np.int64)
+                    grown[:nb] = head
+                    head, nb = grown, 2 * b2 + 2
+                if ne >= len(ent_s):
+                    ent_s = np.concatenate((ent_s, np.empty(len(ent_s), dtype=np.int64)))
+                    ent_next = np.concatenate((ent_next, np.empty(len(ent_next), dtype=np.int64)))
+                ent_s[ne], ent_next[ne], head[b2] = s2, head[b2], ne
+                ne += 1
+        q = 1 - p
+        if P == 2 and not occ[q, y, x]:
+            i2 = ids[q, y, x]
+            if i2 >= 0:
+                s2 = i2 * H + h
+                if f + tcost[q] < g[s2]:
+                    g[s2] = f + tcost[q]
+                    b2 = int(g[s2] / w)
+                    if b2 >= nb:
+                        grown = np.full(2 * b2 + 2, -1, dtype=np.int64)
+                        grown[:nb] = head
+                        head, nb = grown, 2 * b2 + 2
+                    if ne >= len(ent_s):
+                        ent_s = np.concatenate((ent_s, np.empty(len(ent_s), dtype=np.int64)))
+                        ent_next = np.concatenate((ent_next, np.empty(len(ent_next), dtype=np.int64)))
+                    ent_s[ne], ent_next[ne], head[b2] = s2, head[b2], ne
+                    ne += 1
+    for i in range(m):
+        for h in range(H):
+            g[i * H + h] = max(g[i * H + h], heuristic_at(htab, lut, lut_x0, lut_y0, no_ids, no_vals, cp[i], cy[i],
+                                                          cx[i], h))
+    return ids, g

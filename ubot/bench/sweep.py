@@ -10,7 +10,9 @@ path (the results file's write and fsync alone).  Goal: >= 1.7x with 2 workers o
 so the 1-minute load average is reported beside it.
 
 The ceiling the hardware sets: the same trials split over two plain processes
-(``multiprocessing``, no Dask, no results file), warmed the same way.  On this 2-vCPU
+(``multiprocessing``, no Dask, no results file, single-threaded BLAS like the workers),
+warmed the same way, beside one such process (the serial path may use a second BLAS
+thread: 14.1 vs 15.7 ms per trial measured).  On this 2-vCPU
 machine a trial of ``table51`` (numpy on small arrays, cache-bound) runs slower when another
 runs beside it, so even two bare processes stay well below 2x; ``dask_vs_bare`` is the
 share of that ceiling the Dask path keeps.
@@ -38,6 +40,8 @@ KEYS = {
     "trials_per_s_2_processes_bare": "the trials split over 2 plain processes, no Dask, no file [trials/s]",
     "speedup_2_processes_bare": "2 bare processes / serial throughput: the ceiling of this machine",
     "dask_vs_bare": "2 Dask workers / 2 bare processes throughput",
+    "trials_per_s_1_process_bare": "the trials in 1 plain process with single-threaded BLAS, as a worker has [trials/s]",
+    "speedup_2_vs_1_process_bare": "2 bare processes / 1 bare process: the hardware's own scaling",
     "speedup_2_workers": "2 workers / serial throughput (goal >= 1.7)",
     "speedup_2_vs_1_worker": "2 workers / 1 worker throughput",
     "scaling_efficiency": "2-worker throughput / (2 x 1-worker throughput)",
@@ -77,8 +81,8 @@ def _bare_chunk(specs: list[dict]) -> float:
     return time.perf_counter() - start
 
 
-def _bare_two_processes(specs: list[dict], configs: list[dict]) -> float:
-    """Wall time [s] of the trials dealt alternately to two warmed plain processes."""
+def _bare_processes(specs: list[dict], configs: list[dict], n: int = 2) -> float:
+    """Wall time [s] of the trials dealt alternately to ``n`` warmed plain processes."""
     import multiprocessing
 
     from ..sweep.driver import WORKER_ENV
@@ -87,10 +91,10 @@ def _bare_two_processes(specs: list[dict], configs: list[dict]) -> float:
     saved = {k: os.environ.get(k) for k in WORKER_ENV}
     os.environ.update(WORKER_ENV)  # the same single-threaded BLAS as the Dask workers
     try:
-        with ctx.Pool(2, initializer=_bare_warm, initargs=(configs,)) as pool:
-            pool.map(_bare_chunk, [[], []])  # both started and warm before the clock
+        with ctx.Pool(n, initializer=_bare_warm, initargs=(configs,)) as pool:
+            pool.map(_bare_chunk, [[]] * n, chunksize=1)  # all started and warm before the clock
             start = time.perf_counter()
-            pool.map(_bare_chunk, [specs[0::2], specs[1::2]], chunksize=1)
+            pool.map(_bare_chunk, [specs[i::n] for i in range(n)], chunksize=1)
             return time.perf_counter() - start
     finally:
         for k, v in saved.items():
@@ -134,12 +138,13 @@ def run(args) -> BenchResult:
         table51.warm(configs)
         trial_ms = []
         dicts = [sp.as_dict() for sp in specs]
-        bare = []
+        bare, bare1 = [], []
         for rep in range(args.repeats):  # interleaved: a burst of other load hits every path alike
             # serial with no cluster alive (a live Client's thread would take the GIL from the trials)
             serial_rows = once("serial", rep, workers=0)
             trial_ms.append(1e3 * sum(r["wall_s"] for r in serial_rows) / n)
-            bare.append(_bare_two_processes(dicts, configs))
+            bare.append(_bare_processes(dicts, configs, 2))
+            bare1.append(_bare_processes(dicts, configs, 1))
             for w in (1, 2):  # one cluster at a time, started and warmed before the clock
                 start = time.perf_counter()
                 client, cluster = local_client(w)
@@ -162,6 +167,8 @@ def run(args) -> BenchResult:
     figures["trials_per_s_2_workers"] = n / walls["2_worker"]
     figures["trials_per_s_2_workers_chunk_1"] = n / walls["2_worker_chunk_1"]
     figures["trials_per_s_2_processes_bare"] = n / statistics.median(bare)
+    figures["trials_per_s_1_process_bare"] = n / statistics.median(bare1)
+    figures["speedup_2_vs_1_process_bare"] = figures["trials_per_s_2_processes_bare"] / figures["trials_per_s_1_process_bare"]
     figures["speedup_2_workers"] = figures["trials_per_s_2_workers"] / figures["trials_per_s_serial"]
     figures["speedup_2_processes_bare"] = figures["trials_per_s_2_processes_bare"] / figures["trials_per_s_serial"]
     figures["dask_vs_bare"] = figures["trials_per_s_2_workers"] / figures["trials_per_s_2_processes_bare"]
@@ -175,6 +182,8 @@ def run(args) -> BenchResult:
     rows = [[label.replace("_", " "), walls[label], n / walls[label],
              (n / walls[label]) / figures["trials_per_s_serial"], "yes" if same[label] else "NO"]
             for label in ("serial", "1_worker", "2_worker", "2_worker_chunk_1")]
+    rows.append(["1 bare process", statistics.median(bare1), figures["trials_per_s_1_process_bare"],
+                 figures["trials_per_s_1_process_bare"] / figures["trials_per_s_serial"], "(not compared)"])
     rows.append(["2 bare processes", statistics.median(bare), figures["trials_per_s_2_processes_bare"],
                  figures["speedup_2_processes_bare"], "(not compared)"])
     notes = [f"speedup with 2 workers: {figures['speedup_2_workers']:.2f}x over serial (goal >= 1.7), "

@@ -62,9 +62,12 @@ class SweepReport:
 #: worker processes' environment: single-threaded BLAS (see :func:`local_client`)
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 #: Dask settings for the local workers: no statistical profiler (it samples every thread's
-#: stack every 10 ms, which a trial of pure Python pays for in the GIL) and no GIL monitor
+#: stack every 10 ms, which a trial of pure Python pays for in the GIL), no GIL monitor, and
+#: glibc's default trim threshold instead of the nanny's 64 KiB (which hands freed memory
+#: back to the OS at once, so a trial's numpy temporaries are paged in again and again)
 WORKER_DASK_CONFIG = {"distributed.worker.profile.enabled": False,
-                      "distributed.admin.system-monitor.gil.enabled": False}
+                      "distributed.admin.system-monitor.gil.enabled": False,
+                      "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": 128 * 1024 * 1024}
 
 
 def local_client(n_workers: int):

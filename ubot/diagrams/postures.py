@@ -33,6 +33,9 @@ from ..systems.transitions import INTERMITTENT_TORQUE, Transition
 from .balancing import AddBalanceSensing, ConnectWheelTorques
 from .station import BoxObstacle, MakeUbotStation, RobotConfig, StationConfig
 
+#: [s] how often simulate_steps asks the supervisor whether a step has ended
+STEP_POLL = 0.01
+
 __all__ = ["ContactMonitor", "PostureDiagram", "StepResult", "PostureRun", "MakePostureDiagram",
            "simulate_steps", "table_obstacles"]
 
@@ -194,8 +197,8 @@ def MakePostureDiagram(variant: str, steps: list[Transition], obstacles: list[Bo
 class StepResult:
     source: str
     target: str
-    start: float  # [s] simulated: when the supervisor's schedule starts the step
-    end: float  # [s] simulated: when the schedule ends it (planned, not measured)
+    start: float  # [s] simulated: when the step started (the last one ended)
+    end: float  # [s] simulated, measured: when its last phase converged (see PostureSupervisor)
     wall_time: float  # [s]
     table_3_3_time: float | None
     final_contacts: frozenset  # measured from the contact results at the end of the step
@@ -215,11 +218,19 @@ class StepResult:
     #: contacts are the target's until the step's end (None: never, or a drive, whose
     #: contacts do not change)
     contacts_reached_at: float | None = None
+    #: [s] the step's reference trajectories end to end (the library's design, set from
+    #: Table 3.3's times for the transitions); not a measurement
+    design_duration: float = 0.0
 
     @property
     def planned_duration(self) -> float:
-        """``end - start``: the supervisor's schedule for the step (Table 3.3's times for the
-        transitions), which the simulation follows; not a measurement."""
+        """The step's design duration (its references' length); not a measurement."""
+        return self.design_duration
+
+    @property
+    def executed_duration(self) -> float:
+        """``end - start``, measured: the step ends when the supervisor's last phase of it has
+        converged on its target (or waited ``max_wait``), so it changes with the start state."""
         return self.end - self.start
 
     @property
@@ -232,7 +243,7 @@ class StepResult:
     @property
     def real_time_factor(self) -> float:
         """Simulated seconds of the step per wall-clock second."""
-        return self.planned_duration / self.wall_time
+        return self.executed_duration / self.wall_time
 
     @property
     def reached(self) -> bool:
@@ -311,12 +322,21 @@ def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObs
     simulator.Initialize()
     results_port = pd.station.diagram.GetOutputPort("contact_results")
     station_context = pd.station.diagram.GetMyContextFromRoot(context)
-    times = pd.supervisor.step_times()
+    sup_context = pd.supervisor.GetMyContextFromRoot(context)
     out = []
-    for k, (step, (t0, t1)) in enumerate(zip(steps, times)):
-        t_end = t1 + (settle if k == len(steps) - 1 else 0.0)
+    t0 = 0.0
+    for k, step in enumerate(steps):
+        # the step ends when the supervisor says its last phase has converged (or timed out)
         start = time.perf_counter()
-        simulator.AdvanceTo(t_end)
+        limit = t0 + step.duration + pd.supervisor.max_wait * len(step.phases) + 1.0
+        while np.isnan(pd.supervisor.step_ends(sup_context)[k]) and context.get_time() < limit:
+            simulator.AdvanceTo(context.get_time() + STEP_POLL)
+        t1 = float(pd.supervisor.step_ends(sup_context)[k])
+        if np.isnan(t1):  # cannot happen while max_wait bounds every phase; kept as a guard
+            raise RuntimeError(f"step {k + 1} ({step.source} -> {step.target}) did not end by t = {limit:.1f} s")
+        t_end = t1 + (settle if k == len(steps) - 1 else 0.0)
+        if t_end > context.get_time():
+            simulator.AdvanceTo(t_end)
         wall = time.perf_counter() - start
         final_floor, _ = pd.monitor.contacts(results_port.Eval(station_context))
         monitor_context = pd.monitor.GetMyContextFromRoot(context)
@@ -333,7 +353,9 @@ def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObs
                 reached_at = tt
         out.append(StepResult(step.source, step.target, t0, t1, wall, step.table_3_3_time, final_floor,
                               frozenset(tgt), touched, hit, frozenset(src | tgt),
-                              min(gaps) if gaps else float("inf"), contacts_reached_at=reached_at))
+                              min(gaps) if gaps else float("inf"), contacts_reached_at=reached_at,
+                              design_duration=step.duration))
+        t0 = t1
         if progress is not None:
             progress(k, out[-1])
         if stop_on_failure and not out[-1].ok:

@@ -1,7 +1,17 @@
 """The posture supervisor: runs a sequence of transitions (and drives) as one ``LeafSystem``.
 
 ``PostureSupervisor(model, steps)`` plays the phases of each
-:class:`~ubot.systems.transitions.Transition` in turn, at 1 kHz:
+:class:`~ubot.systems.transitions.Transition` in turn, at 1 kHz.  A phase's trajectory
+is its reference; the phase **ends when the robot has converged** on the trajectory's
+end, not when the trajectory's time is up (so a step's duration emerges from the
+controllers and changes with the start state): once the reference has run out, the
+supervisor waits until every arm joint is within ``q_tol`` (8 degrees: the PD's steady
+error under the body's weight) of its target and slower than ``qd_tol``, the base wheels
+are within ``roll_tol`` of their rolling target or have stalled within ``stall_tol`` of it
+(``"roll"`` phases: the base blocked by the body lying on the floor), or the body pitches
+slower than ``qd_tol`` (``"balance"`` phases), for ``dwell`` seconds; after ``max_wait``
+seconds it moves on anyway and counts a timeout.  The
+outputs:
 
 * ``desired_state`` (output): the phase trajectory's targets ``[q; qdot]`` for the
   implicit-PD actuators (Drake's ``PdControllerGains`` track them);
@@ -12,12 +22,15 @@
   on each wheel's rolling angle (encoder + pitch, Sec. 3.1.2.3) following the phase's
   rolling offsets (zero: hold the base); both saturated at Table 3.2's wheel torque;
 * ``scheduled_posture`` (output): the index in :data:`~ubot.plant.postures.POSTURES` of the
-  posture the schedule says the robot is in (a step's source until the step's planned end,
-  then its target).  It is read off the clock, not sensed: whether the robot got there is
-  what the plant's contact results say (:class:`~ubot.diagrams.postures.ContactMonitor`);
-* ``scheduled_contact_set`` (abstract output): that scheduled posture's nominal floor
-  contacts (geometry names), again from the schedule, not from the contact results;
-* ``status`` (output): ``[step, phase within the step, time into the phase, done]``.
+  posture the supervisor has the robot in (a step's source until its last phase has
+  converged, then its target).  It is the controller's view, not a contact measurement:
+  whether the robot got there is what the plant's contact results say
+  (:class:`~ubot.diagrams.postures.ContactMonitor`);
+* ``scheduled_contact_set`` (abstract output): that posture's nominal floor contacts
+  (geometry names), again not from the contact results;
+* ``status`` (output): ``[step, phase within the step, time into the phase, done]``;
+* ``step_ends`` (output): per step the simulated time it ended (NaN: not yet), and the
+  number of phases that ended on ``max_wait`` rather than on convergence.
 
 Scooting phases (``Phase.steer`` set) also trim the shoulder yaw at 20 Hz from the
 measured arm angles (input ``state``, the robot's ``[q; v]``), which keeps the leading
@@ -45,7 +58,9 @@ __all__ = ["PostureSupervisor"]
 
 class PostureSupervisor(LeafSystem):
     def __init__(self, model: UbotModel, steps: list[Transition], period: float = 1e-3,
-                 weights: BalanceWeights = BalanceWeights(), wheel_kp: float | None = None, wheel_kd: float = 3.0):
+                 weights: BalanceWeights = BalanceWeights(), wheel_kp: float | None = None, wheel_kd: float = 3.0,
+                 q_tol: float = np.radians(8.0), qd_tol: float = 0.25, roll_tol: float = 0.08, dwell: float = 0.05,
+                 max_wait: float = 2.0, stall_tol: float = 0.4):
         super().__init__()
         if not steps:
             raise ValueError("PostureSupervisor: steps is empty; give at least one transition")
@@ -54,6 +69,8 @@ class PostureSupervisor(LeafSystem):
                 raise ValueError(f"PostureSupervisor: step {a.source}->{a.target} is followed by "
                                  f"{b.source}->{b.target}; each step must start where the last one ended")
         self.model, self.steps, self.period = model, list(steps), float(period)
+        self.q_tol, self.qd_tol, self.roll_tol = float(q_tol), float(qd_tol), float(roll_tol)
+        self.dwell, self.max_wait, self.stall_tol = float(dwell), float(max_wait), float(stall_tol)
         self.names = list(model.actuated_joints)
         self._wheels = [self.names.index(f"{s}_wheel") for s in SIDES]
         self.tau_max = model.spec.joint("left_wheel").continuous_torque
@@ -68,8 +85,12 @@ class PostureSupervisor(LeafSystem):
             for j, ph in enumerate(step.phases):
                 self.phases.append((i, j, ph, t))
                 t += ph.duration
-        self.end_time = t
+        self.end_time = t  # of the reference alone: the steps' design durations added up
         self._starts = np.array([p[3] for p in self.phases])
+        arms = [n for n in self.names if not n.endswith("_wheel")]
+        self._arm_act = np.array([self.names.index(n) for n in arms])
+        self._arm_q = np.array([model.position_index(n) for n in arms])
+        self._arm_v = np.array([model.plant.num_positions(model.instance) + model.velocity_index(n) for n in arms])
         self._contacts = {name: posture(model, name).contacts for name in set(
             [s.source for s in self.steps] + [s.target for s in self.steps])}
         n = len(self.names)
@@ -84,16 +105,20 @@ class PostureSupervisor(LeafSystem):
         # discrete state: [tau_l, tau_r, phase, phi0_l, phi0_r, x_ref, psi_ref, trim_l, trim_r,
         #                  the LQR design's anchor (planar parameters; NaN: none yet)]
         self._n_params = len(PlanarParams.__dataclass_fields__)
+        #                  then [phase start time, converged since (NaN: not), done, timeouts,
+        #                  the end time of every step (NaN: not yet)]
+        self._clock = 9 + self._n_params
         self._memory = self.DeclareDiscreteState(np.concatenate(
-            [[0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], np.full(self._n_params, np.nan)]))
+            [[0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], np.full(self._n_params, np.nan),
+             [0.0, np.nan, 0.0, 0.0], np.full(len(self.steps), np.nan)]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         held = {self.xd_ticket()}
         self.DeclareVectorOutputPort("wheel_torque", 2, self._out_torque, prerequisites_of_calc=held)
-        timed = {self.time_ticket()}
-        self.DeclareVectorOutputPort("desired_state", 2 * n, self._out_desired,
-                                     prerequisites_of_calc={self.time_ticket(), self.xd_ticket()})
+        timed = {self.time_ticket(), self.xd_ticket()}
+        self.DeclareVectorOutputPort("desired_state", 2 * n, self._out_desired, prerequisites_of_calc=timed)
         self.DeclareVectorOutputPort("scheduled_posture", 1, self._out_posture, prerequisites_of_calc=timed)
         self.DeclareVectorOutputPort("status", 4, self._out_status, prerequisites_of_calc=timed)
+        self.DeclareVectorOutputPort("step_ends", len(self.steps) + 1, self._out_step_ends, prerequisites_of_calc=held)
         self.DeclareAbstractOutputPort("scheduled_contact_set", lambda: AbstractValue.Make(frozenset()),
                                        self._out_contacts, prerequisites_of_calc=timed)
 
@@ -111,7 +136,7 @@ class PostureSupervisor(LeafSystem):
         where = {n: self.model.position_index(n) for n in (f"{s}_shoulder_{j}" for s in SIDES for j in ("pitch", "yaw"))}
         return scoot_geometry(self.model, ctx).wheels, ctx, where
 
-    def _trim(self, k: int, ph, context, trims: np.ndarray) -> np.ndarray:
+    def _trim(self, k: int, ph, context, trims: np.ndarray, tau: float) -> np.ndarray:
         from .scooting import STEERING_LIMITS, caster_trim
 
         nominal, ctx, where = self._steering[k]
@@ -119,54 +144,98 @@ class PostureSupervisor(LeafSystem):
         self.model.set_joint_positions(ctx, {n: x[i] for n, i in where.items()})
         d = caster_trim(self.model, ctx, nominal, ph.steer)
         lo, hi = STEERING_LIMITS["shoulder_yaw"]
-        base = ph.trajectory.value(min(context.get_time() - self.phases[k][3], ph.duration)).ravel()[self._yaw]
+        base = ph.trajectory.value(tau).ravel()[self._yaw]
         return np.clip(base + trims + np.array([d[s] for s in SIDES]), lo, hi) - base
 
-    # -- schedule --------------------------------------------------------------------
-    def locate(self, t: float) -> tuple[int, float]:
-        """(flat phase index, time into that phase); past the end, the last phase at its end."""
-        k = int(np.searchsorted(self._starts, t, side="right") - 1)
-        k = max(0, min(k, len(self.phases) - 1))
-        _, _, ph, t0 = self.phases[k]
-        return k, min(t - t0, ph.duration)
+    # -- where the supervisor is ---------------------------------------------------------
+    def _where(self, mem: np.ndarray, t: float) -> tuple[int, float]:
+        """(flat phase index, time into its reference, clamped to the reference's end)."""
+        k = max(int(mem[2]), 0)
+        t0 = mem[self._clock] if int(mem[2]) >= 0 else 0.0
+        return k, min(max(t - t0, 0.0), self.phases[k][2].duration)
 
-    def posture_at(self, t: float) -> str:
-        """The posture the schedule has the robot in at ``t`` (not a measurement)."""
-        if t >= self.end_time:
+    def locate(self, context) -> tuple[int, float]:
+        """(flat phase index, time into that phase's reference) in ``context``."""
+        return self._where(context.get_discrete_state(self._memory).get_value(), context.get_time())
+
+    def posture_in(self, context) -> str:
+        """The posture the supervisor has the robot in (not a measurement)."""
+        mem = context.get_discrete_state(self._memory).get_value()
+        if mem[self._clock + 2] > 0.5:
             return self.steps[-1].target
-        i, _, _, _ = self.phases[self.locate(t)[0]]
+        i = self.phases[self._where(mem, context.get_time())[0]][0]
         return self.steps[i].source
 
-    def step_times(self) -> list[tuple[float, float]]:
-        """(start, end) time of every step."""
+    def step_ends(self, context) -> np.ndarray:
+        """Per step the simulated time it ended (NaN: not yet)."""
+        return context.get_discrete_state(self._memory).get_value()[self._clock + 4:].copy()
+
+    def design_step_times(self) -> list[tuple[float, float]]:
+        """(start, end) of every step if each phase ended with its reference (the design)."""
         out, t = [], 0.0
         for s in self.steps:
             out.append((t, t + s.duration))
             t += s.duration
         return out
 
+    def _converged(self, ph, tau: float, x: np.ndarray, s: np.ndarray, mem: np.ndarray, rolling, rolling_rate) -> bool:
+        q_ref = ph.trajectory.value(tau).ravel()
+        if np.any(np.abs(x[self._arm_q] - q_ref[self._arm_act]) > self.q_tol):
+            return False
+        if np.any(np.abs(x[self._arm_v]) > self.qd_tol):
+            return False
+        if ph.wheels == "roll":
+            err = np.abs(mem[3:5] + q_ref[self._wheels] - rolling)
+            if np.all(err < self.roll_tol) and np.all(np.abs(rolling_rate) < 1.0):
+                return True
+            # stalled: the base blocked short of its target (e.g. the body lying on the floor)
+            return bool(np.all(err < self.stall_tol) and np.all(np.abs(rolling_rate) < 0.05))
+        return abs(float(s[4])) < self.qd_tol  # balancing: the body has stopped pitching
+
     # -- control ---------------------------------------------------------------------
     def _update(self, context, discrete_state) -> None:
         t = context.get_time()
-        k, tau = self.locate(t)
-        ph = self.phases[k][2]
         s = self._state.Eval(context)
         enc = self._encoders.Eval(context)
         mem = context.get_discrete_state(self._memory).get_value().copy()
         rolling = enc[:2] + s[1]
         rolling_rate = enc[2:] + s[4]
-        if int(mem[2]) != k:  # entering a phase: latch where the robot is
-            mem[2], mem[3:5], mem[5], mem[6], mem[7:9] = k, rolling, s[0], s[2], 0.0
+        c = self._clock
+        if int(mem[2]) < 0:  # the first update: phase 0 starts here; latch where the robot is
+            mem[2], mem[3:5], mem[5], mem[6], mem[7:9], mem[c] = 0, rolling, s[0], s[2], 0.0, t
+        k, tau = self._where(mem, t)
+        ph = self.phases[k][2]
+        if mem[c + 2] < 0.5 and t - mem[c] >= ph.duration:  # the reference has run out: converged yet?
+            if self._converged(ph, tau, self._robot_state.Eval(context), s, mem, rolling, rolling_rate):
+                if np.isnan(mem[c + 1]):
+                    mem[c + 1] = t
+            else:
+                mem[c + 1] = np.nan
+            settled = not np.isnan(mem[c + 1]) and t - mem[c + 1] >= self.dwell
+            late = t - mem[c] >= ph.duration + self.max_wait
+            if settled or late:
+                mem[c + 3] += float(late and not settled)
+                i = self.phases[k][0]
+                if k + 1 == len(self.phases) or self.phases[k + 1][0] != i:
+                    mem[c + 4 + i] = t  # the step is over
+                if k + 1 < len(self.phases):  # the next phase starts from where the robot is
+                    mem[2], mem[3:5], mem[5], mem[6], mem[7:9], mem[c], mem[c + 1] = (
+                        k + 1, rolling, s[0], s[2], 0.0, t, np.nan)
+                    k, tau = k + 1, 0.0
+                    ph = self.phases[k][2]
+                else:
+                    mem[c + 2] = 1.0
         if k in self._steering and abs(t / 0.05 - round(t / 0.05)) < 1e-6:  # 20 Hz
-            mem[7:9] = self._trim(k, ph, context, mem[7:9])
+            mem[7:9] = self._trim(k, ph, context, mem[7:9], tau)
         if ph.wheels == "balance":
             theta_sp, theta_rate = self._setpoint.Eval(context)
             if ph.lean:
                 x = min(1.0, tau / ph.duration)
                 theta_sp += ph.lean * x * x * (3.0 - 2.0 * x)
             ref = np.array([mem[5], theta_sp, mem[6], 0.0, theta_rate, 0.0])
-            mem[9:] = self._lqr.gains.anchor(mem[9:], self._params.Eval(context))
-            u = self._lqr.law(s, ref, mem[9:])
+            a = slice(9, 9 + self._n_params)  # the LQR design's anchor
+            mem[a] = self._lqr.gains.anchor(mem[a], self._params.Eval(context))
+            u = self._lqr.law(s, ref, mem[a])
         else:
             q = ph.trajectory.value(tau).ravel()
             qd = ph.trajectory.EvalDerivative(tau, 1).ravel() if tau < ph.duration else np.zeros(len(q))
@@ -179,7 +248,7 @@ class PostureSupervisor(LeafSystem):
         output.SetFromVector(context.get_discrete_state(self._memory).get_value()[:2])
 
     def _out_desired(self, context, output: BasicVector) -> None:
-        k, tau = self.locate(context.get_time())
+        k, tau = self.locate(context)
         traj = self.phases[k][2].trajectory
         q = traj.value(tau).ravel()
         qd = traj.EvalDerivative(tau, 1).ravel() if tau < traj.end_time() else np.zeros(len(q))
@@ -190,13 +259,21 @@ class PostureSupervisor(LeafSystem):
         output.SetFromVector(np.concatenate([q, qd]))
 
     def _out_posture(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, POSTURES.index(self.posture_at(context.get_time())))
+        output.SetAtIndex(0, POSTURES.index(self.posture_in(context)))
 
     def _out_status(self, context, output: BasicVector) -> None:
-        t = context.get_time()
-        k, tau = self.locate(t)
+        k, tau = self.locate(context)
         i, j, _, _ = self.phases[k]
-        output.SetFromVector([i, j, tau, float(t >= self.end_time)])
+        done = context.get_discrete_state(self._memory).get_value()[self._clock + 2]
+        output.SetFromVector([i, j, tau, float(done > 0.5)])
+
+    def _out_step_ends(self, context, output: BasicVector) -> None:
+        mem = context.get_discrete_state(self._memory).get_value()
+        output.SetFromVector(np.concatenate([mem[self._clock + 4:], [mem[self._clock + 3]]]))
+
+    def timeouts(self, context) -> int:
+        """Phases that ended on ``max_wait`` rather than on convergence, so far."""
+        return int(context.get_discrete_state(self._memory).get_value()[self._clock + 3])
 
     def _out_contacts(self, context, output) -> None:
-        output.set_value(frozenset(self._contacts[self.posture_at(context.get_time())]))
+        output.set_value(frozenset(self._contacts[self.posture_in(context)]))

@@ -53,9 +53,11 @@ def test_an_obstacle_reported_after_planning_makes_the_robot_replan_around_it():
     ex = execute_plan(truth, (0.8, 1.5, 0.0), (4.2, 1.5), known_map=_room(), map_updates=[(1.0, truth)])
     assert ex.replans == 1 and "map changed" in ex.replan_reasons[0]
     assert ex.reached, ex.reason  # and so it never touched the crate (a touch ends the run)
+    from ubot.diagrams.mobility import _path_blocked
+
     first, second = ex.paths[0], ex.paths[1]
-    assert np.abs(first[:, 1] - 1.5).max() < 0.1, "the first plan ran straight through the crate"
-    assert np.abs(second[:, 1] - 1.5).max() > 0.5, "the new plan goes round it"
+    assert _path_blocked(truth, first, 0), "the first plan ran through the crate"
+    assert not _path_blocked(truth, second, 0), "the new plan goes round it"
 
 
 def test_without_the_report_the_robot_drives_into_the_crate_and_the_run_says_so():

@@ -110,6 +110,21 @@ def test_demo_plans_fig_6_1_drives_it_and_writes_its_pages(tmp_path, capsys):
     assert out.count("balancing ") >= 2 and "prone crossing" in out, out
     assert "planned [s]" in out and "simulated [s]" in out and "reached the goal" in out
     assert "FAILED" not in out and "MISMATCH" not in out and "fell: False" in out
+    import json
+
+    import numpy as np
+
+    doc = json.loads((tmp_path / "demo.json").read_text())
+    assert doc["reached"] and doc["final_error_m"] < 0.2
+    assert [s["kind"] for s in doc["segments"]] == ["balancing", "prone crossing", "balancing"]
+    crossing = doc["segments"][1]
+    D, U = map(np.array, crossing["planned_cells"])
+    assert D[0] > 2.8 and U[0] < 6.6, "the planner went down after the narrow corridor and up before the next"
+    assert np.linalg.norm(np.array(crossing["start"][:2]) - D) < 0.1  # went down where planned
+    assert np.linalg.norm(np.array(crossing["end"][:2]) - U) < 0.15  # and stood up there
+    # the durations are the simulation's: longer than the plan's Table 6.1 times, within the 1.5x
+    assert doc["planned_time_s"] < doc["executed_time_s"] < 1.5 * doc["planned_time_s"]
+    assert all(s["executed_time_s"] > 0 and s["executed_time_s"] != s["planned_time_s"] for s in doc["segments"])
 
 
 def test_demo_fails_with_a_reason_when_the_table_is_too_low_to_pass(tmp_path, capsys):

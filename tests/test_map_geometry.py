@@ -42,3 +42,19 @@ def test_only_walls_near_open_floor_are_built():
         r = int(math.ceil((max(b.size[:2]) / 2 + 0.2) / w.resolution)) + 1
         win = w.clearance[max(iy - r, 0):iy + r + 1, max(ix - r, 0):ix + r + 1]
         assert np.isinf(win).any(), b
+
+
+def test_an_overhang_is_built_whole_and_the_walls_beside_it_too():
+    """Fig. 6.1's table: one slab over the room's whole width, the side walls under it built."""
+    from ubot.navigation.scenarios import table_world
+
+    w = table_world()
+    boxes = map_boxes(w)
+    tops = [b for b in boxes if b.name.startswith("overhang")]
+    assert len(tops) == 1
+    top = tops[0]
+    assert math.isclose(top.size[1], 2.56, abs_tol=0.041) and math.isclose(top.size[0], 0.8, abs_tol=0.041)
+    walls = [b for b in boxes if b.name.startswith("wall")]
+    x = top.center[0]
+    beside = [b for b in walls if abs(b.center[0] - x) <= b.size[0] / 2 and b.center[1] > 2.5]
+    assert beside, "the wall along the table's far side exists where the table stands"

@@ -65,7 +65,7 @@ def test_without_the_report_the_robot_drives_into_the_crate_and_the_run_says_so(
 
     ex = execute_plan(_room(crate=True), (0.8, 1.5, 0.0), (4.2, 1.5), known_map=_room())
     assert not ex.reached
-    assert "touched wall_" in ex.reason, ex.reason
+    assert "touched an obstacle" in ex.reason, ex.reason
 
 
 def test_curved_prone_paths_are_refused_by_name():
@@ -81,34 +81,17 @@ def test_curved_prone_paths_are_refused_by_name():
         _chord(w, pieces[1])
 
 
-@pytest.fixture(scope="module")
-def fig_6_1():
-    from ubot.diagrams.mobility import execute_plan
-    from ubot.navigation.astar import plan_lattice
-    from ubot.navigation.scenarios import TABLE_GOAL, TABLE_START, table_world
-
-    w = table_world()
-    return w, plan_lattice(w, TABLE_START, TABLE_GOAL), execute_plan(w, TABLE_START, TABLE_GOAL)
+# Fig. 6.1's planned transitions at their cells, and its times: tests/test_cli.py's demo test
+# (the demo drives that map; one run of it is enough for the suite).
 
 
-def test_the_planned_transitions_happen_at_the_planned_cells(fig_6_1):
-    w, plan, ex = fig_6_1
-    assert ex.reached, ex.reason
-    assert [s.kind for s in ex.segments] == ["balancing", "prone crossing", "balancing"]
-    k_down = next(k for k, s in enumerate(plan.states) if s[0] == 1)
-    k_up = max(k for k, s in enumerate(plan.states) if s[0] == 1)
-    D, U = np.array(w.point(*plan.states[k_down][1:3])), np.array(w.point(*plan.states[k_up][1:3]))
-    crossing = ex.segments[1]
-    assert np.linalg.norm(np.array(crossing.start[:2]) - D) < 0.1, (crossing.start, D)  # went down where planned
-    assert np.linalg.norm(np.array(crossing.end[:2]) - U) < 0.15, (crossing.end, U)  # and stood up there
-    assert D[0] > 2.8 and U[0] < 6.6, "the planner went down after the narrow corridor and up before the next"
-    assert ex.final_error < 0.2
+def test_drive_names_the_bad_start_or_goal(capsys):
+    from ubot.cli import main
 
-
-def test_fig_6_1_drives_within_1_5x_of_its_plan(fig_6_1):
-    _, plan, ex = fig_6_1
-    assert ex.planned_time == pytest.approx(plan.cost)
-    assert ex.executed_time < 1.5 * ex.planned_time
-    for s in ex.segments:  # each piece's simulated time is its own, not the plan's copied
-        assert s.executed_time > 0 and s.executed_time != s.planned_time
-    assert len(ex.frames) > 30 * ex.executed_time * 0.9  # a replay frame every 1/30 s
+    assert main(["simulate", "drive", "--map", "table", "--goal", "4.6", "1.6"]) == 2
+    err = capsys.readouterr().err
+    assert "--goal (4.60, 1.60)" in err and "clearance 0.50 m" in err
+    assert main(["simulate", "drive", "--map", "S1", "--goal", "30", "2"]) == 2
+    assert "outside map 'S1'" in capsys.readouterr().err
+    assert main(["simulate", "drive", "--map", "S1", "--start", "0.1", "0.1", "0"]) == 2
+    assert "--start" in capsys.readouterr().err

@@ -6,6 +6,8 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from .argtypes import finite_float, output_file
 
 __all__ = ["add_simulate_drive_parser", "cmd_simulate_drive", "plot_execution"]
@@ -58,6 +60,23 @@ def plot_execution(world, ex, path) -> Path:
     return out
 
 
+def _check_pose(world, what: str, xy) -> str:
+    """'' if (x, y) is a place a balancing robot may start or end on ``world``, else why not."""
+    ix, iy = world.cell(xy[0], xy[1])
+    ny, nx = world.shape
+    r = world.resolution
+    if not (0 <= ix < nx and 0 <= iy < ny):
+        x0, y0 = world.origin
+        return (f"{what} ({xy[0]:.2f}, {xy[1]:.2f}) m is outside map '{world.name}' (x {x0 - r / 2:.2f}.."
+                f"{x0 + (nx - 0.5) * r:.2f} m, y {y0 - r / 2:.2f}..{y0 + (ny - 0.5) * r:.2f} m)")
+    if world.obstacles("balancing")[iy, ix]:
+        c = world.clearance[iy, ix]
+        why = ("a wall" if c == 0 else f"clearance {c:.2f} m < 0.90 m (plans start and end balancing)"
+               if np.isfinite(c) else "within 0.45 m of an obstacle (the balancing footprint)")
+        return f"{what} ({xy[0]:.2f}, {xy[1]:.2f}) m on map '{world.name}' is not free to balance: {why}"
+    return ""
+
+
 def cmd_simulate_drive(args) -> int:
     from .bench import format_table
     from .demo import segment_rows
@@ -77,13 +96,21 @@ def cmd_simulate_drive(args) -> int:
     if start is None or goal is None:
         print("ubot simulate drive: a --world file needs --start X Y YAW_DEG and --goal X Y", file=sys.stderr)
         return 2
+    for what, xy in (("--start", start[:2]), ("--goal", goal)):
+        problem = _check_pose(world, what, xy)
+        if problem:
+            print(f"ubot simulate drive: {problem}", file=sys.stderr)
+            return 2
     print(f"{world.name}: from ({start[0]:.2f}, {start[1]:.2f}, {math.degrees(start[2]):.0f} deg) to "
           f"({goal[0]:.2f}, {goal[1]:.2f})", flush=True)
     try:
         ex = execute_plan(world, start, goal, progress=lambda s: print(f"  {s.kind}: {s.executed_time:.1f} s "
                                                                        "simulated", flush=True))
     except NotImplementedError as e:
-        print(f"ubot simulate drive: cannot execute this plan: {e}")
+        print(f"ubot simulate drive: cannot execute this plan: {e}", file=sys.stderr)
+        return 1
+    except ValueError as e:  # e.g. no plan between start and goal
+        print(f"ubot simulate drive: {e}", file=sys.stderr)
         return 1
     print(format_table(["piece", "planned [s]", "simulated [s]", "ratio", "from -> to (true pose)", "notes"],
                        segment_rows(ex)))

@@ -8,7 +8,8 @@ the plan (:func:`ubot.diagrams.mobility.execute_plan`): balancing along the path
 pursuit, Table 3.3's transitions down, a prone scoot under the table, the transitions up,
 balancing on to the goal.  It prints each piece's planned time (Table 6.1's costs) beside
 the simulated one and writes ``out/demo.html`` (a standalone MeshCat page: the replayed
-run, the planned path and the driven trace), then two more pages beside it: both robots
+run, the planned path and the driven trace) and ``out/demo.json`` (the same figures), then
+two more pages beside it: both robots
 in every named posture (``postures.html``) and uBot-7 balancing under the MPC through a
 60 N push (``balance.html``).
 
@@ -67,6 +68,21 @@ def segment_rows(ex) -> list[list]:
     return rows
 
 
+def write_summary(ex, path: Path) -> Path:
+    """The executed run as JSON (what the table prints, per piece, plus the totals)."""
+    import json
+
+    from .fileio import atomic_write_text
+
+    doc = {"map": ex.map, "reached": ex.reached, "reason": ex.reason, "planned_time_s": ex.planned_time,
+           "executed_time_s": ex.executed_time, "final_error_m": ex.final_error,
+           "estimate_error_m": ex.estimate_error, "replans": ex.replans,
+           "segments": [{"kind": s.kind, "planned_time_s": s.planned_time, "executed_time_s": s.executed_time,
+                         "start": list(s.start), "end": list(s.end), "note": s.note,
+                         "planned_cells": [list(c) for c in s.planned_cells]} for s in ex.segments]}
+    return atomic_write_text(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+
+
 def run_demo(out: Path = Path("out/demo.html"), serve: float = 0.0, extra_pages: bool = True,
              table_height: float | None = None, scripted: bool = False) -> int:
     if scripted:
@@ -87,7 +103,7 @@ def run_demo(out: Path = Path("out/demo.html"), serve: float = 0.0, extra_pages:
 
     try:
         ex = execute_plan(world, TABLE_START, TABLE_GOAL, progress=progress)
-    except ValueError as e:  # no plan
+    except (ValueError, NotImplementedError) as e:  # no plan, or one this executive cannot drive
         bar.close()
         print(f"demo FAILED: {e}")
         return 1
@@ -97,6 +113,8 @@ def run_demo(out: Path = Path("out/demo.html"), serve: float = 0.0, extra_pages:
     print(f"total: planned {ex.planned_time:.1f} s, simulated {ex.executed_time:.1f} s "
           f"({ex.time_ratio:.2f}x); ended {ex.final_error:.3f} m from the goal (dead reckoning off by "
           f"{ex.estimate_error:.3f} m); {ex.replans} re-plans; {ex.sim_wall_s:.0f} s wall")
+    summary = write_summary(ex, out.with_suffix(".json"))
+    print(f"wrote {summary}")
     meshcat = start_meshcat(camera=MAP_CAMERA)
     replay(meshcat, world, ex)
     path = write_static_html(meshcat, out)

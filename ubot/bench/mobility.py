@@ -2,8 +2,8 @@
 
 Execution (:func:`ubot.diagrams.mobility.execute_plan`): uBot-6 balances along the lattice
 A* path on map S1 (Fig. 6.2: room A to room B through the angled hallway, no transition)
-from ``--seeds`` start poses (the scenario's start perturbed by up to 5 cm and 5 degrees,
-seeded), once on a 5 m room where a crate is reported after planning (the robot must
+from ``--seeds`` start poses (the scenario's own, then ones perturbed by up to 5 cm and
+5 degrees, seeded), once on a 5 m room where a crate is reported after planning (the robot must
 re-plan round it), and on Fig. 6.1's map (``table_world``: a table across a room between
 two narrow corridors; the plan goes down, scoots under the table and gets up).  Per run: goal reached (within 0.2 m of the goal, judged from the
 plant's state), final error, executed (simulated) / planned (Table 6.1 costs) time,
@@ -12,7 +12,8 @@ planned time <= 1.5.  S2 and S3 scoot round the hallway's bend: curved prone pat
 not executed yet.
 
 Turn radius (:func:`ubot.diagrams.turn_radius.driven_min_turn_radius`): the smallest
-prone-scooting turn that holds in physics at H = 0.24, 0.30 and 0.46 m beside the
+prone-scooting turn that holds in physics, at the experiments' 0.625 m/s (Sec. 3.3.4),
+at H = 0.24, 0.30 and 0.46 m beside the
 kinematic bound and the thesis (Sec. 3.3.2.2: 1.2 m at the lowest height, 0.68 m at the
 highest; Fig. 3.18's value at 0.30 m is read off the figure's trend, not tabulated, so
 no thesis figure is printed there).  Goal: within 25% of the thesis.  A radius of -1
@@ -80,6 +81,7 @@ def run(args) -> BenchResult:
     from ..diagrams.turn_radius import THESIS_RMIN, driven_min_turn_radius
     from ..navigation.scenarios import GOAL, START, scenario
     from ..plant.build import make_plant
+    from ..systems.scooting import EXPERIMENT_SCOOT_SPEED
 
     if not 1 <= args.seeds <= 100:
         raise ValueError(f"--seeds = {args.seeds} must be in 1..100")
@@ -95,15 +97,17 @@ def run(args) -> BenchResult:
         rows.append([f"S1 #{k}", "yes" if ex.reached else "NO", ex.final_error, ex.planned_time, ex.executed_time,
                      ex.time_ratio, ex.replans, ex.real_time_factor, time.perf_counter() - w0, ex.reason or "-"])
     truth = _crate_room(True)
+    w0 = time.perf_counter()
     crate = execute_plan(truth, (0.8, 1.5, 0.0), (4.2, 1.5), known_map=_crate_room(False), map_updates=[(1.0, truth)])
     rows.append(["crate room", "yes" if crate.reached else "NO", crate.final_error, crate.planned_time,
-                 crate.executed_time, crate.time_ratio, crate.replans, crate.real_time_factor, crate.sim_wall_s,
+                 crate.executed_time, crate.time_ratio, crate.replans, crate.real_time_factor, time.perf_counter() - w0,
                  crate.reason or "; ".join(crate.replan_reasons)])
     from ..navigation.scenarios import TABLE_GOAL, TABLE_START, table_world
 
+    w0 = time.perf_counter()
     table = execute_plan(table_world(), TABLE_START, TABLE_GOAL)
     rows.append(["Fig. 6.1 map", "yes" if table.reached else "NO", table.final_error, table.planned_time,
-                 table.executed_time, table.time_ratio, table.replans, table.real_time_factor, table.sim_wall_s,
+                 table.executed_time, table.time_ratio, table.replans, table.real_time_factor, time.perf_counter() - w0,
                  table.reason or " / ".join(f"{g.kind} {g.executed_time:.1f} of {g.planned_time:.1f} s"
                                             for g in table.segments)])
     every = runs + [crate, table]
@@ -129,15 +133,16 @@ def run(args) -> BenchResult:
     }
     notes = [f"executed: {sum(e.reached for e in every)}/{len(every)} runs reached the goal within 0.2 m "
              f"(goal: all), largest error {f['exec_final_error_max_m']:.3f} m, executed / planned time at most "
-             f"{f['exec_vs_planned_time_max']:.2f} (goal <= 1.5); the transitions follow Table 3.3's schedule (not "
-             "emergent yet); S2 and S3 scoot round a bend (curved prone paths not executed yet)"]
+             f"{f['exec_vs_planned_time_max']:.2f} (goal <= 1.5); the transitions end on convergence but take their "
+             "design durations (Table 3.3's) + ~0.1 s, not emergent yet; S2 and S3 scoot round a bend (curved prone "
+             "paths not executed yet)"]
     tables = [rows]
     if not args.no_turn_radius:
         _, _, model = make_plant("ubot6")
         thesis = dict(THESIS_RMIN)
         trows = []
         for H in tqdm(HEIGHTS, desc="turn radius", unit="height"):
-            r = driven_min_turn_radius(model, H)
+            r = driven_min_turn_radius(model, H, speed=EXPERIMENT_SCOOT_SPEED)
             key = f"h{round(100 * H):03d}"
             f[f"rmin_{key}_m"] = -1.0 if math.isinf(r.driven) else float(r.driven)
             f[f"rmin_kinematic_{key}_m"] = -1.0 if math.isinf(r.kinematic) else float(r.kinematic)

@@ -34,7 +34,9 @@ KEYS = {}
 for _a, _b in CHAIN:
     _k = _key(_a, _b)
     KEYS[f"{_k}_rtf"] = f"{_a} -> {_b}: simulated seconds per wall-clock second"
-    KEYS[f"{_k}_sim_s"] = f"{_a} -> {_b}: planned duration [s]: the schedule the simulation follows (Table 3.3's time)"
+    KEYS[f"{_k}_sim_s"] = f"{_a} -> {_b}: design duration [s]: the references' length (built to Table 3.3's time)"
+    KEYS[f"{_k}_executed_s"] = (f"{_a} -> {_b}: measured duration [s]: until the supervisor's last phase of it "
+                                "converged")
     KEYS[f"{_k}_contacts_reached_s"] = (f"{_a} -> {_b}: measured: simulated time until the floor contacts were the "
                                         "target's for good [s] (-1: never)")
     KEYS[f"{_k}_reached"] = f"{_a} -> {_b}: 1 if the measured floor contacts are the target's, else 0"
@@ -87,6 +89,7 @@ def run(args) -> BenchResult:
             peak, rms = s.worst_joint("peak"), s.worst_joint("rms")
             table_energy = TABLE_3_3[(s.source, s.target)][0]
             figures.update({f"{k}_rtf": s.real_time_factor, f"{k}_sim_s": s.planned_duration,
+                            f"{k}_executed_s": s.executed_duration,
                             f"{k}_contacts_reached_s": -1.0 if s.measured_duration is None else s.measured_duration,
                             f"{k}_reached": float(s.reached), f"{k}_peak_torque_ratio": peak[1],
                             f"{k}_rms_torque_ratio": rms[1], f"{k}_work_J": s.mechanical_energy,
@@ -112,7 +115,7 @@ def run(args) -> BenchResult:
                      f"{s.worst_joint('rms')[1]:.2f}", f"{s.mechanical_energy:.0f} / -"])
         base = simulate_scenario("ubot6", "prone", 5.0)["rtf"]
         bar.update()
-    sim = sum(s.planned_duration for s in chain.steps)
+    sim = sum(s.executed_duration for s in chain.steps)
     wall = sum(s.wall_time for s in chain.steps)
     figures.update({"chain_rtf": sim / wall, "baseline_prone_rtf": base, "chain_vs_baseline": sim / wall / base})
     rows.append(["all six transitions", "-", sim, "-", wall, sim / wall, "yes" if chain.ok else "NO", "", "", ""])

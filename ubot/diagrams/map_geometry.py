@@ -9,9 +9,10 @@ height for something the robot may pass under (a table top, a low-hanging obstac
 * a wall cell (clearance 0) is a column ``wall_height`` tall;
 * an overhang cell (0 < clearance < inf) is a slab ``slab`` thick whose underside is at the
   clearance;
-* only cells within ``band`` of open floor are built (the inside of a thick wall can
-  never be touched), and cells of one kind and height are merged into rectangles: runs
-  along each row, then identical runs of consecutive rows.
+* every overhang cell is built, and the wall cells within ``band`` of a cell the robot
+  can be in (open floor or under an overhang: the inside of a thick wall can never be
+  touched); cells of one kind and height are merged into rectangles: runs along each
+  row, then identical runs of consecutive rows.
 
 The boxes cover exactly the built cells (each cell ``resolution`` wide, centred on
 ``World.point``); the planner's dilation by the robot's footprint stays in the planner.
@@ -54,18 +55,18 @@ def _rectangles(mask: np.ndarray) -> list[tuple[int, int, int, int]]:
 
 
 def map_boxes(world: World, wall_height: float = 0.5, slab: float = 0.04, band: float = 0.2) -> list[BoxObstacle]:
-    """The map's walls and overhangs near open floor as :class:`BoxObstacle` s (see the
-    module docstring); names ``wall_k`` and ``overhang_k``."""
+    """The map's overhangs and the walls near where the robot can be, as
+    :class:`BoxObstacle` s (see the module docstring); names ``wall_k`` and ``overhang_k``."""
     if not (wall_height > 0 and slab > 0 and band >= 0):
         raise ValueError(f"wall_height = {wall_height}, slab = {slab} must be > 0 and band = {band} >= 0")
     c = world.clearance
     r = world.resolution
-    free = np.isinf(c)
-    near = binary_dilation(free, iterations=max(1, int(math.ceil(band / r))))
+    passable = c > 0
+    near = binary_dilation(passable, iterations=max(1, int(math.ceil(band / r))))
     boxes: list[BoxObstacle] = []
     kinds = [("wall", (c == 0) & near, None)]
     for h in np.unique(c[np.isfinite(c) & (c > 0)]):
-        kinds.append(("overhang", (c == h) & near, float(h)))
+        kinds.append(("overhang", c == h, float(h)))
     for kind, mask, height in kinds:
         for iy0, iy1, ix0, ix1 in _rectangles(mask):
             x0, y0 = world.point(ix0, iy0)

@@ -11,8 +11,8 @@ each in the contact simulation, handing the robot's state from one diagram to th
       station -> BalanceEstimator -> PathFollower (dead reckoning + pure pursuit) -> LqrBalancer -> wheels
 
   advanced in ``check_period`` steps; between them the run ends on a fall (pitch error
-  beyond ``FALL_PITCH``), a touch (a robot body against a ``wall_``/``overhang_`` box) or a
-  timeout (``timeout_factor`` x the planned time + 10 s); map updates ``(t, World)`` (what a
+  beyond ``FALL_PITCH``), a touch (a robot geometry against a ``wall_``/``overhang_`` box,
+  from a :class:`~.postures.ContactMonitor` sampling at 100 Hz) or a timeout (``timeout_factor`` x the planned time + 10 s); map updates ``(t, World)`` (what a
   perception system would report) are applied, and the robot re-plans from its pose
   estimate when the rest of its path crosses an obstacle of the new map or the
   cross-track error passes ``replan_error`` (0.15 m; the planner's balancing footprint
@@ -71,6 +71,7 @@ class MobilityScene:
     start: tuple
     logger: object
     state_logger: object = None  # the robot's [q; v] at FRAME_RATE, for replays
+    monitor: object = None  # ContactMonitor: robot geometries on the map's boxes, at 100 Hz
 
 
 def plan_path_xy(world: World, plan: LatticePlan) -> np.ndarray:
@@ -90,7 +91,8 @@ def plan_path_xy(world: World, plan: LatticePlan) -> np.ndarray:
 
 def MakeMobilityScene(world: World, start: tuple[float, float, float], path_xy, meshcat=None,
                       params: PursuitParams = PursuitParams(), final_yaw: float | None = None) -> MobilityScene:
-    station = MakeUbotStation(StationConfig(robots=[RobotConfig("ubot6", name="ubot")], obstacles=map_boxes(world),
+    boxes = map_boxes(world)
+    station = MakeUbotStation(StationConfig(robots=[RobotConfig("ubot6", name="ubot")], obstacles=boxes,
                                             obstacles_on_welded_body=True), meshcat)
     builder = DiagramBuilder()
     builder.AddNamedSystem("station", station.diagram)
@@ -111,11 +113,16 @@ def MakeMobilityScene(world: World, start: tuple[float, float, float], path_xy, 
     builder.ExportOutput(estimator.GetOutputPort("planar_state"), "planar_state")
     builder.ExportOutput(compensator.GetOutputPort("pitch_setpoint"), "pitch_setpoint")
     builder.ExportOutput(sd.GetOutputPort("contact_results"), "contact_results")
+    from .postures import ContactMonitor
+
+    monitor = builder.AddNamedSystem("contact_monitor", ContactMonitor(
+        plant, station.scene_graph, model.instance, {b.name for b in boxes}))
+    builder.Connect(sd.GetOutputPort("contact_results"), monitor.GetInputPort("contact_results"))
     logger = LogVectorOutput(follower.GetOutputPort("pose_estimate"), builder, 0.1)
     state_logger = LogVectorOutput(sd.GetOutputPort("ubot.state"), builder, 1.0 / FRAME_RATE)
     diagram = builder.Build()
     diagram.set_name("mobility_scene")
-    return MobilityScene(diagram, station, follower, model, world, tuple(start), logger, state_logger)
+    return MobilityScene(diagram, station, follower, model, world, tuple(start), logger, state_logger, monitor)
 
 
 def _X_start(start) -> RigidTransform:
@@ -159,23 +166,14 @@ def _true_pose(scene: MobilityScene, context) -> tuple[float, float, float]:
     return float(X.translation()[0]), float(X.translation()[1]), float(math.atan2(fwd[1], fwd[0]))
 
 
-def _touching(scene: MobilityScene, context) -> list[str]:
-    """Obstacle boxes in contact with the robot."""
-    plant, sg = scene.station.plant, scene.station.scene_graph
-    results = scene.diagram.GetOutputPort("contact_results").Eval(context)
-    inspector = sg.model_inspector()
-    mine = set(plant.GetBodyIndices(scene.model.instance))
-    out = set()
-    for i in range(results.num_point_pair_contacts()):
-        info = results.point_pair_contact_info(i)
-        if not ({info.bodyA_index(), info.bodyB_index()} & mine):
-            continue
-        pp = info.point_pair()
-        for gid in (pp.id_A, pp.id_B):
-            name = inspector.GetName(gid)
-            if name.split("::")[-1].startswith(("wall_", "overhang_")):
-                out.add(name.split("::")[-1])
-    return sorted(out)
+def _touching(scene: MobilityScene, context, since: float) -> list[str]:
+    """Robot geometries the contact monitor saw on an obstacle box after ``since`` [s]."""
+    hit = set()
+    for t, _, obstacle in reversed(scene.monitor.samples(scene.monitor.GetMyContextFromRoot(context))):
+        if t <= since:
+            break
+        hit |= obstacle
+    return sorted(hit)
 
 
 def _path_blocked(world: World, path_xy: np.ndarray, from_index: int) -> bool:
@@ -197,6 +195,7 @@ class SegmentResult:
     start: tuple  # true (x, y, yaw) at its start
     end: tuple
     note: str = ""
+    planned_cells: tuple = ()  # prone crossing: the plan's (x, y) of going down and of getting up
 
 
 @dataclass
@@ -238,12 +237,13 @@ def _chord(world: World, piece: _Piece, tol: float = 0.12) -> tuple[np.ndarray, 
     d = U - D
     L = float(np.linalg.norm(d))
     if L < 1e-9:
-        raise NotImplementedError(f"map '{world.name}': a prone crossing of zero length at {tuple(D)}")
+        raise NotImplementedError(f"map '{world.name}': a prone crossing of zero length at ({D[0]:.2f}, {D[1]:.2f})")
     n = np.array([-d[1], d[0]]) / L
     off = float(np.max(np.abs((pts - D) @ n)))
     if off > tol:
-        raise NotImplementedError(f"map '{world.name}': the prone path from {tuple(D)} to {tuple(U)} bends "
-                                  f"{off:.2f} m off its chord; only straight prone crossings are driven so far")
+        raise NotImplementedError(f"map '{world.name}': the prone path from ({D[0]:.2f}, {D[1]:.2f}) to "
+                                  f"({U[0]:.2f}, {U[1]:.2f}) bends {off:.2f} m off its chord; only straight prone "
+                                  "crossings are driven so far")
     return D, U
 
 
@@ -270,6 +270,13 @@ def execute_plan(world: World, start: tuple[float, float, float], goal: tuple[fl
     if not plan.found:
         raise ValueError(f"map '{current.name}': no plan from {start} to {goal}")
     pieces = split_plan(current, plan)
+    for p in pieces:  # refuse what cannot be driven before anything is simulated
+        if p.kind == "prone crossing":
+            _chord(current, p)
+    for t_u, m in map_updates:
+        if m.shape != world.shape or m.resolution != world.resolution or not math.isfinite(t_u):
+            raise ValueError(f"map update '{m.name}' at t = {t_u}: {m.shape} at {m.resolution} m does not match the "
+                             f"world '{world.name}' {world.shape} at {world.resolution} m (or t is not finite)")
     run = _Run(world, current, sorted(map_updates, key=lambda u: u[0]), goal, replan_error, check_period,
                params, meshcat, max_replans, progress)
     run.plan_wall = plan_wall
@@ -291,6 +298,8 @@ def execute_plan(world: World, start: tuple[float, float, float], goal: tuple[fl
             if new_plan is not None:
                 pieces, k = split_plan(run.map, new_plan), 0
                 continue
+            if run.to_goal:  # re-planned to the goal without transitions: nothing of the old plan is left
+                break
         else:
             state, estimate = run.cross_prone(piece, estimate, state)
         k += 1
@@ -322,9 +331,10 @@ class _Run:
         self.plan_wall = 0.0
         self.trace: list = []
         self.ex: Execution | None = None
+        self.to_goal = False  # the last drive re-planned a path to the goal
 
-    def _segment(self, kind, planned, t_start, start_pose, note="") -> None:
-        seg = SegmentResult(kind, planned, self.t - t_start, start_pose, tuple(self.trace[-1]), note)
+    def _segment(self, kind, planned, t_start, start_pose, note="", cells=()) -> None:
+        seg = SegmentResult(kind, planned, self.t - t_start, start_pose, tuple(self.trace[-1]), note, cells)
         self.ex.segments.append(seg)
         if self.progress is not None:
             self.progress(seg)
@@ -349,10 +359,12 @@ class _Run:
         if self.meshcat is not None:
             _draw_path(self.meshcat, f"plan/{len(ex.paths) - 1}", path, (0.1, 0.4, 0.9, 1.0))
         t_start, start_pose = self.t, _true_pose(scene, context)
+        replans_before = ex.replans
         if not self.trace:
             self.trace.append(start_pose)
         new_plan = None
         planned = piece.planned_time
+        self.to_goal = False
         while True:
             w0 = time.perf_counter()
             simulator.AdvanceTo(context.get_time() + self.check_period)
@@ -365,9 +377,9 @@ class _Run:
             if abs(s[1] - sp[0]) > FALL_PITCH:
                 ex.reason = f"the robot fell at t = {t:.2f} s"
                 break
-            touched = _touching(scene, context)
+            touched = _touching(scene, context, context.get_time() - self.check_period - 1e-9)
             if touched:
-                ex.reason = f"the robot touched {', '.join(touched)} at t = {t:.2f} s"
+                ex.reason = f"the robot touched an obstacle ({', '.join(touched)}) by t = {t:.2f} s"
                 break
             if st.done:
                 break
@@ -386,10 +398,20 @@ class _Run:
                     ex.reason = f"gave up after {self.max_replans} re-plans ({why})"
                     break
                 w0 = time.perf_counter()
-                plan = plan_lattice(self.map, st.pose, self.goal)
-                self.plan_wall += time.perf_counter() - w0
+                here = tuple(round(v, 2) for v in st.pose)
+                try:
+                    plan = plan_lattice(self.map, st.pose, self.goal)
+                    if plan.transitions:
+                        for p in split_plan(self.map, plan):
+                            if p.kind == "prone crossing":
+                                _chord(self.map, p)
+                except (ValueError, NotImplementedError) as e:  # e.g. the estimate inside the dilated map
+                    ex.reason = f"re-plan from the estimate {here} failed ({why}): {e}"
+                    break
+                finally:
+                    self.plan_wall += time.perf_counter() - w0
                 if not plan.found:
-                    ex.reason = f"no plan from the estimate {tuple(round(v, 2) for v in st.pose)} ({why})"
+                    ex.reason = f"no plan from the estimate {here} ({why})"
                     break
                 ex.replans += 1
                 ex.replan_reasons.append(why)
@@ -398,18 +420,22 @@ class _Run:
                     break
                 path = plan_path_xy(self.map, plan)
                 scene.follower.set_path(fctx, path)
-                planned = plan.cost
+                self.to_goal = True  # this path ends at the goal: what the old plan had after this piece is void
                 ex.paths.append(path)
                 if self.meshcat is not None:
                     _draw_path(self.meshcat, f"plan/{len(ex.paths) - 1}", path, (0.9, 0.5, 0.1, 1.0))
         st = scene.follower.status(fctx)
         log = scene.state_logger.FindLog(context)
         nq = plant.num_positions(scene.model.instance)
-        ex.frames.extend((t_start + float(tk), log.data()[:nq, k].copy()) for k, tk in enumerate(log.sample_times()))
+        t_end = st.t_done if st.done else context.get_time()
+        # frames up to the piece's end (the next piece's frames start there)
+        ex.frames.extend((t_start + float(tk), log.data()[:nq, k].copy()) for k, tk in enumerate(log.sample_times())
+                         if tk <= t_end + 1e-9)
         ex.max_cross_track = max(ex.max_cross_track, float(st.max_cross_track))
         self.t = t_start + (st.t_done if st.done else context.get_time())
+        replans = ex.replans - replans_before
         self._segment("balancing", planned, t_start, start_pose,
-                      "; ".join(ex.replan_reasons[-1:]) if new_plan is not None else "")
+                      f"{replans} re-plan(s), the last: {ex.replan_reasons[-1]}" if replans else "")
         return plant.GetPositionsAndVelocities(pc, scene.model.instance).copy(), tuple(st.pose), new_plan
 
     def cross_prone(self, piece, estimate, state):
@@ -461,9 +487,13 @@ class _Run:
         if problems:
             ex.reason = "prone crossing failed: " + "; ".join(problems)
         scheduled = sum(s.planned_duration for s in pr.steps if s.source != s.target)
+        executed = sum(s.executed_duration for s in pr.steps if s.source != s.target)
+        late = sum(s.timeouts for s in pr.steps)
         self._segment("prone crossing", piece.planned_time, t_start, start_pose,
                       f"down at ({D[0]:.2f}, {D[1]:.2f}), scoot {distance:.2f} m, up at ({U[0]:.2f}, {U[1]:.2f}); "
-                      f"the 6 transitions on Table 3.3's schedule ({scheduled:.1f} s)")
+                      f"the 6 transitions {executed:.1f} s (design {scheduled:.1f} s)"
+                      + (f"; {late} phase(s) ended unconverged after the supervisor's max_wait" if late else ""),
+                      (tuple(map(float, D)), tuple(map(float, U))))
         return pr.final_state, estimate
 
 

@@ -23,6 +23,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import QueryObject
 from pydrake.multibody.plant import ContactResults
+from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
@@ -72,18 +73,32 @@ class ContactMonitor(LeafSystem):
 
     #: clearances beyond this [m] are recorded as this
     CLEARANCE_RANGE = 1.0
+    #: clearances are computed only up to this many obstacle geometries (each costs a
+    #: distance query per robot geometry at 20 Hz; a map has a hundred boxes)
+    CLEARANCE_MAX_OBSTACLES = 8
 
     def __init__(self, plant, scene_graph, robot_instance, obstacle_names=(), rate: float = 100.0):
         super().__init__()
         inspector = scene_graph.model_inspector()
         self._robot = {}
-        for index in plant.GetBodyIndices(robot_instance):
+        mine = set(plant.GetBodyIndices(robot_instance))
+        for index in mine:
             for gid in plant.GetCollisionGeometriesForBody(plant.get_body(index)):
                 self._robot[gid] = inspector.GetName(gid).split("::")[-1]
+        # the obstacles by name, on the world body or on a body welded to it
+        # (StationConfig.obstacles_on_welded_body); the world's other geometry is the floor
         self._ground, self._obstacles = set(), set()
-        for gid in plant.GetCollisionGeometriesForBody(plant.world_body()):
-            name = inspector.GetName(gid).split("::")[-1]
-            (self._obstacles if name in obstacle_names else self._ground).add(gid)
+        world = plant.world_body().index()
+        for i in range(plant.num_bodies()):
+            index = plant.get_body(BodyIndex(i)).index()
+            if index in mine:
+                continue
+            for gid in plant.GetCollisionGeometriesForBody(plant.get_body(index)):
+                name = inspector.GetName(gid).split("::")[-1]
+                if name in obstacle_names:
+                    self._obstacles.add(gid)
+                elif index == world:
+                    self._ground.add(gid)
         self._input = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
         self._query = self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
         # (time, floor contacts, obstacle contacts) and (time, smallest signed distance [m] to any obstacle)
@@ -116,7 +131,8 @@ class ContactMonitor(LeafSystem):
         t = context.get_time()
         samples = context.get_abstract_state(self._samples).get_value().appended((t, floor, obstacle))
         state.get_mutable_abstract_state(self._samples).set_value(samples)
-        if self._obstacles and self._query.HasValue(context) and samples._n % 5 == 1:  # 20 Hz
+        if (self._obstacles and len(self._obstacles) <= self.CLEARANCE_MAX_OBSTACLES and self._query.HasValue(context)
+                and samples._n % 5 == 1):  # 20 Hz
             query = self._query.Eval(context)
             d = [query.ComputeSignedDistancePairClosestPoints(a, b).distance
                  for a in self._robot for b in self._obstacles]
@@ -221,6 +237,8 @@ class StepResult:
     #: [s] the step's reference trajectories end to end (the library's design, set from
     #: Table 3.3's times for the transitions); not a measurement
     design_duration: float = 0.0
+    #: phases of the step that ended on the supervisor's ``max_wait`` instead of converging
+    timeouts: int = 0
 
     @property
     def planned_duration(self) -> float:
@@ -328,6 +346,7 @@ def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObs
     for k, step in enumerate(steps):
         # the step ends when the supervisor says its last phase has converged (or timed out)
         start = time.perf_counter()
+        timeouts_before = pd.supervisor.timeouts(sup_context)
         limit = t0 + step.duration + pd.supervisor.max_wait * len(step.phases) + 1.0
         while np.isnan(pd.supervisor.step_ends(sup_context)[k]) and context.get_time() < limit:
             simulator.AdvanceTo(context.get_time() + STEP_POLL)
@@ -354,7 +373,8 @@ def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObs
         out.append(StepResult(step.source, step.target, t0, t1, wall, step.table_3_3_time, final_floor,
                               frozenset(tgt), touched, hit, frozenset(src | tgt),
                               min(gaps) if gaps else float("inf"), contacts_reached_at=reached_at,
-                              design_duration=step.duration))
+                              design_duration=step.duration,
+                              timeouts=pd.supervisor.timeouts(sup_context) - timeouts_before))
         t0 = t1
         if progress is not None:
             progress(k, out[-1])

@@ -8,13 +8,12 @@ States: cell (x, y) on the world's 4 cm grid, one of 36 headings (10 degrees), p
   degree headings that is a change of at most one heading (R = 1.72 m).
 
   A known contradiction, kept for now: 1.2 m is the thesis's radius at the lowest body
-  height, but this project's plant (``ubot.systems.scooting.min_turn_radius``, uBot-6)
-  turns no tighter than 3.56 m at H = 0.24 m (2.8 m at 0.245 m); from H = 0.25 m up it
-  manages 0.94 m or less.  So the lattice's prone arcs (1.72 m) are ones the plant can
-  drive only at H >= 0.25 m, not in the lowest prone stance the 0.48 s / 0.3 m cost of
-  Table 6.1 assumes.  Taking the plant's radius at 0.24 m would leave prone no arcs at all
-  on this lattice (one heading over 0.3 m is already 1.72 m), so S1-S3 would need longer
-  prone primitives; that waits on the mobility work, which may also lower the plant's radius.
+  height, but this project's plant cannot scoot at H = 0.24 m at all (its base rests on
+  the floor, measured by :mod:`ubot.diagrams.turn_radius`); in the contact simulation the
+  tightest turn that holds is 1.70 m at H = 0.26 m, 1.30 m at 0.30 m (the height the
+  transitions and Fig. 6.1's executed crossings use) and 0.53 m at 0.46 m.  So the
+  lattice's prone arcs (1.72 m) are drivable from H = 0.26 m up, not in the lowest stance
+  the 0.48 s / 0.3 m cost of Table 6.1 assumes.
 * drive 0.1 m backward (straight);
 * rotate in place (balancing only): 0.3 rad rounded to lattice headings (2 x 10
   degrees), costed proportionally at 0.5 s per 0.3 rad;
@@ -43,7 +42,7 @@ POSTURE_NAMES = ("balancing", "prone")
 COSTS = {"drive_0.3_prone": 0.48, "drive_0.3_balancing": 0.60, "rotate_0.3rad": 0.50,
          "balancing_to_prone": 19.0, "prone_to_balancing": 18.3}
 TRANSITION_COST = {(BALANCING, PRONE): COSTS["balancing_to_prone"], (PRONE, BALANCING): COSTS["prone_to_balancing"]}
-PRONE_MIN_RADIUS = 1.2  # m, the thesis's low body height (Sec. 3.3.2.2); the plant needs 3.56 m at H = 0.24 m (above)
+PRONE_MIN_RADIUS = 1.2  # m, the thesis's low body height (Sec. 3.3.2.2); the plant's driven radius is 1.30 m at H = 0.30 m (above)
 
 
 class PrimitiveError(ValueError):

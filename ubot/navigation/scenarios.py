@@ -103,6 +103,6 @@ def table_world(table_x: tuple[float, float] = (4.2, 5.0), height: float = 0.5) 
     c[:, (X < wall) | (X > 9.6 - wall - 1e-9)] = 0.0
     narrow = (X < 2.8) | (X > 6.6)
     c[np.ix_((Y < 1.12 - 1e-9) | (Y > 2.08 + 1e-9), narrow)] = 0.0
-    room = (Y >= wall) & (Y <= 3.2 - wall)
-    c[np.ix_(room, (X >= table_x[0]) & (X <= table_x[1]))] = height
+    under = np.ix_(np.ones(ny, dtype=bool), (X >= table_x[0]) & (X <= table_x[1]))
+    c[under] = np.where(np.isinf(c[under]), height, c[under])  # the table top over the room's floor only
     return World(c, np.ones(c.shape, dtype=bool), RES, (0.0, 0.0), "table")

@@ -63,8 +63,9 @@ class SweepReport:
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 #: Dask settings for the local workers: no statistical profiler (it samples every thread's
 #: stack every 10 ms, which a trial of pure Python pays for in the GIL), no GIL monitor, and
-#: glibc's default trim threshold instead of the nanny's 64 KiB (which hands freed memory
-#: back to the OS at once, so a trial's numpy temporaries are paged in again and again)
+#: a 128 MiB glibc trim threshold instead of the nanny's 64 KiB (which hands freed memory
+#: back to the OS at once, so a trial's numpy temporaries are paged in again and again;
+#: measured within the run-to-run noise, kept as the bare processes' behaviour is closer)
 WORKER_DASK_CONFIG = {"distributed.worker.profile.enabled": False,
                       "distributed.admin.system-monitor.gil.enabled": False,
                       "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": 128 * 1024 * 1024}

@@ -10,7 +10,7 @@ headings; a balancing uBot follows it through the balancer's ``command`` ``[v, o
   else: wheel slip and the balancer's lean show up as real pose errors.
 * **Pure pursuit** (Coulter 1992): the target point lies ``lookahead`` metres of path
   beyond the point of the path closest to the estimate; with ``alpha`` its bearing in the
-  robot frame, ``omega = 2 v sin(alpha) / lookahead`` at the plan's speed ``v`` (Table
+  robot frame and ``d`` its distance, ``omega = 2 v sin(alpha) / d`` at the plan's speed ``v`` (Table
   6.1: 0.3 m in 0.6 s, the experiments' 0.5 m/s, Sec. 3.3.4.1), slowing to a stop over
   the end at ``decel`` (``v <= sqrt(2 decel d)``, d shortened by the distance the robot
   covers in ``stop_lead`` at its present speed: a balancer must lean back before it slows).  A bearing beyond ``turn_in_place`` (the path's in-place
@@ -177,7 +177,7 @@ class PathFollower(LeafSystem):
         old = self.status(context)
         path = np.asarray(path_xy, dtype=float).reshape(-1, 2)
         new = FollowerStatus(path, path_arclength(path), 0, old.pose, old.last_x, old.last_psi,
-                             revision=old.revision + 1, final_yaw=final_yaw)
+                             max_cross_track=old.max_cross_track, revision=old.revision + 1, final_yaw=final_yaw)
         context.get_mutable_abstract_state(self._status).set_value(new)
 
     def _initialise(self, context, state) -> None:

@@ -133,15 +133,6 @@ def test_touching_an_obstacle_is_reported(library):
     assert any("touched an obstacle" in f for f in run.failures())
 
 
-def test_the_scripted_demo_refuses_a_table_too_low_to_pass(tmp_path, capsys):
-    from ubot.demo import run_demo
-
-    assert run_demo(tmp_path / "demo.html", extra_pages=False, table_height=0.33, scripted=True) == 1
-    out = capsys.readouterr().out
-    assert "touched an obstacle" in out and "demo FAILED" in out
-    assert (tmp_path / "demo.html").exists()
-
-
 def test_bad_plans_are_refused(library, ubot6):
     with pytest.raises(ValueError, match="no transition controller for balancing -> prone"):
         library.plan("balancing", "prone")

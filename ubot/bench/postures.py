@@ -52,12 +52,37 @@ KEYS.update({
     "chain_rtf": "all six transitions: simulated seconds per wall-clock second",
     "baseline_prone_rtf": "baseline: bare plant lying prone, joints held (bench plant)",
     "chain_vs_baseline": "chain_rtf / baseline_prone_rtf",
+    "transition_duration_rel_error_max": "largest |measured mean duration - Table 3.3's mean| / Table 3.3's mean over "
+                                         "the six edges (measured over --perturbed starts)",
+    "transition_duration_std_min_s": "smallest spread (std) of an edge's measured duration over the perturbed "
+                                     "starts [s]: > 0 shows the durations are not a timer",
+    "perturbed_runs": "chain runs from perturbed starts (the duration statistics)",
 })
+for _a, _b in CHAIN:
+    _k = _key(_a, _b)
+    KEYS[f"{_k}_executed_mean_s"] = f"{_a} -> {_b}: measured duration, mean over the perturbed starts [s]"
+    KEYS[f"{_k}_executed_std_s"] = f"{_a} -> {_b}: measured duration, std over the perturbed starts [s]"
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--scoot-distance", type=finite_float(0.0, lo_open=True, what="--scoot-distance"), default=2.0,
                         help="straight scoot length [m] (default 2)")
+    parser.add_argument("--perturbed", type=int, default=5,
+                        help="chain runs whose start has every arm joint moved by U(-0.1, 0.1) rad, seeded "
+                             "(default 5): each edge's measured duration, mean +- std, beside Table 3.3")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the start perturbations (default 0)")
+
+
+def _perturbed_start(model, rng) -> np.ndarray:
+    """The balancing posture with every arm joint moved by U(-0.1, 0.1) rad ([q; v])."""
+    from ..plant.postures import apply_posture, posture
+
+    plant = model.plant
+    ctx = plant.CreateDefaultContext()
+    apply_posture(model, ctx, posture(model, "balancing"))
+    arms = [n for n in model.actuated_joints if not n.endswith("_wheel")]
+    model.set_joint_positions(ctx, {n: model.joint(n).get_angle(ctx) + float(rng.uniform(-0.1, 0.1)) for n in arms})
+    return plant.GetPositionsAndVelocities(ctx, model.instance).copy()
 
 
 def _heading(plant, model, state) -> float:
@@ -118,12 +143,38 @@ def run(args) -> BenchResult:
     sim = sum(s.executed_duration for s in chain.steps)
     wall = sum(s.wall_time for s in chain.steps)
     figures.update({"chain_rtf": sim / wall, "baseline_prone_rtf": base, "chain_vs_baseline": sim / wall / base})
+    if not 2 <= args.perturbed <= 50:
+        raise ValueError(f"--perturbed = {args.perturbed} must be in 2..50")
+    rng = np.random.default_rng(args.seed)
+    measured: dict = {}
+    for _ in tqdm(range(args.perturbed), desc="perturbed starts", unit="run", leave=False):
+        run_p = simulate_steps("ubot6", [lib.plan(a, b) for a, b in CHAIN], initial_state=_perturbed_start(model, rng))
+        for st in run_p.steps:
+            measured.setdefault((st.source, st.target), []).append(st.executed_duration if st.ok else math.nan)
+    errs, stds = [], []
+    for (a, b), v in measured.items():
+        k = _key(a, b)
+        mean, std = float(np.mean(v)), float(np.std(v, ddof=1))
+        figures[f"{k}_executed_mean_s"], figures[f"{k}_executed_std_s"] = mean, std
+        t33 = TABLE_3_3[(a, b)][2]
+        errs.append(abs(mean - t33) / t33)
+        stds.append(std)
+        rows.append([f"{a} -> {b}, {args.perturbed} perturbed starts", f"{t33:.2f}", f"{mean:.2f} +- {std:.2f}",
+                     "-", "-", "-", "-", "", "", ""])
+    figures["transition_duration_rel_error_max"] = float(max(errs))
+    figures["transition_duration_std_min_s"] = float(min(stds))
+    figures["perturbed_runs"] = float(args.perturbed)
     rows.append(["all six transitions", "-", sim, "-", wall, sim / wall, "yes" if chain.ok else "NO", "", "", ""])
     notes = [f"baseline (bare plant prone, joints held): real-time factor {base:.2f}; "
              f"the transition chain runs at {sim / wall / base:.2f} of it",
              f"scoot heading drift {drift:.3f} deg over {figures['scoot_distance_m']:.2f} m"]
     notes.append("work: positive mechanical work of the actuators; Table 3.3 lists the electrical energy "
                  "drawn, which adds motor and drive losses")
+    notes.append(f"measured durations (a step ends when its last phase has converged): within "
+                 f"{100 * figures['transition_duration_rel_error_max']:.1f}% of Table 3.3, smallest spread "
+                 f"{figures['transition_duration_std_min_s']:.3f} s over {args.perturbed} perturbed starts; the "
+                 "references were built to Table 3.3's times and converge within ~0.1 s of their end, so this "
+                 "closeness is by design, not a prediction (a NaN: a perturbed run failed that step)")
     return BenchResult(["transition", "Table 3.3 [s]", "planned [s]", "contacts reached [s]", "wall [s]",
                         "real-time factor",
                         "reached", "peak torque / cont.", "RMS torque / cont.", "work / Table 3.3 [J]"],

@@ -123,12 +123,7 @@ def run_demo(out: Path = Path("out/demo.html"), serve: float = 0.0, extra_pages:
         print(f"demo FAILED: {ex.reason}")
         return 1
     print("reached the goal")
-    if serve > 0:
-        print(f"live MeshCat at {meshcat.web_url()} for {serve:.0f} s", flush=True)
-        time.sleep(serve)
-    if not extra_pages:
-        return 0
-    return _posture_page(out.with_name("postures.html")) or _balance_page(out.with_name("balance.html"))
+    return _finish(meshcat, out, serve, extra_pages)
 
 
 def run_scripted_demo(out: Path = Path("out/demo.html"), serve: float = 0.0, extra_pages: bool = True,
@@ -170,6 +165,11 @@ def run_scripted_demo(out: Path = Path("out/demo.html"), serve: float = 0.0, ext
           f"{plan.scoot_distance:.2f} m; {total:.1f} s simulated in {sum(s.wall_time for s in run.steps):.1f} s")
     path = write_static_html(meshcat, out)
     print(f"wrote {path.resolve()} ({path.stat().st_size / 1e6:.1f} MB): open it in a browser and press play")
+    return _finish(meshcat, out, serve, extra_pages)
+
+
+def _finish(meshcat, out: Path, serve: float, extra_pages: bool) -> int:
+    """Keep the live server up ``serve`` seconds, then write the two extra pages (exit status)."""
     if serve > 0:
         print(f"live MeshCat at {meshcat.web_url()} for {serve:.0f} s", flush=True)
         time.sleep(serve)

@@ -55,7 +55,7 @@ from .map_geometry import map_boxes
 from .station import MakeUbotStation, RobotConfig, StationConfig, pd_targets
 
 __all__ = ["MobilityScene", "MakeMobilityScene", "Execution", "SegmentResult", "execute_plan", "plan_path_xy",
-           "split_plan", "rolled", "replay", "REPLAN_ERROR"]
+           "split_plan", "replay", "REPLAN_ERROR"]
 
 REPLAN_ERROR = 0.15  # m
 FRAME_RATE = 30.0  # replay frames per simulated second
@@ -158,12 +158,16 @@ class Execution:
         return self.executed_time / self.sim_wall_s if self.sim_wall_s > 0 else math.nan
 
 
+def _base_pose(plant, plant_context, model) -> tuple[float, float, float]:
+    """The base's true (x, y, heading): the base frame sits on the axle (Sec. 3.1)."""
+    X = plant.EvalBodyPoseInWorld(plant_context, model.base)
+    fwd = X.rotation().matrix()[:, 0]
+    return float(X.translation()[0]), float(X.translation()[1]), float(math.atan2(fwd[1], fwd[0]))
+
+
 def _true_pose(scene: MobilityScene, context) -> tuple[float, float, float]:
     plant = scene.station.plant
-    X = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context), scene.model.base)
-    fwd = X.rotation().matrix()[:, 0]
-    # the axle midpoint on the floor: the base frame sits on the axle (Sec. 3.1)
-    return float(X.translation()[0]), float(X.translation()[1]), float(math.atan2(fwd[1], fwd[0]))
+    return _base_pose(plant, plant.GetMyContextFromRoot(context), scene.model)
 
 
 def _touching(scene: MobilityScene, context, since: float) -> list[str]:
@@ -441,7 +445,7 @@ class _Run:
     def cross_prone(self, piece, estimate, state):
         """Go down at D, scoot straight to U, get up (Table 3.3's transitions, Sec. 3.3.2)."""
         from ..plant.build import make_plant
-        from ..systems.transitions import TransitionLibrary
+        from ..systems.transitions import TransitionLibrary, rolled_distance
         from .postures import simulate_steps
 
         ex = self.ex
@@ -452,7 +456,7 @@ class _Run:
                 lib.plan("prone", "four_point_elbow")]
         up = [lib.plan("four_point_elbow", "prone"), lib.plan("prone", "four_point_hand"),
               lib.plan("four_point_hand", "balancing")]
-        back, forward = -rolled(lib, down), rolled(lib, up)  # the base rolls back going down, forward going up
+        back, forward = -rolled_distance(lib, down), rolled_distance(lib, up)  # the base rolls back going down, forward going up
         distance = float(np.linalg.norm(U - D)) + back - forward
         if distance <= 0.05:
             raise NotImplementedError(f"map '{self.world.name}': a prone crossing of {np.linalg.norm(U - D):.2f} m "
@@ -480,9 +484,7 @@ class _Run:
         plant = model.plant
         ctx = plant.CreateDefaultContext()
         plant.SetPositionsAndVelocities(ctx, model.instance, pr.final_state)
-        Xb = plant.EvalBodyPoseInWorld(ctx, model.base)
-        fwd = Xb.rotation().matrix()[:, 0]
-        self.trace.append((float(Xb.translation()[0]), float(Xb.translation()[1]), float(math.atan2(fwd[1], fwd[0]))))
+        self.trace.append(_base_pose(plant, ctx, model))
         problems = pr.failures()
         if problems:
             ex.reason = "prone crossing failed: " + "; ".join(problems)
@@ -495,14 +497,6 @@ class _Run:
                       + (f"; {late} phase(s) ended unconverged after the supervisor's max_wait" if late else ""),
                       (tuple(map(float, D)), tuple(map(float, U))))
         return pr.final_state, estimate
-
-
-def rolled(lib, steps) -> float:
-    """Base travel [m] of the roll phases of ``steps`` (the wheels' rolling targets)."""
-    r = lib.model.layout.wheel_radius
-    wheel = lib.names.index("left_wheel")
-    return float(sum(ph.trajectory.value(ph.trajectory.end_time())[wheel, 0] * r
-                     for step in steps for ph in step.phases if ph.wheels == "roll"))
 
 
 def replay(meshcat, world: World, ex: Execution) -> None:

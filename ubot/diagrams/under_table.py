@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from ..plant.build import UbotModel
 from ..plant.postures import posture
-from ..systems.transitions import Transition, TransitionLibrary
+from ..systems.transitions import Transition, TransitionLibrary, rolled_distance
 from .postures import PostureRun, simulate_steps, table_obstacles
 
 __all__ = ["TABLE_HEIGHT", "UnderTableFailure", "UnderTablePlan", "under_the_table_plan", "run_under_the_table"]
@@ -68,11 +68,6 @@ def under_the_table_plan(model: UbotModel, scene_graph, body_height: float | Non
     up = [lib.plan("four_point_elbow", "prone"), lib.plan("prone", "four_point_hand"),
           lib.plan("four_point_hand", "balancing")]
     r = model.layout.wheel_radius
-    wheel = lib.names.index("left_wheel")
-
-    def rolled(steps) -> float:  # base travel [m] of the roll phases
-        return sum(ph.trajectory.value(ph.trajectory.end_time())[wheel, 0] * r
-                   for step in steps for ph in step.phases if ph.wheels == "roll")
 
     # The robot reaches furthest forward while getting down either with its arms out
     # (reach and touch-down while balancing) or leaning over its hands (4-point hand).
@@ -81,9 +76,9 @@ def under_the_table_plan(model: UbotModel, scene_graph, body_height: float | Non
     hand = posture(model, "four_point_hand")
     front = max(_front(model, scene_graph, reach_pitch, reach_q, 0.0),
                 _front(model, scene_graph, touch, reach_q, 0.0),
-                _front(model, scene_graph, hand.base_pitch, hand.joints, rolled(down[:1])))
+                _front(model, scene_graph, hand.base_pitch, hand.joints, rolled_distance(lib, down[:1])))
     near = front + NEAR_MARGIN
-    axle = rolled(down)
+    axle = rolled_distance(lib, down)
     distance = (near + TABLE_DEPTH + MARGIN + r) - axle  # the base wheels are the rear when scooting
     scoot = lib.scoot(distance, label="scoot under the table")
     return UnderTablePlan(down + [scoot] + up, near, distance,

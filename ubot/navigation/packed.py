@@ -141,6 +141,21 @@ def key_pop(heap_k, heap_s, size):
 
 
 @njit(cache=True, inline="always")
+def bucket_push(head, nb, ent_s, ent_next, ne, s, b):
+    """Put state ``s`` in Dial's bucket ``b`` (a linked list: ``head[b]`` -> ``ent_next``),
+    growing the bucket heads and the entry arrays as needed; returns the (maybe new) arrays."""
+    if b >= nb:
+        grown = np.full(2 * b + 2, -1, dtype=np.int64)
+        grown[:nb] = head
+        head, nb = grown, 2 * b + 2
+    if ne >= len(ent_s):
+        ent_s = np.concatenate((ent_s, np.empty(len(ent_s), dtype=np.int64)))
+        ent_next = np.concatenate((ent_next, np.empty(len(ent_next), dtype=np.int64)))
+    ent_s[ne], ent_next[ne], head[b] = s, head[b], ne
+    return head, nb, ent_s, ent_next, ne + 1
+
+
+@njit(cache=True, inline="always")
 def heuristic_at(htab, lut, lut_x0, lut_y0, cids, cvals, p, y, x, h):
     """The search's heuristic at state (p, y, x, h): the 2-D table ``htab[p, y, x]``, its max with
     the free-space table ``lut[p, y - lut_y0, x - lut_x0, h]`` inside that window, and with the
@@ -349,16 +364,7 @@ def corridor_costs(occ, clear, inside, near, htab, lut, lut_x0, lut_y0, goal_x, 
                     break
             if ok:
                 g[s2] = f + pcost[j]
-                b2 = int(g[s2] / w)
-                if b2 >= nb:
-                    grown = np.full(2 * b2 + 2, -1, dtype=np.int64)
-                    grown[:nb] = head
-                    head, nb = grown, 2 * b2 + 2
-                if ne >= len(ent_s):
-                    ent_s = np.concatenate((ent_s, np.empty(len(ent_s), dtype=np.int64)))
-                    ent_next = np.concatenate((ent_next, np.empty(len(ent_next), dtype=np.int64)))
-                ent_s[ne], ent_next[ne], head[b2] = s2, head[b2], ne
-                ne += 1
+                head, nb, ent_s, ent_next, ne = bucket_push(head, nb, ent_s, ent_next, ne, s2, int(g[s2] / w))
         q = 1 - p
         if P == 2 and not occ[q, y, x]:
             i2 = ids[q, y, x]
@@ -366,16 +372,7 @@ def corridor_costs(occ, clear, inside, near, htab, lut, lut_x0, lut_y0, goal_x, 
                 s2 = i2 * H + h
                 if f + tcost[q] < g[s2]:
                     g[s2] = f + tcost[q]
-                    b2 = int(g[s2] / w)
-                    if b2 >= nb:
-                        grown = np.full(2 * b2 + 2, -1, dtype=np.int64)
-                        grown[:nb] = head
-                        head, nb = grown, 2 * b2 + 2
-                    if ne >= len(ent_s):
-                        ent_s = np.concatenate((ent_s, np.empty(len(ent_s), dtype=np.int64)))
-                        ent_next = np.concatenate((ent_next, np.empty(len(ent_next), dtype=np.int64)))
-                    ent_s[ne], ent_next[ne], head[b2] = s2, head[b2], ne
-                    ne += 1
+                    head, nb, ent_s, ent_next, ne = bucket_push(head, nb, ent_s, ent_next, ne, s2, int(g[s2] / w))
     for i in range(m):
         for h in range(H):
             g[i * H + h] = max(g[i * H + h], heuristic_at(htab, lut, lut_x0, lut_y0, no_ids, no_vals, cp[i], cy[i],

@@ -44,7 +44,8 @@ from ..plant.postures import balance_pitch, eq_3_1, head_level, posture, roll_on
 from ..plant.posture_graph import TABLE_3_3
 from ..plant.specs import SIDES
 
-__all__ = ["WHEEL_MODES", "INTERMITTENT_TORQUE", "Phase", "Transition", "TransitionLibrary", "drive_phase"]
+__all__ = ["WHEEL_MODES", "INTERMITTENT_TORQUE", "Phase", "Transition", "TransitionLibrary", "drive_phase",
+           "rolled_distance"]
 
 WHEEL_MODES = ("balance", "roll")
 
@@ -337,6 +338,15 @@ class TransitionLibrary:
         phase = drive_phase(self, self.elbow_stance_targets(), distance,
                             EXPERIMENT_SCOOT_SPEED if speed is None else speed, label=label)
         return Transition("four_point_elbow", "four_point_elbow", (phase,), body_height=self.body_height)
+
+
+def rolled_distance(library: "TransitionLibrary", steps) -> float:
+    """Base travel [m] of the roll phases of ``steps`` (the wheels' rolling targets at each
+    phase's end: the base moves while the hands or elbow wheels stay put)."""
+    r = library.model.layout.wheel_radius
+    wheel = library.names.index("left_wheel")
+    return float(sum(ph.trajectory.value(ph.trajectory.end_time())[wheel, 0] * r
+                     for step in steps for ph in step.phases if ph.wheels == "roll"))
 
 
 def drive_phase(library: TransitionLibrary, targets: np.ndarray, distance: float, speed: float,

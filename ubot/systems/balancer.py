@@ -64,6 +64,12 @@ def design_lqr(p: PlanarParams, weights: BalanceWeights = BalanceWeights()) -> n
     return np.asarray(K)
 
 
+def _clamp(x, lo: float, hi: float) -> float:
+    """``np.clip`` for one number (a tenth of its cost, at 1 kHz)."""
+    x = float(x)
+    return lo if x < lo else hi if x > hi else x
+
+
 class ParamsCache:
     """Recompute a design only when the planar parameters move by more than ``tol``
     (relative, or 2 mm of COM) from the *anchor*, the parameters of the last design, so gains
@@ -134,17 +140,17 @@ class BalanceController(LeafSystem):
     def _update(self, context, discrete_state) -> None:
         s = self._state.Eval(context)
         v, w = self._command.Eval(context)
-        v, w = float(np.clip(v, -V_MAX, V_MAX)), float(np.clip(w, -OMEGA_MAX, OMEGA_MAX))
+        v, w = _clamp(v, -V_MAX, V_MAX), _clamp(w, -OMEGA_MAX, OMEGA_MAX)
         theta_sp, theta_rate = self._setpoint.Eval(context)
         mem = context.get_discrete_state(self._memory).get_value().copy()
         if mem[4] == 0.0:  # first update: reference starts where the robot is
             mem[2], mem[3], mem[4] = s[0], s[2], 1.0
-        v = mem[5] = mem[5] + float(np.clip(v - mem[5], -self._dv, self._dv))
-        w = mem[6] = mem[6] + float(np.clip(w - mem[6], -self._dw, self._dw))
+        v = mem[5] = mem[5] + _clamp(v - mem[5], -self._dv, self._dv)
+        w = mem[6] = mem[6] + _clamp(w - mem[6], -self._dw, self._dw)
         lag_x = self._moving_lag if abs(v) > 1e-6 else self._max_lag
         lag_psi = self._moving_lag if abs(w) > 1e-6 else self._max_lag
-        mem[2] = float(np.clip(mem[2] + v * self.period, s[0] - lag_x, s[0] + lag_x))
-        mem[3] = float(np.clip(mem[3] + w * self.period, s[2] - lag_psi, s[2] + lag_psi))
+        mem[2] = _clamp(mem[2] + v * self.period, s[0] - lag_x, s[0] + lag_x)
+        mem[3] = _clamp(mem[3] + w * self.period, s[2] - lag_psi, s[2] + lag_psi)
         ref = np.array([mem[2], theta_sp, mem[3], v, theta_rate, w])
         p = slice(10, 10 + self._n_params)
         mem[p] = self.cache().anchor(mem[p], self._params.Eval(context))

@@ -14,9 +14,9 @@ into the planar state ``[x, theta, psi, xdot, thetadot, psidot]`` of
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
-from pydrake.math import RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 __all__ = ["BalanceEstimator", "planar_state_from_sensors"]
@@ -29,14 +29,19 @@ def planar_state_from_sensors(quat_wxyz, gyro_B, wheels, r: float, w: float) -> 
     the vertical towards the heading ``f = y_B x z_W``.  Unlike roll-pitch-yaw angles this
     has no singularity at 90 degrees (prone, Sec. 3.2.1).
     """
-    q = np.asarray(quat_wxyz, dtype=float)
-    R = RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix()
-    y_B, z_B = R[:, 1], R[:, 2]
-    f = np.cross(y_B, [0.0, 0.0, 1.0])
-    f /= max(np.linalg.norm(f), 1e-12)
-    theta = float(np.arctan2(z_B @ f, z_B[2]))
-    w_W = R @ np.asarray(gyro_B, dtype=float)
-    thetad, psid = float(w_W @ y_B), float(w_W[2])
+    qw, qx, qy, qz = (float(c) for c in quat_wxyz)
+    n2 = qw * qw + qx * qx + qy * qy + qz * qz
+    qw, qx, qy, qz = (c / math.sqrt(n2) for c in (qw, qx, qy, qz))
+    # the columns y_B, z_B and the bottom row of R(q) (the unit quaternion's rotation matrix)
+    yx, yy = 2 * (qx * qy - qz * qw), 1 - 2 * (qx * qx + qz * qz)
+    zx, zy, zz = 2 * (qx * qz + qy * qw), 2 * (qy * qz - qx * qw), 1 - 2 * (qx * qx + qy * qy)
+    r2 = (2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), zz)
+    # f = y_B x z_W = (y_By, -y_Bx, 0), normalised
+    fn = max(math.hypot(yx, yy), 1e-12)
+    theta = math.atan2((zx * yy - zy * yx) / fn, zz)
+    g = [float(c) for c in gyro_B]
+    # the gyro in the world is R g: its component along y_B is g_y (R is orthonormal), its vertical r2 . g
+    thetad, psid = g[1], r2[0] * g[0] + r2[1] * g[1] + r2[2] * g[2]
     phi_l, phi_r, dphi_l, dphi_r = wheels
     phi_l, phi_r = phi_l + theta, phi_r + theta
     dphi_l, dphi_r = dphi_l + thetad, dphi_r + thetad

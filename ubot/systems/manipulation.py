@@ -154,6 +154,11 @@ class ManipulationStatus:
     pivot: float = 0.0  # m, the hands' anti-sway shift along the heading
     slipped: bool = False  # the grasp held less than DROPPED after the raise: released where the cube lay
 
+    def __deepcopy__(self, memo):
+        """Drake copies abstract state every 10 ms: every field is immutable except the list,
+        so a shallow copy with its own list is a deep one (at a fifth of ``copy.deepcopy``'s cost)."""
+        return replace(self, phase_times=list(self.phase_times))
+
     @property
     def duration(self) -> float:
         return self.t_end - self.t_start
@@ -353,7 +358,7 @@ class ManipulationSkill(LeafSystem):
         q_ref, cmd, rate, payload = x[2:2 + n].copy(), np.zeros(2), np.zeros(n), np.zeros(3)
         if req.id > 0 and req.id != st.id and req.skill in SKILLS:
             st = ManipulationStatus(id=req.id, skill=req.skill, phase=0, t_start=t, phase_t0=t, psi0=float(s[2]),
-                                    x0=float(s[0]), x_start=float(s[0]), q_from=tuple(q_ref),
+                                    x0=float(s[0]), x_start=float(s[0]), q_from=tuple(q_ref.tolist()),
                                     pitch_from=balance_pitch(self._model, self._home, level_head=False))
             try:
                 self.plan(req)
@@ -394,7 +399,7 @@ class ManipulationSkill(LeafSystem):
                     break
                 st.phase_times.append((phase.name, t))
                 st.phase += 1
-                st.phase_t0, st.psi0, st.x0, st.q_from = t, float(s[2]), float(s[0]), tuple(q_ref)
+                st.phase_t0, st.psi0, st.x0, st.q_from = t, float(s[2]), float(s[0]), tuple(q_ref.tolist())
                 if phase.kind == "arms":
                     st.pitch_from = phase.pitch
                 if st.phase < len(phases) and phases[st.phase].name == "grasp":
@@ -435,7 +440,7 @@ class ManipulationSkill(LeafSystem):
             sway = dict(phase.sway)
             q_ref = q_ref + st.pivot * np.array([sway.get(j, 0.0) for j in self._arm])
             if not st.settle_force or np.linalg.norm(force - st.settle_force) > SETTLED:
-                st.settle_force, st.settle_t = tuple(force), t
+                st.settle_force, st.settle_t = tuple(force.tolist()), t
             return hold, q_ref, np.zeros(n), t - st.settle_t > SETTLE_TIME or t - st.phase_t0 > SETTLE_MAX
         if f < 1.0:
             return hold, q_ref, rate, False

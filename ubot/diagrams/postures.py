@@ -234,8 +234,8 @@ class StepResult:
     #: contacts are the target's until the step's end (None: never, or a drive, whose
     #: contacts do not change)
     contacts_reached_at: float | None = None
-    #: [s] the step's reference trajectories end to end (the library's design, set from
-    #: Table 3.3's times for the transitions); not a measurement
+    #: [s] the step's reference trajectories end to end at the governor's full rate (the
+    #: library's speed-limited design, not Table 3.3's times); not a measurement
     design_duration: float = 0.0
     #: phases of the step that ended on the supervisor's ``max_wait`` instead of converging
     timeouts: int = 0
@@ -347,7 +347,7 @@ def simulate_steps(variant: str, steps: list[Transition], obstacles: list[BoxObs
         # the step ends when the supervisor says its last phase has converged (or timed out)
         start = time.perf_counter()
         timeouts_before = pd.supervisor.timeouts(sup_context)
-        limit = t0 + step.duration + pd.supervisor.max_wait * len(step.phases) + 1.0
+        limit = t0 + pd.supervisor.step_limit(step) + 1.0
         while np.isnan(pd.supervisor.step_ends(sup_context)[k]) and context.get_time() < limit:
             simulator.AdvanceTo(context.get_time() + STEP_POLL)
         t1 = float(pd.supervisor.step_ends(sup_context)[k])

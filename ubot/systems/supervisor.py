@@ -2,16 +2,26 @@
 
 ``PostureSupervisor(model, steps)`` plays the phases of each
 :class:`~ubot.systems.transitions.Transition` in turn, at 1 kHz.  A phase's trajectory
-is its reference; the phase **ends when the robot has converged** on the trajectory's
-end, not when the trajectory's time is up (so a step's duration emerges from the
-controllers and changes with the start state): once the reference has run out, the
-supervisor waits until every arm joint is within ``q_tol`` (8 degrees: the PD's steady
+is its reference path; neither its clock nor its end is a timer:
+
+* **the governor**: the reference's own time ``tau`` advances at a rate ``g`` in [0, 1]
+  of real time (``dtau/dt = g(e)``): 1 while the robot keeps up, falling linearly to 0 as
+  its lag ``e`` grows from ``lag_free`` to ``lag_stop`` (arm joints) or from ``roll_free``
+  to ``roll_stop`` (the wheels' rolling angle, ``"roll"`` phases).  The lag of an actuator
+  the reference moves is its error *behind* the reference, ``-sign(dq_ref/dtau) (q -
+  q_ref)``; of one the phase holds, ``|q - q_ref|``.  A robot ahead of its reference
+  (the body sinking faster than planned) is not held back by it.  The reference so waits
+  for a robot that lags (a joint saturated under load, a perturbed start, an arm held
+  back) and the phase takes longer; the feed-forward velocity is scaled by the same ``g``;
+* the phase **ends when the robot has converged** on the trajectory's end (so a step's
+  duration emerges from the controllers and changes with the start state): once the
+  reference has run out, the supervisor waits until every arm joint is within ``q_tol`` (8 degrees: the PD's steady
 error under the body's weight) of its target and slower than ``qd_tol``, the base wheels
 are within ``roll_tol`` of their rolling target or have stalled within ``stall_tol`` of it
 (``"roll"`` phases: the base blocked by the body lying on the floor), or the body pitches
 slower than ``qd_tol`` (``"balance"`` phases), for ``dwell`` seconds; after ``max_wait``
-seconds it moves on anyway and counts a timeout.  The
-outputs:
+seconds it moves on anyway and counts a timeout, as it does when the governor has held
+the reference more than ``hold_factor`` times the phase's length.  The outputs:
 
 * ``desired_state`` (output): the phase trajectory's targets ``[q; qdot]`` for the
   implicit-PD actuators (Drake's ``PdControllerGains`` track them);
@@ -28,7 +38,7 @@ outputs:
   (:class:`~ubot.diagrams.postures.ContactMonitor`);
 * ``scheduled_contact_set`` (abstract output): that posture's nominal floor contacts
   (geometry names), again not from the contact results;
-* ``status`` (output): ``[step, phase within the step, time into the phase, done]``;
+* ``status`` (output): ``[step, phase within the step, the reference's time tau, done]``;
 * ``step_ends`` (output): per step the simulated time it ended (NaN: not yet), and the
   number of phases that ended on ``max_wait`` rather than on convergence.
 
@@ -60,7 +70,9 @@ class PostureSupervisor(LeafSystem):
     def __init__(self, model: UbotModel, steps: list[Transition], period: float = 1e-3,
                  weights: BalanceWeights = BalanceWeights(), wheel_kp: float | None = None, wheel_kd: float = 3.0,
                  q_tol: float = np.radians(8.0), qd_tol: float = 0.25, roll_tol: float = 0.08, dwell: float = 0.05,
-                 max_wait: float = 2.0, stall_tol: float = 0.4):
+                 max_wait: float = 2.0, stall_tol: float = 0.4, lag_free: float = np.radians(4.0),
+                 lag_stop: float = np.radians(10.0), roll_free: float = 0.1, roll_stop: float = 0.3,
+                 hold_factor: float = 3.0):
         super().__init__()
         if not steps:
             raise ValueError("PostureSupervisor: steps is empty; give at least one transition")
@@ -71,6 +83,11 @@ class PostureSupervisor(LeafSystem):
         self.model, self.steps, self.period = model, list(steps), float(period)
         self.q_tol, self.qd_tol, self.roll_tol = float(q_tol), float(qd_tol), float(roll_tol)
         self.dwell, self.max_wait, self.stall_tol = float(dwell), float(max_wait), float(stall_tol)
+        if not (0 <= lag_free < lag_stop and 0 <= roll_free < roll_stop and hold_factor >= 1):
+            raise ValueError(f"PostureSupervisor: need 0 <= lag_free ({lag_free}) < lag_stop ({lag_stop}), "
+                             f"0 <= roll_free ({roll_free}) < roll_stop ({roll_stop}), hold_factor ({hold_factor}) >= 1")
+        self.lag_free, self.lag_stop = float(lag_free), float(lag_stop)
+        self.roll_free, self.roll_stop, self.hold_factor = float(roll_free), float(roll_stop), float(hold_factor)
         self.names = list(model.actuated_joints)
         self._wheels = [self.names.index(f"{s}_wheel") for s in SIDES]
         self.tau_max = model.spec.joint("left_wheel").continuous_torque
@@ -87,6 +104,7 @@ class PostureSupervisor(LeafSystem):
                 t += ph.duration
         self.end_time = t  # of the reference alone: the steps' design durations added up
         self._starts = np.array([p[3] for p in self.phases])
+        self._held = [self._held_actuators(ph) for _, _, ph, _ in self.phases]
         arms = [n for n in self.names if not n.endswith("_wheel")]
         self._arm_act = np.array([self.names.index(n) for n in arms])
         self._arm_q = np.array([model.position_index(n) for n in arms])
@@ -106,11 +124,13 @@ class PostureSupervisor(LeafSystem):
         #                  the LQR design's anchor (planar parameters; NaN: none yet)]
         self._n_params = len(PlanarParams.__dataclass_fields__)
         #                  then [phase start time, converged since (NaN: not), done, timeouts,
-        #                  the end time of every step (NaN: not yet)]
+        #                  the end time of every step (NaN: not yet)],
+        #                  then [the reference's time tau, the governor's rate g, when tau ran out]
         self._clock = 9 + self._n_params
+        self._tau = self._clock + 4 + len(self.steps)
         self._memory = self.DeclareDiscreteState(np.concatenate(
             [[0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], np.full(self._n_params, np.nan),
-             [0.0, np.nan, 0.0, 0.0], np.full(len(self.steps), np.nan)]))
+             [0.0, np.nan, 0.0, 0.0], np.full(len(self.steps), np.nan), [0.0, 1.0, np.nan]]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         held = {self.xd_ticket()}
         self.DeclareVectorOutputPort("wheel_torque", 2, self._out_torque, prerequisites_of_calc=held)
@@ -121,6 +141,13 @@ class PostureSupervisor(LeafSystem):
         self.DeclareVectorOutputPort("step_ends", len(self.steps) + 1, self._out_step_ends, prerequisites_of_calc=held)
         self.DeclareAbstractOutputPort("scheduled_contact_set", lambda: AbstractValue.Make(frozenset()),
                                        self._out_contacts, prerequisites_of_calc=timed)
+
+    @staticmethod
+    def _held_actuators(ph) -> np.ndarray:
+        """Per actuator: does the phase hold it (its reference moves less than 1 degree)?"""
+        traj = ph.trajectory
+        q = np.column_stack([traj.value(t).ravel() for t in np.linspace(traj.start_time(), traj.end_time(), 41)])
+        return np.ptp(q, axis=1) < np.radians(1.0)
 
     def _steering_setup(self, ph, body_height: float | None):
         """Nominal wheel tracks and a context for the measured arms of a scooting phase
@@ -149,10 +176,9 @@ class PostureSupervisor(LeafSystem):
 
     # -- where the supervisor is ---------------------------------------------------------
     def _where(self, mem: np.ndarray, t: float) -> tuple[int, float]:
-        """(flat phase index, time into its reference, clamped to the reference's end)."""
+        """(flat phase index, the reference's time tau in it, within the reference)."""
         k = max(int(mem[2]), 0)
-        t0 = mem[self._clock] if int(mem[2]) >= 0 else 0.0
-        return k, min(max(t - t0, 0.0), self.phases[k][2].duration)
+        return k, min(max(float(mem[self._tau]), 0.0), self.phases[k][2].duration)
 
     def locate(self, context) -> tuple[int, float]:
         """(flat phase index, time into that phase's reference) in ``context``."""
@@ -168,7 +194,29 @@ class PostureSupervisor(LeafSystem):
 
     def step_ends(self, context) -> np.ndarray:
         """Per step the simulated time it ended (NaN: not yet)."""
-        return context.get_discrete_state(self._memory).get_value()[self._clock + 4:].copy()
+        return context.get_discrete_state(self._memory).get_value()[self._clock + 4:self._tau].copy()
+
+    def phase_limit(self, ph) -> float:
+        """The longest a phase may take [s] before the supervisor moves on (a timeout)."""
+        return self.hold_factor * ph.duration + self.max_wait
+
+    def step_limit(self, step) -> float:
+        """The longest a step may take [s] (its phases' :meth:`phase_limit` s)."""
+        return sum(self.phase_limit(ph) for ph in step.phases)
+
+    def _governor(self, k: int, tau: float, x: np.ndarray, mem: np.ndarray, rolling) -> float:
+        """The reference's rate ``g`` in [0, 1] from the robot's lag (module docstring)."""
+        ph, held = self.phases[k][2], self._held[k]
+        q_ref = ph.trajectory.value(tau).ravel()
+        direction = np.sign(ph.trajectory.EvalDerivative(tau, 1).ravel())
+        err = np.empty(len(self.names))
+        err[self._arm_act] = x[self._arm_q] - q_ref[self._arm_act]
+        err[self._wheels] = rolling - mem[3:5] - q_ref[self._wheels]
+        lag = np.where(held, np.abs(err), -direction * err)
+        g = (self.lag_stop - float(np.max(lag[self._arm_act]))) / (self.lag_stop - self.lag_free)
+        if ph.wheels == "roll":
+            g = min(g, (self.roll_stop - float(np.max(lag[self._wheels]))) / (self.roll_stop - self.roll_free))
+        return 0.0 if g < 0.0 else 1.0 if g > 1.0 else g
 
     def design_step_times(self) -> list[tuple[float, float]]:
         """(start, end) of every step if each phase ended with its reference (the design)."""
@@ -201,30 +249,43 @@ class PostureSupervisor(LeafSystem):
         rolling = enc[:2] + s[1]
         rolling_rate = enc[2:] + s[4]
         c = self._clock
+        g_at = self._tau + 1
         if int(mem[2]) < 0:  # the first update: phase 0 starts here; latch where the robot is
             mem[2], mem[3:5], mem[5], mem[6], mem[7:9], mem[c] = 0, rolling, s[0], s[2], 0.0, t
+            mem[self._tau:] = 0.0, 1.0, np.nan
         k, tau = self._where(mem, t)
         ph = self.phases[k][2]
-        if mem[c + 2] < 0.5 and t - mem[c] >= ph.duration:  # the reference has run out: converged yet?
-            if self._converged(ph, tau, self._robot_state.Eval(context), s, mem, rolling, rolling_rate):
+        x = self._robot_state.Eval(context)
+        if mem[c + 2] < 0.5 and tau < ph.duration:  # the governor advances the reference
+            mem[g_at] = self._governor(k, tau, x, mem, rolling)
+            mem[self._tau] = tau = min(tau + mem[g_at] * self.period, ph.duration)
+            if tau >= ph.duration:
+                mem[g_at + 1] = t
+        if mem[c + 2] < 0.5 and tau >= ph.duration:  # the reference has run out: converged yet?
+            if self._converged(ph, tau, x, s, mem, rolling, rolling_rate):
                 if np.isnan(mem[c + 1]):
                     mem[c + 1] = t
             else:
                 mem[c + 1] = np.nan
             settled = not np.isnan(mem[c + 1]) and t - mem[c + 1] >= self.dwell
-            late = t - mem[c] >= ph.duration + self.max_wait
-            if settled or late:
-                mem[c + 3] += float(late and not settled)
-                i = self.phases[k][0]
-                if k + 1 == len(self.phases) or self.phases[k + 1][0] != i:
-                    mem[c + 4 + i] = t  # the step is over
-                if k + 1 < len(self.phases):  # the next phase starts from where the robot is
-                    mem[2], mem[3:5], mem[5], mem[6], mem[7:9], mem[c], mem[c + 1] = (
-                        k + 1, rolling, s[0], s[2], 0.0, t, np.nan)
-                    k, tau = k + 1, 0.0
-                    ph = self.phases[k][2]
-                else:
-                    mem[c + 2] = 1.0
+            late = t - mem[g_at + 1] >= self.max_wait
+        else:
+            settled, late = False, False
+        if mem[c + 2] < 0.5 and not settled and t - mem[c] >= self.phase_limit(ph):
+            late = True  # held by the governor (or converging) for too long
+        if mem[c + 2] < 0.5 and (settled or late):
+            mem[c + 3] += float(late and not settled)
+            i = self.phases[k][0]
+            if k + 1 == len(self.phases) or self.phases[k + 1][0] != i:
+                mem[c + 4 + i] = t  # the step is over
+            if k + 1 < len(self.phases):  # the next phase starts from where the robot is
+                mem[2], mem[3:5], mem[5], mem[6], mem[7:9], mem[c], mem[c + 1] = (
+                    k + 1, rolling, s[0], s[2], 0.0, t, np.nan)
+                mem[self._tau:] = 0.0, 1.0, np.nan
+                k, tau = k + 1, 0.0
+                ph = self.phases[k][2]
+            else:
+                mem[c + 2] = 1.0
         if k in self._steering and abs(t / 0.05 - round(t / 0.05)) < 1e-6:  # 20 Hz
             mem[7:9] = self._trim(k, ph, context, mem[7:9], tau)
         if ph.wheels == "balance":
@@ -238,7 +299,7 @@ class PostureSupervisor(LeafSystem):
             u = self._lqr.law(s, ref, mem[a])
         else:
             q = ph.trajectory.value(tau).ravel()
-            qd = ph.trajectory.EvalDerivative(tau, 1).ravel() if tau < ph.duration else np.zeros(len(q))
+            qd = mem[g_at] * ph.trajectory.EvalDerivative(tau, 1).ravel() if tau < ph.duration else np.zeros(len(q))
             target = mem[3:5] + q[self._wheels]
             u = self._kp * (target - rolling) + self._kd * (qd[self._wheels] - rolling_rate)
         mem[:2] = np.clip(u, -self.tau_max, self.tau_max)
@@ -250,10 +311,10 @@ class PostureSupervisor(LeafSystem):
     def _out_desired(self, context, output: BasicVector) -> None:
         k, tau = self.locate(context)
         traj = self.phases[k][2].trajectory
+        mem = context.get_discrete_state(self._memory).get_value()
         q = traj.value(tau).ravel()
-        qd = traj.EvalDerivative(tau, 1).ravel() if tau < traj.end_time() else np.zeros(len(q))
+        qd = mem[self._tau + 1] * traj.EvalDerivative(tau, 1).ravel() if tau < traj.end_time() else np.zeros(len(q))
         if k in self._steering:
-            mem = context.get_discrete_state(self._memory).get_value()
             if int(mem[2]) == k:
                 q[self._yaw] += mem[7:9]
         output.SetFromVector(np.concatenate([q, qd]))
@@ -269,7 +330,7 @@ class PostureSupervisor(LeafSystem):
 
     def _out_step_ends(self, context, output: BasicVector) -> None:
         mem = context.get_discrete_state(self._memory).get_value()
-        output.SetFromVector(np.concatenate([mem[self._clock + 4:], [mem[self._clock + 3]]]))
+        output.SetFromVector(np.concatenate([mem[self._clock + 4:self._tau], [mem[self._clock + 3]]]))
 
     def timeouts(self, context) -> int:
         """Phases that ended on ``max_wait`` rather than on convergence, so far."""

@@ -21,8 +21,15 @@ the body pitch ``p``, whose supports stay on the floor:
 Raising the body out of prone onto the hands is a toggle: arm and body lie almost in
 line, so the base wheels pushing the base towards the hands lift the shoulders.  It is
 still the hardest edge (Table 3.3's 981 J): the arms' effort limit in transitions is
-:data:`INTERMITTENT_TORQUE` times the continuous torque.  Phase durations add up to
-Table 3.3's mean times.
+:data:`INTERMITTENT_TORQUE` times the continuous torque.
+
+Timing.  No phase is given a duration: each reference is as fast as
+:data:`SPEED_FRACTION` of Table 3.2's maximum joint speed allows (the fastest joint of
+the phase sets it, :meth:`TransitionLibrary.speed_limited`), a lean at most
+:data:`LEAN_RATE`, and the supervisor's governor slows it further whenever the robot lags
+(:class:`~ubot.systems.supervisor.PostureSupervisor`).  A step's length is therefore the
+geometry of its stance paths and the controllers' response; Table 3.3's times are only
+compared with it (``ubot bench postures``).
 
 Hand-over at contact: going down (2-point -> 4-point) the balancer stays on while the
 arms reach down and its set-point then moves forward, tipping the robot onto its hands
@@ -55,6 +62,19 @@ WHEEL_MODES = ("balance", "roll")
 #: above it stands); 1.5x is a usual intermittent rating of a planetary gear motor.  The
 #: RMS torque over each transition is reported against the continuous torque.
 INTERMITTENT_TORQUE = 1.5
+
+#: The fastest a transition reference moves an actuator, as a fraction of its Table 3.2
+#: maximum speed (uBot-6: shoulder roll 20 deg/s, the other arm joints 47 deg/s).  Table 3.2
+#: rates the motors unloaded; in transitions they move the robot's weight, and at a fifth
+#: of it the PD's lag stays within a few degrees (measured: 3.7 deg at most, under the
+#: body's weight).  One number for every phase and both robots; it is not fitted to Table 3.3.
+SPEED_FRACTION = 0.2
+
+#: The fastest the balancer's pitch set-point is leaned onto the hands [rad/s].
+LEAN_RATE = math.radians(10.0)
+
+#: The shortest phase [s] (a phase that hardly moves still gives the PD time to settle).
+MIN_PHASE = 0.25
 
 
 @dataclass(frozen=True)
@@ -204,23 +224,36 @@ class TransitionLibrary:
         return q, pitch
 
     # -- phase builders ----------------------------------------------------------------
-    def move(self, label: str, duration: float, wheels: str, q_a: np.ndarray, q_b: np.ndarray,
+    def speed_limited(self, unit: PiecewisePolynomial, lean: float = 0.0) -> float:
+        """The duration [s] at which the unit-time reference ``unit`` moves no actuator faster
+        than :data:`SPEED_FRACTION` of its Table 3.2 speed, nor leans faster than
+        :data:`LEAN_RATE` (a smoothstep ``lean`` peaks at 1.5 lean / T), nor is shorter than
+        :data:`MIN_PHASE`: ``T = max_j max_s |dq_j/ds| / (SPEED_FRACTION w_j)``."""
+        s = np.linspace(unit.start_time(), unit.end_time(), 201)
+        rate = np.max(np.abs(np.column_stack([unit.EvalDerivative(x, 1).ravel() for x in s])), axis=1)
+        limit = np.array([SPEED_FRACTION * self.model.spec.joint(n).max_speed for n in self.names])
+        return max(MIN_PHASE, float(np.max(rate / limit)), 1.5 * abs(lean) / LEAN_RATE)
+
+    def move(self, label: str, wheels: str, q_a: np.ndarray, q_b: np.ndarray,
              posture_name: str | None = None, lean: float = 0.0) -> Phase:
-        """A rest-to-rest cubic from ``q_a`` to ``q_b``."""
+        """A rest-to-rest cubic from ``q_a`` to ``q_b``, as fast as :meth:`speed_limited` allows."""
         knots = np.column_stack([q_a, q_b])
+        duration = self.speed_limited(PiecewisePolynomial.CubicHermite([0.0, 1.0], knots, np.zeros_like(knots)),
+                                      lean)
         traj = PiecewisePolynomial.CubicHermite([0.0, duration], knots, np.zeros_like(knots))
         return Phase(label, wheels, traj, posture_name, lean)
 
-    def path(self, label: str, duration: float, wheels: str, p_a: float, p_b: float, joints_at,
-             travel_at=None) -> Phase:
-        """Follow a stance path from pitch ``p_a`` to ``p_b`` (smoothstep in time); ``travel_at(p)``
-        is the base travel [m] (forward positive) the wheels roll relative to ``p_a``."""
+    def path(self, label: str, wheels: str, p_a: float, p_b: float, joints_at, travel_at=None) -> Phase:
+        """Follow a stance path from pitch ``p_a`` to ``p_b`` (smoothstep in the path parameter,
+        as fast as :meth:`speed_limited` allows); ``travel_at(p)`` is the base travel [m]
+        (forward positive) the wheels roll relative to ``p_a``."""
         s = np.linspace(0.0, 1.0, self.SAMPLES)
         pitches = p_a + (p_b - p_a) * _smoothstep(s)
         r = self.model.layout.wheel_radius
         x0 = travel_at(p_a) if travel_at else 0.0
         knots = np.column_stack([self.vector(joints_at(p), ((travel_at(p) - x0) / r) if travel_at else 0.0)
                                  for p in pitches])
+        duration = self.speed_limited(PiecewisePolynomial.CubicShapePreserving(s, knots, zero_end_point_derivatives=True))
         traj = PiecewisePolynomial.CubicShapePreserving(duration * s, knots, zero_end_point_derivatives=True)
         return Phase(label, wheels, traj)
 
@@ -260,12 +293,12 @@ class TransitionLibrary:
         p_touch = self.touch_pitch(reach_q)
         hand_p = self._hand.base_pitch
         phases = (
-            self.move("reach down", 2.2, "balance", bal, reach, posture_name="balancing"),
+            self.move("reach down", "balance", bal, reach, posture_name="balancing"),
             # the balancer's set-point moves forward: the robot tips onto its hands
-            self.move("lean onto the hands", 0.8, "balance", reach,
+            self.move("lean onto the hands", "balance", reach,
                       self.vector({**reach_q, **head_level(self.model, p_touch)}),
                       lean=(p_touch - reach_pitch) + self.LANDING_LEAN),
-            self.path("lean forward", 2.26, "roll", p_touch, hand_p, self.hand_stance, self._hand_travel),
+            self.path("lean forward", "roll", p_touch, hand_p, self.hand_stance, self._hand_travel),
         )
         return Transition("balancing", "four_point_hand", phases, notes={"touch_pitch": p_touch})
 
@@ -278,10 +311,10 @@ class TransitionLibrary:
         lift = self.vector({**up_q, **{f"{s}_shoulder_roll": up_q["left_shoulder_roll"] + 0.15 for s in SIDES},
                             **{f"{s}_elbow": 0.8 for s in SIDES}})
         phases = (
-            self.path("push up", 3.0, "roll", self._hand.base_pitch, p_up,
+            self.path("push up", "roll", self._hand.base_pitch, p_up,
                       self.hand_stance, self._hand_travel),
-            self.move("hands off (balancer on)", 0.6, "balance", up, lift),
-            self.move("arms in", 2.43, "balance", lift, self.vector(self._balancing.joints)),
+            self.move("hands off (balancer on)", "balance", up, lift),
+            self.move("arms in", "balance", lift, self.vector(self._balancing.joints)),
         )
         return Transition("four_point_hand", "balancing", phases)
 
@@ -289,9 +322,9 @@ class TransitionLibrary:
         p_end = math.pi / 2
         on_floor = self.vector(self.hand_stance(p_end))
         phases = (
-            self.path("lower the body", 7.6, "roll", self._hand.base_pitch, p_end,
+            self.path("lower the body", "roll", self._hand.base_pitch, p_end,
                       self.hand_stance, self._hand_travel),
-            self.move("arms forward", 1.99, "roll", on_floor, self.vector(self._prone.joints)),
+            self.move("arms forward", "roll", on_floor, self.vector(self._prone.joints)),
         )
         return Transition("four_point_hand", "prone", phases)
 
@@ -299,9 +332,9 @@ class TransitionLibrary:
         p_start = math.pi / 2
         on_floor = self.vector(self.hand_stance(p_start))
         phases = (
-            self.move("hands on the floor", 1.5, "roll", self.vector(self._prone.joints), on_floor,
+            self.move("hands on the floor", "roll", self.vector(self._prone.joints), on_floor,
                       posture_name="prone"),
-            self.path("push up (wheels drive in)", 8.54, "roll", p_start, self._hand.base_pitch,
+            self.path("push up (wheels drive in)", "roll", p_start, self._hand.base_pitch,
                       self.hand_stance, self._hand_travel),
         )
         return Transition("prone", "four_point_hand", phases)
@@ -309,9 +342,9 @@ class TransitionLibrary:
     def _prone_to_four_point_elbow(self) -> Transition:
         p_start, p_end = math.pi / 2, self._elbow.base_pitch
         phases = (
-            self.move("elbow wheels down", 1.4, "roll", self.vector(self._prone.joints),
+            self.move("elbow wheels down", "roll", self.vector(self._prone.joints),
                       self.vector(self.elbow_stance(p_start, -self.PRESS)), posture_name="prone"),
-            self.path("raise the body", 2.8, "roll", p_start, p_end,
+            self.path("raise the body", "roll", p_start, p_end,
                       lambda p: self.elbow_stance(p, -self.PRESS)),
         )
         return Transition("prone", "four_point_elbow", phases, body_height=self.body_height)
@@ -319,8 +352,8 @@ class TransitionLibrary:
     def _four_point_elbow_to_prone(self) -> Transition:
         p_start, p_end = self._elbow.base_pitch, math.pi / 2
         phases = (
-            self.path("lower the body", 1.45, "roll", p_start, p_end, lambda p: self.elbow_stance(p, -self.PRESS)),
-            self.move("arms forward", 0.8, "roll", self.vector(self.elbow_stance(p_end, -self.PRESS)),
+            self.path("lower the body", "roll", p_start, p_end, lambda p: self.elbow_stance(p, -self.PRESS)),
+            self.move("arms forward", "roll", self.vector(self.elbow_stance(p_end, -self.PRESS)),
                       self.vector(self._prone.joints)),
         )
         return Transition("four_point_elbow", "prone", phases, body_height=self.body_height)

@@ -311,9 +311,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_simulate_skill_parser(scen)
     add_simulate_recognition_parser(scen)
-    from .cli_mobility import add_simulate_drive_parser
+    from .cli_mobility import add_simulate_door_parser, add_simulate_drive_parser
 
     add_simulate_drive_parser(scen)
+    add_simulate_door_parser(scen)
     add_learn_parser(sub)
 
     from .bench import add_bench_parsers

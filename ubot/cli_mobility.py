@@ -146,3 +146,51 @@ def add_simulate_drive_parser(scen) -> None:
     d.add_argument("--html", type=output_file, metavar="FILE", help="replay to a standalone MeshCat page")
     d.add_argument("--plot", type=output_file, metavar="FILE.png", help="the map, the plans and the driven trace")
     d.set_defaults(func=cmd_simulate_drive)
+
+
+def cmd_simulate_door(args) -> int:
+    from .bench import format_table
+    from .diagrams.door_episode import episode_execution, physical_door_episode
+    from .diagrams.mobility import replay
+    from .diagrams.visualize import start_meshcat, write_static_html
+    from .navigation.scenarios import door_world
+
+    door_open = args.door == "open"
+    print(f"door domain (Sec. 6.5) in physics: the door is {args.door}; the robot's prior P(open) = {args.p_open}",
+          flush=True)
+    ep = physical_door_episode(door_open, p_open=args.p_open, seed=args.seed,
+                               progress=lambda s: print(f"  {s.action}: {s.executed_s:.1f} s simulated, observed "
+                                                        f"'{s.observation or 'no aspect'}', P(open) = {s.p_open:.2f}",
+                                                        flush=True))
+    rows = [[s.action, round(s.planning_s * 1000, 1), round(s.executed_s, 1), s.observation or "no aspect",
+             "-" if s.view is None else f"{s.view.on_leaf}/{s.view.beyond}/{s.view.door_pixels}", round(s.p_open, 3)]
+            for s in ep.steps]
+    print(format_table(["action", "planning [ms]", "simulated [s]", "observation", "camera leaf/beyond/pixels",
+                        "P(open)"], rows))
+    print(f"{len(ep.steps)} actions, {ep.sim_time_s:.1f} s simulated + {ep.planning_s:.3f} s planning = "
+          f"{ep.total_time_s:.1f} s")
+    if args.html:
+        meshcat = start_meshcat(camera=None)
+        replay(meshcat, door_world(door_open), episode_execution(ep))
+        print(f"wrote {write_static_html(meshcat, args.html)}")
+    if not ep.reached:
+        print(f"FAILED: {ep.reason}")
+        return 1
+    print("reached B")
+    return 0
+
+
+def add_simulate_door_parser(scen) -> None:
+    d = scen.add_parser("door", help="the door domain (Sec. 6.5) in physics: the ATG planner decides from what "
+                                     "the head camera sees",
+                        description="uBot-6 starts in room A of a two-room map and must reach B. Through the door "
+                                    "is 4.8 m, round by the corridor 11.2 m. The environment-ATG planner decides "
+                                    "from its belief; every drive runs in the contact simulation; at the door's "
+                                    "viewpoint one rendered depth frame says whether the door is open. Prints each "
+                                    "decision, its simulated time and the belief. Exit 1 if B is not reached.")
+    d.add_argument("--door", choices=("open", "closed"), default="closed", help="the world's door (default closed)")
+    d.add_argument("--p-open", type=finite_float(0.0, 1.0, lo_open=True, hi_open=True, what="--p-open"), default=0.5,
+                   help="the robot's prior that the door is open, in (0, 1) (default 0.5)")
+    d.add_argument("--seed", type=int, default=0, help="depth-noise seed (default 0)")
+    d.add_argument("--html", type=output_file, metavar="FILE", help="replay to a standalone MeshCat page")
+    d.set_defaults(func=cmd_simulate_door)

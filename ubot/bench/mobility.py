@@ -11,6 +11,13 @@ re-plans, real-time factor.  Goals: every run reaches the goal within 0.2 m, exe
 planned time <= 1.5.  S2 and S3 scoot round the hallway's bend: curved prone paths are
 not executed yet.
 
+The door domain (Sec. 6.5, :func:`ubot.diagrams.door_episode.physical_door_episode`): on a
+two-room map the environment-ATG planner decides from its belief (prior P(open) = 0.5),
+every drive runs in the contact simulation, the door's state comes from one rendered
+depth frame; once with the door open, once shut.  Per episode: reached, the decisions,
+the total (simulated + planning) time, beside the symbolic episode's (the ATG's
+straight-line costs, :func:`ubot.navigation.env_atg.door_episode`).
+
 Turn radius (:func:`ubot.diagrams.turn_radius.driven_min_turn_radius`): the smallest
 prone-scooting turn that holds in physics, at the experiments' 0.625 m/s (Sec. 3.3.4),
 at H = 0.24, 0.30 and 0.46 m beside the
@@ -50,6 +57,16 @@ KEYS = {
     "table_planned_time_s": "Fig. 6.1 map: the plan's cost [s]",
     "table_executed_time_s": "Fig. 6.1 map: simulated time to the goal [s]",
     "table_final_error_m": "Fig. 6.1 map: final error [m]",
+    "door_open_reached": "door domain, door open: 1 if B was reached",
+    "door_open_actions": "door domain, door open: actions taken",
+    "door_open_total_s": "door domain, door open: simulated driving + planning time [s]",
+    "door_open_symbolic_cost_s": "door domain, door open: the symbolic episode's cost (ATG costs) [s]",
+    "door_closed_reached": "door domain, door shut: 1 if B was reached (by the corridor)",
+    "door_closed_actions": "door domain, door shut: actions taken",
+    "door_closed_total_s": "door domain, door shut: simulated driving + planning time [s]",
+    "door_closed_symbolic_cost_s": "door domain, door shut: the symbolic episode's cost (ATG costs) [s]",
+    "door_camera_correct_rate": "door domain: share of the camera's door verdicts that match the world's door",
+    "door_same_decisions": "door domain: 1 if both physical episodes took the symbolic episodes' actions",
     "rmin_h024_m": "driven minimal turn radius at H = 0.24 m [m] (-1: none held)",
     "rmin_h030_m": "driven minimal turn radius at H = 0.30 m [m]",
     "rmin_h046_m": "driven minimal turn radius at H = 0.46 m [m]",
@@ -63,6 +80,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seeds", type=int, default=3, help="S1 runs from perturbed starts (default 3)")
     parser.add_argument("--seed", type=int, default=0, help="root seed of the start perturbations (default 0)")
     parser.add_argument("--no-turn-radius", action="store_true", help="skip the turn-radius measurement")
+    parser.add_argument("--no-door", action="store_true", help="skip the door-domain episodes")
 
 
 def _crate_room(crate: bool):
@@ -133,10 +151,12 @@ def run(args) -> BenchResult:
     }
     notes = [f"executed: {sum(e.reached for e in every)}/{len(every)} runs reached the goal within 0.2 m "
              f"(goal: all), largest error {f['exec_final_error_max_m']:.3f} m, executed / planned time at most "
-             f"{f['exec_vs_planned_time_max']:.2f} (goal <= 1.5); the transitions end on convergence but take their "
-             "design durations (Table 3.3's) + ~0.1 s, not emergent yet; S2 and S3 scoot round a bend (curved prone "
+             f"{f['exec_vs_planned_time_max']:.2f} (goal <= 1.5); the transitions' times are the controllers' "
+             "(speed limits and convergence, ubot bench postures); S2 and S3 scoot round a bend (curved prone "
              "paths not executed yet)"]
     tables = [rows]
+    if not args.no_door:
+        _door_rows(f, tables, notes)
     if not args.no_turn_radius:
         _, _, model = make_plant("ubot6")
         thesis = dict(THESIS_RMIN)
@@ -159,3 +179,30 @@ def run(args) -> BenchResult:
     columns = ["run", "reached", "final error [m]", "planned [s]", "executed [s]", "exec/plan", "re-plans", "RTF",
                "wall [s]", "reason / re-plans"]
     return BenchResult(columns, [r for t in tables for r in t], f, notes)
+
+
+def _door_rows(f: dict, tables: list, notes: list) -> None:
+    from ..diagrams.door_episode import physical_door_episode
+    from ..navigation.env_atg import door_episode, two_rooms_door_map
+
+    rows, verdicts, same = [], [], True
+    for door_open in tqdm((True, False), desc="door episodes", unit="episode"):
+        w0 = time.perf_counter()
+        ep = physical_door_episode(door_open)
+        wall = time.perf_counter() - w0
+        sym = door_episode(two_rooms_door_map(), door_open)
+        key = "door_open" if door_open else "door_closed"
+        f.update({f"{key}_reached": float(ep.reached), f"{key}_actions": float(len(ep.steps)),
+                  f"{key}_total_s": ep.total_time_s, f"{key}_symbolic_cost_s": float(sym["cost"])})
+        verdicts += [v.state == ("open" if door_open else "closed") for v in ep.camera_views]
+        same = same and ep.decisions == sym["actions"]
+        rows.append([f"door {'open' if door_open else 'shut'}", "yes" if ep.reached else "NO", "-", sym["cost"],
+                     ep.total_time_s, ep.total_time_s / sym["cost"], sum(e.replans for e in ep.executions),
+                     ep.sim_time_s / max(sum(e.sim_wall_s for e in ep.executions), 1e-9), wall,
+                     ep.reason or " -> ".join(a.split(":")[1] for a in ep.decisions)])
+    f["door_camera_correct_rate"] = float(np.mean(verdicts)) if verdicts else 0.0
+    f["door_same_decisions"] = float(same)
+    tables.append(rows)
+    notes.append("door domain: 'planned' is the symbolic episode's ATG cost (straight-line drives at 0.5 m/s), "
+                 "'executed' the physical episode's simulated drives + planning; the door's state came from the "
+                 f"camera ({100 * f['door_camera_correct_rate']:.0f}% of its verdicts right), never from the world")

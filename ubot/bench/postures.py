@@ -34,7 +34,8 @@ KEYS = {}
 for _a, _b in CHAIN:
     _k = _key(_a, _b)
     KEYS[f"{_k}_rtf"] = f"{_a} -> {_b}: simulated seconds per wall-clock second"
-    KEYS[f"{_k}_sim_s"] = f"{_a} -> {_b}: design duration [s]: the references' length (built to Table 3.3's time)"
+    KEYS[f"{_k}_sim_s"] = (f"{_a} -> {_b}: design duration [s]: the references' length at the speed limit "
+                          "(a fifth of Table 3.2's joint speeds; not Table 3.3's time)")
     KEYS[f"{_k}_executed_s"] = (f"{_a} -> {_b}: measured duration [s]: until the supervisor's last phase of it "
                                 "converged")
     KEYS[f"{_k}_contacts_reached_s"] = (f"{_a} -> {_b}: measured: simulated time until the floor contacts were the "
@@ -56,32 +57,41 @@ KEYS.update({
                                          "the six edges (measured over --perturbed starts)",
     "transition_duration_std_min_s": "smallest spread (std) of an edge's measured duration over the perturbed "
                                      "starts [s]: > 0 shows the durations are not a timer",
-    "perturbed_runs": "chain runs from perturbed starts (the duration statistics)",
+    "perturbed_runs": "runs of every edge from its own perturbed start (the duration statistics)",
+    "perturbed_failures": "edge runs from perturbed starts that did not reach their target (left out of the means)",
 })
 for _a, _b in CHAIN:
     _k = _key(_a, _b)
-    KEYS[f"{_k}_executed_mean_s"] = f"{_a} -> {_b}: measured duration, mean over the perturbed starts [s]"
-    KEYS[f"{_k}_executed_std_s"] = f"{_a} -> {_b}: measured duration, std over the perturbed starts [s]"
+    KEYS[f"{_k}_executed_mean_s"] = (f"{_a} -> {_b}: measured duration, mean over the perturbed starts that "
+                                     "reached the target [s] (-1: fewer than two did)")
+    KEYS[f"{_k}_executed_std_s"] = f"{_a} -> {_b}: measured duration, std over those starts [s] (-1: fewer than two)"
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--scoot-distance", type=finite_float(0.0, lo_open=True, what="--scoot-distance"), default=2.0,
                         help="straight scoot length [m] (default 2)")
     parser.add_argument("--perturbed", type=int, default=5,
-                        help="chain runs whose start has every arm joint moved by U(-0.1, 0.1) rad, seeded "
-                             "(default 5): each edge's measured duration, mean +- std, beside Table 3.3")
+                        help="runs of every edge from its source posture with every shoulder and elbow joint moved by "
+                             f"U(-{PERTURBATION}, {PERTURBATION}) rad, seeded (default 5): each edge's measured "
+                             "duration, mean +- std, beside Table 3.3")
     parser.add_argument("--seed", type=int, default=0, help="seed of the start perturbations (default 0)")
 
 
-def _perturbed_start(model, rng) -> np.ndarray:
-    """The balancing posture with every arm joint moved by U(-0.1, 0.1) rad ([q; v])."""
+#: [rad] the perturbed starts move every arm joint by U(-PERTURBATION, PERTURBATION)
+PERTURBATION = 0.1
+
+
+def _perturbed_start(model, rng, name: str = "balancing") -> np.ndarray:
+    """The posture ``name`` with every shoulder and elbow joint moved by U(-PERTURBATION, PERTURBATION)
+    rad ([q; v]); the head is left alone (tilted 0.1 rad it can start in the floor, prone)."""
     from ..plant.postures import apply_posture, posture
 
     plant = model.plant
     ctx = plant.CreateDefaultContext()
-    apply_posture(model, ctx, posture(model, "balancing"))
-    arms = [n for n in model.actuated_joints if not n.endswith("_wheel")]
-    model.set_joint_positions(ctx, {n: model.joint(n).get_angle(ctx) + float(rng.uniform(-0.1, 0.1)) for n in arms})
+    apply_posture(model, ctx, posture(model, name))
+    arms = [n for n in model.actuated_joints if "shoulder" in n or "elbow" in n]
+    model.set_joint_positions(ctx, {n: model.joint(n).get_angle(ctx) + float(rng.uniform(-PERTURBATION, PERTURBATION))
+                                    for n in arms})
     return plant.GetPositionsAndVelocities(ctx, model.instance).copy()
 
 
@@ -147,34 +157,42 @@ def run(args) -> BenchResult:
         raise ValueError(f"--perturbed = {args.perturbed} must be in 2..50")
     rng = np.random.default_rng(args.seed)
     measured: dict = {}
-    for _ in tqdm(range(args.perturbed), desc="perturbed starts", unit="run", leave=False):
-        run_p = simulate_steps("ubot6", [lib.plan(a, b) for a, b in CHAIN], initial_state=_perturbed_start(model, rng))
-        for st in run_p.steps:
-            measured.setdefault((st.source, st.target), []).append(st.executed_duration if st.ok else math.nan)
+    failed = 0
+    with tqdm(total=args.perturbed * len(CHAIN), desc="perturbed starts", unit="run", leave=False) as bar:
+        for _ in range(args.perturbed):
+            for a, b in CHAIN:  # each edge from its own perturbed source posture
+                st = simulate_steps("ubot6", [lib.plan(a, b)], initial_state=_perturbed_start(model, rng, a)).steps[0]
+                failed += not st.ok
+                measured.setdefault((a, b), []).append(st.executed_duration if st.ok else math.nan)
+                bar.update()
     errs, stds = [], []
     for (a, b), v in measured.items():
         k = _key(a, b)
-        mean, std = float(np.mean(v)), float(np.std(v, ddof=1))
+        ok = np.array([d for d in v if math.isfinite(d)])  # the runs that reached their target
+        mean, std = (float(np.mean(ok)), float(np.std(ok, ddof=1))) if len(ok) >= 2 else (-1.0, -1.0)
         figures[f"{k}_executed_mean_s"], figures[f"{k}_executed_std_s"] = mean, std
         t33 = TABLE_3_3[(a, b)][2]
-        errs.append(abs(mean - t33) / t33)
-        stds.append(std)
+        if mean > 0:
+            errs.append(abs(mean - t33) / t33)
+            stds.append(std)
         rows.append([f"{a} -> {b}, {args.perturbed} perturbed starts", f"{t33:.2f}", f"{mean:.2f} +- {std:.2f}",
                      "-", "-", "-", "-", "", "", ""])
-    figures["transition_duration_rel_error_max"] = float(max(errs))
-    figures["transition_duration_std_min_s"] = float(min(stds))
+    figures["transition_duration_rel_error_max"] = float(max(errs)) if errs else -1.0
+    figures["transition_duration_std_min_s"] = float(min(stds)) if stds else -1.0
     figures["perturbed_runs"] = float(args.perturbed)
+    figures["perturbed_failures"] = float(failed)
     rows.append(["all six transitions", "-", sim, "-", wall, sim / wall, "yes" if chain.ok else "NO", "", "", ""])
     notes = [f"baseline (bare plant prone, joints held): real-time factor {base:.2f}; "
              f"the transition chain runs at {sim / wall / base:.2f} of it",
              f"scoot heading drift {drift:.3f} deg over {figures['scoot_distance_m']:.2f} m"]
     notes.append("work: positive mechanical work of the actuators; Table 3.3 lists the electrical energy "
                  "drawn, which adds motor and drive losses")
-    notes.append(f"measured durations (a step ends when its last phase has converged): within "
-                 f"{100 * figures['transition_duration_rel_error_max']:.1f}% of Table 3.3, smallest spread "
-                 f"{figures['transition_duration_std_min_s']:.3f} s over {args.perturbed} perturbed starts; the "
-                 "references were built to Table 3.3's times and converge within ~0.1 s of their end, so this "
-                 "closeness is by design, not a prediction (a NaN: a perturbed run failed that step)")
+    notes.append(f"measured durations (references at a fifth of Table 3.2's joint speeds, slowed by the "
+                 f"supervisor's governor when the robot lags; a step ends when its last phase has converged): "
+                 f"at most {100 * figures['transition_duration_rel_error_max']:.0f}% from Table 3.3, smallest "
+                 f"spread {figures['transition_duration_std_min_s']:.3f} s over {args.perturbed} perturbed starts "
+                 f"of each edge ({failed} failed, left out). Table 3.3 is the comparison only: the thesis's controllers "
+                 "moved each edge at its own pace, ours move every edge at one speed limit")
     return BenchResult(["transition", "Table 3.3 [s]", "planned [s]", "contacts reached [s]", "wall [s]",
                         "real-time factor",
                         "reached", "peak torque / cont.", "RMS torque / cont.", "work / Table 3.3 [J]"],

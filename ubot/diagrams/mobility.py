@@ -148,6 +148,8 @@ class Execution:
     paths: list = field(default_factory=list)  # every path followed, (N, 2)
     segments: list = field(default_factory=list)  # SegmentResult per piece driven
     frames: list = field(default_factory=list)  # (t, robot positions q) for replays, ~FRAME_RATE per second
+    final_state: np.ndarray | None = None  # the robot's [q; v] at the end (to hand on to the next run)
+    final_estimate: tuple | None = None  # the dead-reckoned (x, y, yaw) at the end
 
     @property
     def time_ratio(self) -> float:
@@ -256,11 +258,15 @@ def execute_plan(world: World, start: tuple[float, float, float], goal: tuple[fl
                  replan_error: float = REPLAN_ERROR,
                  check_period: float = 0.25, timeout_factor: float = 2.5, goal_tol: float = 0.2,
                  params: PursuitParams = PursuitParams(), meshcat=None, max_replans: int = 10,
-                 progress=None) -> Execution:
+                 progress=None, initial_state: np.ndarray | None = None,
+                 final_yaw: float | None = None) -> Execution:
     """Plan and drive the plan in the contact simulation (module docstring).  ``world`` is
     the plant's geometry (the truth), ``known_map`` the robot's first map (default: the
     truth), ``map_updates`` the later maps it is told of; the robot plans on what it knows.
-    ``progress(segment_result)`` is called after each piece."""
+    ``start`` is where the robot believes it is; ``initial_state`` its true ``[q; v]`` (default:
+    balancing at ``start``), e.g. an earlier run's ``final_state``.  ``final_yaw`` [rad]: the
+    heading to turn to at the goal (default: none).  ``progress(segment_result)`` is called
+    after each piece."""
     if not (replan_error > 0 and check_period > 0 and timeout_factor >= 1 and goal_tol > 0):
         raise ValueError(f"replan_error = {replan_error}, check_period = {check_period}, goal_tol = {goal_tol} "
                          f"must be > 0 and timeout_factor = {timeout_factor} >= 1")
@@ -286,19 +292,20 @@ def execute_plan(world: World, start: tuple[float, float, float], goal: tuple[fl
     run.plan_wall = plan_wall
     run.ex = Execution(world.name, False, "", float(plan.cost), 0.0, math.nan, math.nan, 0)
     timeout = timeout_factor * plan.cost + 10.0
-    estimate, state = tuple(float(v) for v in start), None
+    estimate = tuple(float(v) for v in start)
+    state = None if initial_state is None else np.asarray(initial_state, dtype=float)
     k = 0
     while k < len(pieces) and not run.ex.reason:
         piece = pieces[k]
         if piece.kind == "balancing":
             nxt = pieces[k + 1] if k + 1 < len(pieces) else None
-            final_yaw = None
+            turn_to = final_yaw if nxt is None else None
             if nxt is not None:
                 D, U = _chord(run.map, nxt)
-                final_yaw = math.atan2(U[1] - D[1], U[0] - D[0])
+                turn_to = math.atan2(U[1] - D[1], U[0] - D[0])
             path = np.array([run.map.point(x, y) for _, x, y, _ in piece.states], dtype=float)
             keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-9])
-            state, estimate, new_plan = run.drive(path[keep], piece, estimate, state, final_yaw, timeout)
+            state, estimate, new_plan = run.drive(path[keep], piece, estimate, state, turn_to, timeout)
             if new_plan is not None:
                 pieces, k = split_plan(run.map, new_plan), 0
                 continue
@@ -317,6 +324,7 @@ def execute_plan(world: World, start: tuple[float, float, float], goal: tuple[fl
     ex.reached = not ex.reason
     ex.plan_wall_s, ex.sim_wall_s = run.plan_wall, run.sim_wall
     ex.trace = np.array(run.trace)
+    ex.final_state, ex.final_estimate = state, estimate
     if meshcat is not None:
         _draw_path(meshcat, "driven", ex.trace[:, :2], (0.1, 0.7, 0.2, 1.0))
     return ex

@@ -40,7 +40,7 @@ from ..belief.compiled import CompiledModel, compile_atgs
 from ..belief.tasks import orient
 from .lattice import COSTS
 
-__all__ = ["Place", "Road", "Door", "TopologicalMap", "s3_door_map", "environment_atgs", "compile_environment",
+__all__ = ["Place", "Road", "Door", "TopologicalMap", "s3_door_map", "two_rooms_door_map", "environment_atgs", "compile_environment",
            "atg_path", "cost_to_goal", "NavigationPlanner", "door_episode", "start_belief", "exact_expectimax",
            "ExactDecision"]
 
@@ -116,6 +116,21 @@ def s3_door_map(p_open: float = 0.5) -> TopologicalMap:
              Road("A_north", "corridor", both), Road("corridor", "door_view", both), Road("door_view", "door", both),
              Road("door", "B", both, door="door1")]
     topo = TopologicalMap(places, roads, [Door("door1", p_open, ("door_view", "door"))])
+    topo.validate()
+    return topo
+
+
+def two_rooms_door_map(p_open: float = 0.5) -> TopologicalMap:
+    """The places of :func:`~ubot.navigation.scenarios.door_world` (Sec. 6.5's door domain,
+    balancing only): A, the door's viewpoint, B through the door, and the way round by the
+    corridor (A_north, B_north).  The door is seen from ``door_view`` only."""
+    from .scenarios import DOOR_PLACES
+
+    b = (BAL,)
+    places = [Place(name, xy, b) for name, xy in DOOR_PLACES.items()]
+    roads = [Road("A", "door_view", b), Road("door_view", "B", b, door="door1"), Road("A", "A_north", b),
+             Road("A_north", "B_north", b), Road("B_north", "B", b)]
+    topo = TopologicalMap(places, roads, [Door("door1", p_open, ("door_view",))])
     topo.validate()
     return topo
 

@@ -25,7 +25,8 @@ import numpy as np
 
 from .world import World
 
-__all__ = ["scenario", "SCENARIOS", "START", "GOAL", "table_world", "TABLE_START", "TABLE_GOAL"]
+__all__ = ["scenario", "SCENARIOS", "START", "GOAL", "table_world", "TABLE_START", "TABLE_GOAL", "door_world",
+           "DOOR", "DOOR_PLACES", "door_leaf"]
 
 SIZE = (15.0, 10.0)
 RES = 0.04
@@ -106,3 +107,43 @@ def table_world(table_x: tuple[float, float] = (4.2, 5.0), height: float = 0.5) 
     under = np.ix_(np.ones(ny, dtype=bool), (X >= table_x[0]) & (X <= table_x[1]))
     c[under] = np.where(np.isinf(c[under]), height, c[under])  # the table top over the room's floor only
     return World(c, np.ones(c.shape, dtype=bool), RES, (0.0, 0.0), "table")
+
+
+#: The door of :func:`door_world`: (x of its plane, y range of the opening) [m]
+DOOR = (4.0, (1.2, 2.4))
+#: The places of :func:`door_world`'s topological map (:func:`~ubot.navigation.env_atg.two_rooms_door_map`)
+DOOR_PLACES = {"A": (1.6, 1.8), "door_view": (2.7, 1.8), "B": (6.4, 1.8), "A_north": (1.6, 5.0),
+               "B_north": (6.4, 5.0)}
+
+
+def door_world(door_open: bool) -> World:
+    """Two rooms and a corridor, 8.0 m x 6.4 m, for the door domain in physics (Sec. 6.5).
+
+    Room A (x < 3.52 m) and room B (x > 4.48 m), y 0.32-3.2 m, are joined by a door 1.2 m
+    wide (y 1.2-2.4 m) in the 0.96 m wall between them; both open (x 1.0-2.2 m and 5.8-7.0 m)
+    onto a corridor along the north (y 4.0-6.08 m).  With the door open, A to B is 4.8 m
+    straight; closed, the way round by the corridor is 11.2 m.  A closed door is a 0.16 m
+    leaf in the wall's middle (x 3.92-4.08 m).  Balancing only: no overhangs."""
+    nx, ny = int(round(8.0 / RES)), int(round(6.4 / RES))
+    c = np.full((ny, nx), np.inf)
+    X, Y = np.arange(nx) * RES, np.arange(ny) * RES  # cell centres (World.point)
+    wall = 0.32
+    c[(Y < wall) | (Y > 6.4 - wall), :] = 0.0
+    c[:, (X < wall) | (X > 8.0 - wall)] = 0.0
+    rooms_top = (Y > 3.2) & (Y < 4.0)
+    c[np.ix_(rooms_top, ~(((X > 1.0) & (X < 2.2)) | ((X > 5.8) & (X < 7.0))))] = 0.0
+    x_door, (y0, y1) = DOOR
+    between = (X > 3.52) & (X < 4.48)
+    c[np.ix_((Y < 3.2) & ~((Y > y0) & (Y < y1)), between)] = 0.0
+    if not door_open:
+        c[np.ix_((Y > y0) & (Y < y1), (X > x_door - 0.08) & (X < x_door + 0.08))] = 0.0
+    return World(c, np.ones(c.shape, dtype=bool), RES, (0.0, 0.0), f"door {'open' if door_open else 'closed'}")
+
+
+def door_leaf() -> tuple[float, float, float, float]:
+    """The shut leaf of :func:`door_world` as the map has it: (x0, x1, y0, y1) [m] of the cells
+    that are wall when the door is shut and free when it is open, to the cells' edges."""
+    leaf = (door_world(False).clearance == 0) & (door_world(True).clearance > 0)
+    iy, ix = np.nonzero(leaf)
+    return (float((ix.min() - 0.5) * RES), float((ix.max() + 0.5) * RES), float((iy.min() - 0.5) * RES),
+            float((iy.max() + 0.5) * RES))

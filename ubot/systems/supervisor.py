@@ -6,7 +6,7 @@ is its reference path; neither its clock nor its end is a timer:
 
 * **the governor**: the reference's own time ``tau`` advances at a rate ``g`` in [0, 1]
   of real time (``dtau/dt = g(e)``): 1 while the robot keeps up, falling linearly to 0 as
-  its lag ``e`` grows from ``lag_free`` to ``lag_stop`` (arm joints) or from ``roll_free``
+  its lag ``e`` grows from ``lag_free`` to ``lag_stop`` (shoulder and elbow joints) or from ``roll_free``
   to ``roll_stop`` (the wheels' rolling angle, ``"roll"`` phases).  The lag of an actuator
   the reference moves is its error *behind* the reference, ``-sign(dq_ref/dtau) (q -
   q_ref)``; of one the phase holds, ``|q - q_ref|``.  A robot ahead of its reference
@@ -106,6 +106,9 @@ class PostureSupervisor(LeafSystem):
         self._starts = np.array([p[3] for p in self.phases])
         self._held = [self._held_actuators(ph) for _, _, ph, _ in self.phases]
         arms = [n for n in self.names if not n.endswith("_wheel")]
+        # the governor watches the limbs (shoulders, elbows): the head and torso carry no load,
+        # and a head resting on the floor must not hold a transition up
+        self._limbs = np.array([self.names.index(n) for n in arms if "shoulder" in n or "elbow" in n])
         self._arm_act = np.array([self.names.index(n) for n in arms])
         self._arm_q = np.array([model.position_index(n) for n in arms])
         self._arm_v = np.array([model.plant.num_positions(model.instance) + model.velocity_index(n) for n in arms])
@@ -213,7 +216,7 @@ class PostureSupervisor(LeafSystem):
         err[self._arm_act] = x[self._arm_q] - q_ref[self._arm_act]
         err[self._wheels] = rolling - mem[3:5] - q_ref[self._wheels]
         lag = np.where(held, np.abs(err), -direction * err)
-        g = (self.lag_stop - float(np.max(lag[self._arm_act]))) / (self.lag_stop - self.lag_free)
+        g = (self.lag_stop - float(np.max(lag[self._limbs]))) / (self.lag_stop - self.lag_free)
         if ph.wheels == "roll":
             g = min(g, (self.roll_stop - float(np.max(lag[self._wheels]))) / (self.roll_stop - self.roll_free))
         return 0.0 if g < 0.0 else 1.0 if g > 1.0 else g

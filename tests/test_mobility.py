@@ -68,17 +68,65 @@ def test_without_the_report_the_robot_drives_into_the_crate_and_the_run_says_so(
     assert "touched an obstacle" in ex.reason, ex.reason
 
 
-def test_curved_prone_paths_are_refused_by_name():
-    from ubot.diagrams.mobility import _chord, split_plan
+def test_s2s_prone_crossing_is_found_curved_and_leaves_its_down_cell_along_the_plan():
+    from ubot.diagrams.mobility import _crossing, split_plan
     from ubot.navigation.astar import plan_lattice
     from ubot.navigation.scenarios import GOAL, START, scenario
 
-    w = scenario("S2")  # scoots the whole angled hallway
+    w = scenario("S2")  # scoots the whole angled hallway, round its 40 degree bend
     plan = plan_lattice(w, START, GOAL)
     pieces = split_plan(w, plan)
     assert [p.kind for p in pieces] == ["balancing", "prone crossing", "balancing"]
-    with pytest.raises(NotImplementedError, match="S2.*bends"):
-        _chord(w, pieces[1])
+    cr = _crossing(w, pieces[1])
+    assert not cr.straight
+    assert abs(cr.heading) < np.radians(15)  # the hallway's first leg runs east
+    chord = np.degrees(np.arctan2(*(cr.U - cr.D)[::-1]))
+    assert chord > 15  # while the chord to the up cell points well north of east
+
+
+def test_the_steering_for_a_curvature_keeps_the_driven_minimum_radius():
+    from ubot.systems.scooting import steering_for_curvature
+
+    L = 0.5
+    assert steering_for_curvature(0.6, 0.0, L, 1.3) == 0.0
+    assert steering_for_curvature(0.6, 0.3, L, 1.3) == pytest.approx(np.arctan(L * 0.5))  # R = 2 m
+    assert steering_for_curvature(0.6, 3.0, L, 1.3) == pytest.approx(np.arctan(L / 1.3))  # held at R_min
+    assert steering_for_curvature(0.6, -3.0, L, 1.3) == pytest.approx(-np.arctan(L / 1.3))
+    assert steering_for_curvature(0.0, 1.0, L, 1.3) == 0.0  # not moving: no steering
+    with pytest.raises(ValueError, match="wheelbase"):
+        steering_for_curvature(0.6, 0.1, 0.0, 1.3)
+
+
+def test_a_prone_scoot_follows_a_curved_path_by_pure_pursuit_and_the_jacobian_steering():
+    """Sec. 3.3.2 in a loop: the elbow stance scoots a 2 m radius arc through 75 degrees,
+    steered only from wheel odometry, and stops at its end."""
+    import math
+
+    from pydrake.math import RigidTransform
+    from pydrake.systems.analysis import Simulator
+
+    from ubot.diagrams.prone_path import MakeProneScene
+    from ubot.plant.postures import apply_posture, posture
+
+    w = _room(150, 100)
+    th = np.linspace(0.0, 1.3, 40)
+    path = np.vstack([[[0.5, 1.0]], np.column_stack([1.0 + 2.0 * np.sin(th), 1.0 + 2.0 * (1 - np.cos(th))])])
+    scene = MakeProneScene(w, (0.5, 1.0, 0.0), path)
+    context = scene.diagram.CreateDefaultContext()
+    plant = scene.station.plant
+    pc = plant.GetMyMutableContextFromRoot(context)
+    apply_posture(scene.model, pc, posture(scene.model, "four_point_elbow"), RigidTransform([0.5, 1.0, 0.0]))
+    scene.diagram.GetInputPort("actuation").FixValue(context, np.zeros(plant.num_actuated_dofs(scene.model.instance)))
+    simulator = Simulator(scene.diagram, context)
+    fctx = scene.follower.GetMyContextFromRoot(context)
+    while not scene.follower.status(fctx).done and context.get_time() < 10.0:
+        simulator.AdvanceTo(context.get_time() + 0.25)
+    st = scene.follower.status(fctx)
+    X = plant.EvalBodyPoseInWorld(pc, scene.model.base)
+    assert st.done and st.max_cross_track < 0.05, st.max_cross_track
+    assert np.linalg.norm(X.translation()[:2] - path[-1]) < 0.15
+    heading = math.degrees(math.atan2(X.rotation().matrix()[1, 0], X.rotation().matrix()[0, 0]))
+    assert 60 < heading < 85  # turned with the arc (74.5 degrees), never in place
 
 
 # Fig. 6.1's planned transitions at their cells, and its times: tests/test_cli.py's demo test

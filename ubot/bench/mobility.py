@@ -8,8 +8,10 @@ re-plan round it), and on Fig. 6.1's map (``table_world``: a table across a room
 two narrow corridors; the plan goes down, scoots under the table and gets up).  Per run: goal reached (within 0.2 m of the goal, judged from the
 plant's state), final error, executed (simulated) / planned (Table 6.1 costs) time,
 re-plans, real-time factor.  Goals: every run reaches the goal within 0.2 m, executed /
-planned time <= 1.5.  S2 and S3 scoot round the hallway's bend: curved prone paths are
-not executed yet.
+planned time <= 1.5.  Then S2 and S3 (``--no-s2-s3`` skips them): both scoot round the
+hallway's bend, S3 twice with the rubble balanced past between (4 transitions); their
+curved prone paths are scooted by pure pursuit and the Jacobian steering
+(:mod:`ubot.diagrams.prone_path`).
 
 The door domain (Sec. 6.5, :func:`ubot.diagrams.door_episode.physical_door_episode`): on a
 two-room map the environment-ATG planner decides from its belief (prior P(open) = 0.5),
@@ -40,7 +42,7 @@ from . import BenchResult
 DESCRIPTION = __doc__
 HEIGHTS = (0.24, 0.30, 0.46)
 KEYS = {
-    "exec_runs": "executed runs (S1 seeds + the crate room + Fig. 6.1's table map)",
+    "exec_runs": "executed runs (S1 seeds + the crate room + Fig. 6.1's table map + S2; S3 is reported apart)",
     "exec_goal_reached_rate": "share of runs that ended within 0.2 m of the goal without a fall or a touch",
     "exec_final_error_max_m": "largest distance of the base to the goal at the end [m] (true pose)",
     "exec_vs_planned_time_max": "largest executed (simulated) / planned (first plan's cost) time",
@@ -67,6 +69,16 @@ KEYS = {
     "door_closed_symbolic_cost_s": "door domain, door shut: the symbolic episode's cost (ATG costs) [s]",
     "door_camera_correct_rate": "door domain: share of the camera's door verdicts that match the world's door",
     "door_same_decisions": "door domain: 1 if both physical episodes took the symbolic episodes' actions",
+    "S2_reached": "S2: 1 if the goal was reached (one curved prone crossing: the whole hallway)",
+    "S2_planned_time_s": "S2: the plan's cost [s]",
+    "S2_executed_time_s": "S2: simulated time to the goal [s]",
+    "S2_final_error_m": "S2: final error [m]",
+    "S3_reached": "S3: 1 if the goal was reached (two curved prone crossings, the rubble balanced past); not in "
+                  "the exec_* figures: the lattice's prone footprint (a 0.55 m disc about the axle) does not cover "
+                  "the elbow stance's hands, 1.1 m ahead, which S3's plan takes into the rubble",
+    "S3_planned_time_s": "S3: the plan's cost [s]",
+    "S3_executed_time_s": "S3: simulated time to the goal [s]",
+    "S3_final_error_m": "S3: final error [m]",
     "rmin_h024_m": "driven minimal turn radius at H = 0.24 m [m] (-1: none held)",
     "rmin_h030_m": "driven minimal turn radius at H = 0.30 m [m]",
     "rmin_h046_m": "driven minimal turn radius at H = 0.46 m [m]",
@@ -81,6 +93,14 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="root seed of the start perturbations (default 0)")
     parser.add_argument("--no-turn-radius", action="store_true", help="skip the turn-radius measurement")
     parser.add_argument("--no-door", action="store_true", help="skip the door-domain episodes")
+    parser.add_argument("--no-s2-s3", action="store_true", help="skip driving S2 and S3 (about 6 min)")
+
+
+def optional_keys(args) -> set:
+    """Keys of the parts left out with --no-turn-radius, --no-door, --no-s2-s3."""
+    skip = (("rmin_",) if args.no_turn_radius else ()) + (("door_",) if args.no_door else ()) + \
+        (("S2_reached", "S2_planned", "S2_executed", "S2_final", "S3_") if args.no_s2_s3 else ())
+    return {k for k in KEYS if k.startswith(skip)} if skip else set()
 
 
 def _crate_room(crate: bool):
@@ -128,7 +148,18 @@ def run(args) -> BenchResult:
                  table.executed_time, table.time_ratio, table.replans, table.real_time_factor, time.perf_counter() - w0,
                  table.reason or " / ".join(f"{g.kind} {g.executed_time:.1f} of {g.planned_time:.1f} s"
                                             for g in table.segments)])
-    every = runs + [crate, table]
+    every, extra = runs + [crate, table], {}
+    if not args.no_s2_s3:
+        for name in tqdm(("S2", "S3"), desc="S2, S3", unit="map"):
+            w0 = time.perf_counter()
+            ex = execute_plan(scenario(name), START, GOAL)
+            extra[name] = ex
+            if name == "S2":
+                every.append(ex)
+            rows.append([name, "yes" if ex.reached else "NO", ex.final_error, ex.planned_time, ex.executed_time,
+                         ex.time_ratio, ex.replans, ex.real_time_factor, time.perf_counter() - w0,
+                         ex.reason or " / ".join(f"{g.kind} {g.executed_time:.1f} of {g.planned_time:.1f} s"
+                                                 for g in ex.segments)])
     s1_runs = runs
     f = {
         "exec_runs": float(len(every)),
@@ -149,11 +180,14 @@ def run(args) -> BenchResult:
         "table_executed_time_s": float(table.executed_time),
         "table_final_error_m": float(table.final_error),
     }
+    for name, ex in extra.items():
+        f.update({f"{name}_reached": float(ex.reached), f"{name}_planned_time_s": float(ex.planned_time),
+                  f"{name}_executed_time_s": float(ex.executed_time), f"{name}_final_error_m": float(ex.final_error)})
     notes = [f"executed: {sum(e.reached for e in every)}/{len(every)} runs reached the goal within 0.2 m "
              f"(goal: all), largest error {f['exec_final_error_max_m']:.3f} m, executed / planned time at most "
              f"{f['exec_vs_planned_time_max']:.2f} (goal <= 1.5); the transitions' times are the controllers' "
-             "(speed limits and convergence, ubot bench postures); S2 and S3 scoot round a bend (curved prone "
-             "paths not executed yet)"]
+             "(speed limits and convergence, ubot bench postures); S2 and S3's curved prone paths are scooted by "
+             "pure pursuit and the Jacobian steering"]
     tables = [rows]
     if not args.no_door:
         _door_rows(f, tables, notes)

@@ -235,22 +235,42 @@ def split_plan(world: World, plan: LatticePlan) -> list[_Piece]:
     return pieces
 
 
-def _chord(world: World, piece: _Piece, tol: float = 0.12) -> tuple[np.ndarray, np.ndarray]:
-    """(D, U): where a prone crossing goes down and up; the plan's prone states must lie
-    within ``tol`` of the straight line between them (curved prone paths are not driven yet)."""
+@dataclass(frozen=True)
+class _Crossing:
+    """Where a prone crossing goes down (D) and up (U), its path, the heading it leaves D
+    with, and whether it is straight (every prone state within ``tol`` of the chord D-U)."""
+    D: np.ndarray
+    U: np.ndarray
+    path: np.ndarray  # (N, 2) the plan's prone states [m]
+    heading: float  # [rad] at D
+    straight: bool
+
+
+def _crossing(world: World, piece: _Piece, tol: float = 0.12) -> _Crossing:
     pts = np.array([world.point(x, y) for _, x, y, _ in piece.states], dtype=float)
+    pts = pts[np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9])]
     D, U = pts[0], pts[-1]
     d = U - D
     L = float(np.linalg.norm(d))
-    if L < 1e-9:
+    if L < 1e-9 or len(pts) < 2:
         raise NotImplementedError(f"map '{world.name}': a prone crossing of zero length at ({D[0]:.2f}, {D[1]:.2f})")
     n = np.array([-d[1], d[0]]) / L
     off = float(np.max(np.abs((pts - D) @ n)))
-    if off > tol:
-        raise NotImplementedError(f"map '{world.name}': the prone path from ({D[0]:.2f}, {D[1]:.2f}) to "
-                                  f"({U[0]:.2f}, {U[1]:.2f}) bends {off:.2f} m off its chord; only straight prone "
-                                  "crossings are driven so far")
-    return D, U
+    first = pts[min(2, len(pts) - 1)] - D  # the plan's heading as it leaves D (a cell or two on)
+    return _Crossing(D, U, pts, math.atan2(first[1], first[0]) if off > tol else math.atan2(d[1], d[0]), off <= tol)
+
+
+def _cut_end(path: np.ndarray, length: float) -> np.ndarray:
+    """``path`` without its last ``length`` metres (arc length)."""
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    end = s[-1] - length
+    if end <= 0:
+        raise NotImplementedError(f"a prone path of {s[-1]:.2f} m is shorter than the {length:.2f} m the transitions "
+                                  "up travel")
+    k = int(np.searchsorted(s, end))
+    a = (end - s[k - 1]) / max(seg[k - 1], 1e-12)
+    return np.vstack([path[:k], path[k - 1] + a * (path[k] - path[k - 1])])
 
 
 def execute_plan(world: World, start: tuple[float, float, float], goal: tuple[float, float], *,
@@ -282,7 +302,7 @@ def execute_plan(world: World, start: tuple[float, float, float], goal: tuple[fl
     pieces = split_plan(current, plan)
     for p in pieces:  # refuse what cannot be driven before anything is simulated
         if p.kind == "prone crossing":
-            _chord(current, p)
+            _crossing(current, p)
     for t_u, m in map_updates:
         if m.shape != world.shape or m.resolution != world.resolution or not math.isfinite(t_u):
             raise ValueError(f"map update '{m.name}' at t = {t_u}: {m.shape} at {m.resolution} m does not match the "
@@ -301,8 +321,7 @@ def execute_plan(world: World, start: tuple[float, float, float], goal: tuple[fl
             nxt = pieces[k + 1] if k + 1 < len(pieces) else None
             turn_to = final_yaw if nxt is None else None
             if nxt is not None:
-                D, U = _chord(run.map, nxt)
-                turn_to = math.atan2(U[1] - D[1], U[0] - D[0])
+                turn_to = _crossing(run.map, nxt).heading
             path = np.array([run.map.point(x, y) for _, x, y, _ in piece.states], dtype=float)
             keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-9])
             state, estimate, new_plan = run.drive(path[keep], piece, estimate, state, turn_to, timeout)
@@ -416,7 +435,7 @@ class _Run:
                     if plan.transitions:
                         for p in split_plan(self.map, plan):
                             if p.kind == "prone crossing":
-                                _chord(self.map, p)
+                                _crossing(self.map, p)
                 except (ValueError, NotImplementedError) as e:  # e.g. the estimate inside the dilated map
                     ex.reason = f"re-plan from the estimate {here} failed ({why}): {e}"
                     break
@@ -451,13 +470,15 @@ class _Run:
         return plant.GetPositionsAndVelocities(pc, scene.model.instance).copy(), tuple(st.pose), new_plan
 
     def cross_prone(self, piece, estimate, state):
-        """Go down at D, scoot straight to U, get up (Table 3.3's transitions, Sec. 3.3.2)."""
+        """Go down at D, scoot to U, get up (Table 3.3's transitions, Sec. 3.3.2).  A straight
+        crossing runs as one posture run (its scoot a supervisor step); a curved one as the
+        transitions down, the scoot along the plan's prone path in its own diagram
+        (:mod:`.prone_path`: pure pursuit and the Jacobian steering), and the transitions up."""
         from ..plant.build import make_plant
         from ..systems.transitions import TransitionLibrary, rolled_distance
-        from .postures import simulate_steps
 
-        ex = self.ex
-        D, U = _chord(self.map, piece)
+        cr = _crossing(self.map, piece)
+        D, U = cr.D, cr.U
         _, _, model = make_plant("ubot6")
         lib = TransitionLibrary(model, None)
         down = [lib.plan("balancing", "four_point_hand"), lib.plan("four_point_hand", "prone"),
@@ -465,46 +486,112 @@ class _Run:
         up = [lib.plan("four_point_elbow", "prone"), lib.plan("prone", "four_point_hand"),
               lib.plan("four_point_hand", "balancing")]
         back, forward = -rolled_distance(lib, down), rolled_distance(lib, up)  # the base rolls back going down, forward going up
-        distance = float(np.linalg.norm(U - D)) + back - forward
-        if distance <= 0.05:
-            raise NotImplementedError(f"map '{self.world.name}': a prone crossing of {np.linalg.norm(U - D):.2f} m "
-                                      f"is shorter than the transitions' own travel ({back:.2f} m back, "
-                                      f"{forward:.2f} m forward)")
-        steps = down + [lib.scoot(distance, label="scoot (planned prone path)")] + up
-        start_pose = tuple(self.trace[-1])
+        start_pose, t_start = tuple(self.trace[-1]), self.t
+        runs = []
+        if cr.straight:
+            distance = float(np.linalg.norm(U - D)) + back - forward
+            if distance <= 0.05:
+                raise NotImplementedError(f"map '{self.world.name}': a prone crossing of {np.linalg.norm(U - D):.2f} m "
+                                          f"is shorter than the transitions' own travel ({back:.2f} m back, "
+                                          f"{forward:.2f} m forward)")
+            state, estimate = self._posture_run(down + [lib.scoot(distance, label="scoot (planned prone path)")] + up,
+                                                model, state, estimate, runs)
+            how = f"scoot {distance:.2f} m straight"
+        else:
+            state, estimate = self._posture_run(down, model, state, estimate, runs)
+            how = "-"
+            if not self.ex.reason:
+                # from where going down left the base (behind D) to D, then the plan's prone path, less what
+                # the transitions up travel
+                path = _cut_end(np.vstack([estimate[:2], cr.path]), forward)
+                state, estimate, how = self._scoot_along(path, state, estimate)
+            if not self.ex.reason:
+                state, estimate = self._posture_run(up, model, state, estimate, runs)
+        scheduled = sum(s.planned_duration for pr in runs for s in pr.steps if s.source != s.target)
+        executed = sum(s.executed_duration for pr in runs for s in pr.steps if s.source != s.target)
+        late = sum(s.timeouts for pr in runs for s in pr.steps)
+        self._segment("prone crossing", piece.planned_time, t_start, start_pose,
+                      f"down at ({D[0]:.2f}, {D[1]:.2f}), {how}, up at ({U[0]:.2f}, {U[1]:.2f}); "
+                      f"the transitions {executed:.1f} s (design {scheduled:.1f} s)"
+                      + (f"; {late} phase(s) ended unconverged after the supervisor's max_wait" if late else ""),
+                      (tuple(map(float, D)), tuple(map(float, U))))
+        return state, estimate
+
+    def _posture_run(self, steps, model, state, estimate, runs):
+        """Simulate posture steps from ``state``; frames, time, trace and the dead-reckoned
+        estimate carried on (sets ``ex.reason`` on a failed step)."""
+        from .postures import simulate_steps
+
         w0 = time.perf_counter()
         pr = simulate_steps("ubot6", steps, map_boxes(self.world), initial_state=state, stop_on_failure=True,
                             obstacles_on_welded_body=True)
         self.sim_wall += time.perf_counter() - w0
+        runs.append(pr)
         t_start = self.t
         self.t += pr.end_time
         nq = model.plant.num_positions(model.instance)
         every = max(1, int(round((pr.t[1] - pr.t[0]) ** -1 / FRAME_RATE))) if len(pr.t) > 1 else 1
-        ex.frames.extend((t_start + float(pr.t[k]), pr.robot_state[:nq, k].copy()) for k in range(0, len(pr.t), every))
-        # dead reckoning through the crossing from the balance estimator's log (travel x, heading psi)
+        self.ex.frames.extend((t_start + float(pr.t[k]), pr.robot_state[:nq, k].copy())
+                              for k in range(0, len(pr.t), every))
+        # dead reckoning from the balance estimator's log (travel x, heading psi)
         x, psi = pr.planar_state[0], pr.planar_state[2]
         X, Y, yaw = estimate
         yaw0 = yaw - psi[0]
         for k in range(1, len(x)):
             mid = yaw0 + 0.5 * (psi[k] + psi[k - 1])
             X, Y = X + (x[k] - x[k - 1]) * math.cos(mid), Y + (x[k] - x[k - 1]) * math.sin(mid)
-        estimate = (X, Y, yaw0 + psi[-1])
         plant = model.plant
         ctx = plant.CreateDefaultContext()
         plant.SetPositionsAndVelocities(ctx, model.instance, pr.final_state)
         self.trace.append(_base_pose(plant, ctx, model))
         problems = pr.failures()
-        if problems:
-            ex.reason = "prone crossing failed: " + "; ".join(problems)
-        scheduled = sum(s.planned_duration for s in pr.steps if s.source != s.target)
-        executed = sum(s.executed_duration for s in pr.steps if s.source != s.target)
-        late = sum(s.timeouts for s in pr.steps)
-        self._segment("prone crossing", piece.planned_time, t_start, start_pose,
-                      f"down at ({D[0]:.2f}, {D[1]:.2f}), scoot {distance:.2f} m, up at ({U[0]:.2f}, {U[1]:.2f}); "
-                      f"the 6 transitions {executed:.1f} s (design {scheduled:.1f} s)"
-                      + (f"; {late} phase(s) ended unconverged after the supervisor's max_wait" if late else ""),
-                      (tuple(map(float, D)), tuple(map(float, U))))
-        return pr.final_state, estimate
+        if problems and not self.ex.reason:
+            self.ex.reason = "prone crossing failed: " + "; ".join(problems)
+        return pr.final_state, (X, Y, yaw0 + psi[-1])
+
+    def _scoot_along(self, path, state, estimate):
+        """Scoot along ``path`` in the elbow stance (:func:`~.prone_path.MakeProneScene`) from
+        ``state``; returns (state, estimate, a note).  Sets ``ex.reason`` on a touch or a timeout."""
+        from .prone_path import PRONE_PURSUIT, MakeProneScene
+
+        ex = self.ex
+        scene = MakeProneScene(self.world, estimate, path, frame_rate=FRAME_RATE)
+        context = scene.diagram.CreateDefaultContext()
+        plant = scene.station.plant
+        pc = plant.GetMyMutableContextFromRoot(context)
+        plant.SetPositionsAndVelocities(pc, scene.model.instance, state)
+        scene.diagram.GetInputPort("actuation").FixValue(context, np.zeros(plant.num_actuated_dofs(scene.model.instance)))
+        simulator = Simulator(scene.diagram, context)
+        simulator.Initialize()
+        fctx = scene.follower.GetMyContextFromRoot(context)
+        ex.paths.append(path)
+        length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+        limit = 2.0 * length / PRONE_PURSUIT.speed + 5.0
+        t_start = self.t
+        while True:
+            w0 = time.perf_counter()
+            simulator.AdvanceTo(context.get_time() + self.check_period)
+            self.sim_wall += time.perf_counter() - w0
+            self.trace.append(_base_pose(plant, pc, scene.model))
+            st = scene.follower.status(fctx)
+            touched = sorted({g for t, _, hit in scene.monitor.samples(scene.monitor.GetMyContextFromRoot(context))
+                              for g in hit})
+            if touched:
+                ex.reason = f"the robot touched an obstacle scooting ({', '.join(touched)}) by t = {t_start + context.get_time():.2f} s"
+                break
+            if st.done:
+                break
+            if context.get_time() > limit:
+                ex.reason = f"the scoot timed out at t = {t_start + context.get_time():.1f} s"
+                break
+        log = scene.state_logger.FindLog(context)
+        nq = plant.num_positions(scene.model.instance)
+        ex.frames.extend((t_start + float(tk), log.data()[:nq, k].copy()) for k, tk in enumerate(log.sample_times()))
+        ex.max_cross_track = max(ex.max_cross_track, float(st.max_cross_track))
+        self.t = t_start + context.get_time()
+        note = (f"scoot {length:.2f} m along the plan's curved prone path in {context.get_time():.1f} s "
+                f"(cross-track at most {st.max_cross_track:.2f} m)")
+        return plant.GetPositionsAndVelocities(pc, scene.model.instance).copy(), tuple(st.pose), note
 
 
 def replay(meshcat, world: World, ex: Execution) -> None:

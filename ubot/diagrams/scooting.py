@@ -42,6 +42,10 @@ class JacobianSteering(LeafSystem):
     purpose: it plays the step's precomputed steered references (so they join the phases
     before and after continuously) and applies the same :func:`caster_trim`; this system
     re-solves Eq. 3.3 online for a commanded steering angle.
+
+    Optional input ``steering_command`` ``[phi_des, speed]``: when connected it replaces the
+    constructor's ``phi_des`` and ``speed`` at every update (a path follower steering,
+    :class:`~ubot.systems.scooting.ProneSteeringCommand`).
     """
 
     def __init__(self, model, base_posture, phi_des: float, speed: float, period: float = 0.05,
@@ -61,21 +65,22 @@ class JacobianSteering(LeafSystem):
         self._measured = plant.CreateDefaultContext()
         apply_posture(model, self._measured, base_posture)
         self._state = self.DeclareVectorInputPort("state", plant.num_multibody_states(model.instance))
-        x0 = self._update_targets(self._x0.copy())
+        self._command = self.DeclareVectorInputPort("steering_command", 2)
+        x0 = self._update_targets(self._x0.copy(), phi_des, speed)
         self._yaw = [self._names.index(f"{s}_shoulder_yaw") for s in ("left", "right")]
         self._targets = self.DeclareDiscreteState(np.concatenate([x0, [0.0, 0.0]]))  # + yaw trims
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareVectorOutputPort("desired_state", len(self._x0), self._output,
                                      prerequisites_of_calc={self.xd_ticket()})
 
-    def _update_targets(self, x: np.ndarray) -> np.ndarray:
+    def _update_targets(self, x: np.ndarray, phi: float, speed: float) -> np.ndarray:
         m, n = self._model, len(self._names)
-        q, _ = steer(m, self._ctx, self._phi, iterations=1)  # one Eq. 3.3 step on the references
+        q, _ = steer(m, self._ctx, phi, iterations=1)  # one Eq. 3.3 step on the references
         for name, value in q.items():
             x[self._names.index(name)] = value
         geo = scoot_geometry(m, self._ctx)
-        radius = math.inf if abs(self._phi) < 1e-9 else geo.wheelbase / math.tan(self._phi)
-        wl, wr = wheel_speeds(self._speed, radius, m.layout.wheel_track_half, m.layout.wheel_radius)
+        radius = math.inf if abs(phi) < 1e-9 else geo.wheelbase / math.tan(phi)
+        wl, wr = wheel_speeds(speed, radius, m.layout.wheel_track_half, m.layout.wheel_radius)
         x[n + self._names.index("left_wheel")] = wl
         x[n + self._names.index("right_wheel")] = wr
         return x
@@ -83,11 +88,15 @@ class JacobianSteering(LeafSystem):
     def _update(self, context, discrete_state) -> None:
         mem = context.get_discrete_state(self._targets).get_value().copy()
         x, trims = mem[:-2], mem[-2:]
-        x = self._update_targets(x)
+        phi, speed = self._phi, self._speed
+        if self._command.HasValue(context):
+            phi, speed = (float(v) for v in self._command.Eval(context))
+        x = self._update_targets(x, phi, speed)
         if self._stabilise:
             q = self._state.Eval(context)
             self._model.set_joint_positions(self._measured, {n: q[i] for n, i in self._where.items()})
-            d = caster_trim(self._model, self._measured, self._nominal, self._phi)
+            nominal = self._nominal if not self._command.HasValue(context) else scoot_geometry(self._model, self._ctx).wheels
+            d = caster_trim(self._model, self._measured, nominal, phi)
             lo, hi = STEERING_LIMITS["shoulder_yaw"]
             for k, side in enumerate(("left", "right")):
                 base = x[self._yaw[k]]

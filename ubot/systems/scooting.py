@@ -25,12 +25,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 from ..plant.build import UbotModel
 from ..plant.postures import apply_posture, posture
 
 __all__ = ["ScootGeometry", "scoot_geometry", "steering_errors", "steer", "min_turn_radius",
-           "wheel_speeds", "caster_trim", "MAX_SCOOT_SPEED", "EXPERIMENT_SCOOT_SPEED", "STEERING_LIMITS", "scooting_power", "balancing_power"]
+           "wheel_speeds", "caster_trim", "MAX_SCOOT_SPEED", "EXPERIMENT_SCOOT_SPEED", "STEERING_LIMITS", "scooting_power",
+           "balancing_power", "steering_for_curvature", "ProneSteeringCommand"]
 
 MAX_SCOOT_SPEED = 1.8  # m/s, Sec. 3.3.2.3
 EXPERIMENT_SCOOT_SPEED = 0.625  # m/s, the fixed scooting speed of the experiments (Sec. 3.3.4)
@@ -191,3 +193,31 @@ def scooting_power(speed: float, body_height: float) -> float:
     plus wheels 0-24 W over 0-1.8 m/s (Sec. 3.3.4.2)."""
     t = (min(max(body_height, 0.24), 0.46) - 0.24) / (0.46 - 0.24)
     return 80.0 + (16.0 - 80.0) * t + 24.0 * min(abs(speed), MAX_SCOOT_SPEED) / MAX_SCOOT_SPEED
+
+
+def steering_for_curvature(v: float, omega: float, wheelbase: float, r_min: float) -> float:
+    """The virtual wheel's angle for a unicycle command ``(v, omega)``: ``phi = atan(L kappa)``
+    with ``kappa = omega / v`` (Sec. 3.3.2.2: the turn radius is ``L cot phi``), the radius
+    kept at ``r_min`` or more (a car cannot turn in place; 0 when not moving forward)."""
+    if not (wheelbase > 0 and r_min > 0):
+        raise ValueError(f"steering_for_curvature: wheelbase = {wheelbase} and r_min = {r_min} must be > 0")
+    if v < 0.05:
+        return 0.0
+    kappa = max(-1.0 / r_min, min(1.0 / r_min, omega / v))
+    return math.atan(wheelbase * kappa)
+
+
+class ProneSteeringCommand(LeafSystem):
+    """A path follower's ``[v, omega]`` (input ``command``) as the Jacobian steering's
+    ``[phi_des, speed]`` (output ``steering_command``, :func:`steering_for_curvature`)."""
+
+    def __init__(self, wheelbase: float, r_min: float):
+        super().__init__()
+        steering_for_curvature(1.0, 0.0, wheelbase, r_min)  # validates
+        self._L, self._r_min = float(wheelbase), float(r_min)
+        self._in = self.DeclareVectorInputPort("command", 2)
+        self.DeclareVectorOutputPort("steering_command", 2, self._calc)
+
+    def _calc(self, context, output: BasicVector) -> None:
+        v, w = (float(c) for c in self._in.Eval(context))
+        output.SetFromVector([steering_for_curvature(v, w, self._L, self._r_min), max(v, 0.0)])

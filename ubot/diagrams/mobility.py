@@ -19,17 +19,26 @@ each in the contact simulation, handing the robot's state from one diagram to th
   keeps 0.07 m beyond the plant's own 0.38 m).  A piece before a prone crossing ends
   turned in place to face along it.
 * **prone crossing** (:mod:`.postures`): Table 3.3's transitions down to the 4-point
-  elbow stance at the plan's transition cell D, a straight scoot, and the transitions
-  back up at U.  The lattice treats transitions as in place; our transitions roll the
-  base back 0.85 m going down and forward 0.86 m going up (the hands stay where they
-  land), so the scoot covers |U - D| plus the difference, and the robot stands up at U.
-  The transitions still follow their schedule (Table 3.3's times); only the drives'
-  durations emerge from the controllers so far.
+  elbow stance at the plan's transition cell D, a scoot, and the transitions back up at U.
+  The lattice treats transitions as in place; our transitions roll the base back 0.85 m
+  going down and forward 0.86 m going up (the hands stay where they land), so the scoot
+  covers the path plus the difference, and the robot stands up at U.  A straight crossing
+  (every prone state within 0.12 m of the chord D-U) scoots as one more supervisor step; a
+  curved one (S2, S3: round the hallway's bend) scoots along the plan's prone path in its
+  own diagram (:mod:`.prone_path`: pure pursuit on wheel odometry through the Jacobian
+  steering of Sec. 3.3.2), from where going down left the base to D, along the path, and
+  stops the transitions' forward travel short of U.  The transitions' times are the
+  controllers' (:mod:`ubot.systems.supervisor`: speed-limited references, a governor,
+  convergence).
 
 The robot knows only its dead-reckoned pose (wheel odometry, through the prone crossing
 too); the final error, the contacts and the falls are judged from the simulation's state.
-Curved prone paths, and plans that start or end prone, raise :class:`NotImplementedError`
-naming them.
+Plans that start or end prone raise :class:`NotImplementedError` naming them.
+
+Known limit: the lattice's prone footprint (a 0.55 m disc about the axle,
+:mod:`ubot.navigation.world`) does not cover the elbow stance's hands, about 1.1 m ahead of
+the axle; S3's plan stands up with them in the rubble, and the executed run ends on that
+touch.
 """
 
 from __future__ import annotations

@@ -2,9 +2,10 @@
 
 Balancing in front of a table whose top is 50 cm high (too low to pass on two wheels:
 uBot-6 stands 88 cm), the robot goes balancing -> 4-point (hand) -> prone -> 4-point
-(elbow) through Table 3.3's transitions (19.05 s), prone-scoots under the table at the
+(elbow) through Table 3.3's transitions (the thesis: 19.05 s; ours take what their
+controllers take, :mod:`ubot.systems.supervisor`), prone-scoots under the table at the
 thesis's scooting speed (0.625 m/s, Sec. 3.3.4), and on the far side goes back up:
-4-point (elbow) -> prone -> 4-point (hand) -> balancing (18.32 s).
+4-point (elbow) -> prone -> 4-point (hand) -> balancing (the thesis: 18.32 s).
 
 The table is placed from the plan's own kinematics: its near edge clears everything the
 robot sweeps while it gets down, and the scoot ends with the robot's rear past the far

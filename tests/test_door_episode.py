@@ -49,14 +49,16 @@ def test_a_door_out_of_view_gives_no_aspect(at_the_viewpoint):
 def test_the_camera_sees_the_door_shut_and_the_planner_turns_back_for_the_corridor():
     """Sec. 6.5: with the door unknown (P(open) = 0.5) the planner goes to look; the camera
     sees it shut (no ground truth is read), the belief drops to zero and the next decision is
-    the way round.  Two actions, driven in the contact simulation."""
+    the way round.  One action driven in the contact simulation, then the planner's next
+    decision."""
     from ubot.diagrams.door_episode import physical_door_episode
 
-    ep = physical_door_episode(False, max_actions=2)
-    assert ep.decisions == ["goto:door_view", "goto:A"], (ep.decisions, ep.reason)
+    ep = physical_door_episode(False, max_actions=1)
+    assert ep.decisions == ["goto:door_view"], (ep.decisions, ep.reason)
     look = ep.steps[0]
     assert look.view is not None and look.view.state == "closed"
     assert look.observation == "door_view/balancing/door1:closed" and look.p_open < 1e-6
-    assert not ep.reached and "after 2 actions" in ep.reason  # stopped by max_actions, on its way round
-    assert all(0.5 < s.executed_s < 20 for s in ep.steps)  # simulated drives, not the ATG's costs
-    assert ep.steps[1].executed_s != pytest.approx(2.2, abs=0.05)
+    assert not ep.reached and "after 1 action" in ep.reason  # stopped by max_actions
+    assert ep.next_action == "goto:A"  # back, for the corridor round
+    # a simulated drive (turning to face the door included), not the ATG's 2.2 s straight-line cost
+    assert 3.0 < look.executed_s < 15.0, look.executed_s

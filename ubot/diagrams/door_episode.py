@@ -63,6 +63,7 @@ class DoorEpisode:
     reason: str  # "" when the robot reached B
     steps: list = field(default_factory=list)
     executions: list = field(default_factory=list)  # the drives (mobility.Execution)
+    next_action: str = ""  # what the planner would do next, when max_actions ended the episode
 
     @property
     def decisions(self) -> list[str]:
@@ -173,7 +174,8 @@ def physical_door_episode(door_open: bool, p_open: float = 0.5, max_actions: int
     if place == "B" and task.succeeded([belief], 0.99):
         ep.reached = True
     else:
-        ep.reason = f"not at B after {max_actions} actions"
+        ep.reason = f"not at B after {max_actions} action{'' if max_actions == 1 else 's'}"
+        ep.next_action = planner.plan(belief).action
     return ep
 
 

@@ -575,3 +575,32 @@ def test_corner_updates_lower_the_sawtooth_soundly(tiger):
     ref = HSVI(tiger, corner_updates=False)
     ref.solve(time_budget=None, max_trials=80, target_gap=1e-4)
     assert np.all(h.upper_values(B) >= ref.lower.values(B) - 1e-9)
+
+
+def test_solvers_run_with_one_blas_thread_and_restore_the_count(tiger, monkeypatch):
+    """HSVI and PBVI run their products on one OpenBLAS thread (a second only spins on this
+    shared machine) and leave the process's count as they found it."""
+    from ubot.belief import blas
+
+    libs = blas._loaded_openblas()
+    if not libs:
+        pytest.skip("numpy's BLAS here is not an OpenBLAS")
+    get, put = libs[0]
+    before = get()
+    put(2)
+    try:
+        seen = []
+        real = HSVI._explore
+
+        def explore(self, *args):
+            seen.append(get())
+            return real(self, *args)
+
+        monkeypatch.setattr(HSVI, "_explore", explore)
+        HSVI(tiger).solve(time_budget=None, max_trials=2)
+        assert seen and set(seen) == {1}
+        assert get() == 2
+        with blas.blas_threads(None):
+            assert get() == 2
+    finally:
+        put(before)

@@ -42,7 +42,9 @@ budgets, either or both:
   on a loaded machine (another process sharing the core halves the trials in a second).
   ``clock="process"`` counts this process's CPU time (``time.process_time``), which a
   neighbour does not steal, though it adds every thread's time (BLAS) and so may run
-  ahead of the wall clock.
+  ahead of the wall clock.  The initialisation and ``solve`` therefore run with one BLAS
+  thread (``blas=1``; ``None`` leaves OpenBLAS as it is, see :mod:`ubot.belief.blas`): with
+  two, a fresh ARcube ORIENT solve ran 16 trials in 2 CPU-s instead of 43 in 0.9 s.
 * ``max_trials``: a number of trials (from ``b0`` down to a stop), for tests and for
   reproducible runs: the search has no randomness, so the same trials give the same bounds
   on any machine.  ``time_budget=None, max_trials=n`` is a pure trial budget.
@@ -68,6 +70,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .abp import Decision
+from .blas import blas_threads
 from .bounds import LowerBound, UpperBound, blind_policy_vectors, fast_informed_bound
 from .pbvi import AlphaVectors
 from .pomdp import POMDP, PomdpPlanner, as_belief, back, clock_named, predict
@@ -106,9 +109,18 @@ class HSVI:
     def __init__(self, p: POMDP, initial: AlphaVectors | None = None, max_depth: int = 200,
                  sawtooth_min_prob: float = 1e-3, pbvi_seed: tuple[int, int] | None = None,
                  propagate_targets: bool = True, witness_pruning: bool = True, fib_vectors: bool = True,
-                 fib_budget: float | None = 5.0, clock: str = "wall", corner_updates: bool = True):
+                 fib_budget: float | None = 5.0, clock: str = "wall", corner_updates: bool = True,
+                 blas: int | None = 1):
         now = clock_named(clock, "HSVI")
         start = now()
+        self.blas = blas
+        with blas_threads(blas):
+            self._init(p, initial, max_depth, sawtooth_min_prob, pbvi_seed, propagate_targets, witness_pruning,
+                       fib_vectors, fib_budget, clock, corner_updates)
+        self.init_time = now() - start  # [s] on ``clock``: the bounds' initialisation
+
+    def _init(self, p, initial, max_depth, sawtooth_min_prob, pbvi_seed, propagate_targets, witness_pruning,
+              fib_vectors, fib_budget, clock, corner_updates) -> None:
         self.p = p
         self.pbvi_seed, self._seeded = pbvi_seed, pbvi_seed is None
         self._initial = initial
@@ -125,7 +137,6 @@ class HSVI:
         self._roots: list[np.ndarray] = []
         self.trials = 0
         self._updates = 0
-        self.init_time = now() - start  # [s] on ``clock``: the bounds' initialisation
 
     # ------------------------------------------------------------ bounds
     @property
@@ -281,6 +292,10 @@ class HSVI:
         """Search from ``b0`` until the gap is under ``target_gap`` or a budget is spent:
         ``time_budget`` seconds on ``clock`` ("wall" or "process"), ``max_trials`` trials of
         this call (see the module docstring); at least one budget must be given."""
+        with blas_threads(self.blas):
+            return self._solve(b0, time_budget, target_gap, relative, max_trials, clock)
+
+    def _solve(self, b0, time_budget, target_gap, relative, max_trials, clock) -> HsviResult:
         b0 = self.p.b0 if b0 is None else as_belief(self.p, b0, "HSVI.solve")
         if time_budget is None and max_trials is None:
             raise ValueError("HSVI.solve: give a time_budget [s] or max_trials (or both); got neither")
@@ -299,7 +314,8 @@ class HSVI:
 
             n, horizon = self.pbvi_seed
             seed_budget = None if time_budget is None else 0.5 * time_budget
-            seeder = PBVI(self.p, n, horizon, initial=self._initial, time_budget=seed_budget, clock=clock)
+            seeder = PBVI(self.p, n, horizon, initial=self._initial, time_budget=seed_budget, clock=clock,
+                          blas=self.blas)
             seeder.solve(b0)
             V = seeder.generation  # its last backup's vectors: the union of all would slow every backup here
             for alpha, a in zip(V.vectors, V.actions):

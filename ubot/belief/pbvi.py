@@ -18,7 +18,9 @@ points, same vectors on any machine); ``time_budget`` [s] additionally stops the
 spent (checked between chunks of a backup, so honoured to a few ms), on ``clock="wall"``
 (``time.perf_counter``, default: the time a caller waiting on it sees, stretched on a
 loaded machine) or ``"process"`` (this process's CPU time, ``time.process_time``, which a
-neighbour does not steal, though it adds every BLAS thread's time).
+neighbour does not steal, though it adds every BLAS thread's time).  ``solve`` runs with
+one BLAS thread (``blas=1``, :mod:`ubot.belief.blas`; ``None`` leaves OpenBLAS alone): its
+products are too small to gain from a second one, which only spins on a shared machine.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import numpy as np
 from numba import njit
 
 from .abp import Decision
+from .blas import blas_threads
 from .pomdp import POMDP, PomdpPlanner, as_belief, back, belief_update, clock_named, predict
 
 __all__ = ["AlphaVectors", "point_backup", "expand_beliefs", "PBVI", "PbviPlanner", "lower_bound_vector"]
@@ -240,7 +243,8 @@ class PBVI:
     """
 
     def __init__(self, p: POMDP, n_points: int = 10, horizon: int = 7, seed: int = 0,
-                 initial: AlphaVectors | None = None, time_budget: float | None = None, clock: str = "wall"):
+                 initial: AlphaVectors | None = None, time_budget: float | None = None, clock: str = "wall",
+                 blas: int | None = 1):
         if n_points < 1 or horizon < 1:
             raise ValueError(f"PBVI needs n_points >= 1 and horizon >= 1, got {n_points}, {horizon}")
         if time_budget is not None and not time_budget > 0:
@@ -249,7 +253,7 @@ class PBVI:
         self.p, self.n_points, self.horizon = p, n_points, horizon
         self.rng = np.random.default_rng(seed)
         self.initial = initial
-        self.time_budget = time_budget
+        self.time_budget, self.blas = time_budget, blas
         self._cache = _Cache(p)
         self.policy: AlphaVectors | None = None
         self.points: np.ndarray | None = None
@@ -265,6 +269,10 @@ class PBVI:
 
     def solve(self, b0: np.ndarray | None = None) -> AlphaVectors:
         b0 = self.p.b0 if b0 is None else as_belief(self.p, b0, "PBVI.solve")
+        with blas_threads(self.blas):
+            return self._solve(b0)
+
+    def _solve(self, b0: np.ndarray) -> AlphaVectors:
         now = self._now
         start = now()
         deadline = None if self.time_budget is None else start + self.time_budget

@@ -590,13 +590,13 @@ def test_solvers_run_with_one_blas_thread_and_restore_the_count(tiger, monkeypat
     put(2)
     try:
         seen = []
-        real = HSVI._explore
+        real = HSVI._update_corners
 
-        def explore(self, *args):
+        def after_trial(self, *args):
             seen.append(get())
             return real(self, *args)
 
-        monkeypatch.setattr(HSVI, "_explore", explore)
+        monkeypatch.setattr(HSVI, "_update_corners", after_trial)
         HSVI(tiger).solve(time_budget=None, max_trials=2)
         assert seen and set(seen) == {1}
         assert get() == 2
@@ -604,3 +604,30 @@ def test_solvers_run_with_one_blas_thread_and_restore_the_count(tiger, monkeypat
             assert get() == 2
     finally:
         put(before)
+
+
+@pytest.mark.parametrize("problem", ["tiger", "hallway", "arcube"])
+def test_compiled_trial_is_the_numpy_search(problem, tiger, arcube_orient, monkeypatch):
+    """The compiled trial (``hsvi_trial``) makes the same choices and backups as the numpy
+    ``_explore``: with the prunings (whose cadence differs: inside a trial there, between
+    trials here) switched off, three trials leave the same vectors and sawtooth points, and
+    the same bounds at b0 and elsewhere."""
+    from ubot.belief.bounds import UpperBound
+
+    p, init = {"tiger": (tiger, None), "hallway": (read_pomdp(HALLWAY), None),
+               "arcube": (arcube_orient[1].pomdp, arcube_orient[1].initial)}[problem]
+    monkeypatch.setattr(HSVI, "_prune_lower", lambda self: None)
+    monkeypatch.setattr(UpperBound, "prune", lambda self: 0)
+    runs = []
+    for compiled in (False, True):
+        h = HSVI(p, init, compiled=compiled)
+        runs.append((h, h.solve(time_budget=None, max_trials=3, target_gap=1e-3)))
+    (ref, r0), (fast, r1) = runs
+    assert r1.trials == r0.trials == 3 and fast._updates == ref._updates > 3
+    assert r1.lower == pytest.approx(r0.lower, abs=1e-9) and r1.upper == pytest.approx(r0.upper, abs=1e-9)
+    assert np.allclose(fast.lower.vectors, ref.lower.vectors) and np.array_equal(fast.lower.actions, ref.lower.actions)
+    assert np.allclose(fast.upper.points, ref.upper.points) and np.allclose(fast.upper.point_values,
+                                                                           ref.upper.point_values)
+    B = np.random.default_rng(3).dirichlet(np.ones(p.n_states) * 0.5, size=20)
+    assert np.allclose(fast.upper_values(B), ref.upper_values(B)) and np.allclose(fast.lower.values(B),
+                                                                                ref.lower.values(B))

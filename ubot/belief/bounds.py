@@ -160,7 +160,7 @@ class UpperBound:
         self._drop = np.zeros(16)
         self._idx = np.full((16, 1), S, dtype=np.int64)
         self._val = np.ones((16, 1))
-        self._order = np.zeros(0, dtype=np.int64)
+        self._order = np.zeros(16, dtype=np.int64)  # [:n]: the points by increasing drop
 
     def __len__(self) -> int:
         return self._n
@@ -179,7 +179,7 @@ class UpperBound:
     def values(self, B: np.ndarray, order: np.ndarray | None = None) -> np.ndarray:
         """The bound at each row of B (``order``: the points to use, by increasing drop)."""
         B = np.ascontiguousarray(np.atleast_2d(B), dtype=float)
-        order = self._order if order is None else order
+        order = self._order[:self._n] if order is None else order
         return _upper_bound(B, self.fib, self.corner, self._idx, self._val, self._drop, order)
 
     def value(self, b: np.ndarray) -> float:
@@ -199,8 +199,10 @@ class UpperBound:
         self._drop[i] = v - b @ self.corner
         self._idx[i], self._val[i] = S, 1.0
         self._idx[i, :len(nz)], self._val[i, :len(nz)] = nz, b[nz]
-        pos = np.searchsorted(self._drop[self._order], self._drop[i], side="right")
-        self._order = np.insert(self._order, pos, i)
+        order = self._order[:i]
+        pos = int(np.searchsorted(self._drop[order], self._drop[i], side="right"))
+        self._order[pos + 1:i + 1] = order[pos:].copy()
+        self._order[pos] = i
         self._n += 1
 
     def lower_corners(self, states: np.ndarray, values: np.ndarray) -> int:
@@ -213,26 +215,34 @@ class UpperBound:
         self.corner[states[lower]] = values[lower]
         n = self._n
         self._drop[:n] = self._v[:n] - self._b[:n] @ self.corner
-        self._order = np.argsort(self._drop[:n], kind="stable")
+        self._order[:n] = np.argsort(self._drop[:n], kind="stable")
         return int(lower.sum())
+
+    def reserve(self, rows: int, width: int = 1) -> None:
+        """Room for at least ``rows`` points and supports of ``width`` states (a compiled
+        search adds points in place: :mod:`ubot.belief.hsvi_trial`)."""
+        if rows > len(self._b) or width > self._idx.shape[1]:
+            self._grow(max(rows, len(self._b)), max(width, self._idx.shape[1]))
 
     def _grow(self, rows: int, width: int) -> None:
         S = len(self.corner)
         n = self._n
         b, v, d = np.zeros((rows, S)), np.zeros(rows), np.zeros(rows)
         idx, val = np.full((rows, width), S, dtype=np.int64), np.ones((rows, width))
-        b[:n], v[:n], d[:n] = self._b[:n], self._v[:n], self._drop[:n]
+        order = np.zeros(rows, dtype=np.int64)
+        b[:n], v[:n], d[:n], order[:n] = self._b[:n], self._v[:n], self._drop[:n], self._order[:n]
         w = self._idx.shape[1]
         idx[:n, :w], val[:n, :w] = self._idx[:n], self._val[:n]
-        self._b, self._v, self._drop, self._idx, self._val = b, v, d, idx, val
+        self._b, self._v, self._drop, self._idx, self._val, self._order = b, v, d, idx, val, order
 
     def prune(self) -> int:
         """Drop points the others already bound at least as tightly; returns how many."""
         n = self._n
         keep = np.ones(n, bool)
+        full = self._order[:n].copy()
         for i in np.argsort(-self._drop[:n]):  # the weakest points first
             keep[i] = False
-            others = self._order[keep[self._order]]
+            others = full[keep[full]]
             if len(others) == 0 or self.values(self._b[i][None, :], others)[0] > self._v[i] + 1e-12:
                 keep[i] = True
         dropped = int(n - keep.sum())
@@ -242,7 +252,7 @@ class UpperBound:
             self._b[:m], self._v[:m], self._drop[:m] = self._b[k], self._v[k], self._drop[k]
             self._idx[:m], self._val[:m] = self._idx[k], self._val[k]
             self._n = m
-            self._order = np.argsort(self._drop[:m], kind="stable")
+            self._order[:m] = np.argsort(self._drop[:m], kind="stable")
         return dropped
 
 
@@ -290,6 +300,17 @@ class LowerBound:
         if len(b) < 200:
             return float(np.max(self._V[:self._n] @ b))
         return float(self.values(b[None, :])[0])
+
+    def reserve(self, rows: int) -> None:
+        """Room for at least ``rows`` vectors (a compiled search adds them in place)."""
+        if rows > len(self._V):
+            self._resize(max(rows, 2 * len(self._V)))
+
+    def _resize(self, cap: int) -> None:
+        S = self._V.shape[1]
+        V, VT, a = np.zeros((cap, S)), np.zeros((S, cap)), np.zeros(cap, dtype=np.int64)
+        V[:self._n], VT[:, :self._n], a[:self._n] = self._V[:self._n], self._VT[:, :self._n], self._a[:self._n]
+        self._V, self._VT, self._a = V, VT, a
 
     def add(self, alpha: np.ndarray, action: int) -> None:
         if self._n == len(self._V):

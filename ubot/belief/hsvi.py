@@ -27,8 +27,15 @@ Sec. 5.5 suggests beyond PBVI, with SARSOP's target propagation and pruning
 * Pruning: pointwise-dominated vectors, and (``witness_pruning``) vectors that are best at
   no stored belief; upper-bound points that the others already bound.
 
+* Compiled trials (``compiled``, by default on every problem with dense arrays): a trial
+  runs as one numba function on the bounds' arrays (:mod:`ubot.belief.hsvi_trial`, the
+  same choices and backups as :meth:`HSVI._explore`, which sparse problems keep); the
+  prunings follow at the same update counts, between trials.  Tiger spent ~330 us per
+  belief backed up in numpy calls' overhead, ~2,800 of them to a 1% gap: 1.6 CPU-s then,
+  0.04 s compiled.
+
 Each can be switched off (``fib_vectors``, ``propagate_targets``, ``witness_pruning``,
-``corner_updates``).  On
+``corner_updates``, ``compiled``).  On
 the ARcube ORIENT task (six first beliefs and the uniform prior, median / slowest time to
 a 1% gap) all three give 0.44 / 1.3 s; without the FIB's vectors 1.2 / 4.8 s, without
 targets 0.9 / 3.5 s, without witness pruning 0.6 / 2.4 s (``notebooks/pomdp_solvers.ipynb``).
@@ -45,6 +52,9 @@ budgets, either or both:
   ahead of the wall clock.  The initialisation and ``solve`` therefore run with one BLAS
   thread (``blas=1``; ``None`` leaves OpenBLAS as it is, see :mod:`ubot.belief.blas`): with
   two, a fresh ARcube ORIENT solve ran 16 trials in 2 CPU-s instead of 43 in 0.9 s.
+  A compiled trial reads the clock only when it ends (the numpy search at every belief),
+  so a budget may be overrun by one trial: on these problems a few ms (Tiger ~1 ms,
+  ARcube ~15 ms, Hallway ~60 ms).
 * ``max_trials``: a number of trials (from ``b0`` down to a stop), for tests and for
   reproducible runs: the search has no randomness, so the same trials give the same bounds
   on any machine.  ``time_budget=None, max_trials=n`` is a pure trial budget.
@@ -72,6 +82,7 @@ import numpy as np
 from .abp import Decision
 from .blas import blas_threads
 from .bounds import LowerBound, UpperBound, blind_policy_vectors, fast_informed_bound
+from .hsvi_trial import corner_values, trial
 from .pbvi import AlphaVectors
 from .pomdp import POMDP, PomdpPlanner, as_belief, back, clock_named, predict
 
@@ -110,10 +121,14 @@ class HSVI:
                  sawtooth_min_prob: float = 1e-3, pbvi_seed: tuple[int, int] | None = None,
                  propagate_targets: bool = True, witness_pruning: bool = True, fib_vectors: bool = True,
                  fib_budget: float | None = 5.0, clock: str = "wall", corner_updates: bool = True,
-                 blas: int | None = 1):
+                 blas: int | None = 1, compiled: bool | None = None):
         now = clock_named(clock, "HSVI")
         start = now()
         self.blas = blas
+        # the compiled trial (hsvi_trial) works on the dense arrays; sparse problems keep numpy's
+        self.compiled = (not p.sparse) if compiled is None else bool(compiled)
+        if self.compiled and p.sparse:
+            raise ValueError("HSVI: the compiled trial needs a problem with dense arrays (POMDP.sparse is set)")
         with blas_threads(blas):
             self._init(p, initial, max_depth, sawtooth_min_prob, pbvi_seed, propagate_targets, witness_pruning,
                        fib_vectors, fib_budget, clock, corner_updates)
@@ -129,6 +144,7 @@ class HSVI:
         self.propagate_targets, self.witness_pruning = propagate_targets, witness_pruning
         self.corner_updates = corner_updates
         self._O_azt = np.ascontiguousarray(np.transpose(p.O, (0, 2, 1)))
+        self._T = None if p.sparse else np.ascontiguousarray(p.T, dtype=float)
         lb = blind_policy_vectors(p)
         if initial is not None:
             lb = AlphaVectors(np.vstack([lb.vectors, initial.vectors]), np.concatenate([lb.actions, initial.actions]))
@@ -236,6 +252,16 @@ class HSVI:
         if S > CORNER_STATES:
             return
         states = np.arange(S)
+        if self.compiled:
+            L, U = self._lower, self.upper
+            L.reserve(len(L) + S)
+            nV, nP = np.array([len(L)]), np.array([len(U)])
+            values = corner_values(self._T, self._O_azt, self.p.R, self.p.discount, self.sawtooth_min_prob,
+                                   L._V, L._VT, L._a, nV, U.fib, U.corner, U._b, U._v, U._drop, U._idx, U._val,
+                                   U._order, nP)
+            L._n = int(nV[0])
+            U.lower_corners(states, values)
+            return
         values = np.empty(len(states))
         for k, s in enumerate(states):
             e = np.zeros(S)
@@ -249,6 +275,25 @@ class HSVI:
         self.upper.lower_corners(states, values)
 
     # ------------------------------------------------------------ search
+    def _trial_compiled(self, b0: np.ndarray, eps: float, target: float) -> None:
+        """One trial of :func:`~ubot.belief.hsvi_trial.trial` (the search of :meth:`_explore`,
+        compiled) on the bounds' arrays, grown first by what it may add; the prunings follow
+        at the same update counts, but between trials."""
+        L, U = self._lower, self.upper
+        room = self.max_depth + 1
+        L.reserve(len(L) + room)
+        U.reserve(len(U) + room, self.p.n_states)
+        nV, nP = np.array([len(L)]), np.array([len(U)])
+        n = trial(b0, eps, target, self.max_depth, self.propagate_targets, self.sawtooth_min_prob, self._T,
+                  self._O_azt, self.p.R, self.p.discount, L._V, L._VT, L._a, nV, U.fib, U.corner, U._b, U._v,
+                  U._drop, U._idx, U._val, U._order, nP)
+        L._n, U._n = int(nV[0]), int(nP[0])
+        before, self._updates = self._updates, self._updates + int(n)
+        if self._updates // 64 > before // 64:
+            self._prune_lower()
+        if self._updates // 256 > before // 256:
+            self.upper.prune()
+
     def _explore(self, b: np.ndarray, eps: float, t: int, deadline: float | None, target: float,
                  gap: float | None = None, now=time.perf_counter) -> None:
         """One trial below ``b`` at depth ``t``; ``target``: the gap at ``b`` that would bring
@@ -330,7 +375,10 @@ class HSVI:
             if hi - lo <= goal or (deadline is not None and now() > deadline) or \
                     (max_trials is not None and trials >= max_trials):
                 break
-            self._explore(b0, goal, 0, deadline, goal, None, now)
+            if self.compiled:
+                self._trial_compiled(b0, goal, goal)
+            else:
+                self._explore(b0, goal, 0, deadline, goal, None, now)
             if self.corner_updates:
                 self._update_corners(b0)
             trials += 1

@@ -215,9 +215,17 @@ def _warm_up() -> None:
     from ..belief.bounds import UpperBound
     from ..belief.pbvi import AlphaVectors, _merge_masks
 
+    from ..belief.hsvi import HSVI
+    from ..belief.pomdp import POMDP
+
     _merge_masks(np.zeros((1, 2)), np.ones((1, 2)))
     AlphaVectors(np.eye(2), np.arange(2)).pruned()
     UpperBound(np.zeros((1, 2))).values(np.full((1, 2), 0.5))
+    # a two-state problem through HSVI's compiled trial and corner backups
+    flip = np.array([[[0.9, 0.1], [0.1, 0.9]]] * 2)
+    tiny = POMDP(["l", "r"], ["stay", "go"], ["zl", "zr"], flip, flip.copy(), np.array([[1.0, 0.0], [0.0, 0.5]]),
+                 0.9, np.array([0.5, 0.5]))
+    HSVI(tiny).solve(time_budget=None, max_trials=2)
 
 
 def _time_to(trace, fraction: float) -> float:

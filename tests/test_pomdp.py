@@ -631,3 +631,38 @@ def test_compiled_trial_is_the_numpy_search(problem, tiger, arcube_orient, monke
     B = np.random.default_rng(3).dirichlet(np.ones(p.n_states) * 0.5, size=20)
     assert np.allclose(fast.upper_values(B), ref.upper_values(B)) and np.allclose(fast.lower.values(B),
                                                                                 ref.lower.values(B))
+
+
+@pytest.mark.parametrize("problem", ["tiger", "rocksample"])
+def test_pruned_lower_bound_stays_uniformly_improvable(problem, tiger, rocksample55, monkeypatch):
+    """After witness pruning every vector of HSVI's policy is at most its one-step
+    lookahead on the set, ``alpha . b <= R_a . b + gamma sum_z max_k alpha_k . (b T_a (.) O_a,z)``,
+    at b0 and at the beliefs the search stored: what makes the greedy policy earn the
+    bound.  Without the children kept (the archive) this fails on RockSample(5, 5), whose
+    greedy policy then earned 18.8 +- 0.6 against a claimed 21.4."""
+    from ubot.belief.bounds import LowerBound
+
+    p = {"tiger": tiger, "rocksample": rocksample55}[problem]
+
+    def worst(h):
+        pol = h.lower
+        B = np.vstack([p.b0[None, :], h.upper.points[:: max(1, len(h.upper) // 40)]])
+        O_azt = np.transpose(p.O, (0, 2, 1))
+        excess = -np.inf
+        for b in B:
+            vals = pol.vectors @ b
+            for k in np.argsort(-vals)[:5]:  # the vectors greedy execution picks near b
+                a = pol.actions[k]
+                joint = (b @ p.T[a])[None, :] * O_azt[a]  # (Z, S)
+                look = p.R[a] @ b + p.discount * np.max(joint @ pol.vectors.T, axis=1).sum()
+                excess = max(excess, vals[k] - look)
+        return excess
+
+    h = HSVI(p, trial_fraction=0.0)
+    h.solve(time_budget=None, max_trials=20, target_gap=1e-3)
+    assert worst(h) <= 1e-9
+    if problem == "rocksample":
+        monkeypatch.setattr(LowerBound, "_protect", lambda self, chosen, present: None)
+        h = HSVI(p, trial_fraction=0.0)
+        h.solve(time_budget=None, max_trials=20, target_gap=1e-3)
+        assert worst(h) > 0.1, "the test would not see children pruned away"

@@ -218,6 +218,11 @@ class UpperBound:
         self._order[:n] = np.argsort(self._drop[:n], kind="stable")
         return int(lower.sum())
 
+    def arrays(self) -> tuple:
+        """The arrays a compiled search reads and fills in place (:mod:`ubot.belief.hsvi_trial`):
+        FIB vectors, corners, points, values, drops, supports (indices, values), order."""
+        return self.fib, self.corner, self._b, self._v, self._drop, self._idx, self._val, self._order
+
     def reserve(self, rows: int, width: int = 1) -> None:
         """Room for at least ``rows`` points and supports of ``width`` states (a compiled
         search adds points in place: :mod:`ubot.belief.hsvi_trial`)."""
@@ -256,20 +261,94 @@ class UpperBound:
         return dropped
 
 
+@njit(cache=True)
+def _dominators(V):
+    """``by[i]``: a row that dominates row i (pointwise >=, the first of equal rows
+    dominating the others) and is itself undominated, or -1 if i is undominated; the rows
+    with ``by == -1`` are :func:`~ubot.belief.pbvi._undominated`'s."""
+    k, S = V.shape
+    by = np.full(k, -1, dtype=np.int64)
+    for i in range(k):
+        for j in range(k):
+            if j == i or by[j] >= 0:
+                continue
+            dominates, equal = True, True
+            for s in range(S):
+                d = V[j, s] - V[i, s]
+                if d < -1e-12:
+                    dominates = False
+                    break
+                if d > 1e-12:
+                    equal = False
+            if dominates and (not equal or j < i):
+                by[i] = j
+                break
+    for i in range(k):  # a dominator found early may have gone since: follow to one that stays
+        while by[i] >= 0 and by[by[i]] >= 0:
+            by[i] = by[by[i]]
+    return by
+
+
+@njit(cache=True)
+def _reach(ids, kids, live, marks, rep_from, rep_to):
+    """Mark (in ``marks``, in place) every row reached from the marked ones through
+    ``kids`` (ids; -1 none), where an id not among the ``live`` rows stands for its
+    replacement (``rep_from`` sorted -> ``rep_to``), followed until a live row or none."""
+    order = np.argsort(ids)
+    sorted_ids = ids[order]
+    stack = list(np.flatnonzero(marks))
+    while len(stack):
+        i = stack.pop()
+        for z in range(kids.shape[1]):
+            c = kids[i, z]
+            row = -1
+            while c >= 0:
+                pos = np.searchsorted(sorted_ids, c)
+                if pos < len(sorted_ids) and sorted_ids[pos] == c and live[order[pos]]:
+                    row = order[pos]
+                    break
+                pos = np.searchsorted(rep_from, c)
+                c = rep_to[pos] if pos < len(rep_from) and rep_from[pos] == c else -1
+            if row >= 0 and not marks[row]:
+                marks[row] = True
+                stack.append(row)
+
+
 class LowerBound:
     """Alpha-vectors with their actions, grown in place; kept both as rows and as columns
     (``_VT``, S x capacity), so a product with a belief of small support reads only the
-    support's rows of ``_VT``."""
+    support's rows of ``_VT``.
 
-    def __init__(self, V: AlphaVectors):
+    Each vector has an id and, if it came from a backup, the ids of the vectors its plan
+    continues with after each observation (``_kids``, -1 for a vector given whole: blind
+    policies, seeds).  :meth:`prune` keeps those children (or a vector that dominates
+    them) as long as their parent stays: then every vector is at most
+    ``R_a + gamma T_a sum_z O_a,z (.) max_k alpha_k`` at every belief, so the policy greedy
+    in the vectors earns at least their value (it is the plan or better).  Pruning by
+    witnesses alone breaks that: on RockSample(5, 5) the greedy policy of 20 HSVI trials'
+    vectors earned 18.8 +- 0.6 against a claimed 21.4 (measured), as the children of the
+    vector best at b0 had gone.  Kept in the active set, those children slowed every
+    backup (ARcube ORIENT: the median time to 1% 0.82 s instead of 0.57 s), so they go to an
+    archive that the search does not read and the executed policy does (:attr:`policy`)."""
+
+    def __init__(self, V: AlphaVectors, n_observations: int = 1):
         V = V.pruned()
         self._n = len(V.vectors)
         cap = max(16, 2 * self._n)
         self._V = np.zeros((cap, V.vectors.shape[1]))
         self._VT = np.zeros((V.vectors.shape[1], cap))
         self._a = np.zeros(cap, dtype=np.int64)
+        self._id = np.zeros(cap, dtype=np.int64)
+        self._kids = np.full((cap, n_observations), -1, dtype=np.int64)
         self._V[:self._n], self._a[:self._n] = V.vectors, V.actions
         self._VT[:, :self._n] = V.vectors.T
+        self._id[:self._n] = np.arange(self._n)
+        self._next = np.array([self._n], dtype=np.int64)  # the next id (an array: the compiled trial adds too)
+        # ids of vectors pruned as dominated -> ids of their dominators
+        self._rep_from, self._rep_to = np.zeros(0, np.int64), np.zeros(0, np.int64)
+        S, Z = self._V.shape[1], n_observations
+        # vectors no witness needs but a kept vector's plan continues with: rows, actions, ids, kids
+        self._archive = (np.zeros((0, S)), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, Z), np.int64))
 
     def __len__(self) -> int:
         return self._n
@@ -282,6 +361,10 @@ class LowerBound:
     def matrix(self) -> np.ndarray:
         """The vectors as rows (a view)."""
         return self._V[:self._n]
+
+    @property
+    def ids(self) -> np.ndarray:
+        return self._id[:self._n]
 
     def columns(self, cols: np.ndarray) -> np.ndarray:
         """The vectors' entries at the states ``cols``, as a len(cols) x k array."""
@@ -301,39 +384,84 @@ class LowerBound:
             return float(np.max(self._V[:self._n] @ b))
         return float(self.values(b[None, :])[0])
 
+    def arrays(self) -> tuple:
+        """The arrays a compiled search reads and fills in place (:mod:`ubot.belief.hsvi_trial`):
+        rows, columns, actions, ids, children's ids, the next id."""
+        return self._V, self._VT, self._a, self._id, self._kids, self._next
+
     def reserve(self, rows: int) -> None:
         """Room for at least ``rows`` vectors (a compiled search adds them in place)."""
         if rows > len(self._V):
             self._resize(max(rows, 2 * len(self._V)))
 
     def _resize(self, cap: int) -> None:
-        S = self._V.shape[1]
+        n, S = self._n, self._V.shape[1]
         V, VT, a = np.zeros((cap, S)), np.zeros((S, cap)), np.zeros(cap, dtype=np.int64)
-        V[:self._n], VT[:, :self._n], a[:self._n] = self._V[:self._n], self._VT[:, :self._n], self._a[:self._n]
-        self._V, self._VT, self._a = V, VT, a
+        ids, kids = np.zeros(cap, dtype=np.int64), np.full((cap, self._kids.shape[1]), -1, dtype=np.int64)
+        V[:n], VT[:, :n], a[:n] = self._V[:n], self._VT[:, :n], self._a[:n]
+        ids[:n], kids[:n] = self._id[:n], self._kids[:n]
+        self._V, self._VT, self._a, self._id, self._kids = V, VT, a, ids, kids
 
-    def add(self, alpha: np.ndarray, action: int) -> None:
+    def add(self, alpha: np.ndarray, action: int, kids: np.ndarray | None = None) -> None:
+        """Add a vector; ``kids``: the ids of the vectors its plan continues with, one per
+        observation (None: a vector given whole)."""
         if self._n == len(self._V):
-            cap, S = 2 * self._n, self._V.shape[1]
-            V, VT, a = np.zeros((cap, S)), np.zeros((S, cap)), np.zeros(cap, dtype=np.int64)
-            V[:self._n], VT[:, :self._n], a[:self._n] = self._V, self._VT, self._a
-            self._V, self._VT, self._a = V, VT, a
-        self._V[self._n], self._VT[:, self._n], self._a[self._n] = alpha, alpha, action
+            self._resize(2 * self._n)
+        i = self._n
+        self._V[i], self._VT[:, i], self._a[i] = alpha, alpha, action
+        self._id[i] = self._next[0]
+        self._next[0] += 1
+        self._kids[i] = -1 if kids is None else kids
         self._n += 1
 
     def prune(self, witnesses: np.ndarray | None = None) -> int:
         """Drop pointwise-dominated vectors and, given ``witnesses`` (beliefs, n x S), vectors
         that are best at none of them (as SARSOP does: the bound stays valid, and only the
-        vectors that matter where the search has been are kept).  Returns how many went."""
-        V = self._V[:self._n]
-        keep = _undominated(np.ascontiguousarray(V))
+        vectors that matter where the search has been are kept); the children of the vectors
+        kept (see the class docstring) go to the archive instead, which only the executed
+        policy (:attr:`policy`) reads.  Returns how many left the active set."""
+        n = self._n
+        V = self._V[:n]
+        by = _dominators(np.ascontiguousarray(V))
+        keep = by < 0
+        gone = np.flatnonzero(~keep)
+        self._rep_from = np.concatenate([self._rep_from, self._id[gone]])
+        self._rep_to = np.concatenate([self._rep_to, self._id[by[gone]]])
         if witnesses is not None and len(witnesses):
-            best = np.zeros(self._n, bool)
-            best[np.unique(np.argmax(witnesses @ V.T, axis=1))] = True
-            keep &= best
+            chosen = np.zeros(n, bool)
+            chosen[np.unique(np.argmax(witnesses @ V.T, axis=1))] = True
+            chosen &= keep
+            self._protect(chosen, keep)
+            keep = chosen
         k = np.nonzero(keep)[0]
-        dropped = self._n - len(k)
-        self._V[:len(k)], self._a[:len(k)] = V[k], self._a[k]
-        self._VT[:, :len(k)] = self._V[:len(k)].T
-        self._n = len(k)
-        return dropped
+        m = len(k)
+        self._V[:m], self._a[:m], self._id[:m], self._kids[:m] = V[k], self._a[k], self._id[k], self._kids[k]
+        self._VT[:, :m] = self._V[:m].T
+        self._n = m
+        return n - m
+
+    def _protect(self, chosen: np.ndarray, present: np.ndarray) -> None:
+        """Rebuild the archive: the vectors (active and ``present`` but not ``chosen``, or
+        archived) reached from the chosen ones through children, a dominated child standing
+        for its dominator."""
+        n, arch = self._n, self._archive
+        ids = np.concatenate([self._id[:n], arch[2]])
+        kids = np.vstack([self._kids[:n], arch[3]])
+        live = np.concatenate([present, np.ones(len(arch[2]), bool)])
+        marks = np.concatenate([chosen, np.zeros(len(arch[2]), bool)])
+        order = np.argsort(self._rep_from, kind="stable")
+        _reach(ids, kids, live, marks, self._rep_from[order], self._rep_to[order])
+        moved = np.flatnonzero(marks[:n] & ~chosen)
+        kept = np.flatnonzero(marks[n:])
+        self._archive = (np.vstack([self._V[moved], arch[0][kept]]), np.concatenate([self._a[moved], arch[1][kept]]),
+                         np.concatenate([self._id[moved], arch[2][kept]]),
+                         np.vstack([self._kids[moved], arch[3][kept]]))
+
+    @property
+    def policy(self) -> AlphaVectors:
+        """The active vectors and the archive: the policy greedy in them earns at least
+        their value (the class docstring), which is the active vectors' at every witness."""
+        V, a = self._archive[0], self._archive[1]
+        if not len(a):
+            return self.vectors
+        return AlphaVectors(np.vstack([self._V[:self._n], V]), np.concatenate([self._a[:self._n], a]))

@@ -16,6 +16,14 @@ Sec. 5.5 suggests beyond PBVI, with SARSOP's target propagation and pruning
   with the largest weighted excess gap ``p(z) (gap(b') - eps gamma^-(t+1))``; update both
   bounds on the way back (only the explored action's Q is re-evaluated: the others' stale
   values are still upper bounds).
+* Trial precision (SARSOP's, ``trial_fraction``): a trial's ``eps`` is not the goal but
+  ``max(goal, trial_fraction * gap(b0))`` (SARSOP's default fraction 0.5), so early trials
+  stop shallow, where the bounds are loosest, instead of diving to the depth the final gap
+  needs.  Measured on the process clock: Tiger to 1% in 0.013 s instead of 0.042 s (the
+  goal of the run 0.1%), Hallway after 30 s [1.002, 1.195] instead of [0.997, 1.204],
+  RockSample(5, 5) after 15 s 2.47% instead of 2.54%; on the ARcube ORIENT first beliefs
+  the median to 1% 0.57 s instead of 0.62 s (the slowest 1.48 s instead of 1.35 s).
+  ``trial_fraction=0`` is HSVI's fixed ``eps``.
 * Termination of a trial: HSVI's ``gap(b) <= eps gamma^-t`` or the target handed down from
   the parent (SARSOP): b's parent reaches its target ``G`` once ``gamma sum_z p(z) gap_z <= G``,
   so the child z may stop at ``(G / gamma - sum_{z' != z} p(z') gap_z') / p(z)``.  A rare
@@ -35,7 +43,7 @@ Sec. 5.5 suggests beyond PBVI, with SARSOP's target propagation and pruning
   0.04 s compiled.
 
 Each can be switched off (``fib_vectors``, ``propagate_targets``, ``witness_pruning``,
-``corner_updates``, ``compiled``).  On
+``corner_updates``, ``compiled``, ``trial_fraction=0``).  On
 the ARcube ORIENT task (six first beliefs and the uniform prior, median / slowest time to
 a 1% gap) all three give 0.44 / 1.3 s; without the FIB's vectors 1.2 / 4.8 s, without
 targets 0.9 / 3.5 s, without witness pruning 0.6 / 2.4 s (``notebooks/pomdp_solvers.ipynb``).
@@ -121,10 +129,13 @@ class HSVI:
                  sawtooth_min_prob: float = 1e-3, pbvi_seed: tuple[int, int] | None = None,
                  propagate_targets: bool = True, witness_pruning: bool = True, fib_vectors: bool = True,
                  fib_budget: float | None = 5.0, clock: str = "wall", corner_updates: bool = True,
-                 blas: int | None = 1, compiled: bool | None = None):
+                 blas: int | None = 1, compiled: bool | None = None, trial_fraction: float = 0.5):
         now = clock_named(clock, "HSVI")
         start = now()
         self.blas = blas
+        if not 0.0 <= trial_fraction < 1.0:
+            raise ValueError(f"HSVI: trial_fraction must be in [0, 1), got {trial_fraction}")
+        self.trial_fraction = float(trial_fraction)
         # the compiled trial (hsvi_trial) works on the dense arrays; sparse problems keep numpy's
         self.compiled = (not p.sparse) if compiled is None else bool(compiled)
         if self.compiled and p.sparse:
@@ -148,7 +159,7 @@ class HSVI:
         lb = blind_policy_vectors(p)
         if initial is not None:
             lb = AlphaVectors(np.vstack([lb.vectors, initial.vectors]), np.concatenate([lb.actions, initial.actions]))
-        self._lower = LowerBound(lb)
+        self._lower = LowerBound(lb, p.n_observations)
         self.upper = UpperBound(fast_informed_bound(p, time_budget=fib_budget, clock=clock), fib_vectors)
         self._roots: list[np.ndarray] = []
         self.trials = 0
@@ -157,8 +168,10 @@ class HSVI:
     # ------------------------------------------------------------ bounds
     @property
     def lower(self) -> AlphaVectors:
-        """The lower bound's alpha-vectors (a policy: ``lower.action(b)``)."""
-        return self._lower.vectors
+        """The lower bound's alpha-vectors with the archived ones their plans continue with
+        (:class:`~ubot.belief.bounds.LowerBound`): a policy, ``lower.action(b)``, that earns
+        at least ``lower.value(b)``."""
+        return self._lower.policy
 
     def upper_values(self, B: np.ndarray) -> np.ndarray:
         return self.upper.values(B)
@@ -178,10 +191,11 @@ class HSVI:
         post = np.divide(joint, pz[..., None], out=np.zeros_like(joint), where=pz[..., None] > 0)
         return pz, post, joint
 
-    def _lower_backup(self, b: np.ndarray, joint: np.ndarray) -> tuple[np.ndarray, int]:
+    def _lower_backup(self, b: np.ndarray, joint: np.ndarray, kids: bool = False):
         """Eq. 4.19-4.22 at b (as :func:`~ubot.belief.pbvi.point_backup`, on b's successors):
         for each (a, z) the vector best at ``b T_a (.) O_a,z``, then
-        ``alpha_a = R_a + gamma T_a sum_z O_a,z (.) alpha_{a,z}`` and the best a at b."""
+        ``alpha_a = R_a + gamma T_a sum_z O_a,z (.) alpha_{a,z}`` and the best a at b:
+        ``(alpha, a)``, and with ``kids`` the ids of the vectors ``alpha_{a,z}`` too."""
         p, V = self.p, self._lower.matrix
         A, Z, S = joint.shape
         flat = joint.reshape(A * Z, S)
@@ -193,6 +207,8 @@ class HSVI:
         W = np.einsum("azs,azs->as", self._O_azt, V[best])
         alphas = p.R + p.discount * back(p, W[None])[0]
         a = int(np.argmax(alphas @ b))
+        if kids:
+            return alphas[a], a, self._lower.ids[best[a]]
         return alphas[a], a
 
     def _upper_q(self, b: np.ndarray, pz: np.ndarray, post: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -227,9 +243,9 @@ class HSVI:
     def _update(self, b, joint: np.ndarray, q_upper: np.ndarray) -> None:
         """Back both bounds up at ``b``; ``q_upper`` holds upper bounds on Q(b, .) (stale
         entries are still upper bounds: the bound only ever decreases)."""
-        alpha, a = self._lower_backup(b, joint)
+        alpha, a, kids = self._lower_backup(b, joint, kids=True)
         if alpha @ b > self._lower.value(b) + 1e-12:
-            self._lower.add(alpha, a)
+            self._lower.add(alpha, a, kids)
         v = float(np.max(q_upper))
         if v < self.upper.value(b) - 1e-12:
             self.upper.add(b, v)
@@ -257,8 +273,7 @@ class HSVI:
             L.reserve(len(L) + S)
             nV, nP = np.array([len(L)]), np.array([len(U)])
             values = corner_values(self._T, self._O_azt, self.p.R, self.p.discount, self.sawtooth_min_prob,
-                                   L._V, L._VT, L._a, nV, U.fib, U.corner, U._b, U._v, U._drop, U._idx, U._val,
-                                   U._order, nP)
+                                   *L.arrays(), nV, *U.arrays(), nP)
             L._n = int(nV[0])
             U.lower_corners(states, values)
             return
@@ -269,9 +284,9 @@ class HSVI:
             pz, post, joint = self._successors(e)
             q, _ = self._upper_q(e, pz, post)
             values[k] = np.max(q)
-            alpha, a = self._lower_backup(e, joint)
+            alpha, a, kids = self._lower_backup(e, joint, kids=True)
             if alpha[s] > self._lower.value(e) + 1e-12:
-                self._lower.add(alpha, a)
+                self._lower.add(alpha, a, kids)
         self.upper.lower_corners(states, values)
 
     # ------------------------------------------------------------ search
@@ -285,8 +300,7 @@ class HSVI:
         U.reserve(len(U) + room, self.p.n_states)
         nV, nP = np.array([len(L)]), np.array([len(U)])
         n = trial(b0, eps, target, self.max_depth, self.propagate_targets, self.sawtooth_min_prob, self._T,
-                  self._O_azt, self.p.R, self.p.discount, L._V, L._VT, L._a, nV, U.fib, U.corner, U._b, U._v,
-                  U._drop, U._idx, U._val, U._order, nP)
+                  self._O_azt, self.p.R, self.p.discount, *L.arrays(), nV, *U.arrays(), nP)
         L._n, U._n = int(nV[0]), int(nP[0])
         before, self._updates = self._updates, self._updates + int(n)
         if self._updates // 64 > before // 64:
@@ -375,10 +389,12 @@ class HSVI:
             if hi - lo <= goal or (deadline is not None and now() > deadline) or \
                     (max_trials is not None and trials >= max_trials):
                 break
+            # SARSOP's trial precision: each trial aims at a fraction of the gap left, not at the goal
+            eps = max(goal, self.trial_fraction * (hi - lo)) if self.trial_fraction else goal
             if self.compiled:
-                self._trial_compiled(b0, goal, goal)
+                self._trial_compiled(b0, eps, eps)
             else:
-                self._explore(b0, goal, 0, deadline, goal, None, now)
+                self._explore(b0, eps, 0, deadline, eps, None, now)
             if self.corner_updates:
                 self._update_corners(b0)
             trials += 1

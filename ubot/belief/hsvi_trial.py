@@ -150,45 +150,33 @@ def _upper_q(b, pz, post, R, gamma, min_prob, fib, corner, idx, val, drop, order
 
 
 @njit(cache=True)
-def _lower_backup(b, pz, joint, T, O_azt, R, gamma, V, VT, n, alpha_out):
+def _lower_backup(b, pz, joint, T, O_azt, R, gamma, V, n, alpha_out, kids_out):
     """Eq. 4.19-4.22 at b from its unnormalised successors ``joint`` (as
     :meth:`ubot.belief.hsvi.HSVI._lower_backup`; an impossible observation takes the first
-    vector, as an argmax over zeros does): the vector into ``alpha_out``, returns its action."""
+    vector, as an argmax over zeros does): the vector into ``alpha_out``, the rows of the
+    vectors it continues with into ``kids_out`` (Z,); returns its action.  The scores of
+    every vector at every successor are one matrix product (BLAS: 2.4x the loops' speed on
+    the ARcube ORIENT task, 231 successors x 50 states x ~180 vectors)."""
     A, Z, S = O_azt.shape
-    W = np.zeros(S)
-    alpha = np.empty(S)
-    supp = np.empty(S, np.int64)
-    acc = np.empty(n)
+    scores = np.dot(joint.reshape(A * Z, S), V[:n].T)
+    W = np.zeros((A, S))
+    kb = np.zeros((A, Z), np.int64)
+    for a in range(A):
+        for z in range(Z):
+            k = 0
+            if pz[a, z] > 0.0:
+                k = int(np.argmax(scores[a * Z + z]))
+            kb[a, z] = k
+            for s in range(S):
+                W[a, s] += O_azt[a, z, s] * V[k, s]
     best_v, best_a = -np.inf, 0
     for a in range(A):
-        W[:] = 0.0
-        for z in range(Z):
-            k_best = 0
-            if pz[a, z] > 0.0:
-                m = 0
-                for s in range(S):
-                    if joint[a, z, s] != 0.0:
-                        supp[m] = s
-                        m += 1
-                acc[:n] = 0.0
-                for j in range(m):  # rows of V^T: the inner loop runs along memory
-                    w = joint[a, z, supp[j]]
-                    row = VT[supp[j]]
-                    for k in range(n):
-                        acc[k] += w * row[k]
-                k_best = int(np.argmax(acc[:n]))
-            for s in range(S):
-                W[s] += O_azt[a, z, s] * V[k_best, s]
-        val = 0.0
-        for s in range(S):
-            t = 0.0
-            for s2 in range(S):
-                t += T[a, s, s2] * W[s2]
-            alpha[s] = R[a, s] + gamma * t
-            val += alpha[s] * b[s]
-        if val > best_v:
-            best_v, best_a = val, a
+        alpha = R[a] + gamma * np.dot(T[a], W[a])
+        v = np.dot(alpha, b)
+        if v > best_v:
+            best_v, best_a = v, a
             alpha_out[:] = alpha
+            kids_out[:] = kb[a]
     return best_a
 
 
@@ -223,20 +211,31 @@ def _add_upper(b, v, corner, P, Pv, drop, idx, val, order, n):
 
 
 @njit(cache=True)
-def _update(b, T, O_azt, R, gamma, pz, joint, q, V, VT, Va, nV, fib, corner, P, Pv, drop, idx, val, order,
-            nP, alpha):
+def _add_lower(alpha, a, kid_rows, V, VT, Va, Vid, Vkids, next_id, nV):
+    """Append a vector with its action, a fresh id and its children's ids."""
+    k = nV[0]
+    V[k, :] = alpha
+    VT[:, k] = alpha
+    Va[k] = a
+    Vid[k] = next_id[0]
+    next_id[0] += 1
+    for z in range(kid_rows.shape[0]):
+        Vkids[k, z] = Vid[kid_rows[z]]
+    nV[0] = k + 1
+
+
+@njit(cache=True)
+def _update(b, T, O_azt, R, gamma, pz, joint, q, V, VT, Va, Vid, Vkids, next_id, nV, fib, corner, P, Pv, drop,
+            idx, val, order, nP, alpha):
     """Back both bounds up at b (``q``: upper bounds on Q(b, .)); the counts are 1-arrays."""
     _successors(b, T, O_azt, pz, joint)
-    a = _lower_backup(b, pz, joint, T, O_azt, R, gamma, V, VT, nV[0], alpha)
+    kid_rows = np.zeros(O_azt.shape[1], np.int64)
+    a = _lower_backup(b, pz, joint, T, O_azt, R, gamma, V, nV[0], alpha, kid_rows)
     lv = 0.0
     for s in range(b.shape[0]):
         lv += alpha[s] * b[s]
     if lv > _lower_value(b, VT, nV[0]) + 1e-12:
-        k = nV[0]
-        V[k, :] = alpha
-        VT[:, k] = alpha
-        Va[k] = a
-        nV[0] = k + 1
+        _add_lower(alpha, a, kid_rows, V, VT, Va, Vid, Vkids, next_id, nV)
     v = np.max(q)
     if v < _upper_value(b, fib, corner, idx, val, drop, order, nP[0]) - 1e-12:
         _add_upper(b, v, corner, P, Pv, drop, idx, val, order, nP[0])
@@ -245,7 +244,7 @@ def _update(b, T, O_azt, R, gamma, pz, joint, q, V, VT, Va, nV, fib, corner, P, 
 
 @njit(cache=True)
 def trial(b0, eps, target0, max_depth, propagate, min_prob, T, O_azt, R, gamma,
-          V, VT, Va, nV, fib, corner, P, Pv, drop, idx, val, order, nP):
+          V, VT, Va, Vid, Vkids, next_id, nV, fib, corner, P, Pv, drop, idx, val, order, nP):
     """One trial from ``b0`` (``eps``: HSVI's gap at the root, ``target0``: the root's
     target); returns how many beliefs were backed up."""
     A, Z, S = O_azt.shape
@@ -308,13 +307,14 @@ def trial(b0, eps, target0, max_depth, propagate, min_prob, T, O_azt, R, gamma,
         if z >= 0:  # the child's subtree changed: its bound, and with it Q(b, a)
             ub[a, z] = _upper_value(Bs[t + 1], fib, corner, idx, val, drop, order, nP[0])
             q[a] = min(q[a], _q(a, Bs[t], R, gamma, PZ[t], ub))
-        _update(Bs[t], T, O_azt, R, gamma, pz, joint, q, V, VT, Va, nV, fib, corner, P, Pv, drop, idx, val,
-                order, nP, alpha)
+        _update(Bs[t], T, O_azt, R, gamma, pz, joint, q, V, VT, Va, Vid, Vkids, next_id, nV, fib, corner, P, Pv,
+                drop, idx, val, order, nP, alpha)
     return depth + 1
 
 
 @njit(cache=True)
-def corner_values(T, O_azt, R, gamma, min_prob, V, VT, Va, nV, fib, corner, P, Pv, drop, idx, val, order, nP):
+def corner_values(T, O_azt, R, gamma, min_prob, V, VT, Va, Vid, Vkids, next_id, nV, fib, corner, P, Pv, drop, idx,
+                  val, order, nP):
     """Both bounds backed up at every corner ``e_s`` (as
     :meth:`ubot.belief.hsvi.HSVI._update_corners`): lower-bound vectors that improve
     ``V(e_s)`` are added (room for S more is the caller's); returns the backed-up upper
@@ -326,6 +326,7 @@ def corner_values(T, O_azt, R, gamma, min_prob, V, VT, Va, nV, fib, corner, P, P
     q = np.zeros(A)
     ub = np.zeros((A, Z))
     alpha = np.zeros(S)
+    kid_rows = np.zeros(Z, np.int64)
     values = np.empty(S)
     e = np.zeros(S)
     for s in range(S):
@@ -335,11 +336,7 @@ def corner_values(T, O_azt, R, gamma, min_prob, V, VT, Va, nV, fib, corner, P, P
         _normalise(pz, joint, post)
         _upper_q(e, pz, post, R, gamma, min_prob, fib, corner, idx, val, drop, order, nP[0], q, ub)
         values[s] = np.max(q)
-        a = _lower_backup(e, pz, joint, T, O_azt, R, gamma, V, VT, nV[0], alpha)
+        a = _lower_backup(e, pz, joint, T, O_azt, R, gamma, V, nV[0], alpha, kid_rows)
         if alpha[s] > _lower_value(e, VT, nV[0]) + 1e-12:
-            k = nV[0]
-            V[k, :] = alpha
-            VT[:, k] = alpha
-            Va[k] = a
-            nV[0] = k + 1
+            _add_lower(alpha, a, kid_rows, V, VT, Va, Vid, Vkids, next_id, nV)
     return values

@@ -349,6 +349,7 @@ class LowerBound:
         S, Z = self._V.shape[1], n_observations
         # vectors no witness needs but a kept vector's plan continues with: rows, actions, ids, kids
         self._archive = (np.zeros((0, S)), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, Z), np.int64))
+        self._fixed = AlphaVectors(np.zeros((0, S)), np.zeros(0, np.int64))
 
     def __len__(self) -> int:
         return self._n
@@ -457,11 +458,18 @@ class LowerBound:
                          np.concatenate([self._id[moved], arch[2][kept]]),
                          np.vstack([self._kids[moved], arch[3][kept]]))
 
+    def keep_for_policy(self, V: AlphaVectors) -> None:
+        """Vectors the policy keeps whatever the pruning (e.g. a seed's whole PBVI union,
+        whose last generation's children are in it)."""
+        self._fixed = AlphaVectors(np.vstack([self._fixed.vectors, V.vectors]),
+                                   np.concatenate([self._fixed.actions, V.actions]))
+
     @property
     def policy(self) -> AlphaVectors:
-        """The active vectors and the archive: the policy greedy in them earns at least
-        their value (the class docstring), which is the active vectors' at every witness."""
-        V, a = self._archive[0], self._archive[1]
-        if not len(a):
+        """The active vectors, the archive and those kept for the policy: the policy greedy
+        in them earns at least their value (the class docstring), which is the active
+        vectors' at every witness."""
+        V = [self._V[:self._n], self._archive[0], self._fixed.vectors]
+        if len(V[0]) == self._n and not len(V[1]) and not len(V[2]):
             return self.vectors
-        return AlphaVectors(np.vstack([self._V[:self._n], V]), np.concatenate([self._a[:self._n], a]))
+        return AlphaVectors(np.vstack(V), np.concatenate([self._a[:self._n], self._archive[1], self._fixed.actions]))

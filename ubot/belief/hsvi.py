@@ -19,7 +19,8 @@ Sec. 5.5 suggests beyond PBVI, with SARSOP's target propagation and pruning
 * Trial precision (SARSOP's, ``trial_fraction``): a trial's ``eps`` is not the goal but
   ``max(goal, trial_fraction * gap(b0))`` (SARSOP's default fraction 0.5), so early trials
   stop shallow, where the bounds are loosest, instead of diving to the depth the final gap
-  needs.  Measured on the process clock: Tiger to 1% in 0.013 s instead of 0.042 s (the
+  needs.  Measured on the process clock (before the archive below, compiled trials with
+  loop backups): Tiger to 1% in 0.013 s instead of 0.042 s (the
   goal of the run 0.1%), Hallway after 30 s [1.002, 1.195] instead of [0.997, 1.204],
   RockSample(5, 5) after 15 s 2.47% instead of 2.54%; on the ARcube ORIENT first beliefs
   the median to 1% 0.57 s instead of 0.62 s (the slowest 1.48 s instead of 1.35 s).
@@ -33,8 +34,10 @@ Sec. 5.5 suggests beyond PBVI, with SARSOP's target propagation and pruning
   trial both bounds are backed up at every corner ``e_s`` and the sawtooth's corner values
   lowered to the backed-up ones (any upper bounds at the corners keep it an upper bound).
 * Pruning: pointwise-dominated vectors, and (``witness_pruning``) vectors that are best at
-  no stored belief; upper-bound points that the others already bound.
-
+  no stored belief, except that a kept vector's children (the vectors its plan continues
+  with) move to an archive that the executed policy (:attr:`HSVI.lower`) still reads, so
+  that the greedy policy earns the bound (:class:`~ubot.belief.bounds.LowerBound`);
+  upper-bound points that the others already bound.
 * Compiled trials (``compiled``, by default on every problem with dense arrays): a trial
   runs as one numba function on the bounds' arrays (:mod:`ubot.belief.hsvi_trial`, the
   same choices and backups as :meth:`HSVI._explore`, which sparse problems keep); the
@@ -77,7 +80,8 @@ iteration is still sound).  ``init_time`` reports what it took.
 ``pbvi_seed=(points, horizon)`` starts the lower bound from a short PBVI run at the first
 ``b0`` (its last generation of alpha-vectors, one per point: values of conditional plans,
 so valid lower bounds), inside half the time budget if there is one (else PBVI's own
-point budget).
+point budget).  The search reads only that generation; the executed policy (:attr:`lower`)
+also PBVI's whole union, where the generation's plans continue.
 """
 
 from __future__ import annotations
@@ -377,6 +381,8 @@ class HSVI:
                           blas=self.blas)
             seeder.solve(b0)
             V = seeder.generation  # its last backup's vectors: the union of all would slow every backup here
+            # ... but the greedy policy needs the union: the last generation's children are there
+            self._lower.keep_for_policy(seeder.policy)
             for alpha, a in zip(V.vectors, V.actions):
                 self._lower.add(alpha, int(a))
             self._lower.prune()

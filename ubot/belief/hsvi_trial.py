@@ -3,9 +3,12 @@
 The same search as :meth:`ubot.belief.hsvi.HSVI._explore` (its docstring and the module's
 give the rules: the action greedy in the upper bound, the observation with the largest
 weighted excess gap, SARSOP's targets handed down, both bounds backed up on the way
-back), written as loops over the bounds' arrays instead of numpy calls.  On small problems
-the numpy calls' overhead was the cost: Tiger (2 states) spent ~330 us per belief backed
-up, nearly all of it in the interpreter, and needs ~2,800 of them to close to 1%.
+back, with the point-based backup of Eq. 4.19-4.22, Sec. 4.4), written as loops over the
+bounds' arrays instead of numpy calls (the backup's scores of every vector at every
+successor stay one BLAS product).  On small problems the numpy calls' overhead was the
+cost: Tiger (2 states) spent ~330 us per belief backed up, nearly all of it in the
+interpreter, and needed ~2,800 of them to close to 1% (HSVI's fixed ``eps``).  Each
+vector added records its children's ids (:class:`ubot.belief.bounds.LowerBound`).
 
 The trial descends from ``b0`` storing each belief's action, observation, p(z | b, a) and
 the upper bounds on Q(b, .) and at its posteriors; then, from the deepest belief up, it

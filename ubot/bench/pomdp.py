@@ -172,7 +172,7 @@ def run(args) -> BenchResult:
              f"{figures['large_hsvi_init_s']:.2f} s (goal <= 10 s), gap {100 * figures['large_hsvi_gap']:.2f}% after "
              f"{figures['large_hsvi_time_s']:.1f} s; PBVI took {figures['large_pbvi_overrun']:.3f}x its "
              f"{figures['large_pbvi_budget_s']:.1f} s budget (goal <= 1.1)",
-             f"HSVI against issue 17's goals (process clock): Tiger to 1% in "
+             f"HSVI against issue 17's goals ({args.clock} clock; the goals are CPU time): Tiger to 1% in "
              f"{figures['tiger_hsvi_time_to_1pct_s']:.3f} s (goal <= 0.1 s); Hallway "
              f"[{figures['hallway_hsvi_lower']:.4f}, {figures['hallway_hsvi_upper']:.4f}] after "
              f"{figures['hallway_hsvi_time_s']:.0f} s (goal at 30 s: lower >= 0.994, upper <= 1.2126, SARSOP's at "

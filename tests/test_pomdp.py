@@ -575,3 +575,94 @@ def test_corner_updates_lower_the_sawtooth_soundly(tiger):
     ref = HSVI(tiger, corner_updates=False)
     ref.solve(time_budget=None, max_trials=80, target_gap=1e-4)
     assert np.all(h.upper_values(B) >= ref.lower.values(B) - 1e-9)
+
+
+def test_solvers_run_with_one_blas_thread_and_restore_the_count(tiger, monkeypatch):
+    """HSVI and PBVI run their products on one OpenBLAS thread (a second only spins on this
+    shared machine) and leave the process's count as they found it."""
+    from ubot.belief import blas
+
+    libs = blas._loaded_openblas()
+    if not libs:
+        pytest.skip("numpy's BLAS here is not an OpenBLAS")
+    get, put = libs[0]
+    before = get()
+    put(2)
+    try:
+        seen = []
+        real = HSVI._update_corners
+
+        def after_trial(self, *args):
+            seen.append(get())
+            return real(self, *args)
+
+        monkeypatch.setattr(HSVI, "_update_corners", after_trial)
+        HSVI(tiger).solve(time_budget=None, max_trials=2)
+        assert seen and set(seen) == {1}
+        assert get() == 2
+        with blas.blas_threads(None):
+            assert get() == 2
+    finally:
+        put(before)
+
+
+@pytest.mark.parametrize("problem", ["tiger", "hallway", "arcube"])
+def test_compiled_trial_is_the_numpy_search(problem, tiger, arcube_orient, monkeypatch):
+    """The compiled trial (``hsvi_trial``) makes the same choices and backups as the numpy
+    ``_explore``: with the prunings (whose cadence differs: inside a trial there, between
+    trials here) switched off, three trials leave the same vectors and sawtooth points, and
+    the same bounds at b0 and elsewhere."""
+    from ubot.belief.bounds import UpperBound
+
+    p, init = {"tiger": (tiger, None), "hallway": (read_pomdp(HALLWAY), None),
+               "arcube": (arcube_orient[1].pomdp, arcube_orient[1].initial)}[problem]
+    monkeypatch.setattr(HSVI, "_prune_lower", lambda self: None)
+    monkeypatch.setattr(UpperBound, "prune", lambda self: 0)
+    runs = []
+    for compiled in (False, True):
+        h = HSVI(p, init, compiled=compiled)
+        runs.append((h, h.solve(time_budget=None, max_trials=3, target_gap=1e-3)))
+    (ref, r0), (fast, r1) = runs
+    assert r1.trials == r0.trials == 3 and fast._updates == ref._updates > 3
+    assert r1.lower == pytest.approx(r0.lower, abs=1e-9) and r1.upper == pytest.approx(r0.upper, abs=1e-9)
+    assert np.allclose(fast.lower.vectors, ref.lower.vectors) and np.array_equal(fast.lower.actions, ref.lower.actions)
+    assert np.allclose(fast.upper.points, ref.upper.points) and np.allclose(fast.upper.point_values,
+                                                                           ref.upper.point_values)
+    B = np.random.default_rng(3).dirichlet(np.ones(p.n_states) * 0.5, size=20)
+    assert np.allclose(fast.upper_values(B), ref.upper_values(B)) and np.allclose(fast.lower.values(B),
+                                                                                ref.lower.values(B))
+
+
+@pytest.mark.parametrize("problem", ["tiger", "rocksample"])
+def test_pruned_lower_bound_stays_uniformly_improvable(problem, tiger, rocksample55, monkeypatch):
+    """After witness pruning every vector of HSVI's policy is at most its one-step
+    lookahead on the set, ``alpha . b <= R_a . b + gamma sum_z max_k alpha_k . (b T_a (.) O_a,z)``,
+    at b0 and at the beliefs the search stored: what makes the greedy policy earn the
+    bound.  Without the children kept (the archive) this fails on RockSample(5, 5), whose
+    greedy policy then earned 18.8 +- 0.6 against a claimed 21.4."""
+    from ubot.belief.bounds import LowerBound
+
+    p = {"tiger": tiger, "rocksample": rocksample55}[problem]
+
+    def worst(h):
+        pol = h.lower
+        B = np.vstack([p.b0[None, :], h.upper.points[:: max(1, len(h.upper) // 40)]])
+        O_azt = np.transpose(p.O, (0, 2, 1))
+        excess = -np.inf
+        for b in B:
+            vals = pol.vectors @ b
+            for k in np.argsort(-vals)[:5]:  # the vectors greedy execution picks near b
+                a = pol.actions[k]
+                joint = (b @ p.T[a])[None, :] * O_azt[a]  # (Z, S)
+                look = p.R[a] @ b + p.discount * np.max(joint @ pol.vectors.T, axis=1).sum()
+                excess = max(excess, vals[k] - look)
+        return excess
+
+    h = HSVI(p, trial_fraction=0.0)
+    h.solve(time_budget=None, max_trials=20, target_gap=1e-3)
+    assert worst(h) <= 1e-9
+    if problem == "rocksample":
+        monkeypatch.setattr(LowerBound, "_protect", lambda self, chosen, present: None)
+        h = HSVI(p, trial_fraction=0.0)
+        h.solve(time_budget=None, max_trials=20, target_gap=1e-3)
+        assert worst(h) > 0.1, "the test would not see children pruned away"

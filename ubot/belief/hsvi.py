@@ -16,6 +16,15 @@ Sec. 5.5 suggests beyond PBVI, with SARSOP's target propagation and pruning
   with the largest weighted excess gap ``p(z) (gap(b') - eps gamma^-(t+1))``; update both
   bounds on the way back (only the explored action's Q is re-evaluated: the others' stale
   values are still upper bounds).
+* Trial precision (SARSOP's, ``trial_fraction``): a trial's ``eps`` is not the goal but
+  ``max(goal, trial_fraction * gap(b0))`` (SARSOP's default fraction 0.5), so early trials
+  stop shallow, where the bounds are loosest, instead of diving to the depth the final gap
+  needs.  Measured on the process clock (before the archive below, compiled trials with
+  loop backups): Tiger to 1% in 0.013 s instead of 0.042 s (the
+  goal of the run 0.1%), Hallway after 30 s [1.002, 1.195] instead of [0.997, 1.204],
+  RockSample(5, 5) after 15 s 2.47% instead of 2.54%; on the ARcube ORIENT first beliefs
+  the median to 1% 0.57 s instead of 0.62 s (the slowest 1.48 s instead of 1.35 s).
+  ``trial_fraction=0`` is HSVI's fixed ``eps``.
 * Termination of a trial: HSVI's ``gap(b) <= eps gamma^-t`` or the target handed down from
   the parent (SARSOP): b's parent reaches its target ``G`` once ``gamma sum_z p(z) gap_z <= G``,
   so the child z may stop at ``(G / gamma - sum_{z' != z} p(z') gap_z') / p(z)``.  A rare
@@ -25,10 +34,19 @@ Sec. 5.5 suggests beyond PBVI, with SARSOP's target propagation and pruning
   trial both bounds are backed up at every corner ``e_s`` and the sawtooth's corner values
   lowered to the backed-up ones (any upper bounds at the corners keep it an upper bound).
 * Pruning: pointwise-dominated vectors, and (``witness_pruning``) vectors that are best at
-  no stored belief; upper-bound points that the others already bound.
+  no stored belief, except that a kept vector's children (the vectors its plan continues
+  with) move to an archive that the executed policy (:attr:`HSVI.lower`) still reads, so
+  that the greedy policy earns the bound (:class:`~ubot.belief.bounds.LowerBound`);
+  upper-bound points that the others already bound.
+* Compiled trials (``compiled``, by default on every problem with dense arrays): a trial
+  runs as one numba function on the bounds' arrays (:mod:`ubot.belief.hsvi_trial`, the
+  same choices and backups as :meth:`HSVI._explore`, which sparse problems keep); the
+  prunings follow at the same update counts, between trials.  Tiger spent ~330 us per
+  belief backed up in numpy calls' overhead, ~2,800 of them to a 1% gap: 1.6 CPU-s then,
+  0.04 s compiled.
 
 Each can be switched off (``fib_vectors``, ``propagate_targets``, ``witness_pruning``,
-``corner_updates``).  On
+``corner_updates``, ``compiled``, ``trial_fraction=0``).  On
 the ARcube ORIENT task (six first beliefs and the uniform prior, median / slowest time to
 a 1% gap) all three give 0.44 / 1.3 s; without the FIB's vectors 1.2 / 4.8 s, without
 targets 0.9 / 3.5 s, without witness pruning 0.6 / 2.4 s (``notebooks/pomdp_solvers.ipynb``).
@@ -42,7 +60,12 @@ budgets, either or both:
   on a loaded machine (another process sharing the core halves the trials in a second).
   ``clock="process"`` counts this process's CPU time (``time.process_time``), which a
   neighbour does not steal, though it adds every thread's time (BLAS) and so may run
-  ahead of the wall clock.
+  ahead of the wall clock.  The initialisation and ``solve`` therefore run with one BLAS
+  thread (``blas=1``; ``None`` leaves OpenBLAS as it is, see :mod:`ubot.belief.blas`): with
+  two, a fresh ARcube ORIENT solve ran 16 trials in 2 CPU-s instead of 43 in 0.9 s.
+  A compiled trial reads the clock only when it ends (the numpy search at every belief),
+  so a budget may be overrun by one trial: on these problems a few ms (Tiger ~1 ms,
+  ARcube ~15 ms, Hallway ~60 ms).
 * ``max_trials``: a number of trials (from ``b0`` down to a stop), for tests and for
   reproducible runs: the search has no randomness, so the same trials give the same bounds
   on any machine.  ``time_budget=None, max_trials=n`` is a pure trial budget.
@@ -57,7 +80,8 @@ iteration is still sound).  ``init_time`` reports what it took.
 ``pbvi_seed=(points, horizon)`` starts the lower bound from a short PBVI run at the first
 ``b0`` (its last generation of alpha-vectors, one per point: values of conditional plans,
 so valid lower bounds), inside half the time budget if there is one (else PBVI's own
-point budget).
+point budget).  The search reads only that generation; the executed policy (:attr:`lower`)
+also PBVI's whole union, where the generation's plans continue.
 """
 
 from __future__ import annotations
@@ -68,7 +92,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .abp import Decision
+from .blas import blas_threads
 from .bounds import LowerBound, UpperBound, blind_policy_vectors, fast_informed_bound
+from .hsvi_trial import corner_values, trial
 from .pbvi import AlphaVectors
 from .pomdp import POMDP, PomdpPlanner, as_belief, back, clock_named, predict
 
@@ -106,9 +132,25 @@ class HSVI:
     def __init__(self, p: POMDP, initial: AlphaVectors | None = None, max_depth: int = 200,
                  sawtooth_min_prob: float = 1e-3, pbvi_seed: tuple[int, int] | None = None,
                  propagate_targets: bool = True, witness_pruning: bool = True, fib_vectors: bool = True,
-                 fib_budget: float | None = 5.0, clock: str = "wall", corner_updates: bool = True):
+                 fib_budget: float | None = 5.0, clock: str = "wall", corner_updates: bool = True,
+                 blas: int | None = 1, compiled: bool | None = None, trial_fraction: float = 0.5):
         now = clock_named(clock, "HSVI")
         start = now()
+        self.blas = blas
+        if not 0.0 <= trial_fraction < 1.0:
+            raise ValueError(f"HSVI: trial_fraction must be in [0, 1), got {trial_fraction}")
+        self.trial_fraction = float(trial_fraction)
+        # the compiled trial (hsvi_trial) works on the dense arrays; sparse problems keep numpy's
+        self.compiled = (not p.sparse) if compiled is None else bool(compiled)
+        if self.compiled and p.sparse:
+            raise ValueError("HSVI: the compiled trial needs a problem with dense arrays (POMDP.sparse is set)")
+        with blas_threads(blas):
+            self._init(p, initial, max_depth, sawtooth_min_prob, pbvi_seed, propagate_targets, witness_pruning,
+                       fib_vectors, fib_budget, clock, corner_updates)
+        self.init_time = now() - start  # [s] on ``clock``: the bounds' initialisation
+
+    def _init(self, p, initial, max_depth, sawtooth_min_prob, pbvi_seed, propagate_targets, witness_pruning,
+              fib_vectors, fib_budget, clock, corner_updates) -> None:
         self.p = p
         self.pbvi_seed, self._seeded = pbvi_seed, pbvi_seed is None
         self._initial = initial
@@ -117,21 +159,23 @@ class HSVI:
         self.propagate_targets, self.witness_pruning = propagate_targets, witness_pruning
         self.corner_updates = corner_updates
         self._O_azt = np.ascontiguousarray(np.transpose(p.O, (0, 2, 1)))
+        self._T = None if p.sparse else np.ascontiguousarray(p.T, dtype=float)
         lb = blind_policy_vectors(p)
         if initial is not None:
             lb = AlphaVectors(np.vstack([lb.vectors, initial.vectors]), np.concatenate([lb.actions, initial.actions]))
-        self._lower = LowerBound(lb)
+        self._lower = LowerBound(lb, p.n_observations)
         self.upper = UpperBound(fast_informed_bound(p, time_budget=fib_budget, clock=clock), fib_vectors)
         self._roots: list[np.ndarray] = []
         self.trials = 0
         self._updates = 0
-        self.init_time = now() - start  # [s] on ``clock``: the bounds' initialisation
 
     # ------------------------------------------------------------ bounds
     @property
     def lower(self) -> AlphaVectors:
-        """The lower bound's alpha-vectors (a policy: ``lower.action(b)``)."""
-        return self._lower.vectors
+        """The lower bound's alpha-vectors with the archived ones their plans continue with
+        (:class:`~ubot.belief.bounds.LowerBound`): a policy, ``lower.action(b)``, that earns
+        at least ``lower.value(b)``."""
+        return self._lower.policy
 
     def upper_values(self, B: np.ndarray) -> np.ndarray:
         return self.upper.values(B)
@@ -151,10 +195,11 @@ class HSVI:
         post = np.divide(joint, pz[..., None], out=np.zeros_like(joint), where=pz[..., None] > 0)
         return pz, post, joint
 
-    def _lower_backup(self, b: np.ndarray, joint: np.ndarray) -> tuple[np.ndarray, int]:
+    def _lower_backup(self, b: np.ndarray, joint: np.ndarray, kids: bool = False):
         """Eq. 4.19-4.22 at b (as :func:`~ubot.belief.pbvi.point_backup`, on b's successors):
         for each (a, z) the vector best at ``b T_a (.) O_a,z``, then
-        ``alpha_a = R_a + gamma T_a sum_z O_a,z (.) alpha_{a,z}`` and the best a at b."""
+        ``alpha_a = R_a + gamma T_a sum_z O_a,z (.) alpha_{a,z}`` and the best a at b:
+        ``(alpha, a)``, and with ``kids`` the ids of the vectors ``alpha_{a,z}`` too."""
         p, V = self.p, self._lower.matrix
         A, Z, S = joint.shape
         flat = joint.reshape(A * Z, S)
@@ -166,6 +211,8 @@ class HSVI:
         W = np.einsum("azs,azs->as", self._O_azt, V[best])
         alphas = p.R + p.discount * back(p, W[None])[0]
         a = int(np.argmax(alphas @ b))
+        if kids:
+            return alphas[a], a, self._lower.ids[best[a]]
         return alphas[a], a
 
     def _upper_q(self, b: np.ndarray, pz: np.ndarray, post: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -200,9 +247,9 @@ class HSVI:
     def _update(self, b, joint: np.ndarray, q_upper: np.ndarray) -> None:
         """Back both bounds up at ``b``; ``q_upper`` holds upper bounds on Q(b, .) (stale
         entries are still upper bounds: the bound only ever decreases)."""
-        alpha, a = self._lower_backup(b, joint)
+        alpha, a, kids = self._lower_backup(b, joint, kids=True)
         if alpha @ b > self._lower.value(b) + 1e-12:
-            self._lower.add(alpha, a)
+            self._lower.add(alpha, a, kids)
         v = float(np.max(q_upper))
         if v < self.upper.value(b) - 1e-12:
             self.upper.add(b, v)
@@ -225,6 +272,15 @@ class HSVI:
         if S > CORNER_STATES:
             return
         states = np.arange(S)
+        if self.compiled:
+            L, U = self._lower, self.upper
+            L.reserve(len(L) + S)
+            nV, nP = np.array([len(L)]), np.array([len(U)])
+            values = corner_values(self._T, self._O_azt, self.p.R, self.p.discount, self.sawtooth_min_prob,
+                                   *L.arrays(), nV, *U.arrays(), nP)
+            L._n = int(nV[0])
+            U.lower_corners(states, values)
+            return
         values = np.empty(len(states))
         for k, s in enumerate(states):
             e = np.zeros(S)
@@ -232,12 +288,30 @@ class HSVI:
             pz, post, joint = self._successors(e)
             q, _ = self._upper_q(e, pz, post)
             values[k] = np.max(q)
-            alpha, a = self._lower_backup(e, joint)
+            alpha, a, kids = self._lower_backup(e, joint, kids=True)
             if alpha[s] > self._lower.value(e) + 1e-12:
-                self._lower.add(alpha, a)
+                self._lower.add(alpha, a, kids)
         self.upper.lower_corners(states, values)
 
     # ------------------------------------------------------------ search
+    def _trial_compiled(self, b0: np.ndarray, eps: float, target: float) -> None:
+        """One trial of :func:`~ubot.belief.hsvi_trial.trial` (the search of :meth:`_explore`,
+        compiled) on the bounds' arrays, grown first by what it may add; the prunings follow
+        at the same update counts, but between trials."""
+        L, U = self._lower, self.upper
+        room = self.max_depth + 1
+        L.reserve(len(L) + room)
+        U.reserve(len(U) + room, self.p.n_states)
+        nV, nP = np.array([len(L)]), np.array([len(U)])
+        n = trial(b0, eps, target, self.max_depth, self.propagate_targets, self.sawtooth_min_prob, self._T,
+                  self._O_azt, self.p.R, self.p.discount, *L.arrays(), nV, *U.arrays(), nP)
+        L._n, U._n = int(nV[0]), int(nP[0])
+        before, self._updates = self._updates, self._updates + int(n)
+        if self._updates // 64 > before // 64:
+            self._prune_lower()
+        if self._updates // 256 > before // 256:
+            self.upper.prune()
+
     def _explore(self, b: np.ndarray, eps: float, t: int, deadline: float | None, target: float,
                  gap: float | None = None, now=time.perf_counter) -> None:
         """One trial below ``b`` at depth ``t``; ``target``: the gap at ``b`` that would bring
@@ -281,6 +355,10 @@ class HSVI:
         """Search from ``b0`` until the gap is under ``target_gap`` or a budget is spent:
         ``time_budget`` seconds on ``clock`` ("wall" or "process"), ``max_trials`` trials of
         this call (see the module docstring); at least one budget must be given."""
+        with blas_threads(self.blas):
+            return self._solve(b0, time_budget, target_gap, relative, max_trials, clock)
+
+    def _solve(self, b0, time_budget, target_gap, relative, max_trials, clock) -> HsviResult:
         b0 = self.p.b0 if b0 is None else as_belief(self.p, b0, "HSVI.solve")
         if time_budget is None and max_trials is None:
             raise ValueError("HSVI.solve: give a time_budget [s] or max_trials (or both); got neither")
@@ -299,9 +377,12 @@ class HSVI:
 
             n, horizon = self.pbvi_seed
             seed_budget = None if time_budget is None else 0.5 * time_budget
-            seeder = PBVI(self.p, n, horizon, initial=self._initial, time_budget=seed_budget, clock=clock)
+            seeder = PBVI(self.p, n, horizon, initial=self._initial, time_budget=seed_budget, clock=clock,
+                          blas=self.blas)
             seeder.solve(b0)
             V = seeder.generation  # its last backup's vectors: the union of all would slow every backup here
+            # ... but the greedy policy needs the union: the last generation's children are there
+            self._lower.keep_for_policy(seeder.policy)
             for alpha, a in zip(V.vectors, V.actions):
                 self._lower.add(alpha, int(a))
             self._lower.prune()
@@ -314,7 +395,12 @@ class HSVI:
             if hi - lo <= goal or (deadline is not None and now() > deadline) or \
                     (max_trials is not None and trials >= max_trials):
                 break
-            self._explore(b0, goal, 0, deadline, goal, None, now)
+            # SARSOP's trial precision: each trial aims at a fraction of the gap left, not at the goal
+            eps = max(goal, self.trial_fraction * (hi - lo)) if self.trial_fraction else goal
+            if self.compiled:
+                self._trial_compiled(b0, eps, eps)
+            else:
+                self._explore(b0, eps, 0, deadline, eps, None, now)
             if self.corner_updates:
                 self._update_corners(b0)
             trials += 1

@@ -172,6 +172,11 @@ def run(args) -> BenchResult:
              f"{figures['large_hsvi_init_s']:.2f} s (goal <= 10 s), gap {100 * figures['large_hsvi_gap']:.2f}% after "
              f"{figures['large_hsvi_time_s']:.1f} s; PBVI took {figures['large_pbvi_overrun']:.3f}x its "
              f"{figures['large_pbvi_budget_s']:.1f} s budget (goal <= 1.1)",
+             f"HSVI against issue 17's goals ({args.clock} clock; the goals are CPU time): Tiger to 1% in "
+             f"{figures['tiger_hsvi_time_to_1pct_s']:.3f} s (goal <= 0.1 s); Hallway "
+             f"[{figures['hallway_hsvi_lower']:.4f}, {figures['hallway_hsvi_upper']:.4f}] after "
+             f"{figures['hallway_hsvi_time_s']:.0f} s (goal at 30 s: lower >= 0.994, upper <= 1.2126, SARSOP's at "
+             f"300 s); ARcube first beliefs to 1% within 2 s: slowest {figures['arcube_hsvi_time_to_1pct_max']:.2f} s",
              f"times on the {args.clock} clock"]
     return BenchResult(["problem", "solver", "time [s]", "points / bounds", "value", "discounted reward"],
                        rows, figures, notes)
@@ -215,9 +220,17 @@ def _warm_up() -> None:
     from ..belief.bounds import UpperBound
     from ..belief.pbvi import AlphaVectors, _merge_masks
 
+    from ..belief.hsvi import HSVI
+    from ..belief.pomdp import POMDP
+
     _merge_masks(np.zeros((1, 2)), np.ones((1, 2)))
     AlphaVectors(np.eye(2), np.arange(2)).pruned()
     UpperBound(np.zeros((1, 2))).values(np.full((1, 2), 0.5))
+    # a two-state problem through HSVI's compiled trial and corner backups
+    flip = np.array([[[0.9, 0.1], [0.1, 0.9]]] * 2)
+    tiny = POMDP(["l", "r"], ["stay", "go"], ["zl", "zr"], flip, flip.copy(), np.array([[1.0, 0.0], [0.0, 0.5]]),
+                 0.9, np.array([0.5, 0.5]))
+    HSVI(tiny).solve(time_budget=None, max_trials=2)
 
 
 def _time_to(trace, fraction: float) -> float:

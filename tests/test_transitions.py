@@ -61,12 +61,12 @@ def test_transition_references_run_at_the_speed_limit_and_the_steps_last_longer(
     from ubot.systems.transitions import LEAN_RATE, MIN_PHASE, SPEED_FRACTION
 
     plant, _, model = ubot6
+    speeds = np.array([model.spec.joint(n).max_speed for n in TransitionLibrary(model).names])
     for s in _steps(under_table):
         step = next(st for st in under_table[0].steps if (st.source, st.target) == (s.source, s.target))
         for ph in step.phases:
             T = ph.duration
             qd = np.column_stack([ph.trajectory.EvalDerivative(t, 1).ravel() for t in np.linspace(0, T, 301)])
-            speeds = np.array([model.spec.joint(n).max_speed for n in TransitionLibrary(model).names])
             ratio = float(np.max(np.abs(qd).max(axis=1) / speeds))
             assert ratio <= SPEED_FRACTION * 1.01, (ph.label, ratio)
             if T > MIN_PHASE + 1e-9 and T > 1.5 * abs(ph.lean) / LEAN_RATE + 1e-9:
@@ -92,9 +92,10 @@ def test_a_perturbed_start_changes_a_transitions_duration(library, ubot6):
     model.set_joint_positions(ctx, {n: model.joint(n).get_angle(ctx) + 0.15 for n in arms})
     perturbed = simulate_steps("ubot6", [step], initial_state=plant.GetPositionsAndVelocities(ctx, model.instance))
     assert nominal.ok and perturbed.ok, (nominal.failures(), perturbed.failures())
+    # converged, not timed out: the difference is the governor's and the convergence's
+    assert nominal.steps[0].timeouts == 0 and perturbed.steps[0].timeouts == 0
     d0, d1 = nominal.steps[0].executed_duration, perturbed.steps[0].executed_duration
     assert d1 > d0 + 0.05, (d0, d1)
-    assert nominal.steps[0].planned_duration == perturbed.steps[0].planned_duration  # same references
 
 
 def test_arm_torques_stay_within_the_continuous_rating_on_average(under_table):

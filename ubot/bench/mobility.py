@@ -67,7 +67,8 @@ KEYS = {
     "door_closed_actions": "door domain, door shut: actions taken",
     "door_closed_total_s": "door domain, door shut: simulated driving + planning time [s]",
     "door_closed_symbolic_cost_s": "door domain, door shut: the symbolic episode's cost (ATG costs) [s]",
-    "door_camera_correct_rate": "door domain: share of the camera's door verdicts that match the world's door",
+    "door_camera_correct_rate": "door domain: share of the camera's door verdicts that match the world's door "
+                                "(-1: it gave none)",
     "door_same_decisions": "door domain: 1 if both physical episodes took the symbolic episodes' actions",
     "S2_reached": "S2: 1 if the goal was reached (one curved prone crossing: the whole hallway)",
     "S2_planned_time_s": "S2: the plan's cost [s]",
@@ -234,7 +235,7 @@ def _door_rows(f: dict, tables: list, notes: list) -> None:
                      ep.total_time_s, ep.total_time_s / sym["cost"], sum(e.replans for e in ep.executions),
                      ep.sim_time_s / max(sum(e.sim_wall_s for e in ep.executions), 1e-9), wall,
                      ep.reason or " -> ".join(a.split(":")[1] for a in ep.decisions)])
-    f["door_camera_correct_rate"] = float(np.mean(verdicts)) if verdicts else 0.0
+    f["door_camera_correct_rate"] = float(np.mean(verdicts)) if verdicts else -1.0
     f["door_same_decisions"] = float(same)
     tables.append(rows)
     notes.append("door domain: 'planned' is the symbolic episode's ATG cost (straight-line drives at 0.5 m/s), "

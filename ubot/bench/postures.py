@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pydrake.math import RigidTransform
 from tqdm import tqdm
 
 from ..plant.posture_graph import TABLE_3_3
@@ -59,6 +60,9 @@ KEYS.update({
                                      "starts [s]: > 0 shows the durations are not a timer",
     "perturbed_runs": "runs of every edge from its own perturbed start (the duration statistics)",
     "perturbed_failures": "edge runs from perturbed starts that did not reach their target (left out of the means)",
+    "perturbed_timeouts": "edge runs that reached their target but had a phase end on the supervisor's timeout "
+                          "(left out of the means: their length is the timer's)",
+    "perturbed_lift_max_m": "largest lift of a perturbed start out of the floor [m] (its arms moved into it)",
 })
 for _a, _b in CHAIN:
     _k = _key(_a, _b)
@@ -81,18 +85,37 @@ def add_arguments(parser) -> None:
 PERTURBATION = 0.1
 
 
-def _perturbed_start(model, rng, name: str = "balancing") -> np.ndarray:
-    """The posture ``name`` with every shoulder and elbow joint moved by U(-PERTURBATION, PERTURBATION)
-    rad ([q; v]); the head is left alone (tilted 0.1 rad it can start in the floor, prone)."""
-    from ..plant.postures import apply_posture, posture
+class _PerturbedStarts:
+    """Starts of a posture with every shoulder and elbow joint moved by U(-PERTURBATION,
+    PERTURBATION) rad ([q; v]), lifted so that nothing starts inside the floor: a perturbed arm
+    can put a hand up to 6 cm into it (the head is left alone: tilted 0.1 rad prone it starts
+    in the floor).  The penetration is the scene graph's, on a station of the same robot."""
 
-    plant = model.plant
-    ctx = plant.CreateDefaultContext()
-    apply_posture(model, ctx, posture(model, name))
-    arms = [n for n in model.actuated_joints if "shoulder" in n or "elbow" in n]
-    model.set_joint_positions(ctx, {n: model.joint(n).get_angle(ctx) + float(rng.uniform(-PERTURBATION, PERTURBATION))
-                                    for n in arms})
-    return plant.GetPositionsAndVelocities(ctx, model.instance).copy()
+    def __init__(self, rng):
+        from ..diagrams.station import MakeUbotStation, StationConfig
+
+        self.rng = rng
+        self.station = MakeUbotStation(StationConfig(sensors=False))
+        self.context = self.station.diagram.CreateDefaultContext()
+        self.lifts = []  # [m] how far each start was raised
+
+    def __call__(self, name: str) -> np.ndarray:
+        from ..plant.postures import apply_posture, posture
+
+        plant = self.station.plant
+        model = next(iter(self.station.models.values()))
+        ctx = plant.GetMyMutableContextFromRoot(self.context)
+        apply_posture(model, ctx, posture(model, name))
+        arms = [n for n in model.actuated_joints if "shoulder" in n or "elbow" in n]
+        model.set_joint_positions(ctx, {n: model.joint(n).get_angle(ctx)
+                                        + float(self.rng.uniform(-PERTURBATION, PERTURBATION)) for n in arms})
+        query = plant.get_geometry_query_input_port().Eval(ctx)
+        depth = max([p.depth for p in query.ComputePointPairPenetration()], default=0.0)
+        if depth > 5e-4:
+            X = plant.GetFreeBodyPose(ctx, model.base)
+            plant.SetFreeBodyPose(ctx, model.base, RigidTransform(X.rotation(), X.translation() + [0, 0, depth]))
+        self.lifts.append(max(depth, 0.0))
+        return plant.GetPositionsAndVelocities(ctx, model.instance).copy()
 
 
 def _heading(plant, model, state) -> float:
@@ -157,13 +180,16 @@ def run(args) -> BenchResult:
         raise ValueError(f"--perturbed = {args.perturbed} must be in 2..50")
     rng = np.random.default_rng(args.seed)
     measured: dict = {}
-    failed = 0
+    failed, timed_out = 0, 0
+    starts = _PerturbedStarts(rng)
     with tqdm(total=args.perturbed * len(CHAIN), desc="perturbed starts", unit="run", leave=False) as bar:
         for _ in range(args.perturbed):
             for a, b in CHAIN:  # each edge from its own perturbed source posture
-                st = simulate_steps("ubot6", [lib.plan(a, b)], initial_state=_perturbed_start(model, rng, a)).steps[0]
+                st = simulate_steps("ubot6", [lib.plan(a, b)], initial_state=starts(a)).steps[0]
                 failed += not st.ok
-                measured.setdefault((a, b), []).append(st.executed_duration if st.ok else math.nan)
+                timed_out += st.ok and st.timeouts > 0
+                # a run that reached its target only after a phase timed out is the timer's length: left out
+                measured.setdefault((a, b), []).append(st.executed_duration if st.ok and not st.timeouts else math.nan)
                 bar.update()
     errs, stds = [], []
     for (a, b), v in measured.items():
@@ -181,6 +207,8 @@ def run(args) -> BenchResult:
     figures["transition_duration_std_min_s"] = float(min(stds)) if stds else -1.0
     figures["perturbed_runs"] = float(args.perturbed)
     figures["perturbed_failures"] = float(failed)
+    figures["perturbed_timeouts"] = float(timed_out)
+    figures["perturbed_lift_max_m"] = float(max(starts.lifts))
     rows.append(["all six transitions", "-", sim, "-", wall, sim / wall, "yes" if chain.ok else "NO", "", "", ""])
     notes = [f"baseline (bare plant prone, joints held): real-time factor {base:.2f}; "
              f"the transition chain runs at {sim / wall / base:.2f} of it",
@@ -191,7 +219,7 @@ def run(args) -> BenchResult:
                  f"supervisor's governor when the robot lags; a step ends when its last phase has converged): "
                  f"at most {100 * figures['transition_duration_rel_error_max']:.0f}% from Table 3.3, smallest "
                  f"spread {figures['transition_duration_std_min_s']:.3f} s over {args.perturbed} perturbed starts "
-                 f"of each edge ({failed} failed, left out). Table 3.3 is the comparison only: the thesis's controllers "
+                 f"of each edge ({failed} failed, {timed_out} ended a phase on a timeout: both left out; starts lifted out of the floor by up to {100 * max(starts.lifts):.1f} cm). Table 3.3 is the comparison only: the thesis's controllers "
                  "moved each edge at its own pace, ours move every edge at one speed limit")
     return BenchResult(["transition", "Table 3.3 [s]", "planned [s]", "contacts reached [s]", "wall [s]",
                         "real-time factor",

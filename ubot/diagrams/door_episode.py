@@ -1,5 +1,7 @@
 """The door domain in physics (Sec. 6.5): the belief planner drives the simulated robot,
-and the door's state comes from its head camera.
+and the door's state comes from its head camera.  The thesis puts the door into scenario 3;
+the map here is our smaller two-room stand-in (balancing only), see
+:func:`~ubot.navigation.scenarios.door_world`.
 
 :func:`physical_door_episode` runs Sec. 6.5's loop on the map of
 :func:`~ubot.navigation.scenarios.door_world` (two rooms, a door between them, a corridor
@@ -39,7 +41,7 @@ from ..navigation.env_atg import BAL, NavigationPlanner, compile_environment, st
 from ..navigation.scenarios import DOOR_PLACES, door_leaf, door_world
 from ..perception.door import DoorLeaf, DoorView, classify_door
 from .map_geometry import map_boxes
-from .mobility import Execution, _base_pose, execute_plan
+from .mobility import Execution, base_pose, execute_plan
 from .station import MakeUbotStation, RobotConfig, StationConfig
 
 __all__ = ["DoorStep", "DoorEpisode", "look_at_door", "physical_door_episode", "episode_execution"]
@@ -106,7 +108,7 @@ def look_at_door(world, state: np.ndarray, estimate, wall_height: float = 0.5, s
     plant.SetPositionsAndVelocities(pc, model.instance, np.asarray(state, dtype=float))
     depth = np.array(station.diagram.GetOutputPort("ubot.camera_depth").Eval(context).data)[:, :, 0]
     X_WC = station.diagram.GetOutputPort("ubot.camera_pose").Eval(context)
-    x, y, yaw = _base_pose(plant, pc, model)
+    x, y, yaw = base_pose(plant, pc, model)
     # true planar pose -> believed: rotate about the base by the heading error, move to the estimate
     X_fix = (RigidTransform([estimate[0], estimate[1], 0.0]) @
              RigidTransform(RotationMatrix.MakeZRotation(float(estimate[2]) - yaw), [0.0, 0.0, 0.0]) @

@@ -43,6 +43,7 @@ touch.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -64,7 +65,7 @@ from .map_geometry import map_boxes
 from .station import MakeUbotStation, RobotConfig, StationConfig, pd_targets
 
 __all__ = ["MobilityScene", "MakeMobilityScene", "Execution", "SegmentResult", "execute_plan", "plan_path_xy",
-           "split_plan", "replay", "REPLAN_ERROR"]
+           "split_plan", "replay", "base_pose", "REPLAN_ERROR"]
 
 REPLAN_ERROR = 0.15  # m
 FRAME_RATE = 30.0  # replay frames per simulated second
@@ -169,7 +170,7 @@ class Execution:
         return self.executed_time / self.sim_wall_s if self.sim_wall_s > 0 else math.nan
 
 
-def _base_pose(plant, plant_context, model) -> tuple[float, float, float]:
+def base_pose(plant, plant_context, model) -> tuple[float, float, float]:
     """The base's true (x, y, heading): the base frame sits on the axle (Sec. 3.1)."""
     X = plant.EvalBodyPoseInWorld(plant_context, model.base)
     fwd = X.rotation().matrix()[:, 0]
@@ -178,7 +179,7 @@ def _base_pose(plant, plant_context, model) -> tuple[float, float, float]:
 
 def _true_pose(scene: MobilityScene, context) -> tuple[float, float, float]:
     plant = scene.station.plant
-    return _base_pose(plant, plant.GetMyContextFromRoot(context), scene.model)
+    return base_pose(plant, plant.GetMyContextFromRoot(context), scene.model)
 
 
 def _touching(scene: MobilityScene, context, since: float) -> list[str]:
@@ -269,6 +270,41 @@ def _crossing(world: World, piece: _Piece, tol: float = 0.12) -> _Crossing:
     return _Crossing(D, U, pts, math.atan2(first[1], first[0]) if off > tol else math.atan2(d[1], d[0]), off <= tol)
 
 
+@functools.lru_cache(maxsize=1)
+def _transition_travel() -> tuple[float, float]:
+    """[m] how far Table 3.3's transitions roll the base back going down and forward going up."""
+    from ..plant.build import make_plant
+    from ..systems.transitions import TransitionLibrary, rolled_distance
+
+    lib = TransitionLibrary(make_plant("ubot6")[2], None)
+    return (-rolled_distance(lib, _down_steps(lib)), rolled_distance(lib, _up_steps(lib)))
+
+
+def _down_steps(lib) -> list:
+    return [lib.plan("balancing", "four_point_hand"), lib.plan("four_point_hand", "prone"),
+            lib.plan("prone", "four_point_elbow")]
+
+
+def _up_steps(lib) -> list:
+    return [lib.plan("four_point_elbow", "prone"), lib.plan("prone", "four_point_hand"),
+            lib.plan("four_point_hand", "balancing")]
+
+
+def _check_crossing(world: World, piece: _Piece) -> _Crossing:
+    """:func:`_crossing`, refusing (``NotImplementedError``, naming it) a crossing too short
+    for the transitions' own travel, before anything is simulated."""
+    cr = _crossing(world, piece)
+    back, forward = _transition_travel()
+    if cr.straight:
+        if float(np.linalg.norm(cr.U - cr.D)) + back - forward <= 0.05:
+            raise NotImplementedError(f"map '{world.name}': a prone crossing of {np.linalg.norm(cr.U - cr.D):.2f} m "
+                                      f"is shorter than the transitions' own travel ({back:.2f} m back, "
+                                      f"{forward:.2f} m forward)")
+    else:
+        _cut_end(cr.path, max(forward - back, 0.0))
+    return cr
+
+
 def _cut_end(path: np.ndarray, length: float) -> np.ndarray:
     """``path`` without its last ``length`` metres (arc length)."""
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
@@ -311,7 +347,7 @@ def execute_plan(world: World, start: tuple[float, float, float], goal: tuple[fl
     pieces = split_plan(current, plan)
     for p in pieces:  # refuse what cannot be driven before anything is simulated
         if p.kind == "prone crossing":
-            _crossing(current, p)
+            _check_crossing(current, p)
     for t_u, m in map_updates:
         if m.shape != world.shape or m.resolution != world.resolution or not math.isfinite(t_u):
             raise ValueError(f"map update '{m.name}' at t = {t_u}: {m.shape} at {m.resolution} m does not match the "
@@ -444,7 +480,7 @@ class _Run:
                     if plan.transitions:
                         for p in split_plan(self.map, plan):
                             if p.kind == "prone crossing":
-                                _crossing(self.map, p)
+                                _check_crossing(self.map, p)
                 except (ValueError, NotImplementedError) as e:  # e.g. the estimate inside the dilated map
                     ex.reason = f"re-plan from the estimate {here} failed ({why}): {e}"
                     break
@@ -484,25 +520,18 @@ class _Run:
         transitions down, the scoot along the plan's prone path in its own diagram
         (:mod:`.prone_path`: pure pursuit and the Jacobian steering), and the transitions up."""
         from ..plant.build import make_plant
-        from ..systems.transitions import TransitionLibrary, rolled_distance
+        from ..systems.transitions import TransitionLibrary
 
-        cr = _crossing(self.map, piece)
+        cr = _check_crossing(self.map, piece)  # checked before the run too: cannot raise here
         D, U = cr.D, cr.U
         _, _, model = make_plant("ubot6")
         lib = TransitionLibrary(model, None)
-        down = [lib.plan("balancing", "four_point_hand"), lib.plan("four_point_hand", "prone"),
-                lib.plan("prone", "four_point_elbow")]
-        up = [lib.plan("four_point_elbow", "prone"), lib.plan("prone", "four_point_hand"),
-              lib.plan("four_point_hand", "balancing")]
-        back, forward = -rolled_distance(lib, down), rolled_distance(lib, up)  # the base rolls back going down, forward going up
+        down, up = _down_steps(lib), _up_steps(lib)
+        back, forward = _transition_travel()  # the base rolls back going down, forward going up
         start_pose, t_start = tuple(self.trace[-1]), self.t
         runs = []
         if cr.straight:
             distance = float(np.linalg.norm(U - D)) + back - forward
-            if distance <= 0.05:
-                raise NotImplementedError(f"map '{self.world.name}': a prone crossing of {np.linalg.norm(U - D):.2f} m "
-                                          f"is shorter than the transitions' own travel ({back:.2f} m back, "
-                                          f"{forward:.2f} m forward)")
             state, estimate = self._posture_run(down + [lib.scoot(distance, label="scoot (planned prone path)")] + up,
                                                 model, state, estimate, runs)
             how = f"scoot {distance:.2f} m straight"
@@ -552,7 +581,7 @@ class _Run:
         plant = model.plant
         ctx = plant.CreateDefaultContext()
         plant.SetPositionsAndVelocities(ctx, model.instance, pr.final_state)
-        self.trace.append(_base_pose(plant, ctx, model))
+        self.trace.append(base_pose(plant, ctx, model))
         problems = pr.failures()
         if problems and not self.ex.reason:
             self.ex.reason = "prone crossing failed: " + "; ".join(problems)
@@ -577,16 +606,25 @@ class _Run:
         length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
         limit = 2.0 * length / PRONE_PURSUIT.speed + 5.0
         t_start = self.t
+        stance = posture(scene.model, "four_point_elbow").contacts
+        mctx = scene.monitor.GetMyContextFromRoot(context)
+        seen = 0
         while True:
             w0 = time.perf_counter()
             simulator.AdvanceTo(context.get_time() + self.check_period)
             self.sim_wall += time.perf_counter() - w0
-            self.trace.append(_base_pose(plant, pc, scene.model))
+            self.trace.append(base_pose(plant, pc, scene.model))
             st = scene.follower.status(fctx)
-            touched = sorted({g for t, _, hit in scene.monitor.samples(scene.monitor.GetMyContextFromRoot(context))
-                              for g in hit})
+            samples = scene.monitor.samples(mctx)
+            new, seen = samples[seen:], len(samples)
+            touched = sorted({g for _, _, hit in new for g in hit})
+            lost = sorted({g for _, floor, _ in new for g in floor} - set(stance))
+            when = f"t = {t_start + context.get_time():.2f} s"
             if touched:
-                ex.reason = f"the robot touched an obstacle scooting ({', '.join(touched)}) by t = {t_start + context.get_time():.2f} s"
+                ex.reason = f"the robot touched an obstacle scooting ({', '.join(touched)}) by {when}"
+                break
+            if lost:
+                ex.reason = f"the elbow stance was lost scooting ({', '.join(lost)} on the floor) by {when}"
                 break
             if st.done:
                 break

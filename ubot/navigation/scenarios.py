@@ -119,6 +119,10 @@ DOOR_PLACES = {"A": (1.6, 1.8), "door_view": (2.7, 1.8), "B": (6.4, 1.8), "A_nor
 def door_world(door_open: bool) -> World:
     """Two rooms and a corridor, 8.0 m x 6.4 m, for the door domain in physics (Sec. 6.5).
 
+    The thesis adds a door to scenario 3 (:func:`~ubot.navigation.env_atg.s3_door_map`);
+    this map is ours, a smaller stand-in whose routes are balancing only, so that an
+    episode drives in a minute or two of simulation.
+
     Room A (x < 3.52 m) and room B (x > 4.48 m), y 0.32-3.2 m, are joined by a door 1.2 m
     wide (y 1.2-2.4 m) in the 0.96 m wall between them; both open (x 1.0-2.2 m and 5.8-7.0 m)
     onto a corridor along the north (y 4.0-6.08 m).  With the door open, A to B is 4.8 m

@@ -50,11 +50,6 @@ class DoorView:
     on_leaf: int
     beyond: int
 
-    @property
-    def aspect(self) -> str | None:
-        """The door's part of the aspect key (``"door1:open"``), None for no aspect."""
-        return None if self.state is None else self.state
-
 
 def door_pixels(X_WC, leaf: DoorLeaf, camera: CameraModel = XTION, step: int = 8, margin: float = 0.1,
                 z_range: tuple[float, float] = (0.15, None)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

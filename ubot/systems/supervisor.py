@@ -15,10 +15,11 @@ is its reference path; neither its clock nor its end is a timer:
   back) and the phase takes longer; the feed-forward velocity is scaled by the same ``g``;
 * the phase **ends when the robot has converged** on the trajectory's end (so a step's
   duration emerges from the controllers and changes with the start state): once the
-  reference has run out, the supervisor waits until every arm joint is within ``q_tol`` (8 degrees: the PD's steady
-error under the body's weight) of its target and slower than ``qd_tol``, the base wheels
-are within ``roll_tol`` of their rolling target or have stalled within ``stall_tol`` of it
-(``"roll"`` phases: the base blocked by the body lying on the floor), or the body pitches
+  reference has run out, the supervisor waits until every shoulder and elbow joint is
+  within ``q_tol`` (8 degrees: the PD's steady error under the body's weight) of its target
+  and slower than ``qd_tol``, the base wheels are within ``roll_tol`` of their rolling
+  target or have stalled within ``stall_tol`` of it or past it (``"roll"`` phases: the base
+  blocked by the body lying on the floor, or carried on by it), or the body pitches
 slower than ``qd_tol`` (``"balance"`` phases), for ``dwell`` seconds; after ``max_wait``
 seconds it moves on anyway and counts a timeout, as it does when the governor has held
 the reference more than ``hold_factor`` times the phase's length.  The outputs:
@@ -40,7 +41,7 @@ the reference more than ``hold_factor`` times the phase's length.  The outputs:
   (geometry names), again not from the contact results;
 * ``status`` (output): ``[step, phase within the step, the reference's time tau, done]``;
 * ``step_ends`` (output): per step the simulated time it ended (NaN: not yet), and the
-  number of phases that ended on ``max_wait`` rather than on convergence.
+  number of phases that ended on ``max_wait`` or ``phase_limit`` rather than on convergence.
 
 Scooting phases (``Phase.steer`` set) also trim the shoulder yaw at 20 Hz from the
 measured arm angles (input ``state``, the robot's ``[q; v]``), which keeps the leading
@@ -108,7 +109,10 @@ class PostureSupervisor(LeafSystem):
         arms = [n for n in self.names if not n.endswith("_wheel")]
         # the governor watches the limbs (shoulders, elbows): the head and torso carry no load,
         # and a head resting on the floor must not hold a transition up
-        self._limbs = np.array([self.names.index(n) for n in arms if "shoulder" in n or "elbow" in n])
+        limbs = [n for n in arms if "shoulder" in n or "elbow" in n]
+        self._limbs = np.array([self.names.index(n) for n in limbs])
+        self._limb_q = np.array([model.position_index(n) for n in limbs])
+        self._limb_v = np.array([model.plant.num_positions(model.instance) + model.velocity_index(n) for n in limbs])
         self._arm_act = np.array([self.names.index(n) for n in arms])
         self._arm_q = np.array([model.position_index(n) for n in arms])
         self._arm_v = np.array([model.plant.num_positions(model.instance) + model.velocity_index(n) for n in arms])
@@ -184,7 +188,7 @@ class PostureSupervisor(LeafSystem):
         return k, min(max(float(mem[self._tau]), 0.0), self.phases[k][2].duration)
 
     def locate(self, context) -> tuple[int, float]:
-        """(flat phase index, time into that phase's reference) in ``context``."""
+        """(flat phase index, the reference's time tau in it) in ``context``."""
         return self._where(context.get_discrete_state(self._memory).get_value(), context.get_time())
 
     def posture_in(self, context) -> str:
@@ -207,19 +211,23 @@ class PostureSupervisor(LeafSystem):
         """The longest a step may take [s] (its phases' :meth:`phase_limit` s)."""
         return sum(self.phase_limit(ph) for ph in step.phases)
 
-    def _governor(self, k: int, tau: float, x: np.ndarray, mem: np.ndarray, rolling) -> float:
-        """The reference's rate ``g`` in [0, 1] from the robot's lag (module docstring)."""
+    def _governor(self, k: int, tau: float, x: np.ndarray, mem: np.ndarray, rolling, rolling_rate) -> float:
+        """The reference's rate ``g`` in [0, 1] from the robot's lag (module docstring); 0 for
+        a state that is not finite (a diverged simulation must not make the clock NaN)."""
         ph, held = self.phases[k][2], self._held[k]
-        q_ref = ph.trajectory.value(tau).ravel()
+        q_ref = self._reference(k, tau, mem)
         direction = np.sign(ph.trajectory.EvalDerivative(tau, 1).ravel())
         err = np.empty(len(self.names))
         err[self._arm_act] = x[self._arm_q] - q_ref[self._arm_act]
         err[self._wheels] = rolling - mem[3:5] - q_ref[self._wheels]
         lag = np.where(held, np.abs(err), -direction * err)
         g = (self.lag_stop - float(np.max(lag[self._limbs]))) / (self.lag_stop - self.lag_free)
-        if ph.wheels == "roll":
+        if ph.wheels == "roll" and np.any(np.abs(rolling_rate) >= 0.05):
+            # stalled wheels are not lagging (the base is blocked; convergence accepts a stall)
             g = min(g, (self.roll_stop - float(np.max(lag[self._wheels]))) / (self.roll_stop - self.roll_free))
-        return 0.0 if g < 0.0 else 1.0 if g > 1.0 else g
+        if not g > 0.0:  # also NaN
+            return 0.0
+        return min(g, 1.0)
 
     def design_step_times(self) -> list[tuple[float, float]]:
         """(start, end) of every step if each phase ended with its reference (the design)."""
@@ -229,18 +237,34 @@ class PostureSupervisor(LeafSystem):
             t += s.duration
         return out
 
-    def _converged(self, ph, tau: float, x: np.ndarray, s: np.ndarray, mem: np.ndarray, rolling, rolling_rate) -> bool:
-        q_ref = ph.trajectory.value(tau).ravel()
-        if np.any(np.abs(x[self._arm_q] - q_ref[self._arm_act]) > self.q_tol):
+    def _reference(self, k: int, tau: float, mem: np.ndarray) -> np.ndarray:
+        """Phase ``k``'s targets at ``tau``, with the scoot's shoulder-yaw trims (as output)."""
+        q_ref = self.phases[k][2].trajectory.value(tau).ravel()
+        if k in self._steering and int(mem[2]) == k:
+            q_ref[self._yaw] += mem[7:9]
+        return q_ref
+
+    def _converged(self, k: int, tau: float, x: np.ndarray, s: np.ndarray, mem: np.ndarray, rolling,
+                   rolling_rate) -> bool:
+        """The limbs (shoulders, elbows) within ``q_tol`` of their targets and slower than
+        ``qd_tol`` (the head and torso carry no load: a head resting on the floor may stay
+        off its target), and the wheels or the body settled (module docstring)."""
+        ph = self.phases[k][2]
+        q_ref = self._reference(k, tau, mem)
+        if np.any(np.abs(x[self._limb_q] - q_ref[self._limbs]) > self.q_tol):
             return False
-        if np.any(np.abs(x[self._arm_v]) > self.qd_tol):
+        if np.any(np.abs(x[self._limb_v]) > self.qd_tol):
             return False
         if ph.wheels == "roll":
-            err = np.abs(mem[3:5] + q_ref[self._wheels] - rolling)
+            signed = rolling - mem[3:5] - q_ref[self._wheels]
+            err = np.abs(signed)
             if np.all(err < self.roll_tol) and np.all(np.abs(rolling_rate) < 1.0):
                 return True
-            # stalled: the base blocked short of its target (e.g. the body lying on the floor)
-            return bool(np.all(err < self.stall_tol) and np.all(np.abs(rolling_rate) < 0.05))
+            # stalled: the base blocked short of its target (e.g. the body lying on the floor),
+            # or carried past it (the body sank faster than the reference)
+            total = ph.trajectory.value(ph.duration).ravel()[self._wheels] - ph.trajectory.value(0.0).ravel()[self._wheels]
+            ahead = np.sign(total) * signed > 0
+            return bool(np.all((err < self.stall_tol) | ahead) and np.all(np.abs(rolling_rate) < 0.05))
         return abs(float(s[4])) < self.qd_tol  # balancing: the body has stopped pitching
 
     # -- control ---------------------------------------------------------------------
@@ -260,12 +284,12 @@ class PostureSupervisor(LeafSystem):
         ph = self.phases[k][2]
         x = self._robot_state.Eval(context)
         if mem[c + 2] < 0.5 and tau < ph.duration:  # the governor advances the reference
-            mem[g_at] = self._governor(k, tau, x, mem, rolling)
+            mem[g_at] = self._governor(k, tau, x, mem, rolling, rolling_rate)
             mem[self._tau] = tau = min(tau + mem[g_at] * self.period, ph.duration)
             if tau >= ph.duration:
                 mem[g_at + 1] = t
         if mem[c + 2] < 0.5 and tau >= ph.duration:  # the reference has run out: converged yet?
-            if self._converged(ph, tau, x, s, mem, rolling, rolling_rate):
+            if self._converged(k, tau, x, s, mem, rolling, rolling_rate):
                 if np.isnan(mem[c + 1]):
                     mem[c + 1] = t
             else:
@@ -336,7 +360,7 @@ class PostureSupervisor(LeafSystem):
         output.SetFromVector(np.concatenate([mem[self._clock + 4:self._tau], [mem[self._clock + 3]]]))
 
     def timeouts(self, context) -> int:
-        """Phases that ended on ``max_wait`` rather than on convergence, so far."""
+        """Phases that ended on ``max_wait`` or ``phase_limit`` rather than on convergence, so far."""
         return int(context.get_discrete_state(self._memory).get_value()[self._clock + 3])
 
     def _out_contacts(self, context, output) -> None:

@@ -17,11 +17,13 @@ PRIMS = make_primitives()
 
 
 def _small_world():
-    """3.6 m x 2.4 m, a wall stub from below at x = 1.2 m, a low-hanging bar at x = 2.2 m."""
-    clearance = np.full((60, 90), np.inf)
+    """5.6 m x 2.4 m, a wall stub from below at x = 1.2 m, a low-hanging bar at x = 3.2 m (room
+    on both sides of it for the oriented prone footprint: hands 1.27 m ahead, the transitions
+    swept 0.86 m back)."""
+    clearance = np.full((60, 140), np.inf)
     clearance[:2, :] = clearance[-2:, :] = clearance[:, :2] = clearance[:, -2:] = 0.0
     clearance[2:28, 30:33] = 0.0
-    clearance[:, 55:58] = np.where(clearance[:, 55:58] > 0, 0.6, 0.0)
+    clearance[:, 80:83] = np.where(clearance[:, 80:83] > 0, 0.6, 0.0)
     return World(clearance, np.ones_like(clearance, dtype=bool), 0.04, (0.0, 0.0), "small")
 
 
@@ -33,7 +35,8 @@ def test_world_roundtrip_and_posture_maps(tmp_path):
     # the low bar blocks balancing but not prone-scooting; footprints differ
     bar = (w.clearance == 0.6)
     assert not w.affords("balancing")[bar].any() and w.affords("prone")[bar].all()
-    assert w.obstacles("prone").sum() > w.obstacles("balancing").sum() - bar.sum() * 4
+    # (prone: the map of each heading, the footprint reaching ahead of the axle)
+    assert w.oriented_obstacles("prone").sum(axis=(1, 2)).min() > w.obstacles("balancing").sum() - bar.sum() * 4
 
 
 def test_bad_world_files(tmp_path):
@@ -76,7 +79,7 @@ def test_primitives_end_on_the_lattice_and_respect_postures():
 
 def test_astar_is_optimal_against_exhaustive_search():
     w = _small_world()
-    start, goal = (0.6, 0.6, 0.0), (3.0, 1.8)
+    start, goal = (0.6, 0.6, 0.0), (5.0, 1.8)
     a = plan_lattice(w, start, goal, primitives=PRIMS)
     heading = plan_lattice(w, start, goal, primitives=PRIMS, heuristic="heading")
     flat = plan_lattice(w, start, goal, primitives=PRIMS, heuristic="2d")
@@ -85,7 +88,7 @@ def test_astar_is_optimal_against_exhaustive_search():
     assert all(p.cost == pytest.approx(d.cost) for p in (a, heading, flat))
     assert a.expansions < heading.expansions <= flat.expansions < d.expansions
     assert a.heuristic_states > 0 and heading.heuristic_states == 0
-    assert a.transitions == 2, "the bar at x = 2.2 m is passed scooting"
+    assert a.transitions == 2, "the bar at x = 3.2 m is passed scooting"
 
 
 def test_an_unreachable_goal_ends_the_search_at_once():
@@ -97,7 +100,7 @@ def test_an_unreachable_goal_ends_the_search_at_once():
     clearance[:, 40:44] = 0.0
     cut = World(clearance, np.ones_like(clearance, dtype=bool), 0.04, (0.0, 0.0), "cut")
     for heuristic in ("corridor", "heading", "2d"):
-        plan = plan_lattice(cut, (0.6, 0.6, 0.0), (3.0, 1.8), primitives=PRIMS, heuristic=heuristic)
+        plan = plan_lattice(cut, (0.6, 0.6, 0.0), (5.0, 1.8), primitives=PRIMS, heuristic=heuristic)
         assert not plan.found and plan.cost == math.inf
         assert plan.expansions == 1 and plan.heuristic_states == 0, (heuristic, plan.expansions)
 
@@ -110,7 +113,7 @@ def test_heuristics_are_admissible_at_every_state(goal_posture):
     every state of a small world (a Dijkstra backwards over the whole lattice), for a goal in
     either posture and a start in either posture."""
     w = _small_world()
-    start, goal = (0.6, 0.6, 0.0), ((3.0, 1.8) if goal_posture == BALANCING else (1.8, 1.8))
+    start, goal = (0.6, 0.6, 0.0), ((5.0, 1.8) if goal_posture == BALANCING else (2.8, 1.8))
     exact = cost_to_go(w, goal, goal_posture, PRIMS)
     reachable = np.isfinite(exact)
     assert reachable.sum() > 50_000
@@ -163,12 +166,14 @@ def test_paths_never_cross_obstacles_and_scenarios_transitions():
         assert plan.expansions <= most[name], (name, plan.expansions)
         assert plan.cost == pytest.approx(cost[name], abs=1e-6), (name, plan.cost)
         for (p, x, y, h), move in zip(plan.states, plan.moves):
-            if move == "transition":
-                assert not w.obstacles("balancing")[y, x] and not w.obstacles("prone")[y, x]
+            if move == "transition":  # both footprints fit at the heading, the prone one swept back
+                assert not w.transition_obstacles()[h, y, x] and not w.oriented_obstacles("prone")[h, y, x]
                 continue
             assert move.posture == p and move.start_heading == h
-            for dx, dy in move.cells:
-                assert not w.obstacles(("balancing", "prone")[p])[y + dy, x + dx]
+            h2 = (h + move.dheading) % 36
+            for dx, dy in move.cells:  # free for the footprint at both headings of the move
+                for hh in (h, h2):
+                    assert not w.oriented_obstacles(("balancing", "prone")[p])[hh, y + dy, x + dx]
         assert plan.expansions_per_second > 0
 
 
@@ -190,7 +195,7 @@ def test_hierarchical_astar_on_the_scenarios():
         assert "corner" in kinds or name != "S1", "the bends' convex corners"
         # the refined path is feasible: consecutive states of one posture are lattice moves
         # whose swept cells are free, and a change of posture happens in place
-        occ = {0: w.obstacles("balancing"), 1: w.obstacles("prone")}
+        occ = {0: w.oriented_obstacles("balancing"), 1: w.oriented_obstacles("prone")}  # [heading, y, x]
         moves = {}
         for m in PRIMS.primitives:
             moves.setdefault((m.posture, m.start_heading, m.dx, m.dy, m.dheading), []).append(m)
@@ -201,12 +206,12 @@ def test_hierarchical_astar_on_the_scenarios():
         for (p, x, y, h), (p2, x2, y2, h2) in zip(plan.states, plan.states[1:]):
             if p2 != p or (x2, y2, h2) == (x, y, h):  # a posture change, or the next stretch's start
                 assert (x2, y2) == (x, y), (name, "a stretch starts away from where the last one ended")
-                assert not occ[0][y, x] and not occ[1][y, x], (name, "a transition on an occupied cell")
+                assert p2 == p or not w.transition_obstacles()[h, y, x], (name, "a transition where it does not fit")
                 changes += p2 != p
                 continue
             dh = (h2 - h) % N_HEADINGS
             options = moves.get((p, h, x2 - x, y2 - y, dh), []) + moves.get((p, h, x2 - x, y2 - y, dh - N_HEADINGS), [])
-            free = [m for m in options if not any(occ[p][y + cy, x + cx] for cx, cy in m.cells)]
+            free = [m for m in options if not any(occ[p][hh, y + cy, x + cx] for cx, cy in m.cells for hh in (h, h2))]
             assert free, (name, "no free lattice move from", (p, x, y, h), "to", (p2, x2, y2, h2))
         assert changes == transitions, (name, changes)
 

@@ -49,18 +49,21 @@ _NO_LUT = np.zeros((0, 0, 0, N_HEADINGS))
 _NO_PATH = 1e17
 _NO_IDS = np.full((0, 0, 0), -1, dtype=np.int64)
 _NO_VALS = np.zeros(0)
+_NO_TOCC = np.ones((1, 1, 1), dtype=np.uint8)  # single-posture searches make no transitions
 
 
 @njit(cache=True)
-def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost,
-            max_expansions, f_bound=np.inf, prim_posture=-1, goal_tol=1, goal_free=np.zeros((0, 0), np.uint8),
+def _search(occ, tocc, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost,
+            max_expansions, f_bound=np.inf, prim_posture=-1, goal_tol=1, goal_free=np.zeros((0, 0, 0), np.uint8),
             lut=np.zeros((0, 0, 0, 36)), lut_x0=0, lut_y0=0, cids=np.full((0, 0, 0), -1, np.int64), cvals=np.zeros(0),
             tie=1):
     """A*; with ``prim_posture >= 0`` the search is single-posture: occ/htab have one layer
-    (index 0) and that posture's primitives are used.  The heuristic is
+    (index 0) and that posture's primitives are used.  ``occ`` is (P, 36, ny, nx) [posture,
+    heading, y, x]: a primitive's swept cells must be free at its start and its end heading;
+    ``tocc`` (36, ny, nx): where a transition at a heading does not fit.  The heuristic is
     :func:`~ubot.navigation.packed.heuristic_at`: ``htab[p, y, x]``, its max with the free-space
     table ``lut`` in its window and with the corridor's ``cvals`` on the corridor's cells ``cids``."""
-    P, ny, nx = occ.shape
+    P, _, ny, nx = occ.shape
     H = 36
     n = P * ny * nx * H
     g = np.full(n, np.inf)
@@ -92,7 +95,7 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
         y = (s // (H * nx)) % ny
         p = s // (H * nx * ny)
         if p == goal_p and abs(x - goal_x) <= goal_tol and abs(y - goal_y) <= goal_tol and (
-                goal_free.shape[0] == 0 or goal_free[y, x]):
+                goal_free.shape[0] == 0 or goal_free[h, y, x]):
             found = s
             break
         if expansions >= max_expansions:
@@ -103,15 +106,15 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
             x2, y2 = x + pdx[j], y + pdy[j]
             if x2 < 0 or y2 < 0 or x2 >= nx or y2 >= ny:
                 continue
+            h2 = (h + pdh[j]) % H
             ok = True
             for c in range(cell_off[j], cell_off[j + 1]):
                 cx, cy = x + cdx[c], y + cdy[c]
-                if cx < 0 or cy < 0 or cx >= nx or cy >= ny or occ[p, cy, cx]:
+                if cx < 0 or cy < 0 or cx >= nx or cy >= ny or occ[p, h, cy, cx] or occ[p, h2, cy, cx]:
                     ok = False
                     break
             if not ok:
                 continue
-            h2 = (h + pdh[j]) % H
             s2 = ((p * ny + y2) * nx + x2) * H + h2
             g2 = gs + pcost[j]
             h_2 = _h(htab, lut, lut_x0, lut_y0, cids, cvals, p, y2, x2, h2)
@@ -122,7 +125,7 @@ def _search(occ, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pco
                 how[s2] = j
                 heap_k, heap_s, size = _push(heap_k, heap_s, size, queue_key(g2 + h_2, g2, tie), s2)
         q = 1 - p
-        if prim_posture < 0 and tcost[p] < np.inf and not occ[q, y, x]:
+        if prim_posture < 0 and tcost[p] < np.inf and not tocc[h, y, x]:
             s2 = ((q * ny + y) * nx + x) * H + h
             g2 = gs + tcost[p]
             h_2 = _h(htab, lut, lut_x0, lut_y0, cids, cvals, q, y, x, h)
@@ -141,12 +144,12 @@ def cost_to_go(world: World, goal: tuple[float, float], goal_posture: int = BALA
     by a Dijkstra backwards over the whole lattice: the reference the heuristics are checked
     against (a whole search, so no heuristic)."""
     ps = primitives or make_primitives(world.resolution)
-    occ = np.stack([world.obstacles("balancing"), world.obstacles("prone")]).astype(np.uint8)
+    occ, tocc = world.lattice_occupancy()
     gx, gy = world.cell(goal[0], goal[1])
     offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(ps)
     order, roff, h0of = reversed_primitives(offset, pdh)
     tcost = np.array([TRANSITION_COST[(0, 1)], TRANSITION_COST[(1, 0)]])
-    return backward_costs(occ, gx, gy, goal_posture, goal_tol, order, roff, h0of, pdx, pdy, pcost, cell_off, cdx,
+    return backward_costs(occ, tocc, gx, gy, goal_posture, goal_tol, order, roff, h0of, pdx, pdy, pcost, cell_off, cdx,
                            cdy, tcost, True)
 
 
@@ -221,18 +224,19 @@ def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[fl
     if heuristic not in ("corridor", "heading", "2d"):
         raise ValueError(f"heuristic = {heuristic!r} must be 'corridor', 'heading' or '2d'")
     ps = primitives or make_primitives(world.resolution)
-    occ = np.stack([world.obstacles("balancing"), world.obstacles("prone")]).astype(np.uint8)
+    occ, tocc = world.lattice_occupancy()
     sx, sy = world.cell(start[0], start[1])
     gx, gy = world.cell(goal[0], goal[1])
     ny, nx = world.shape
     if ny * nx * 2 * N_HEADINGS > 2**31:
         raise ValueError(f"world '{world.name}' of {nx} x {ny} cells is too large for the lattice search")
-    for what, (x, y), p in (("start", (sx, sy), start_posture), ("goal", (gx, gy), goal_posture)):
+    h0 = int(round(start[2] / (2 * math.pi / N_HEADINGS))) % N_HEADINGS
+    for what, (x, y), p, hs in (("start", (sx, sy), start_posture, [h0]),
+                                ("goal", (gx, gy), goal_posture, range(N_HEADINGS))):
         if not (0 <= x < nx and 0 <= y < ny):
             raise ValueError(f"{what} ({x * world.resolution:.2f}, {y * world.resolution:.2f}) m is outside the map")
-        if occ[p, y, x]:
+        if all(occ[p, h, y, x] for h in hs):
             raise ValueError(f"{what} cell ({x}, {y}) is in collision in the {POSTURE_NAMES[p]} map")
-    h0 = int(round(start[2] / (2 * math.pi / N_HEADINGS))) % N_HEADINGS
     t0 = time.perf_counter()
     if use_heuristic:
         htab, lut, lut_x0, lut_y0, cids, cvals, h_states = _heuristic_arrays(world, ps, (sx, sy), start_posture,
@@ -244,9 +248,9 @@ def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[fl
     tcost = np.array([TRANSITION_COST[(0, 1)], TRANSITION_COST[(1, 0)]])
     start_state = ((start_posture * ny + sy) * nx + sx) * N_HEADINGS + h0
     t0 = time.perf_counter()
-    found, expansions, g, parent, how, closed = _search(occ, htab, start_state, gx, gy, goal_posture, offset, pdx,
+    found, expansions, g, parent, how, closed = _search(occ, tocc, htab, start_state, gx, gy, goal_posture, offset, pdx,
                                                         pdy, pdh, pcost, cell_off, cdx, cdy, tcost, max_expansions,
-                                                        np.inf, -1, 1, np.zeros((0, 0), np.uint8), lut, lut_x0, lut_y0,
+                                                        np.inf, -1, 1, np.zeros((0, 0, 0), np.uint8), lut, lut_x0, lut_y0,
                                                         cids, cvals, 1)
     t_s = time.perf_counter() - t0
     expanded = closed.reshape(2, ny, nx, N_HEADINGS).any(axis=3)
@@ -285,30 +289,32 @@ def local_search(occ_p: np.ndarray, posture: int, start: tuple[int, int, int], g
     """Single-posture lattice A* (no transitions) in a window around ``start`` and ``goal``
     (or the given ``window`` = (x0, y0, x1, y1)), with the straight-line heuristic (to the
     edge of the goal square) and an
-    optional cost ``bound``; the goal is reached within ``goal_tol`` cells (and, if given, on a
-    cell where ``goal_free`` is true: e.g. where a postural transition fits).  Returns (cost, states [(p, x, y, h)], moves, expansions),
+    optional cost ``bound``; ``occ_p`` is the posture's (36, ny, nx) map per heading
+    (:meth:`~ubot.navigation.world.World.oriented_obstacles`).  The goal is reached within
+    ``goal_tol`` cells (and, if given, at a state where ``goal_free`` (36, ny, nx) is true: e.g.
+    where a postural transition fits at that heading).  Returns (cost, states [(p, x, y, h)], moves, expansions),
     cost ``inf`` if there is no path within the bound."""
-    ny, nx = occ_p.shape
+    _, ny, nx = occ_p.shape
     (sx, sy, sh), (gx, gy) = start, goal
     if window is None:
         window = (min(sx, gx) - margin_cells, min(sy, gy) - margin_cells, max(sx, gx) + margin_cells,
                   max(sy, gy) + margin_cells)
     x0, y0 = max(0, window[0]), max(0, window[1])
     x1, y1 = min(nx, window[2] + 1), min(ny, window[3] + 1)
-    sub = np.ascontiguousarray(occ_p[y0:y1, x0:x1])[None, :, :]  # one layer: this posture only
-    ys, xs = np.mgrid[0:sub.shape[1], 0:sub.shape[2]]
+    sub = np.ascontiguousarray(occ_p[:, y0:y1, x0:x1], dtype=np.uint8)[None]  # one layer: this posture only
+    ys, xs = np.mgrid[0:sub.shape[2], 0:sub.shape[3]]
     # straight-line time to the goal square (within goal_tol cells): no lattice path is shorter
     reach = np.maximum(np.hypot(xs - (gx - x0), ys - (gy - y0)) - goal_tol * math.sqrt(2.0), 0.0)
     htab = (reach * resolution * packed.rate[posture])[None, :, :]
-    start_state = ((sy - y0) * sub.shape[2] + (sx - x0)) * N_HEADINGS + sh
+    start_state = ((sy - y0) * sub.shape[3] + (sx - x0)) * N_HEADINGS + sh
     found, expansions, g, parent, how, _ = _search(
-        sub, htab, start_state, gx - x0, gy - y0, 0, packed.offset, packed.dx, packed.dy, packed.dh,
+        sub, _NO_TOCC, htab, start_state, gx - x0, gy - y0, 0, packed.offset, packed.dx, packed.dy, packed.dh,
         packed.cost, packed.cell_off, packed.cdx, packed.cdy, np.array([np.inf, np.inf]), 10_000_000, bound, posture,
-        goal_tol, np.zeros((0, 0), np.uint8) if goal_free is None
-        else np.ascontiguousarray(goal_free[y0:y1, x0:x1]).astype(np.uint8), _NO_LUT, 0, 0, _NO_IDS, _NO_VALS, 1)
+        goal_tol, np.zeros((0, 0, 0), np.uint8) if goal_free is None
+        else np.ascontiguousarray(goal_free[:, y0:y1, x0:x1], dtype=np.uint8), _NO_LUT, 0, 0, _NO_IDS, _NO_VALS, 1)
     if found < 0:
         return np.inf, [], [], int(expansions)
-    wy, wx = sub.shape[1], sub.shape[2]
+    wy, wx = sub.shape[2], sub.shape[3]
     states, moves, s = [], [], found
     while s >= 0:
         if parent[s] >= 0:

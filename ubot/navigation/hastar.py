@@ -176,9 +176,10 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
     t0 = time.perf_counter()
     res = world.resolution
     packed = packed or PackedPrimitives(make_primitives(res))
-    occ = [world.obstacles("balancing").astype(np.uint8), world.obstacles("prone").astype(np.uint8)]
+    lattice_occ, tocc = world.lattice_occupancy()
+    occ = [lattice_occ[0], lattice_occ[1]]  # (36, ny, nx) per posture: [heading, y, x]
     walls = world.clearance <= 0.0  # what blocks the view: walls, not low obstacles or footprint margins
-    transition_ok = (occ[0] == 0) & (occ[1] == 0)
+    transition_ok = tocc == 0  # (36, ny, nx): a transition fits at that heading
     s_cell, g_cell = world.cell(start[0], start[1]), world.cell(goal[0], goal[1])
     sgs = subgoals if subgoals is not None else generate_subgoals(world, s_cell, g_cell)
     t_subgoals = time.perf_counter() - t0
@@ -207,7 +208,7 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
         if key not in cache:
             straight = math.dist(xy[i], xy[j]) * res * packed.rate[p]
             bound = bound_factor * straight + bound_slack
-            if p == BALANCING and line_of_sight(occ[p], (sgs[i].x, sgs[i].y), (sgs[j].x, sgs[j].y)):
+            if p == BALANCING and line_of_sight(occ[p][0], (sgs[i].x, sgs[i].y), (sgs[j].x, sgs[j].y)):
                 # balancing turns in place: with the straight line free, driving it is the
                 # edge (costed at the straight-line time; the refinement plans the lattice path)
                 cache[key] = (straight, h_start)

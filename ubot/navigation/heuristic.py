@@ -128,6 +128,7 @@ def relaxed_graph(world: World, primitives: PrimitiveSet):
     nodes ``posture * ny * nx + y * nx + x``: gauge-costed 16-connected moves within each posture's
     free cells, and the transitions where both postures fit."""
     ny, nx = world.shape
+    # prone: free at some heading (World.obstacles), a relaxation of the oriented footprint
     free = [~world.obstacles("balancing"), ~world.obstacles("prone")]
     n_cells = ny * nx
     rows, cols, vals = [], [], []
@@ -143,7 +144,7 @@ def relaxed_graph(world: World, primitives: PrimitiveSet):
             rows += [src + p * n_cells, dst + p * n_cells]
             cols += [dst + p * n_cells, src + p * n_cells]
             vals += [np.full(len(src), move_cost[(dx, dy)]), np.full(len(src), move_cost[(-dx, -dy)])]
-    both = (free[0] & free[1]).ravel()
+    both = ~world.transition_obstacles().all(axis=0).ravel()  # a transition fits at some heading
     cells = np.nonzero(both)[0]
     for (p, q), cost in TRANSITION_COST.items():
         rows.append(cells + p * n_cells)
@@ -183,8 +184,8 @@ def free_space_table(primitives: PrimitiveSet, goal_posture: int = BALANCING, wi
         offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(primitives)
         order, roff, h0of = reversed_primitives(offset, pdh)
         tcost = np.array([TRANSITION_COST[(BALANCING, PRONE)], TRANSITION_COST[(PRONE, BALANCING)]])
-        empty = np.zeros((2, 2 * window + 1, 2 * window + 1), dtype=np.uint8)
-        table = backward_costs(empty, window, window, goal_posture, goal_tol, order, roff, h0of, pdx, pdy, pcost,
+        empty = np.zeros((2, N_HEADINGS, 2 * window + 1, 2 * window + 1), dtype=np.uint8)
+        table = backward_costs(empty, empty[0], window, window, goal_posture, goal_tol, order, roff, h0of, pdx, pdy, pcost,
                                 cell_off, cdx, cdy, tcost, False)
         fastest = min(primitives.min_cost_per_metre(p) for p in (BALANCING, PRONE)) * primitives.resolution
         d = np.arange(2 * window + 1) - window
@@ -230,8 +231,9 @@ def corridor_table(world: World, primitives: PrimitiveSet, start_cell: tuple[int
         table = heuristic_table(world, primitives, goal_cell, goal_posture, goal_tol, graph)
     sx, sy = start_cell
     from_start = dijkstra(graph, directed=True, indices=start_posture * ny * nx + sy * nx + sx).reshape(2, ny, nx)
-    occ = np.stack([world.obstacles("balancing"), world.obstacles("prone")]).astype(np.uint8)
-    inside = (occ == 0) & (from_start + table <= table[start_posture, sy, sx] + slack)
+    occ, tocc = world.lattice_occupancy()
+    free = np.stack([~world.obstacles("balancing"), ~world.obstacles("prone")])  # at some heading
+    inside = free & (from_start + table <= table[start_posture, sy, sx] + slack)
     if not np.isfinite(table[start_posture, sy, sx]):  # the goal is out of reach: no corridor to search
         inside[:] = False
     offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(primitives)
@@ -241,11 +243,11 @@ def corridor_table(world: World, primitives: PrimitiveSet, start_cell: tuple[int
     near = inside & (maximum_filter(outside, size=(1, 2 * reach + 1, 2 * reach + 1), mode="constant", cval=True)
                      | outside[::-1])
     sweep = int(max(np.abs(cdx).max(), np.abs(cdy).max()))
-    clear = maximum_filter(occ, size=(1, 2 * sweep + 1, 2 * sweep + 1), mode="constant", cval=1) == 0
+    clear = maximum_filter(occ.max(axis=1), size=(1, 2 * sweep + 1, 2 * sweep + 1), mode="constant", cval=1) == 0
     lut = free_space_table(primitives, goal_posture)
     w = lut.shape[1] // 2
     tcost = np.array([TRANSITION_COST[(BALANCING, PRONE)], TRANSITION_COST[(PRONE, BALANCING)]])
-    ids, vals = corridor_costs(occ, clear.astype(np.uint8), inside.astype(np.uint8), near.astype(np.uint8), table, lut,
+    ids, vals = corridor_costs(occ, tocc, clear.astype(np.uint8), inside.astype(np.uint8), near.astype(np.uint8), table, lut,
                                goal_cell[0] - w, goal_cell[1] - w, goal_cell[0], goal_cell[1], goal_posture, goal_tol,
                                offset, order, roff, h0of, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost)
     return ids, vals, inside

@@ -184,14 +184,15 @@ def reversed_primitives(offset: np.ndarray, pdh: np.ndarray):
 
 
 @njit(cache=True)
-def backward_costs(occ, goal_x, goal_y, goal_p, goal_tol, order, roff, h0of, pdx, pdy, pcost, cell_off, cdx, cdy,
+def backward_costs(occ, tocc, goal_x, goal_y, goal_p, goal_tol, order, roff, h0of, pdx, pdy, pcost, cell_off, cdx, cdy,
                     tcost, check_cells):
     """Dijkstra backwards from the goal square (free cells within ``goal_tol`` of the goal cell,
-    posture ``goal_p``, any heading) over the lattice of ``occ`` (2, ny, nx), both postures and
-    the transitions: (2, ny, nx, 36) exact costs-to-go.  With ``check_cells`` false only a
+    posture ``goal_p``, any heading) over the lattice of ``occ`` (2, 36, ny, nx: posture, heading),
+    both postures and the transitions where ``tocc`` (36, ny, nx) is free: (2, ny, nx, 36) exact
+    costs-to-go.  A primitive's swept cells must be free at its start and its end heading.  With ``check_cells`` false only a
     primitive's end points must lie in the grid (the free-space table's window)."""
     H = 36
-    P, ny, nx = occ.shape
+    P, _, ny, nx = occ.shape
     n = P * ny * nx * H
     g = np.full(n, np.inf)
     closed = np.zeros(n, dtype=np.uint8)
@@ -200,9 +201,9 @@ def backward_costs(occ, goal_x, goal_y, goal_p, goal_tol, order, roff, h0of, pdx
     size = 0
     for y in range(max(0, goal_y - goal_tol), min(ny, goal_y + goal_tol + 1)):
         for x in range(max(0, goal_x - goal_tol), min(nx, goal_x + goal_tol + 1)):
-            if occ[goal_p, y, x]:
-                continue
             for h in range(H):
+                if occ[goal_p, h, y, x]:
+                    continue
                 s = ((goal_p * ny + y) * nx + x) * H + h
                 g[s] = 0.0
                 heap_f, heap_s, size = heap_push(heap_f, heap_s, size, 0.0, s)
@@ -221,10 +222,11 @@ def backward_costs(occ, goal_x, goal_y, goal_p, goal_tol, order, roff, h0of, pdx
             if xs < 0 or ys < 0 or xs >= nx or ys >= ny:
                 continue
             ok = True
+            h0 = h0of[j]
             if check_cells:
                 for c in range(cell_off[j], cell_off[j + 1]):
                     cx, cy = xs + cdx[c], ys + cdy[c]
-                    if cx < 0 or cy < 0 or cx >= nx or cy >= ny or occ[p, cy, cx]:
+                    if cx < 0 or cy < 0 or cx >= nx or cy >= ny or occ[p, h0, cy, cx] or occ[p, h, cy, cx]:
                         ok = False
                         break
             if not ok:
@@ -233,8 +235,8 @@ def backward_costs(occ, goal_x, goal_y, goal_p, goal_tol, order, roff, h0of, pdx
             if f + pcost[j] < g[s2]:
                 g[s2] = f + pcost[j]
                 heap_f, heap_s, size = heap_push(heap_f, heap_s, size, g[s2], s2)
-        q = 1 - p  # reached from the other posture by a transition q -> p, where both fit
-        if not occ[q, y, x]:
+        q = 1 - p  # reached from the other posture by a transition q -> p, where it fits
+        if not tocc[h, y, x]:
             s2 = ((q * ny + y) * nx + x) * H + h
             if f + tcost[q] < g[s2]:
                 g[s2] = f + tcost[q]
@@ -243,7 +245,7 @@ def backward_costs(occ, goal_x, goal_y, goal_p, goal_tol, order, roff, h0of, pdx
 
 
 @njit(cache=True)
-def corridor_costs(occ, clear, inside, near, htab, lut, lut_x0, lut_y0, goal_x, goal_y, goal_p, goal_tol, offset, order,
+def corridor_costs(occ, tocc, clear, inside, near, htab, lut, lut_x0, lut_y0, goal_x, goal_y, goal_p, goal_tol, offset, order,
                    roff, h0of, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost):
     """Dijkstra backwards from the goal square over the lattice states whose (posture, cell) is
     ``inside`` (P, ny, nx); a state may also end its path by a move to a state q outside,
@@ -251,11 +253,12 @@ def corridor_costs(occ, clear, inside, near, htab, lut, lut_x0, lut_y0, goal_x, 
     free-space window ``lut``, a lower bound on q's cost-to-go).  Only the cells in ``near``
     (inside, within a move of the outside) are scanned for such exits.  A move from a cell that
     is ``clear`` (no obstacle or map edge within the primitives' reach) is not collision-checked.
-    The queue is Dial's buckets (no heap).  Returns (ids, vals): ``ids`` (P, ny, nx) numbers the
+    ``occ`` is (P, 36, ny, nx) [posture, heading], ``tocc`` (36, ny, nx) where transitions do
+    not fit, ``clear`` (P, ny, nx).  The queue is Dial's buckets (no heap).  Returns (ids, vals): ``ids`` (P, ny, nx) numbers the
     cells inside (-1 outside), ``vals[id * 36 + h]`` is the max of the state's cost-to-go found
     here (inf: none) and the heading table -- lower bounds (see ``heuristic.corridor_table``)."""
     H = 36
-    P, ny, nx = occ.shape
+    P, _, ny, nx = occ.shape
     ids = np.full((P, ny, nx), -1, dtype=np.int64)
     m = 0
     for p in range(P):
@@ -281,9 +284,10 @@ def corridor_costs(occ, clear, inside, near, htab, lut, lut_x0, lut_y0, goal_x, 
     for y in range(max(0, goal_y - goal_tol), min(ny, goal_y + goal_tol + 1)):
         for x in range(max(0, goal_x - goal_tol), min(nx, goal_x + goal_tol + 1)):
             i = ids[goal_p, y, x]
-            if i >= 0 and not occ[goal_p, y, x]:
+            if i >= 0:
                 for h in range(H):
-                    g[i * H + h] = 0.0
+                    if not occ[goal_p, h, y, x]:
+                        g[i * H + h] = 0.0
     # the exits: a move (or a transition) from a state inside to one outside
     for i in range(m):
         p, y, x = cp[i], cy[i], cx[i]
@@ -297,18 +301,19 @@ def corridor_costs(occ, clear, inside, near, htab, lut, lut_x0, lut_y0, goal_x, 
                 x2, y2 = x + pdx[j], y + pdy[j]
                 if x2 < 0 or y2 < 0 or x2 >= nx or y2 >= ny or inside[p, y2, x2]:
                     continue
-                c = pcost[j] + heuristic_at(htab, lut, lut_x0, lut_y0, no_ids, no_vals, p, y2, x2, (h + pdh[j]) % H)
+                h2 = (h + pdh[j]) % H
+                c = pcost[j] + heuristic_at(htab, lut, lut_x0, lut_y0, no_ids, no_vals, p, y2, x2, h2)
                 if c >= best:
                     continue
                 ok = True
                 for k in range(cell_off[j], cell_off[j + 1]):
                     ux, uy = x + cdx[k], y + cdy[k]
-                    if ux < 0 or uy < 0 or ux >= nx or uy >= ny or occ[p, uy, ux]:
+                    if ux < 0 or uy < 0 or ux >= nx or uy >= ny or occ[p, h, uy, ux] or occ[p, h2, uy, ux]:
                         ok = False
                         break
                 if ok:
                     best = c
-            if P == 2 and not inside[q, y, x] and not occ[q, y, x]:
+            if P == 2 and not inside[q, y, x] and not tocc[h, y, x]:
                 best = min(best, tcost[p] + heuristic_at(htab, lut, lut_x0, lut_y0, no_ids, no_vals, q, y, x, h))
             g[s] = best
     # Dial's buckets of width w below the cheapest move: a state in bucket b can only lower
@@ -357,16 +362,17 @@ def corridor_costs(occ, clear, inside, near, htab, lut, lut_x0, lut_y0, goal_x, 
             if f + pcost[j] >= g[s2]:
                 continue
             ok = True
+            h0 = h0of[j]
             for c in range(cell_off[j], cell_off[j + 1] if not clear[p, ys, xs] else cell_off[j]):
                 ux, uy = xs + cdx[c], ys + cdy[c]
-                if ux < 0 or uy < 0 or ux >= nx or uy >= ny or occ[p, uy, ux]:
+                if ux < 0 or uy < 0 or ux >= nx or uy >= ny or occ[p, h0, uy, ux] or occ[p, h, uy, ux]:
                     ok = False
                     break
             if ok:
                 g[s2] = f + pcost[j]
                 head, nb, ent_s, ent_next, ne = bucket_push(head, nb, ent_s, ent_next, ne, s2, int(g[s2] / w))
         q = 1 - p
-        if P == 2 and not occ[q, y, x]:
+        if P == 2 and not tocc[h, y, x]:
             i2 = ids[q, y, x]
             if i2 >= 0:
                 s2 = i2 * H + h

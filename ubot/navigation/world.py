@@ -38,8 +38,12 @@ from pathlib import Path
 
 import numpy as np
 from scipy.ndimage import binary_dilation
+from scipy.signal import fftconvolve
 
-__all__ = ["PostureSpec", "POSTURE_SPECS", "World", "WorldFileError", "save_world", "load_world", "disc"]
+from .lattice import N_HEADINGS
+
+__all__ = ["PostureSpec", "POSTURE_SPECS", "World", "WorldFileError", "save_world", "load_world", "disc",
+           "PRONE_FOOTPRINT", "PRONE_MARGIN", "TRANSITION_TRAVEL", "footprint_kernel"]
 
 
 @dataclass(frozen=True)
@@ -56,6 +60,20 @@ POSTURE_SPECS = {
 }
 POSTURES = ("balancing", "prone")
 
+#: The prone footprint [m], robot frame about the axle's midpoint (x along the heading):
+#: slabs (x0, x1, half-width) whose union covers every collision geometry of uBot-6 in the
+#: four_point_elbow stance (H = 0.26 and 0.30 m), in prone and in four_point_hand, unsteered,
+#: rounded outward to 1 cm (re-measured by ``tests/test_navigation.py``): the hands reach
+#: 1.19 m ahead (prone; 1.16 m in the elbow stance at H = 0.26 m, 1.14 m at 0.30 m).
+PRONE_FOOTPRINT = ((-0.12, 0.15, 0.18), (0.15, 0.30, 0.14), (0.30, 0.45, 0.27), (0.45, 0.75, 0.31),
+                   (0.75, 1.10, 0.37), (1.10, 1.20, 0.39))
+#: [m] tracking margin around the prone footprint (as the balancing disc's 0.07 m)
+PRONE_MARGIN = 0.07
+#: [m] how far the base rolls along the heading during the transitions (0.85 m back going down,
+#: 0.86 m forward getting up, :mod:`ubot.diagrams.mobility`): a transition's footprint is the prone
+#: footprint swept back over this
+TRANSITION_TRAVEL = 0.86
+
 
 class WorldFileError(ValueError):
     """A world file is malformed; the message names the file and what is wrong."""
@@ -65,6 +83,34 @@ def disc(radius_cells: float) -> np.ndarray:
     r = int(math.ceil(radius_cells))
     y, x = np.mgrid[-r:r + 1, -r:r + 1]
     return x * x + y * y <= radius_cells * radius_cells
+
+
+def footprint_kernel(heading: float, resolution: float, slabs=None, margin: float | None = None,
+                     back: float = 0.0) -> np.ndarray:
+    """(2r + 1, 2r + 1) bool, row = dy + r, column = dx + r: the cell offsets from the robot's
+    cell whose centres lie within ``margin`` of the footprint ``slabs`` turned to ``heading``
+    [rad] (``back`` [m]: each slab also swept that far back along the heading); by default
+    :data:`PRONE_FOOTPRINT` and :data:`PRONE_MARGIN`."""
+    slabs = PRONE_FOOTPRINT if slabs is None else slabs
+    margin = PRONE_MARGIN if margin is None else margin
+    reach = max(math.hypot(max(abs(x0 - back), abs(x1)), w) for x0, x1, w in slabs) + margin
+    r = int(math.ceil(reach / resolution))
+    dy, dx = np.mgrid[-r:r + 1, -r:r + 1] * resolution
+    u = dx * math.cos(heading) + dy * math.sin(heading)  # robot frame
+    v = -dx * math.sin(heading) + dy * math.cos(heading)
+    out = np.zeros(dx.shape, dtype=bool)
+    for x0, x1, w in slabs:
+        du = np.maximum(np.maximum(x0 - back - u, u - x1), 0.0)
+        dv = np.maximum(np.abs(v) - w, 0.0)
+        out |= du * du + dv * dv <= margin * margin + 1e-12
+    return out
+
+
+def _grow(blocked: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """Cells p with ``blocked[p + f]`` for some offset f of ``kernel`` (a correlation, by FFT)."""
+    if not blocked.any():
+        return np.zeros(blocked.shape, dtype=bool)
+    return fftconvolve(blocked.astype(float), kernel[::-1, ::-1].astype(float), mode="same") > 0.5
 
 
 @dataclass
@@ -101,14 +147,55 @@ class World:
         return ok & self.flat if spec.needs_flat else ok
 
     def obstacles(self, posture: str) -> np.ndarray:
-        """The posture's obstacle map, dilated by its footprint (the robot is a point)."""
+        """The posture's obstacle map, dilated by its footprint (the robot is a point).
+        Balancing: the disc.  Prone: the cells blocked at *every* heading (a cell free here may
+        be free only at some headings: the 2-D relaxation of :meth:`oriented_obstacles`)."""
         if posture not in self._maps:
+            if posture == "prone":
+                self._maps[posture] = self.oriented_obstacles("prone").all(axis=0)
+                return self._maps[posture]
             spec = POSTURE_SPECS[posture]
             blocked = ~self.affords(posture)
             grown = binary_dilation(blocked, structure=disc(spec.footprint_radius / self.resolution))
             grown[0, :] = grown[-1, :] = grown[:, 0] = grown[:, -1] = True  # the map's edge is a wall
             self._maps[posture] = grown
         return self._maps[posture]
+
+    def _oriented(self, key: str, blocked: np.ndarray, back: float) -> np.ndarray:
+        if key not in self._maps:
+            layers = np.empty((N_HEADINGS,) + self.shape, dtype=bool)
+            for h in range(N_HEADINGS):
+                layers[h] = _grow(blocked, footprint_kernel(2 * math.pi * h / N_HEADINGS, self.resolution,
+                                                            back=back))
+            layers[:, 0, :] = layers[:, -1, :] = layers[:, :, 0] = layers[:, :, -1] = True  # the map's edge
+            self._maps[key] = layers
+        return self._maps[key]
+
+    def oriented_obstacles(self, posture: str) -> np.ndarray:
+        """(36, ny, nx) bool: the posture's obstacle map per lattice heading h (the robot at
+        heading 2 pi h / 36).  Prone: dilated by :data:`PRONE_FOOTPRINT` turned to h plus
+        :data:`PRONE_MARGIN`; balancing: the disc map at every heading."""
+        if posture == "balancing":
+            return np.broadcast_to(self.obstacles("balancing"), (N_HEADINGS,) + self.shape)
+        return self._oriented("prone@h", ~self.affords("prone"), 0.0)
+
+    def transition_obstacles(self) -> np.ndarray:
+        """(36, ny, nx) bool: where a postural transition (either way) at heading h does not fit:
+        the balancing map, or the prone footprint swept back by :data:`TRANSITION_TRAVEL`
+        along h (the base rolls that far while the hands stay put)."""
+        if "transition@h" not in self._maps:
+            swept = self._oriented("transition_prone@h", ~self.affords("prone"), TRANSITION_TRAVEL)
+            self._maps["transition@h"] = swept | self.obstacles("balancing")[None]
+        return self._maps["transition@h"]
+
+    def lattice_occupancy(self) -> tuple[np.ndarray, np.ndarray]:
+        """What the lattice searches index: ``occ`` (2, 36, ny, nx) uint8 [posture, heading, y, x]
+        and ``tocc`` (36, ny, nx) uint8 [heading, y, x], 1 where blocked (see above)."""
+        if "lattice" not in self._maps:
+            occ = np.stack([np.ascontiguousarray(self.oriented_obstacles("balancing")),
+                            self.oriented_obstacles("prone")]).astype(np.uint8)
+            self._maps["lattice"] = (occ, self.transition_obstacles().astype(np.uint8))
+        return self._maps["lattice"]
 
     def cell(self, x: float, y: float) -> tuple[int, int]:
         """(ix, iy) of a point in metres."""

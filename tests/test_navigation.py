@@ -8,6 +8,7 @@ import pytest
 
 from ubot.navigation.astar import cost_to_go, plan_lattice, search_heuristic
 from ubot.navigation.heuristic import grid_move_costs
+from ubot.navigation.packed import primitive_layers
 from ubot.navigation.lattice import (BALANCING, N_HEADINGS, PRONE, Primitive, PrimitiveError, PrimitiveSet, make_primitives,
                                      validate_primitives)
 from ubot.navigation.scenarios import GOAL, START, scenario
@@ -152,16 +153,22 @@ def test_heuristics_are_admissible_at_every_state(goal_posture):
 
 
 def test_paths_never_cross_obstacles_and_scenarios_transitions():
-    expected = {"S1": 0, "S2": 2, "S3": 4}  # Sec. 6.2.1
+    expected = {"S1": 0, "S2": 2}  # Sec. 6.2.1
     # expansions with the corridor heuristic and ties broken towards the larger g, against Table
     # 6.2's 7,327 and 22,850 (issue 17; the heading table expanded 80,897 / 49,962 / 1,006,831 and
-    # the first 2-D table 199,223 / 162,970 / 1,021,312, for the same optimal costs); S3's
-    # depression stays (Sec. 6.2.3.3)
-    most = {"S1": 7_327, "S2": 22_850, "S3": 1_100_000}
-    cost = {"S1": 24.6, "S2": 57.46, "S3": 95.24}
+    # the first 2-D table 199,223 / 162,970 / 1,021,312, for the same optimal costs)
+    most = {"S1": 7_327, "S2": 22_850}
+    cost = {"S1": 24.6, "S2": 57.46}
+    # S3 (4 transitions, 95.24 s with the former 0.55 m prone disc) has no plan for the oriented
+    # prone footprint: the robot cannot stand up between the entrance's low obstacle and the
+    # 1.2 m wide jog with its hands 1.19 m ahead, nor scoot the jog with its arms steered; A*
+    # exhausts the lattice (S3's depression, Sec. 6.2.3.3, is the whole reachable lattice)
+    s3 = plan_lattice(scenario("S3"), START, GOAL, primitives=PRIMS)
+    assert not s3.found and s3.cost == math.inf and 500_000 < s3.expansions < 1_100_000, s3.expansions
     for name, transitions in expected.items():
         w = scenario(name)
         plan = plan_lattice(w, START, GOAL, primitives=PRIMS)
+        layers = w.lattice_occupancy()[0]
         assert plan.found and plan.transitions == transitions, (name, plan.transitions)
         assert plan.expansions <= most[name], (name, plan.expansions)
         assert plan.cost == pytest.approx(cost[name], abs=1e-6), (name, plan.cost)
@@ -171,9 +178,10 @@ def test_paths_never_cross_obstacles_and_scenarios_transitions():
                 continue
             assert move.posture == p and move.start_heading == h
             h2 = (h + move.dheading) % 36
+            layer = layers[primitive_layers([move])[0]]  # prone arcs: the arms steered into the turn
             for dx, dy in move.cells:  # free for the footprint at both headings of the move
                 for hh in (h, h2):
-                    assert not w.oriented_obstacles(("balancing", "prone")[p])[hh, y + dy, x + dx]
+                    assert not layer[hh, y + dy, x + dx]
         assert plan.expansions_per_second > 0
 
 
@@ -183,7 +191,8 @@ def test_hierarchical_astar_on_the_scenarios():
     from ubot.navigation.hastar import plan_hierarchical
 
     packed = PackedPrimitives(PRIMS)
-    for name, transitions in {"S1": 0, "S2": 2, "S3": 4}.items():
+    assert not plan_hierarchical(scenario("S3"), START, GOAL, packed=packed).found  # no plan (above)
+    for name, transitions in {"S1": 0, "S2": 2}.items():
         w = scenario(name)
         optimal = plan_lattice(w, START, GOAL, primitives=PRIMS)
         plan = plan_hierarchical(w, START, GOAL, packed=packed)
@@ -195,7 +204,7 @@ def test_hierarchical_astar_on_the_scenarios():
         assert "corner" in kinds or name != "S1", "the bends' convex corners"
         # the refined path is feasible: consecutive states of one posture are lattice moves
         # whose swept cells are free, and a change of posture happens in place
-        occ = {0: w.oriented_obstacles("balancing"), 1: w.oriented_obstacles("prone")}  # [heading, y, x]
+        layers = w.lattice_occupancy()[0]  # [layer, heading, y, x]
         moves = {}
         for m in PRIMS.primitives:
             moves.setdefault((m.posture, m.start_heading, m.dx, m.dy, m.dheading), []).append(m)
@@ -211,7 +220,8 @@ def test_hierarchical_astar_on_the_scenarios():
                 continue
             dh = (h2 - h) % N_HEADINGS
             options = moves.get((p, h, x2 - x, y2 - y, dh), []) + moves.get((p, h, x2 - x, y2 - y, dh - N_HEADINGS), [])
-            free = [m for m in options if not any(occ[p][hh, y + cy, x + cx] for cx, cy in m.cells for hh in (h, h2))]
+            free = [m for m in options if not any(layers[primitive_layers([m])[0]][hh, y + cy, x + cx]
+                                                  for cx, cy in m.cells for hh in (h, h2))]
             assert free, (name, "no free lattice move from", (p, x, y, h), "to", (p2, x2, y2, h2))
         assert changes == transitions, (name, changes)
 
@@ -298,3 +308,74 @@ def test_exact_expectimax_proves_the_door_maps_first_action():
     closed = next(o for o, name in enumerate(rare[0].objects) if name.endswith("closed"))
     h_rare = cost_to_goal(rare[0], rare[1].cell_of_node == rare[1].goal_cell)
     assert e_rare.cost <= h_rare[rare[0].node_index(closed, ("A", "balancing"))] + 1e-9, "no worse than the sure route"
+
+
+# ------------------------------------------------------------------ the oriented prone footprint
+def _covered(box, slabs, tol=1e-9):
+    """Every point of the robot-frame box (x0, x1, y0, y1) lies in the union of the slabs."""
+    slabs = [(s[0], s[1], -s[2], s[2]) if len(s) == 3 else s for s in slabs]
+    for x in np.linspace(box[0], box[1], 9):
+        for y in np.linspace(box[2], box[3], 9):
+            if not any(x0 - tol <= x <= x1 + tol and y0 - tol <= y <= y1 + tol for x0, x1, y0, y1 in slabs):
+                return False
+    return True
+
+
+def test_prone_footprints_cover_the_plants_geometry():
+    """PRONE_FOOTPRINT / STEERED_FOOTPRINT are uBot-6's: every collision geometry (its AABB in the
+    robot frame about the axle's midpoint) in the elbow stance, prone and the hand stance lies in
+    the footprint, and in the elbow stance steered for the lattice's left arc in the steered one;
+    the footprint's front is within 2 cm of the hands (not padded: the margin is separate)."""
+    from ubot.navigation.world import PRONE_FOOTPRINT, STEERED_FOOTPRINT
+    from ubot.plant.build import make_plant
+    from ubot.plant.measure import geometry_extents
+    from ubot.plant.postures import apply_posture, posture
+    from ubot.systems.scooting import scoot_geometry, steer
+
+    plant, sg, model = make_plant("ubot6")
+
+    def boxes(ctx):
+        a = 0.5 * sum(plant.EvalBodyPoseInWorld(ctx, plant.GetBodyByName(f"{s}_wheel_link", model.instance))
+                      .translation()[:2] for s in ("left", "right"))
+        return [(e.lower[0] - a[0], e.upper[0] - a[0], e.lower[1] - a[1], e.upper[1] - a[1], e.name)
+                for e in geometry_extents(model, sg, ctx, "collision")]
+
+    front = 0.0
+    for name, h in (("four_point_elbow", 0.26), ("four_point_elbow", 0.30), ("prone", None), ("four_point_hand", None)):
+        ctx = plant.CreateDefaultContext()
+        apply_posture(model, ctx, posture(model, name, h) if h else posture(model, name))
+        for b in boxes(ctx):
+            assert _covered(b[:4], PRONE_FOOTPRINT), (name, h, b)
+            front = max(front, b[1])
+    assert front > 1.1 and max(s[1] for s in PRONE_FOOTPRINT) - front < 0.02  # the hands, 1.19 m ahead
+    ctx = plant.CreateDefaultContext()
+    apply_posture(model, ctx, posture(model, "four_point_elbow"))
+    steer(model, ctx, math.atan(scoot_geometry(model, ctx).wheelbase / (0.3 / math.radians(10.0))))
+    steered = boxes(ctx)
+    assert all(_covered(b[:4], STEERED_FOOTPRINT) for b in steered)
+    assert not all(_covered(b[:4], PRONE_FOOTPRINT) for b in steered), "steering swings the hands out"
+
+
+def test_oriented_footprint_blocks_the_heading_facing_a_wall():
+    """A prone robot 0.9 m from a wall: facing it, its hands (1.19 m ahead) would be in the wall,
+    so the state is blocked; facing away it is free (the old 0.55 m disc was free both ways).  A
+    transition there fits at neither heading: facing away the base rolls back 1.03 m (+ 0.07 m) into
+    the wall; 1.2 m from it, it fits facing away."""
+    clearance = np.full((100, 100), np.inf)
+    clearance[:, 75:] = 0.0  # a wall from x = 3.0 m
+    w = World(clearance, np.ones_like(clearance, dtype=bool), 0.04, (0.0, 0.0), "wall")
+    x, y = w.cell(3.0 - 0.04 - 0.9, 2.0)
+    prone, tocc = w.oriented_obstacles("prone"), w.transition_obstacles()
+    assert prone[0, y, x] and not prone[18, y, x]  # heading 0 faces the wall, 18 (180 degrees) away
+    assert prone[1, y, x] and prone[35, y, x] and not prone[17, y, x] and not prone[19, y, x]
+    assert not w.obstacles("balancing")[y, x] and not w.obstacles("prone")[y, x]  # free at some heading
+    assert tocc[0, y, x] and tocc[18, y, x]  # facing it the hands, facing away the base rolling back
+    x3 = 75 - 30  # 1.2 m from the wall: facing away the transition fits, facing it the hands do not
+    assert not tocc[18, y, x3] and tocc[0, y, x3] and not w.obstacles("balancing")[y, x3]
+    left, right = w.steered_obstacles(1), w.steered_obstacles(-1)
+    # facing north along the wall 0.60 m from it: the arms steered right (towards it) reach it, left not
+    x2 = 75 - 15
+    assert right[9, y, x2] and not left[9, y, x2] and not prone[9, y, x2]
+    # the planner keeps the hands out of the wall: a plan ending prone facing it stops 1.27 m short
+    plan = plan_lattice(w, (1.0, 2.0, 0.0), (2.5, 2.0), primitives=PRIMS, goal_posture=PRONE)
+    assert not plan.found or all(not prone[h, yy, xx] for p, xx, yy, h in plan.states if p == PRONE)

@@ -37,7 +37,7 @@ from numba import njit
 
 from .heuristic import CORRIDOR_SLACK, corridor_table, free_space_table, heuristic_table, relaxed_graph
 from .packed import (backward_costs, heuristic_at as _h, key_pop as _pop, key_push as _push, pack_primitives,
-                     queue_key, reversed_primitives)
+                     primitive_layers, queue_key, reversed_primitives)
 from .lattice import BALANCING, N_HEADINGS, POSTURE_NAMES, TRANSITION_COST, PrimitiveSet, make_primitives
 from .world import World
 
@@ -56,14 +56,16 @@ _NO_TOCC = np.ones((1, 1, 1), dtype=np.uint8)  # single-posture searches make no
 def _search(occ, tocc, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost,
             max_expansions, f_bound=np.inf, prim_posture=-1, goal_tol=1, goal_free=np.zeros((0, 0, 0), np.uint8),
             lut=np.zeros((0, 0, 0, 36)), lut_x0=0, lut_y0=0, cids=np.full((0, 0, 0), -1, np.int64), cvals=np.zeros(0),
-            tie=1):
+            tie=1, play=np.zeros(0, np.int64)):
     """A*; with ``prim_posture >= 0`` the search is single-posture: occ/htab have one layer
-    (index 0) and that posture's primitives are used.  ``occ`` is (P, 36, ny, nx) [posture,
-    heading, y, x]: a primitive's swept cells must be free at its start and its end heading;
+    (index 0) and that posture's primitives are used.  ``occ`` is (layers, 36, ny, nx) [layer,
+    heading, y, x]: primitive j's swept cells must be free in its layer ``play[j]`` at its start
+    and its end heading;
     ``tocc`` (36, ny, nx): where a transition at a heading does not fit.  The heuristic is
     :func:`~ubot.navigation.packed.heuristic_at`: ``htab[p, y, x]``, its max with the free-space
     table ``lut`` in its window and with the corridor's ``cvals`` on the corridor's cells ``cids``."""
-    P, _, ny, nx = occ.shape
+    P = 1 if prim_posture >= 0 else 2  # postures of the states
+    ny, nx = occ.shape[2], occ.shape[3]
     H = 36
     n = P * ny * nx * H
     g = np.full(n, np.inf)
@@ -110,7 +112,7 @@ def _search(occ, tocc, htab, start, goal_x, goal_y, goal_p, offset, pdx, pdy, pd
             ok = True
             for c in range(cell_off[j], cell_off[j + 1]):
                 cx, cy = x + cdx[c], y + cdy[c]
-                if cx < 0 or cy < 0 or cx >= nx or cy >= ny or occ[p, h, cy, cx] or occ[p, h2, cy, cx]:
+                if cx < 0 or cy < 0 or cx >= nx or cy >= ny or occ[play[j], h, cy, cx] or occ[play[j], h2, cy, cx]:
                     ok = False
                     break
             if not ok:
@@ -146,11 +148,11 @@ def cost_to_go(world: World, goal: tuple[float, float], goal_posture: int = BALA
     ps = primitives or make_primitives(world.resolution)
     occ, tocc = world.lattice_occupancy()
     gx, gy = world.cell(goal[0], goal[1])
-    offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(ps)
+    offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, prims = pack_primitives(ps)
     order, roff, h0of = reversed_primitives(offset, pdh)
     tcost = np.array([TRANSITION_COST[(0, 1)], TRANSITION_COST[(1, 0)]])
     return backward_costs(occ, tocc, gx, gy, goal_posture, goal_tol, order, roff, h0of, pdx, pdy, pcost, cell_off, cdx,
-                           cdy, tcost, True)
+                           cdy, tcost, True, primitive_layers(prims))
 
 
 @dataclass
@@ -251,7 +253,7 @@ def plan_lattice(world: World, start: tuple[float, float, float], goal: tuple[fl
     found, expansions, g, parent, how, closed = _search(occ, tocc, htab, start_state, gx, gy, goal_posture, offset, pdx,
                                                         pdy, pdh, pcost, cell_off, cdx, cdy, tcost, max_expansions,
                                                         np.inf, -1, 1, np.zeros((0, 0, 0), np.uint8), lut, lut_x0, lut_y0,
-                                                        cids, cvals, 1)
+                                                        cids, cvals, 1, primitive_layers(prims))
     t_s = time.perf_counter() - t0
     expanded = closed.reshape(2, ny, nx, N_HEADINGS).any(axis=3)
     if found < 0:
@@ -280,6 +282,8 @@ class PackedPrimitives:
         self.ps = ps
         (self.offset, self.dx, self.dy, self.dh, self.cost, self.cell_off, self.cdx, self.cdy,
          self.prims) = pack_primitives(ps)
+        # layers within one posture's maps (World.lattice_occupancy's layers 0 | 1-3), for local_search
+        self.play_single = primitive_layers(self.prims) - np.array([p.posture for p in self.prims], dtype=np.int64)
         self.rate = [ps.min_cost_per_metre(p) for p in (0, 1)]
 
 
@@ -289,19 +293,20 @@ def local_search(occ_p: np.ndarray, posture: int, start: tuple[int, int, int], g
     """Single-posture lattice A* (no transitions) in a window around ``start`` and ``goal``
     (or the given ``window`` = (x0, y0, x1, y1)), with the straight-line heuristic (to the
     edge of the goal square) and an
-    optional cost ``bound``; ``occ_p`` is the posture's (36, ny, nx) map per heading
-    (:meth:`~ubot.navigation.world.World.oriented_obstacles`).  The goal is reached within
+    optional cost ``bound``; ``occ_p`` is the posture's layers of
+    :meth:`~ubot.navigation.world.World.lattice_occupancy` ([0:1] balancing, [1:4] prone: (layers,
+    36, ny, nx)).  The goal is reached within
     ``goal_tol`` cells (and, if given, at a state where ``goal_free`` (36, ny, nx) is true: e.g.
     where a postural transition fits at that heading).  Returns (cost, states [(p, x, y, h)], moves, expansions),
     cost ``inf`` if there is no path within the bound."""
-    _, ny, nx = occ_p.shape
+    ny, nx = occ_p.shape[2], occ_p.shape[3]
     (sx, sy, sh), (gx, gy) = start, goal
     if window is None:
         window = (min(sx, gx) - margin_cells, min(sy, gy) - margin_cells, max(sx, gx) + margin_cells,
                   max(sy, gy) + margin_cells)
     x0, y0 = max(0, window[0]), max(0, window[1])
     x1, y1 = min(nx, window[2] + 1), min(ny, window[3] + 1)
-    sub = np.ascontiguousarray(occ_p[:, y0:y1, x0:x1], dtype=np.uint8)[None]  # one layer: this posture only
+    sub = np.ascontiguousarray(occ_p[:, :, y0:y1, x0:x1], dtype=np.uint8)  # this posture's layers only
     ys, xs = np.mgrid[0:sub.shape[2], 0:sub.shape[3]]
     # straight-line time to the goal square (within goal_tol cells): no lattice path is shorter
     reach = np.maximum(np.hypot(xs - (gx - x0), ys - (gy - y0)) - goal_tol * math.sqrt(2.0), 0.0)
@@ -311,7 +316,8 @@ def local_search(occ_p: np.ndarray, posture: int, start: tuple[int, int, int], g
         sub, _NO_TOCC, htab, start_state, gx - x0, gy - y0, 0, packed.offset, packed.dx, packed.dy, packed.dh,
         packed.cost, packed.cell_off, packed.cdx, packed.cdy, np.array([np.inf, np.inf]), 10_000_000, bound, posture,
         goal_tol, np.zeros((0, 0, 0), np.uint8) if goal_free is None
-        else np.ascontiguousarray(goal_free[:, y0:y1, x0:x1], dtype=np.uint8), _NO_LUT, 0, 0, _NO_IDS, _NO_VALS, 1)
+        else np.ascontiguousarray(goal_free[:, y0:y1, x0:x1], dtype=np.uint8), _NO_LUT, 0, 0, _NO_IDS, _NO_VALS, 1,
+        packed.play_single)
     if found < 0:
         return np.inf, [], [], int(expansions)
     wy, wx = sub.shape[2], sub.shape[3]

@@ -177,7 +177,7 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
     res = world.resolution
     packed = packed or PackedPrimitives(make_primitives(res))
     lattice_occ, tocc = world.lattice_occupancy()
-    occ = [lattice_occ[0], lattice_occ[1]]  # (36, ny, nx) per posture: [heading, y, x]
+    occ = [lattice_occ[0:1], lattice_occ[1:4]]  # per posture its layers: [layer, heading, y, x]
     walls = world.clearance <= 0.0  # what blocks the view: walls, not low obstacles or footprint margins
     transition_ok = tocc == 0  # (36, ny, nx): a transition fits at that heading
     s_cell, g_cell = world.cell(start[0], start[1]), world.cell(goal[0], goal[1])
@@ -208,7 +208,7 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
         if key not in cache:
             straight = math.dist(xy[i], xy[j]) * res * packed.rate[p]
             bound = bound_factor * straight + bound_slack
-            if p == BALANCING and line_of_sight(occ[p][0], (sgs[i].x, sgs[i].y), (sgs[j].x, sgs[j].y)):
+            if p == BALANCING and line_of_sight(occ[p][0, 0], (sgs[i].x, sgs[i].y), (sgs[j].x, sgs[j].y)):
                 # balancing turns in place: with the straight line free, driving it is the
                 # edge (costed at the straight-line time; the refinement plans the lattice path)
                 cache[key] = (straight, h_start)

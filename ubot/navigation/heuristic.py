@@ -176,17 +176,17 @@ def free_space_table(primitives: PrimitiveSet, goal_posture: int = BALANCING, wi
                      goal_tol: int = 1) -> np.ndarray:
     """(2, 2W + 1, 2W + 1, 36) lower bounds [s] on the cost from (posture, goal + (dx - W, dy - W),
     heading) to the goal square in any world (see the module docstring); cached on the primitive set."""
-    from .packed import backward_costs, pack_primitives, reversed_primitives
+    from .packed import backward_costs, pack_primitives, primitive_layers, reversed_primitives
 
     cache = primitives.__dict__.setdefault("_free_space", {})
     key = (goal_posture, window, goal_tol)
     if key not in cache:
-        offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(primitives)
+        offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, prims = pack_primitives(primitives)
         order, roff, h0of = reversed_primitives(offset, pdh)
         tcost = np.array([TRANSITION_COST[(BALANCING, PRONE)], TRANSITION_COST[(PRONE, BALANCING)]])
-        empty = np.zeros((2, N_HEADINGS, 2 * window + 1, 2 * window + 1), dtype=np.uint8)
+        empty = np.zeros((4, N_HEADINGS, 2 * window + 1, 2 * window + 1), dtype=np.uint8)
         table = backward_costs(empty, empty[0], window, window, goal_posture, goal_tol, order, roff, h0of, pdx, pdy, pcost,
-                                cell_off, cdx, cdy, tcost, False)
+                                cell_off, cdx, cdy, tcost, False, primitive_layers(prims))
         fastest = min(primitives.min_cost_per_metre(p) for p in (BALANCING, PRONE)) * primitives.resolution
         d = np.arange(2 * window + 1) - window
         cheb = np.maximum(np.abs(d)[:, None], np.abs(d)[None, :])
@@ -222,7 +222,7 @@ def corridor_table(world: World, primitives: PrimitiveSet, start_cell: tuple[int
     lattice's cost-to-go there and :func:`heading_heuristic_table`; outside the corridor the
     heading table is the bound.  ``table``: the 2-D table, ``graph``: its :func:`relaxed_graph`,
     if already built.  The start only shapes the corridor: the bounds hold from every state."""
-    from .packed import corridor_costs, pack_primitives, reversed_primitives
+    from .packed import corridor_costs, pack_primitives, primitive_layers, reversed_primitives
 
     ny, nx = world.shape
     if graph is None:
@@ -236,18 +236,21 @@ def corridor_table(world: World, primitives: PrimitiveSet, start_cell: tuple[int
     inside = free & (from_start + table <= table[start_posture, sy, sx] + slack)
     if not np.isfinite(table[start_posture, sy, sx]):  # the goal is out of reach: no corridor to search
         inside[:] = False
-    offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(primitives)
+    offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, prims = pack_primitives(primitives)
     order, roff, h0of = reversed_primitives(offset, pdh)
     reach = int(max(np.abs(pdx).max(), np.abs(pdy).max()))
     outside = ~inside
     near = inside & (maximum_filter(outside, size=(1, 2 * reach + 1, 2 * reach + 1), mode="constant", cval=True)
                      | outside[::-1])
     sweep = int(max(np.abs(cdx).max(), np.abs(cdy).max()))
-    clear = maximum_filter(occ.max(axis=1), size=(1, 2 * sweep + 1, 2 * sweep + 1), mode="constant", cval=1) == 0
+    any_heading = occ.max(axis=1)  # per layer: blocked at some heading
+    per_posture = np.stack([any_heading[0], any_heading[1:].max(axis=0)])
+    clear = maximum_filter(per_posture, size=(1, 2 * sweep + 1, 2 * sweep + 1), mode="constant", cval=1) == 0
     lut = free_space_table(primitives, goal_posture)
     w = lut.shape[1] // 2
     tcost = np.array([TRANSITION_COST[(BALANCING, PRONE)], TRANSITION_COST[(PRONE, BALANCING)]])
     ids, vals = corridor_costs(occ, tocc, clear.astype(np.uint8), inside.astype(np.uint8), near.astype(np.uint8), table, lut,
                                goal_cell[0] - w, goal_cell[1] - w, goal_cell[0], goal_cell[1], goal_posture, goal_tol,
-                               offset, order, roff, h0of, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost)
+                               offset, order, roff, h0of, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost,
+                               primitive_layers(prims))
     return ids, vals, inside

@@ -18,7 +18,7 @@ from numba import njit
 from .lattice import N_HEADINGS, PrimitiveSet
 
 __all__ = ["pack_primitives", "reversed_primitives", "heap_push", "heap_pop", "queue_key", "key_push", "key_pop",
-           "heuristic_at", "backward_costs", "corridor_costs", "TIE_BITS"]
+           "heuristic_at", "backward_costs", "corridor_costs", "TIE_BITS", "primitive_layers"]
 
 
 def pack_primitives(ps: PrimitiveSet):
@@ -36,6 +36,14 @@ def pack_primitives(ps: PrimitiveSet):
     cell_off[1:] = np.cumsum([len(p.cells) for p in prims])
     cells = np.array([c for p in prims for c in p.cells], dtype=np.int64).reshape(-1, 2)
     return offset, dx, dy, dh, cost, cell_off, cells[:, 0].copy(), cells[:, 1].copy(), prims
+
+
+def primitive_layers(prims) -> np.ndarray:
+    """Per packed primitive, the layer of :meth:`~ubot.navigation.world.World.lattice_occupancy`
+    its swept cells are checked in: 0 balancing; prone 1 straight (forward, backward), 2 a left
+    arc, 3 a right arc (the arms steered into the turn)."""
+    return np.array([0 if p.posture == 0 else 1 if p.dheading == 0 else 2 if p.dheading > 0 else 3 for p in prims],
+                    dtype=np.int64)
 
 
 @njit(cache=True)
@@ -185,14 +193,15 @@ def reversed_primitives(offset: np.ndarray, pdh: np.ndarray):
 
 @njit(cache=True)
 def backward_costs(occ, tocc, goal_x, goal_y, goal_p, goal_tol, order, roff, h0of, pdx, pdy, pcost, cell_off, cdx, cdy,
-                    tcost, check_cells):
+                    tcost, check_cells, play):
     """Dijkstra backwards from the goal square (free cells within ``goal_tol`` of the goal cell,
     posture ``goal_p``, any heading) over the lattice of ``occ`` (2, 36, ny, nx: posture, heading),
     both postures and the transitions where ``tocc`` (36, ny, nx) is free: (2, ny, nx, 36) exact
-    costs-to-go.  A primitive's swept cells must be free at its start and its end heading.  With ``check_cells`` false only a
+    costs-to-go.  A primitive's swept cells must be free in its layer ``play[j]`` of ``occ`` at its
+    start and its end heading.  With ``check_cells`` false only a
     primitive's end points must lie in the grid (the free-space table's window)."""
     H = 36
-    P, _, ny, nx = occ.shape
+    P, ny, nx = 2, occ.shape[2], occ.shape[3]
     n = P * ny * nx * H
     g = np.full(n, np.inf)
     closed = np.zeros(n, dtype=np.uint8)
@@ -226,7 +235,7 @@ def backward_costs(occ, tocc, goal_x, goal_y, goal_p, goal_tol, order, roff, h0o
             if check_cells:
                 for c in range(cell_off[j], cell_off[j + 1]):
                     cx, cy = xs + cdx[c], ys + cdy[c]
-                    if cx < 0 or cy < 0 or cx >= nx or cy >= ny or occ[p, h0, cy, cx] or occ[p, h, cy, cx]:
+                    if cx < 0 or cy < 0 or cx >= nx or cy >= ny or occ[play[j], h0, cy, cx] or occ[play[j], h, cy, cx]:
                         ok = False
                         break
             if not ok:
@@ -246,19 +255,20 @@ def backward_costs(occ, tocc, goal_x, goal_y, goal_p, goal_tol, order, roff, h0o
 
 @njit(cache=True)
 def corridor_costs(occ, tocc, clear, inside, near, htab, lut, lut_x0, lut_y0, goal_x, goal_y, goal_p, goal_tol, offset, order,
-                   roff, h0of, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost):
+                   roff, h0of, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost, play):
     """Dijkstra backwards from the goal square over the lattice states whose (posture, cell) is
     ``inside`` (P, ny, nx); a state may also end its path by a move to a state q outside,
     at that move's cost plus the heading table at q (:func:`heuristic_at` of ``htab`` and the
     free-space window ``lut``, a lower bound on q's cost-to-go).  Only the cells in ``near``
     (inside, within a move of the outside) are scanned for such exits.  A move from a cell that
     is ``clear`` (no obstacle or map edge within the primitives' reach) is not collision-checked.
-    ``occ`` is (P, 36, ny, nx) [posture, heading], ``tocc`` (36, ny, nx) where transitions do
+    ``occ`` is (layers, 36, ny, nx) [layer, heading] (a primitive's cells in its layer
+    ``play[j]``), ``tocc`` (36, ny, nx) where transitions do
     not fit, ``clear`` (P, ny, nx).  The queue is Dial's buckets (no heap).  Returns (ids, vals): ``ids`` (P, ny, nx) numbers the
     cells inside (-1 outside), ``vals[id * 36 + h]`` is the max of the state's cost-to-go found
     here (inf: none) and the heading table -- lower bounds (see ``heuristic.corridor_table``)."""
     H = 36
-    P, _, ny, nx = occ.shape
+    P, ny, nx = inside.shape
     ids = np.full((P, ny, nx), -1, dtype=np.int64)
     m = 0
     for p in range(P):
@@ -308,7 +318,7 @@ def corridor_costs(occ, tocc, clear, inside, near, htab, lut, lut_x0, lut_y0, go
                 ok = True
                 for k in range(cell_off[j], cell_off[j + 1]):
                     ux, uy = x + cdx[k], y + cdy[k]
-                    if ux < 0 or uy < 0 or ux >= nx or uy >= ny or occ[p, h, uy, ux] or occ[p, h2, uy, ux]:
+                    if ux < 0 or uy < 0 or ux >= nx or uy >= ny or occ[play[j], h, uy, ux] or occ[play[j], h2, uy, ux]:
                         ok = False
                         break
                 if ok:
@@ -365,7 +375,7 @@ def corridor_costs(occ, tocc, clear, inside, near, htab, lut, lut_x0, lut_y0, go
             h0 = h0of[j]
             for c in range(cell_off[j], cell_off[j + 1] if not clear[p, ys, xs] else cell_off[j]):
                 ux, uy = xs + cdx[c], ys + cdy[c]
-                if ux < 0 or uy < 0 or ux >= nx or uy >= ny or occ[p, h0, uy, ux] or occ[p, h, uy, ux]:
+                if ux < 0 or uy < 0 or ux >= nx or uy >= ny or occ[play[j], h0, uy, ux] or occ[play[j], h, uy, ux]:
                     ok = False
                     break
             if ok:

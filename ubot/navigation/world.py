@@ -43,7 +43,8 @@ from scipy.signal import fftconvolve
 from .lattice import N_HEADINGS
 
 __all__ = ["PostureSpec", "POSTURE_SPECS", "World", "WorldFileError", "save_world", "load_world", "disc",
-           "PRONE_FOOTPRINT", "PRONE_MARGIN", "TRANSITION_TRAVEL", "footprint_kernel"]
+           "PRONE_FOOTPRINT", "STEERED_FOOTPRINT", "PRONE_MARGIN", "TRANSITION_FOOTPRINT", "footprint_kernel",
+           "LAYERS"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,8 @@ POSTURE_SPECS = {
     "prone": PostureSpec("prone", 0.50, False, 0.55),
 }
 POSTURES = ("balancing", "prone")
+#: the lattice's occupancy layers (:meth:`World.lattice_occupancy`)
+LAYERS = ("balancing", "prone", "prone left arc", "prone right arc")
 
 #: The prone footprint [m], robot frame about the axle's midpoint (x along the heading):
 #: slabs (x0, x1, half-width) whose union covers every collision geometry of uBot-6 in the
@@ -67,12 +70,23 @@ POSTURES = ("balancing", "prone")
 #: 1.19 m ahead (prone; 1.16 m in the elbow stance at H = 0.26 m, 1.14 m at 0.30 m).
 PRONE_FOOTPRINT = ((-0.12, 0.15, 0.18), (0.15, 0.30, 0.14), (0.30, 0.45, 0.27), (0.45, 0.75, 0.31),
                    (0.75, 1.10, 0.37), (1.10, 1.20, 0.39))
+#: The footprint of a prone *left* arc [m]: slabs (x0, x1, y_min, y_max), the union of
+#: :data:`PRONE_FOOTPRINT` and the elbow stance (H = 0.30 m) steered by the Jacobian steering for
+#: the lattice's prone arcs (R = 1.72 m, phi = 16 degrees): the arms swing into the turn, the left
+#: hand to 0.58 m left of the axle.  A right arc's is its mirror image.
+STEERED_FOOTPRINT = ((-0.12, 0.15, -0.18, 0.18), (0.15, 0.30, -0.14, 0.14), (0.30, 0.45, -0.27, 0.27),
+                     (0.45, 0.65, -0.31, 0.37), (0.65, 0.75, -0.31, 0.46), (0.75, 0.95, -0.37, 0.53),
+                     (0.95, 1.10, -0.37, 0.58), (1.10, 1.20, -0.39, 0.39))
 #: [m] tracking margin around the prone footprint (as the balancing disc's 0.07 m)
 PRONE_MARGIN = 0.07
-#: [m] how far the base rolls along the heading during the transitions (0.85 m back going down,
-#: 0.86 m forward getting up, :mod:`ubot.diagrams.mobility`): a transition's footprint is the prone
-#: footprint swept back over this
-TRANSITION_TRAVEL = 0.86
+#: The transitions' footprint [m] about the transition cell (the balancing robot's axle), robot
+#: frame: ((x0, x1, half-width),).  Measured in the contact simulation: Table 3.3's transitions
+#: down (balancing -> four_point_hand -> prone -> four_point_elbow) roll the base 0.90 m back while
+#: the hands stay put, the ones up roll it 0.89 m forward to where it went down; over both, every
+#: collision geometry stayed within x -1.02..+0.56 m of the axle's start (down) or end (up), |y|
+#: <= 0.39 m, rounded outward to 1 cm.  (The prone state on that cell is checked with the scooting
+#: footprint as well, whose hands reach further: 1.19 m.)
+TRANSITION_FOOTPRINT = ((-1.03, 0.57, 0.39),)
 
 
 class WorldFileError(ValueError):
@@ -85,23 +99,24 @@ def disc(radius_cells: float) -> np.ndarray:
     return x * x + y * y <= radius_cells * radius_cells
 
 
-def footprint_kernel(heading: float, resolution: float, slabs=None, margin: float | None = None,
-                     back: float = 0.0) -> np.ndarray:
+def footprint_kernel(heading: float, resolution: float, slabs=None, margin: float | None = None) -> np.ndarray:
     """(2r + 1, 2r + 1) bool, row = dy + r, column = dx + r: the cell offsets from the robot's
     cell whose centres lie within ``margin`` of the footprint ``slabs`` turned to ``heading``
-    [rad] (``back`` [m]: each slab also swept that far back along the heading); by default
-    :data:`PRONE_FOOTPRINT` and :data:`PRONE_MARGIN`."""
+    [rad]; by default
+    :data:`PRONE_FOOTPRINT` and :data:`PRONE_MARGIN`.  A slab is (x0, x1, half-width) or
+    (x0, x1, y_min, y_max), robot frame."""
     slabs = PRONE_FOOTPRINT if slabs is None else slabs
+    slabs = [(sl[0], sl[1], -sl[2], sl[2]) if len(sl) == 3 else tuple(sl) for sl in slabs]
     margin = PRONE_MARGIN if margin is None else margin
-    reach = max(math.hypot(max(abs(x0 - back), abs(x1)), w) for x0, x1, w in slabs) + margin
+    reach = max(math.hypot(max(abs(x0), abs(x1)), max(abs(y0), abs(y1))) for x0, x1, y0, y1 in slabs) + margin
     r = int(math.ceil(reach / resolution))
     dy, dx = np.mgrid[-r:r + 1, -r:r + 1] * resolution
     u = dx * math.cos(heading) + dy * math.sin(heading)  # robot frame
     v = -dx * math.sin(heading) + dy * math.cos(heading)
     out = np.zeros(dx.shape, dtype=bool)
-    for x0, x1, w in slabs:
-        du = np.maximum(np.maximum(x0 - back - u, u - x1), 0.0)
-        dv = np.maximum(np.abs(v) - w, 0.0)
+    for x0, x1, y0, y1 in slabs:
+        du = np.maximum(np.maximum(x0 - u, u - x1), 0.0)
+        dv = np.maximum(np.maximum(y0 - v, v - y1), 0.0)
         out |= du * du + dv * dv <= margin * margin + 1e-12
     return out
 
@@ -161,12 +176,12 @@ class World:
             self._maps[posture] = grown
         return self._maps[posture]
 
-    def _oriented(self, key: str, blocked: np.ndarray, back: float) -> np.ndarray:
+    def _oriented(self, key: str, blocked: np.ndarray, slabs=None) -> np.ndarray:
         if key not in self._maps:
             layers = np.empty((N_HEADINGS,) + self.shape, dtype=bool)
             for h in range(N_HEADINGS):
                 layers[h] = _grow(blocked, footprint_kernel(2 * math.pi * h / N_HEADINGS, self.resolution,
-                                                            back=back))
+                                                            slabs=slabs))
             layers[:, 0, :] = layers[:, -1, :] = layers[:, :, 0] = layers[:, :, -1] = True  # the map's edge
             self._maps[key] = layers
         return self._maps[key]
@@ -177,23 +192,32 @@ class World:
         :data:`PRONE_MARGIN`; balancing: the disc map at every heading."""
         if posture == "balancing":
             return np.broadcast_to(self.obstacles("balancing"), (N_HEADINGS,) + self.shape)
-        return self._oriented("prone@h", ~self.affords("prone"), 0.0)
+        return self._oriented("prone@h", ~self.affords("prone"))
+
+    def steered_obstacles(self, side: int) -> np.ndarray:
+        """(36, ny, nx) bool: the prone map per heading for an arc to the left (``side`` = 1,
+        :data:`STEERED_FOOTPRINT`) or to the right (-1, its mirror image)."""
+        slabs = STEERED_FOOTPRINT if side > 0 else tuple((x0, x1, -y1, -y0) for x0, x1, y0, y1 in STEERED_FOOTPRINT)
+        return self._oriented(f"prone_arc{side:+d}@h", ~self.affords("prone"), slabs)
 
     def transition_obstacles(self) -> np.ndarray:
         """(36, ny, nx) bool: where a postural transition (either way) at heading h does not fit:
-        the balancing map, or the prone footprint swept back by :data:`TRANSITION_TRAVEL`
-        along h (the base rolls that far while the hands stay put)."""
+        the balancing map, the prone map of heading h, or :data:`TRANSITION_FOOTPRINT` (plus
+        :data:`PRONE_MARGIN`) turned to h meets what blocks prone."""
         if "transition@h" not in self._maps:
-            swept = self._oriented("transition_prone@h", ~self.affords("prone"), TRANSITION_TRAVEL)
-            self._maps["transition@h"] = swept | self.obstacles("balancing")[None]
+            swept = self._oriented("transition_prone@h", ~self.affords("prone"), TRANSITION_FOOTPRINT)
+            self._maps["transition@h"] = swept | self.oriented_obstacles("prone") | self.obstacles("balancing")[None]
         return self._maps["transition@h"]
 
     def lattice_occupancy(self) -> tuple[np.ndarray, np.ndarray]:
-        """What the lattice searches index: ``occ`` (2, 36, ny, nx) uint8 [posture, heading, y, x]
-        and ``tocc`` (36, ny, nx) uint8 [heading, y, x], 1 where blocked (see above)."""
+        """What the lattice searches index: ``occ`` (4, 36, ny, nx) uint8 [layer, heading, y, x],
+        the layers :data:`LAYERS` (a primitive's swept cells are checked in its layer,
+        :func:`~ubot.navigation.packed.primitive_layers`; layers 0 and 1 are also the postures'
+        maps for their states), and ``tocc`` (36, ny, nx) uint8 [heading, y, x], 1 where blocked."""
         if "lattice" not in self._maps:
             occ = np.stack([np.ascontiguousarray(self.oriented_obstacles("balancing")),
-                            self.oriented_obstacles("prone")]).astype(np.uint8)
+                            self.oriented_obstacles("prone"), self.steered_obstacles(1),
+                            self.steered_obstacles(-1)]).astype(np.uint8)
             self._maps["lattice"] = (occ, self.transition_obstacles().astype(np.uint8))
         return self._maps["lattice"]
 

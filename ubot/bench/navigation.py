@@ -17,6 +17,7 @@ cost; A* on an ATG < 10 ms; ABP < 100 ms per decision.
 
 from __future__ import annotations
 
+import math
 import time
 
 from tqdm import tqdm
@@ -30,7 +31,10 @@ THESIS_63 = {"S1": (1.82, 28), "S2": (6.54, 73), "S3": (13.01, 144)}
 KEYS = {}
 for _s in ("S1", "S2", "S3"):
     for _k, _d in (("astar_time_s", "A* search time incl. the heuristic table [s]"),
-                   ("astar_expansions", "A* expanded states"), ("astar_cost_s", "A* path cost (time) [s]"),
+                   ("astar_expansions", "A* expanded states"),
+                   ("astar_found", "1 if A* found a plan (0: none; then the cost keys are left out)"),
+                   ("hastar_found", "1 if HA* found a plan"),
+                   ("astar_cost_s", "A* path cost (time) [s]"),
                    ("astar_heuristic_s", "A*'s heuristic tables, part of the A* time [s]"),
                    ("astar_heuristic_states", "lattice states the corridor heuristic's backward search covered"),
                    ("astar_transitions", "A* postural transitions"),
@@ -57,9 +61,13 @@ KEYS.update({
 })
 
 
+#: left out when a planner finds no plan (an infinite cost)
+_COST_KEYS = ("astar_cost_s", "hastar_cost_s", "hastar_cost_ratio")
+
+
 def optional_keys(args) -> set:
-    """Keys of the scenarios left out with --scenarios."""
-    return {k for k in KEYS if k[:2] in ("S1", "S2", "S3") and k[:2] not in args.scenarios}
+    """Keys of the scenarios left out with --scenarios, and the costs of plans not found."""
+    return {k for k in KEYS if k[:2] in ("S1", "S2", "S3") and (k[:2] not in args.scenarios or k[3:] in _COST_KEYS)}
 
 
 def add_arguments(parser) -> None:
@@ -114,7 +122,11 @@ def run(args) -> BenchResult:
                         f"{name}_hastar_time_s": th, f"{name}_hastar_expansions": float(h.abstract_expansions),
                         f"{name}_hastar_local_searches": float(h.local_searches), f"{name}_hastar_cost_s": h.cost,
                         f"{name}_hastar_transitions": float(h.transitions), f"{name}_hastar_cost_ratio": h.cost / a.cost,
-                        f"{name}_hastar_speedup": ta / th})
+                        f"{name}_hastar_speedup": ta / th,
+                        f"{name}_astar_found": float(a.found), f"{name}_hastar_found": float(h.found)})
+        for k in _COST_KEYS:  # no plan: no cost
+            if not math.isfinite(figures[f"{name}_{k}"]):
+                del figures[f"{name}_{k}"]
         rows.append([name, "A*", ta, f"{a.expansions:,} (heuristic {a.heuristic_states:,})", a.cost, a.transitions,
                      f"{THESIS_62[name][0]} s / {THESIS_62[name][1]:,}"])
         rows.append([name, "HA*", th, f"{h.abstract_expansions} ({h.local_searches} local)", h.cost, h.transitions,
@@ -143,7 +155,11 @@ def run(args) -> BenchResult:
                           ("HSVI", dh.planning_time, dh.action)):
         rows.append(["door map", label, t, "-", "-", "-", f"first action {act}"])
     notes = [f"median of {args.repeats} runs per planner; HA* time includes its subgoal generation"]
-    if "S3" in args.scenarios:
+    if "S3" in args.scenarios and "S3_hastar_cost_ratio" not in figures:
+        notes.append(f"S3: no plan (A* found {figures['S3_astar_found']:.0f}, HA* {figures['S3_hastar_found']:.0f}): "
+                     f"A* exhausted the lattice in {figures['S3_astar_expansions']:,.0f} expansions "
+                     f"({figures['S3_astar_expansions_per_s']:,.0f} expansions/s)")
+    elif "S3" in args.scenarios:
         notes.append(f"S3: HA* {figures['S3_hastar_speedup']:.2f}x the speed of A* (goal >= 10), cost ratio "
                      f"{figures['S3_hastar_cost_ratio']:.3f} (goal <= 1.15); A* "
                      f"{figures['S3_astar_expansions_per_s']:,.0f} expansions/s (goal >= 250,000)")

@@ -119,7 +119,9 @@ def test_demo_plans_fig_6_1_drives_it_and_writes_its_pages(tmp_path, capsys):
     assert [s["kind"] for s in doc["segments"]] == ["balancing", "prone crossing", "balancing"]
     crossing = doc["segments"][1]
     D, U = map(np.array, crossing["planned_cells"])
-    assert D[0] > 2.8 and U[0] < 6.6, "the planner went down after the narrow corridor and up before the next"
+    # the oriented prone footprint (0.92 m wide with its margin) fits the 0.96 m corridors: scooting
+    # being faster, the plan goes down in the first (x = 1.64 m) and gets up in the second
+    assert D[0] < 4.2 and U[0] > 5.0, "the planner went down before the table and up after it"
     assert np.linalg.norm(np.array(crossing["start"][:2]) - D) < 0.1  # went down where planned
     assert np.linalg.norm(np.array(crossing["end"][:2]) - U) < 0.15  # and stood up there
     # the durations are the simulation's: longer than the plan's Table 6.1 times, within the 1.5x

@@ -1,6 +1,7 @@
 """The main job (``ubot demo`` / ``make demo``): Fig. 6.1 planned and driven.
 
-uBot-6 stands in a narrow corridor (too narrow to scoot in) that opens into a room with a
+uBot-6 stands in a narrow corridor (0.96 m: it balances and, with the oriented prone footprint,
+scoots through it) that opens into a room with a
 50 cm table across its whole width, beyond which another corridor leads to the goal
 (:func:`ubot.navigation.scenarios.table_world`).  The lattice A* planner (Ch. 6) decides
 where to go down, how far to scoot and where to get up; the contact simulation drives

@@ -8,10 +8,10 @@ re-plan round it), and on Fig. 6.1's map (``table_world``: a table across a room
 two narrow corridors; the plan goes down, scoots under the table and gets up).  Per run: goal reached (within 0.2 m of the goal, judged from the
 plant's state), final error, executed (simulated) / planned (Table 6.1 costs) time,
 re-plans, real-time factor.  Goals: every run reaches the goal within 0.2 m, executed /
-planned time <= 1.5.  Then S2 and S3 (``--no-s2-s3`` skips them): both scoot round the
-hallway's bend, S3 twice with the rubble balanced past between (4 transitions); their
-curved prone paths are scooted by pure pursuit and the Jacobian steering
-(:mod:`ubot.diagrams.prone_path`).
+planned time <= 1.5.  Then S2 and S3 (``--no-s2-s3`` skips them): S2 scoots round the
+hallway's bend, its curved prone path scooted by pure pursuit and the Jacobian steering
+(:mod:`ubot.diagrams.prone_path`); S3 has no plan with the oriented prone footprint of
+:mod:`ubot.navigation.world` (reported as not reached).
 
 The door domain (Sec. 6.5, :func:`ubot.diagrams.door_episode.physical_door_episode`): on a
 two-room map the environment-ATG planner decides from its belief (prior P(open) = 0.5),
@@ -73,9 +73,9 @@ KEYS = {
     "S2_planned_time_s": "S2: the plan's cost [s]",
     "S2_executed_time_s": "S2: simulated time to the goal [s]",
     "S2_final_error_m": "S2: final error [m]",
-    "S3_reached": "S3: 1 if the goal was reached (two curved prone crossings, the rubble balanced past); not in "
-                  "the exec_* figures: the lattice's prone footprint (a 0.55 m disc about the axle) does not cover "
-                  "the elbow stance's hands, 1.1 m ahead, which S3's plan takes into the rubble",
+    "S3_reached": "S3: 1 if the goal was reached; not in the exec_* figures: with the oriented prone footprint "
+                  "(ubot.navigation.world: hands 1.19 m ahead, arms steered into arcs) the lattice has no plan for "
+                  "S3, so it is 0 and S3's times and error are left out",
     "S3_planned_time_s": "S3: the plan's cost [s]",
     "S3_executed_time_s": "S3: simulated time to the goal [s]",
     "S3_final_error_m": "S3: final error [m]",
@@ -100,7 +100,9 @@ def optional_keys(args) -> set:
     """Keys of the parts left out with --no-turn-radius, --no-door, --no-s2-s3."""
     skip = (("rmin_",) if args.no_turn_radius else ()) + (("door_",) if args.no_door else ()) + \
         (("S2_reached", "S2_planned", "S2_executed", "S2_final", "S3_") if args.no_s2_s3 else ())
-    return {k for k in KEYS if k.startswith(skip)} if skip else set()
+    # a map without a plan (S3 with the oriented prone footprint) has no times or error
+    unplanned = {f"{m}_{k}" for m in ("S2", "S3") for k in ("planned_time_s", "executed_time_s", "final_error_m")}
+    return ({k for k in KEYS if k.startswith(skip)} if skip else set()) | unplanned
 
 
 def _crate_room(crate: bool):
@@ -152,7 +154,12 @@ def run(args) -> BenchResult:
     if not args.no_s2_s3:
         for name in tqdm(("S2", "S3"), desc="S2, S3", unit="map"):
             w0 = time.perf_counter()
-            ex = execute_plan(scenario(name), START, GOAL)
+            try:
+                ex = execute_plan(scenario(name), START, GOAL)
+            except ValueError as e:  # S3: no plan for the oriented prone footprint (ubot.navigation.world)
+                extra[name] = None
+                rows.append([name, "NO", "-", "-", "-", "-", "-", "-", time.perf_counter() - w0, str(e)])
+                continue
             extra[name] = ex
             if name == "S2":
                 every.append(ex)
@@ -181,6 +188,9 @@ def run(args) -> BenchResult:
         "table_final_error_m": float(table.final_error),
     }
     for name, ex in extra.items():
+        if ex is None:  # no plan to drive: reached 0, the times and the error left out
+            f[f"{name}_reached"] = 0.0
+            continue
         f.update({f"{name}_reached": float(ex.reached), f"{name}_planned_time_s": float(ex.planned_time),
                   f"{name}_executed_time_s": float(ex.executed_time), f"{name}_final_error_m": float(ex.final_error)})
     notes = [f"executed: {sum(e.reached for e in every)}/{len(every)} runs reached the goal within 0.2 m "

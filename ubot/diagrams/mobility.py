@@ -35,10 +35,12 @@ The robot knows only its dead-reckoned pose (wheel odometry, through the prone c
 too); the final error, the contacts and the falls are judged from the simulation's state.
 Plans that start or end prone raise :class:`NotImplementedError` naming them.
 
-Known limit: the lattice's prone footprint (a 0.55 m disc about the axle,
-:mod:`ubot.navigation.world`) does not cover the elbow stance's hands, about 1.1 m ahead of
-the axle; S3's plan stands up with them in the rubble, and the executed run ends on that
-touch.
+The lattice's prone footprint is oriented (:mod:`ubot.navigation.world`: the measured
+elbow, prone and hand stances, hands 1.19 m ahead of the axle, the arms steered into arcs,
+the transitions' envelope).  With the former 0.55 m disc, S3's plan stood up with the
+hands in the rubble; with the unsteered oriented footprint it scooted the jog and the left
+hand, steered into the turn, touched the rubble at (6.97, 2.45); with the steered one the
+lattice has no plan for S3 (``execute_plan`` raises ``ValueError``).
 """
 
 from __future__ import annotations

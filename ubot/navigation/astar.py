@@ -5,13 +5,17 @@ The environment (the world's per-posture obstacle maps and the motion primitives
 arrays and runs :func:`_search`, an A* with a binary heap compiled by numba (pure
 Python manages tens of thousands of expansions per second; the goal here is 250,000).
 States are ``(posture, y, x, heading)``; the goal is a cell (within one cell) in a
-posture, any heading.  The heuristic is :mod:`.heuristic`'s corridor table by default.
+posture, any heading.  Collision checks index the world's per-heading maps
+(:meth:`~ubot.navigation.world.World.lattice_occupancy`, ``occ[layer, heading, y, x]``): a
+primitive's swept cells in its layer (balancing; prone straight, left or right arc) at its start
+and its end heading, a transition in the transitions' map of its heading.  The heuristic is :mod:`.heuristic`'s corridor table by default.
 
 The queue orders states by f = g + h (rounded to 1e-7 s, so that equal sums of the same
 costs compare equal), and among equal f the larger g first: with a heuristic that is exact
 along the optimal path every state on it has f = C*, and this order follows the path down
 instead of expanding the other states that tie with it.  Measured on S1 / S2 with the corridor
-table: 42 / 45 expansions, against 1,442 / 738 in the heap's own order among ties and 7,721 /
+table and the former 0.55 m prone disc: 42 / 45 expansions (with the oriented prone footprint of
+:mod:`.world` 42 / 230: S2's C* - table(start) is now 1.6 s, beyond the 1.5 s slack), against 1,442 / 738 in the heap's own order among ties and 7,721 /
 6,108 with the smaller g first; with the former heading table 76,922 on S1 (the former heap:
 80,897), as nearly all of those states had f < C*.
 Optimality is kept: the goal leaves the queue only when no state has a smaller f.

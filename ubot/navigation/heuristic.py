@@ -39,8 +39,9 @@ fastest rate of any primitive, and the table is capped by that.
 Both tables are loose where the search goes on S1 and S2.  The relaxation's cheapest diagonal
 is the backward 0.1 m step, snapped to a 0.113 m diagonal (1.77 s/m), which the robot can
 only drive facing away from where it goes; so along the hallway's 40 degree leg the 2-D table
-charges 0.575 s for each 0.6 s forward step, and it puts S1's start at 23.5 s of 24.6 s (S2:
-56.38 of 57.46 s).  The free-space table does not help there: it ignores the walls that force
+charges 0.575 s for each 0.6 s forward step, and it puts S1's start at 23.65 s of 24.6 s (S2:
+55.86 of 57.46 s; 56.38 s with the former prone disc: the relaxed prone map, free at some
+heading of the oriented footprint, is narrower sideways than the disc was).  The free-space table does not help there: it ignores the walls that force
 the hallway route (its exact obstacle-free cost from S1's start is 23.4 s).  A* expands every
 state with f < C*: 77 k of S1's 81 k expansions (measured).
 
@@ -56,12 +57,20 @@ rest at least ``heading(e)``, so the path costs at least ``cost(s -> e') + c + h
 the Dijkstra counted.  Outside the corridor the table is the heading table; with
 ``slack = inf`` it is the exact cost-to-go (both checked against the exact cost-to-go at every
 state of a small world, ``tests/test_navigation.py``).  A* only expands states on cells with
-``from_start + table <= C*``, so a slack of at least ``C* - table(start)`` (1.1 s on S1 and S2)
-covers all of them; :data:`CORRIDOR_SLACK` = 1.5 s.  The price is the backward search: about
-0.5-0.8 M corridor states on S1-S3 (bucketed, ~0.2 s; the A* it guides then expands 42 and 45
-states on S1 and S2).  S3's heuristic depression is not removed: the corridor follows the 2-D route
-through the bend that the scooting robot cannot take, so A* still explores the depression
-(Sec. 6.2.3.3) -- that is HA*'s job (Sec. 6.2.4).
+``from_start + table <= C*``, so a slack of at least ``C* - table(start)`` (0.95 s on S1, 1.6 s
+on S2) covers all of them; :data:`CORRIDOR_SLACK` = 1.5 s.  The price is the backward search: about
+0.5-0.9 M corridor states on S1-S3 (bucketed, ~0.2 s; the A* it guides then expands 42 and 230
+states on S1 and S2, S2 45 with a 1.7 s slack, which covers S2's 1.6 s).  S3's heuristic
+depression is not removed: the corridor follows the 2-D route through the bend that the
+scooting robot cannot take, so A* still explores the depression (Sec. 6.2.3.3) -- that is
+HA*'s job (Sec. 6.2.4); with the oriented prone footprint S3 has no plan at all and A*
+exhausts its reachable lattice (0.9 M expansions).
+
+The oriented prone footprint (:mod:`.world`): the 2-D table searches the relaxation
+:meth:`~ubot.navigation.world.World.obstacles` ("prone"), the cells free at *some* heading, and
+lets a transition happen wherever one fits at some heading; every lattice path's cells are free
+there, so the table stays a lower bound.  The free-space table has no obstacles; the corridor's
+backward search and the exact cost-to-go check every move in its heading's (and steering's) map.
 """
 
 from __future__ import annotations

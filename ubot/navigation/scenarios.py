@@ -13,8 +13,12 @@ S3's heuristic depression, Sec. 6.2.3.3.)
   the best plan scoots the whole hallway (2 transitions).
 * ``S3``: as S2, but rubble narrows the bend to 1.2 m around a jog of 0.35 m to the left
   within 0.4 m: the scooting turn radius (>= 1.2 m, Sec. 3.3.2.2) cannot take it, a
-  balancing robot turning in place can (4 transitions).  The narrowed bend stays open to
-  a holonomic point in the prone map, so the Sec. 6.2.3.2 heuristic is fooled there.
+  balancing robot turning in place can (4 transitions with the former 0.55 m prone disc,
+  95.24 s).  The narrowed bend stays open to a holonomic point in the prone map, so the
+  Sec. 6.2.3.2 heuristic is fooled there.  With the oriented prone footprint
+  (:mod:`.world`: hands 1.19 m ahead, the arms steered into arcs) S3 has *no* plan: the
+  1.2 m rubble corridor begins 0.1 m before the entrance's low obstacle, so the robot can
+  neither stand up between the two (its hands would be in the jog) nor scoot the jog.
 """
 
 from __future__ import annotations
@@ -87,7 +91,8 @@ TABLE_GOAL = (8.8, 1.6)
 
 def table_world(table_x: tuple[float, float] = (4.2, 5.0), height: float = 0.5) -> World:
     """Fig. 6.1 as a map, 9.6 m x 3.2 m: the robot starts in a narrow corridor (x < 2.8 m, 0.96 m
-    wide: wide enough to balance through, too narrow for the prone footprint), which
+    wide: wide enough to balance through; the oriented prone footprint, 0.92 m wide with its
+    margin, fits it too, and the plan goes down in it, at x = 1.64 m), which
     opens into a room 2.56 m wide with a table across its whole width (top ``height`` above
     the floor between ``table_x``: too low to pass balancing, 0.90 m, high enough to scoot
     under, 0.50 m), and leaves it by another narrow corridor (x > 6.6 m) to the goal.  So

@@ -9,13 +9,30 @@ ground is flat.  A cell affords
 * ``prone`` (low prone-scooting) if ``clearance >= 0.50`` m,
 
 and from that every posture gets an obstacle map dilated by its footprint so that the
-robot can be treated as a point (Sec. 6.2.2): a disc of 0.45 m upright and of 0.55 m
-prone (the prone footprint, arms reaching forward, is longer).  The upright disc is
-measured on the plant: in the balancing posture every collision geometry of uBot-6 lies
+robot can be treated as a point (Sec. 6.2.2).  Upright the footprint is a disc of 0.45 m (the
+robot turns in place): in the balancing posture every collision geometry of uBot-6 lies
 within 0.38 m of the axle's midpoint (the forearms, 50 degrees off the heading), plus
 0.07 m for tracking and dead-reckoning error when a plan is driven
 (:mod:`ubot.diagrams.mobility`: 0.03-0.06 m cross-track, 0.07 m odometry drift over S1).
 It was 0.35 m, an estimate, and the executed plans touched walls with it.
+
+Prone the footprint is *oriented*, as in SBPL's and Nav2 Smac's lattice planners, whose
+footprint polygons are checked on (x, y, theta): measured on the plant the same way (every
+collision geometry's extent about the axle's midpoint, robot frame), the 4-point elbow stance
+reaches 1.14 m ahead (1.16 m at H = 0.26 m), prone 1.19 m, the hand stance 0.84 m, all from
+0.12 m behind and within 0.39 m to either side (:data:`PRONE_FOOTPRINT`, a stepped outline);
+the Jacobian steering swings the arms into a turn, the inner hand to 0.58 m from the axle's
+line on the lattice's 1.72 m arcs (:data:`STEERED_FOOTPRINT`).  Each is grown by
+:data:`PRONE_MARGIN` = 0.07 m and turned to each of the lattice's 36 headings, and every
+obstacle map is dilated by it (:meth:`World.oriented_obstacles`, :meth:`World.steered_obstacles`;
+an FFT correlation per heading, about 0.5 s for the S1-S3 maps): a prone state is checked in the
+map of its heading, a prone arc's swept cells in the steered maps.  A postural transition needs
+the balancing disc, the prone map of its heading and the transitions' own envelope
+(:data:`TRANSITION_FOOTPRINT`: the base rolls 0.9 m back going down and forward getting up,
+measured in the contact simulation) free (:meth:`World.transition_obstacles`).  The former
+prone footprint, a 0.55 m disc, did not cover the hands, and S3's executed plan put them in
+the rubble.  :meth:`World.obstacles` ("prone") is the relaxation: the cells blocked at every
+heading, which the 2-D heuristic searches (a lower bound, :mod:`.heuristic`).
 
 File format (:func:`save_world` / :func:`load_world`): ``NAME.pgm``, a binary 8-bit PGM
 image, one pixel per cell (row 0 at the top, i.e. the largest y), and ``NAME.json``::
@@ -52,7 +69,7 @@ class PostureSpec:
     name: str
     min_clearance: float  # [m]
     needs_flat: bool
-    footprint_radius: float  # [m]
+    footprint_radius: float  # [m] the disc (balancing); prone uses the oriented PRONE_FOOTPRINT, not this
 
 
 POSTURE_SPECS = {

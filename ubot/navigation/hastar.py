@@ -23,7 +23,10 @@ edge whose straight line is free is costed at its straight-line time (balancing 
 place), and a prone edge whose end lies beyond what the 1.2 m turn radius can reach
 within the bound (:func:`forward_reach_length`) is dropped.  The abstract path is then
 *refined*: each stretch between postural transitions is re-planned with the lattice A*
-directly from one transition point to the next (Sec. 6.2.4).
+directly from one transition point to the next (Sec. 6.2.4).  The local searches check the
+world's per-heading maps (the oriented prone footprint, :mod:`.world`); a subgoal affords
+prone where some heading fits, and a stretch that precedes a transition must end at a state
+whose heading the transition fits.
 """
 
 from __future__ import annotations

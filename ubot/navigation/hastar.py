@@ -23,7 +23,10 @@ edge whose straight line is free is costed at its straight-line time (balancing 
 place), and a prone edge whose end lies beyond what the 1.2 m turn radius can reach
 within the bound (:func:`forward_reach_length`) is dropped.  The abstract path is then
 *refined*: each stretch between postural transitions is re-planned with the lattice A*
-directly from one transition point to the next (Sec. 6.2.4).
+directly from one transition point to the next (Sec. 6.2.4).  The local searches check the
+world's per-heading maps (the oriented prone footprint, :mod:`.world`); a subgoal affords
+prone where some heading fits, and a stretch that precedes a transition must end at a state
+whose heading the transition fits.
 """
 
 from __future__ import annotations
@@ -176,9 +179,10 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
     t0 = time.perf_counter()
     res = world.resolution
     packed = packed or PackedPrimitives(make_primitives(res))
-    occ = [world.obstacles("balancing").astype(np.uint8), world.obstacles("prone").astype(np.uint8)]
+    lattice_occ, tocc = world.lattice_occupancy()
+    occ = [lattice_occ[0:1], lattice_occ[1:4]]  # per posture its layers: [layer, heading, y, x]
     walls = world.clearance <= 0.0  # what blocks the view: walls, not low obstacles or footprint margins
-    transition_ok = (occ[0] == 0) & (occ[1] == 0)
+    transition_ok = tocc == 0  # (36, ny, nx): a transition fits at that heading
     s_cell, g_cell = world.cell(start[0], start[1]), world.cell(goal[0], goal[1])
     sgs = subgoals if subgoals is not None else generate_subgoals(world, s_cell, g_cell)
     t_subgoals = time.perf_counter() - t0
@@ -207,7 +211,7 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
         if key not in cache:
             straight = math.dist(xy[i], xy[j]) * res * packed.rate[p]
             bound = bound_factor * straight + bound_slack
-            if p == BALANCING and line_of_sight(occ[p], (sgs[i].x, sgs[i].y), (sgs[j].x, sgs[j].y)):
+            if p == BALANCING and line_of_sight(occ[p][0, 0], (sgs[i].x, sgs[i].y), (sgs[j].x, sgs[j].y)):
                 # balancing turns in place: with the straight line free, driving it is the
                 # edge (costed at the straight-line time; the refinement plans the lattice path)
                 cache[key] = (straight, h_start)

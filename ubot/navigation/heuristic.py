@@ -39,8 +39,9 @@ fastest rate of any primitive, and the table is capped by that.
 Both tables are loose where the search goes on S1 and S2.  The relaxation's cheapest diagonal
 is the backward 0.1 m step, snapped to a 0.113 m diagonal (1.77 s/m), which the robot can
 only drive facing away from where it goes; so along the hallway's 40 degree leg the 2-D table
-charges 0.575 s for each 0.6 s forward step, and it puts S1's start at 23.5 s of 24.6 s (S2:
-56.38 of 57.46 s).  The free-space table does not help there: it ignores the walls that force
+charges 0.575 s for each 0.6 s forward step, and it puts S1's start at 23.65 s of 24.6 s (S2:
+55.86 of 57.46 s; 56.38 s with the former prone disc: the relaxed prone map, free at some
+heading of the oriented footprint, is narrower sideways than the disc was).  The free-space table does not help there: it ignores the walls that force
 the hallway route (its exact obstacle-free cost from S1's start is 23.4 s).  A* expands every
 state with f < C*: 77 k of S1's 81 k expansions (measured).
 
@@ -56,12 +57,20 @@ rest at least ``heading(e)``, so the path costs at least ``cost(s -> e') + c + h
 the Dijkstra counted.  Outside the corridor the table is the heading table; with
 ``slack = inf`` it is the exact cost-to-go (both checked against the exact cost-to-go at every
 state of a small world, ``tests/test_navigation.py``).  A* only expands states on cells with
-``from_start + table <= C*``, so a slack of at least ``C* - table(start)`` (1.1 s on S1 and S2)
-covers all of them; :data:`CORRIDOR_SLACK` = 1.5 s.  The price is the backward search: about
-0.5-0.8 M corridor states on S1-S3 (bucketed, ~0.2 s; the A* it guides then expands 42 and 45
-states on S1 and S2).  S3's heuristic depression is not removed: the corridor follows the 2-D route
-through the bend that the scooting robot cannot take, so A* still explores the depression
-(Sec. 6.2.3.3) -- that is HA*'s job (Sec. 6.2.4).
+``from_start + table <= C*``, so a slack of at least ``C* - table(start)`` (0.95 s on S1, 1.6 s
+on S2) covers all of them; :data:`CORRIDOR_SLACK` = 1.5 s.  The price is the backward search: about
+0.5-0.9 M corridor states on S1-S3 (bucketed, ~0.2 s; the A* it guides then expands 42 and 230
+states on S1 and S2, S2 45 with a 1.7 s slack, which covers S2's 1.6 s).  S3's heuristic
+depression is not removed: the corridor follows the 2-D route through the bend that the
+scooting robot cannot take, so A* still explores the depression (Sec. 6.2.3.3) -- that is
+HA*'s job (Sec. 6.2.4); with the oriented prone footprint S3 has no plan at all and A*
+exhausts its reachable lattice (0.9 M expansions).
+
+The oriented prone footprint (:mod:`.world`): the 2-D table searches the relaxation
+:meth:`~ubot.navigation.world.World.obstacles` ("prone"), the cells free at *some* heading, and
+lets a transition happen wherever one fits at some heading; every lattice path's cells are free
+there, so the table stays a lower bound.  The free-space table has no obstacles; the corridor's
+backward search and the exact cost-to-go check every move in its heading's (and steering's) map.
 """
 
 from __future__ import annotations
@@ -128,6 +137,7 @@ def relaxed_graph(world: World, primitives: PrimitiveSet):
     nodes ``posture * ny * nx + y * nx + x``: gauge-costed 16-connected moves within each posture's
     free cells, and the transitions where both postures fit."""
     ny, nx = world.shape
+    # prone: free at some heading (World.obstacles), a relaxation of the oriented footprint
     free = [~world.obstacles("balancing"), ~world.obstacles("prone")]
     n_cells = ny * nx
     rows, cols, vals = [], [], []
@@ -143,7 +153,7 @@ def relaxed_graph(world: World, primitives: PrimitiveSet):
             rows += [src + p * n_cells, dst + p * n_cells]
             cols += [dst + p * n_cells, src + p * n_cells]
             vals += [np.full(len(src), move_cost[(dx, dy)]), np.full(len(src), move_cost[(-dx, -dy)])]
-    both = (free[0] & free[1]).ravel()
+    both = ~world.transition_obstacles().all(axis=0).ravel()  # a transition fits at some heading
     cells = np.nonzero(both)[0]
     for (p, q), cost in TRANSITION_COST.items():
         rows.append(cells + p * n_cells)
@@ -175,17 +185,17 @@ def free_space_table(primitives: PrimitiveSet, goal_posture: int = BALANCING, wi
                      goal_tol: int = 1) -> np.ndarray:
     """(2, 2W + 1, 2W + 1, 36) lower bounds [s] on the cost from (posture, goal + (dx - W, dy - W),
     heading) to the goal square in any world (see the module docstring); cached on the primitive set."""
-    from .packed import backward_costs, pack_primitives, reversed_primitives
+    from .packed import backward_costs, pack_primitives, primitive_layers, reversed_primitives
 
     cache = primitives.__dict__.setdefault("_free_space", {})
     key = (goal_posture, window, goal_tol)
     if key not in cache:
-        offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(primitives)
+        offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, prims = pack_primitives(primitives)
         order, roff, h0of = reversed_primitives(offset, pdh)
         tcost = np.array([TRANSITION_COST[(BALANCING, PRONE)], TRANSITION_COST[(PRONE, BALANCING)]])
-        empty = np.zeros((2, 2 * window + 1, 2 * window + 1), dtype=np.uint8)
-        table = backward_costs(empty, window, window, goal_posture, goal_tol, order, roff, h0of, pdx, pdy, pcost,
-                                cell_off, cdx, cdy, tcost, False)
+        empty = np.zeros((4, N_HEADINGS, 2 * window + 1, 2 * window + 1), dtype=np.uint8)
+        table = backward_costs(empty, empty[0], window, window, goal_posture, goal_tol, order, roff, h0of, pdx, pdy, pcost,
+                                cell_off, cdx, cdy, tcost, False, primitive_layers(prims))
         fastest = min(primitives.min_cost_per_metre(p) for p in (BALANCING, PRONE)) * primitives.resolution
         d = np.arange(2 * window + 1) - window
         cheb = np.maximum(np.abs(d)[:, None], np.abs(d)[None, :])
@@ -221,7 +231,7 @@ def corridor_table(world: World, primitives: PrimitiveSet, start_cell: tuple[int
     lattice's cost-to-go there and :func:`heading_heuristic_table`; outside the corridor the
     heading table is the bound.  ``table``: the 2-D table, ``graph``: its :func:`relaxed_graph`,
     if already built.  The start only shapes the corridor: the bounds hold from every state."""
-    from .packed import corridor_costs, pack_primitives, reversed_primitives
+    from .packed import corridor_costs, pack_primitives, primitive_layers, reversed_primitives
 
     ny, nx = world.shape
     if graph is None:
@@ -230,22 +240,26 @@ def corridor_table(world: World, primitives: PrimitiveSet, start_cell: tuple[int
         table = heuristic_table(world, primitives, goal_cell, goal_posture, goal_tol, graph)
     sx, sy = start_cell
     from_start = dijkstra(graph, directed=True, indices=start_posture * ny * nx + sy * nx + sx).reshape(2, ny, nx)
-    occ = np.stack([world.obstacles("balancing"), world.obstacles("prone")]).astype(np.uint8)
-    inside = (occ == 0) & (from_start + table <= table[start_posture, sy, sx] + slack)
+    occ, tocc = world.lattice_occupancy()
+    free = np.stack([~world.obstacles("balancing"), ~world.obstacles("prone")])  # at some heading
+    inside = free & (from_start + table <= table[start_posture, sy, sx] + slack)
     if not np.isfinite(table[start_posture, sy, sx]):  # the goal is out of reach: no corridor to search
         inside[:] = False
-    offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, _ = pack_primitives(primitives)
+    offset, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, prims = pack_primitives(primitives)
     order, roff, h0of = reversed_primitives(offset, pdh)
     reach = int(max(np.abs(pdx).max(), np.abs(pdy).max()))
     outside = ~inside
     near = inside & (maximum_filter(outside, size=(1, 2 * reach + 1, 2 * reach + 1), mode="constant", cval=True)
                      | outside[::-1])
     sweep = int(max(np.abs(cdx).max(), np.abs(cdy).max()))
-    clear = maximum_filter(occ, size=(1, 2 * sweep + 1, 2 * sweep + 1), mode="constant", cval=1) == 0
+    any_heading = occ.max(axis=1)  # per layer: blocked at some heading
+    per_posture = np.stack([any_heading[0], any_heading[1:].max(axis=0)])
+    clear = maximum_filter(per_posture, size=(1, 2 * sweep + 1, 2 * sweep + 1), mode="constant", cval=1) == 0
     lut = free_space_table(primitives, goal_posture)
     w = lut.shape[1] // 2
     tcost = np.array([TRANSITION_COST[(BALANCING, PRONE)], TRANSITION_COST[(PRONE, BALANCING)]])
-    ids, vals = corridor_costs(occ, clear.astype(np.uint8), inside.astype(np.uint8), near.astype(np.uint8), table, lut,
+    ids, vals = corridor_costs(occ, tocc, clear.astype(np.uint8), inside.astype(np.uint8), near.astype(np.uint8), table, lut,
                                goal_cell[0] - w, goal_cell[1] - w, goal_cell[0], goal_cell[1], goal_posture, goal_tol,
-                               offset, order, roff, h0of, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost)
+                               offset, order, roff, h0of, pdx, pdy, pdh, pcost, cell_off, cdx, cdy, tcost,
+                               primitive_layers(prims))
     return ids, vals, inside

@@ -153,18 +153,15 @@ def test_heuristics_are_admissible_at_every_state(goal_posture):
 
 
 def test_paths_never_cross_obstacles_and_scenarios_transitions():
-    expected = {"S1": 0, "S2": 2}  # Sec. 6.2.1
+    expected = {"S1": 0, "S2": 2, "S3": 4}  # Sec. 6.2.1
     # expansions with the corridor heuristic and ties broken towards the larger g, against Table
     # 6.2's 7,327 and 22,850 (issue 17; the heading table expanded 80,897 / 49,962 / 1,006,831 and
     # the first 2-D table 199,223 / 162,970 / 1,021,312, for the same optimal costs)
-    most = {"S1": 7_327, "S2": 22_850}
-    cost = {"S1": 24.6, "S2": 57.46}
-    # S3 (4 transitions, 95.24 s with the former 0.55 m prone disc) has no plan for the oriented
-    # prone footprint: the robot cannot stand up between the entrance's low obstacle and the
-    # 1.2 m wide jog with its hands 1.19 m ahead, nor scoot the jog with its arms steered; A*
-    # exhausts the lattice (S3's depression, Sec. 6.2.3.3, is the whole reachable lattice)
-    s3 = plan_lattice(scenario("S3"), START, GOAL, primitives=PRIMS)
-    assert not s3.found and s3.cost == math.inf and 500_000 < s3.expansions < 1_100_000, s3.expansions
+    # S3's depression (Sec. 6.2.3.3) makes A* search most of the lattice: a bound, not Table 6.2's
+    most = {"S1": 7_327, "S2": 22_850, "S3": 1_100_000}
+    # S3 with its bend 1.6 m east (scenarios.S3_BEND_SHIFT: with the bend at 7.8 m the oriented prone
+    # footprint leaves no plan; 95.24 s with the former 0.55 m disc, not drivable)
+    cost = {"S1": 24.6, "S2": 57.46, "S3": 96.32}
     for name, transitions in expected.items():
         w = scenario(name)
         plan = plan_lattice(w, START, GOAL, primitives=PRIMS)
@@ -191,8 +188,7 @@ def test_hierarchical_astar_on_the_scenarios():
     from ubot.navigation.hastar import plan_hierarchical
 
     packed = PackedPrimitives(PRIMS)
-    assert not plan_hierarchical(scenario("S3"), START, GOAL, packed=packed).found  # no plan (above)
-    for name, transitions in {"S1": 0, "S2": 2}.items():
+    for name, transitions in {"S1": 0, "S2": 2, "S3": 4}.items():
         w = scenario(name)
         optimal = plan_lattice(w, START, GOAL, primitives=PRIMS)
         plan = plan_hierarchical(w, START, GOAL, packed=packed)

@@ -11,14 +11,16 @@ S3's heuristic depression, Sec. 6.2.3.3.)
 * ``S2``: low-hanging obstacles (0.6 m clearance) 0.6 m long across the hallway at its
   entrance (x 6.6-7.2 m) and exit (2.3-2.9 m along the 40 degree leg) block balancing:
   the best plan scoots the whole hallway (2 transitions).
-* ``S3``: as S2, but rubble narrows the bend to 1.2 m around a jog of 0.35 m to the left
-  within 0.4 m: the scooting turn radius (>= 1.2 m, Sec. 3.3.2.2) cannot take it, a
-  balancing robot turning in place can (4 transitions with the former 0.55 m prone disc,
-  95.24 s).  The narrowed bend stays open to a holonomic point in the prone map, so the
-  Sec. 6.2.3.2 heuristic is fooled there.  With the oriented prone footprint
-  (:mod:`.world`: hands 1.19 m ahead, the arms steered into arcs) S3 has *no* plan: the
-  1.2 m rubble corridor begins 0.1 m before the entrance's low obstacle, so the robot can
-  neither stand up between the two (its hands would be in the jog) nor scoot the jog.
+* ``S3``: as S2, but with its bend 1.6 m further east (at (9.4, 2.4)) and rubble narrowing
+  the bend to 1.2 m around a jog of 0.35 m to the left within 0.4 m: the scooting turn
+  radius (>= 1.2 m, Sec. 3.3.2.2) cannot take it, a balancing robot turning in place can
+  (4 transitions).  The narrowed bend stays open to a holonomic point in the prone map, so
+  the Sec. 6.2.3.2 heuristic is fooled there.  Why the bend moved: with the oriented prone
+  footprint (:mod:`.world`: hands 1.19 m ahead, the arms steered into arcs) and the bend at
+  7.8 m, the 1.2 m rubble corridor began 0.1 m before the entrance's low obstacle, so the
+  robot could neither stand up between the two (its hands would be in the jog) nor scoot the
+  jog: S3 had no plan.  (With the former 0.55 m prone disc it had one, 95.24 s, which the
+  executed robot could not drive: its hands touched the rubble.)
 """
 
 from __future__ import annotations
@@ -38,6 +40,11 @@ START = (2.0, 2.4, 0.0)  # x, y, heading [rad]
 GOAL = (12.6, 7.8)
 HALL_WIDTH = 1.6
 BEND = np.array([7.8, 2.4])
+#: [m] S3's bend lies this much further east: with the measured prone footprint (hands 1.19 m
+#: ahead of the axle, the transitions' envelope -1.02..+0.56 m) the robot needs room to stand
+#: up between the entrance's low obstacle and the rubble, which the 7.8 m bend does not leave
+#: (no plan at all)
+S3_BEND_SHIFT = np.array([1.6, 0.0])
 LEG2 = np.array([math.cos(math.radians(40)), math.sin(math.radians(40))])
 SCENARIOS = ("S1", "S2", "S3")
 
@@ -64,22 +71,23 @@ def scenario(name: str) -> World:
     if name not in SCENARIOS:
         raise ValueError(f"unknown scenario {name!r}; choose one of {SCENARIOS}")
     X, Y = _grid()
+    bend = BEND + (S3_BEND_SHIFT if name == "S3" else 0.0)
     clearance = np.zeros(X.shape)
     rooms = ((X >= 0.4) & (X <= 6.4) & (Y >= 0.4) & (Y <= 5.4)) | ((X >= 8.6) & (X <= 14.6) & (Y >= 4.6) & (Y <= 9.6))
-    end = BEND + LEG2 * ((4.6 + 0.6 - BEND[1]) / LEG2[1])
-    centre = [np.array([6.0, 2.4]), BEND, end]
+    end = bend + LEG2 * ((4.6 + 0.6 - bend[1]) / LEG2[1])
+    centre = [np.array([6.0, 2.4]), bend, end]
     hall = _dist_to_polyline(X, Y, centre) <= HALL_WIDTH / 2
     if name == "S3":  # rubble at the bend: free only within 0.6 m of a jogged centre line
         u1, n1 = np.array([1.0, 0.0]), np.array([0.0, 1.0])
-        jog = [BEND - 1.0 * u1, BEND - 0.4 * u1, BEND - 0.4 * u1 + 0.35 * n1 + 0.4 * u1, BEND + 0.35 * n1 + 1.0 * LEG2,
-               BEND + 1.6 * LEG2]
-        near_bend = np.hypot(X - BEND[0], Y - BEND[1]) <= 1.3
+        jog = [bend - 1.0 * u1, bend - 0.4 * u1, bend - 0.4 * u1 + 0.35 * n1 + 0.4 * u1, bend + 0.35 * n1 + 1.0 * LEG2,
+               bend + 1.6 * LEG2]
+        near_bend = np.hypot(X - bend[0], Y - bend[1]) <= 1.3
         hall &= ~near_bend | (_dist_to_polyline(X, Y, jog) <= 0.6)
     clearance[rooms | hall] = np.inf
     if name in ("S2", "S3"):
         entrance = hall & (X >= 6.6) & (X <= 7.2)
-        along = (X - BEND[0]) * LEG2[0] + (Y - BEND[1]) * LEG2[1]
-        exit_ = hall & (along >= 2.3) & (along <= 2.9) & (X > BEND[0])
+        along = (X - bend[0]) * LEG2[0] + (Y - bend[1]) * LEG2[1]
+        exit_ = hall & (along >= 2.3) & (along <= 2.9) & (X > bend[0])
         clearance[entrance | exit_] = 0.6
     return World(clearance, np.ones(X.shape, dtype=bool), RES, (0.0, 0.0), name)
 

@@ -10,8 +10,9 @@ plant's state), final error, executed (simulated) / planned (Table 6.1 costs) ti
 re-plans, real-time factor.  Goals: every run reaches the goal within 0.2 m, executed /
 planned time <= 1.5.  Then S2 and S3 (``--no-s2-s3`` skips them): S2 scoots round the
 hallway's bend, its curved prone path scooted by pure pursuit and the Jacobian steering
-(:mod:`ubot.diagrams.prone_path`); S3 has no plan with the oriented prone footprint of
-:mod:`ubot.navigation.world` (reported as not reached).
+(:mod:`ubot.diagrams.prone_path`); S3 scoots under the entrance's low obstacle, stands up,
+balances past the rubble at its bend, goes down again and scoots round and under the exit's
+(4 transitions).  A map without a plan is reported as not reached.
 
 The door domain (Sec. 6.5, :func:`ubot.diagrams.door_episode.physical_door_episode`): on a
 two-room map the environment-ATG planner decides from its belief (prior P(open) = 0.5),
@@ -42,7 +43,7 @@ from . import BenchResult
 DESCRIPTION = __doc__
 HEIGHTS = (0.24, 0.30, 0.46)
 KEYS = {
-    "exec_runs": "executed runs (S1 seeds + the crate room + Fig. 6.1's table map + S2; S3 is reported apart)",
+    "exec_runs": "executed runs (S1 seeds + the crate room + Fig. 6.1's table map + S2 + S3)",
     "exec_goal_reached_rate": "share of runs that ended within 0.2 m of the goal without a fall or a touch",
     "exec_final_error_max_m": "largest distance of the base to the goal at the end [m] (true pose)",
     "exec_vs_planned_time_max": "largest executed (simulated) / planned (first plan's cost) time",
@@ -74,9 +75,8 @@ KEYS = {
     "S2_planned_time_s": "S2: the plan's cost [s]",
     "S2_executed_time_s": "S2: simulated time to the goal [s]",
     "S2_final_error_m": "S2: final error [m]",
-    "S3_reached": "S3: 1 if the goal was reached; not in the exec_* figures: with the oriented prone footprint "
-                  "(ubot.navigation.world: hands 1.19 m ahead, arms steered into arcs) the lattice has no plan for "
-                  "S3, so it is 0 and S3's times and error are left out",
+    "S3_reached": "S3: 1 if the goal was reached (two prone crossings, the rubble balanced past; 0 and no times "
+                  "or error if the lattice has no plan)",
     "S3_planned_time_s": "S3: the plan's cost [s]",
     "S3_executed_time_s": "S3: simulated time to the goal [s]",
     "S3_final_error_m": "S3: final error [m]",
@@ -101,7 +101,7 @@ def optional_keys(args) -> set:
     """Keys of the parts left out with --no-turn-radius, --no-door, --no-s2-s3."""
     skip = (("rmin_",) if args.no_turn_radius else ()) + (("door_",) if args.no_door else ()) + \
         (("S2_reached", "S2_planned", "S2_executed", "S2_final", "S3_") if args.no_s2_s3 else ())
-    # a map without a plan (S3 with the oriented prone footprint) has no times or error
+    # a map without a plan has no times or error
     unplanned = {f"{m}_{k}" for m in ("S2", "S3") for k in ("planned_time_s", "executed_time_s", "final_error_m")}
     return ({k for k in KEYS if k.startswith(skip)} if skip else set()) | unplanned
 
@@ -157,13 +157,12 @@ def run(args) -> BenchResult:
             w0 = time.perf_counter()
             try:
                 ex = execute_plan(scenario(name), START, GOAL)
-            except ValueError as e:  # S3: no plan for the oriented prone footprint (ubot.navigation.world)
+            except ValueError as e:  # no plan (e.g. a map the oriented prone footprint cannot pass)
                 extra[name] = None
                 rows.append([name, "NO", "-", "-", "-", "-", "-", "-", time.perf_counter() - w0, str(e)])
                 continue
             extra[name] = ex
-            if name == "S2":
-                every.append(ex)
+            every.append(ex)
             rows.append([name, "yes" if ex.reached else "NO", ex.final_error, ex.planned_time, ex.executed_time,
                          ex.time_ratio, ex.replans, ex.real_time_factor, time.perf_counter() - w0,
                          ex.reason or " / ".join(f"{g.kind} {g.executed_time:.1f} of {g.planned_time:.1f} s"

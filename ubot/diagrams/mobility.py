@@ -39,8 +39,9 @@ The lattice's prone footprint is oriented (:mod:`ubot.navigation.world`: the mea
 elbow, prone and hand stances, hands 1.19 m ahead of the axle, the arms steered into arcs,
 the transitions' envelope).  With the former 0.55 m disc, S3's plan stood up with the
 hands in the rubble; with the unsteered oriented footprint it scooted the jog and the left
-hand, steered into the turn, touched the rubble at (6.97, 2.45); with the steered one the
-lattice has no plan for S3 (``execute_plan`` raises ``ValueError``).
+hand, steered into the turn, touched the rubble at (6.97, 2.45); with the steered one and
+S3's bend moved east (:data:`~ubot.navigation.scenarios.S3_BEND_SHIFT`) S3 is driven to its
+goal.  A map without a plan makes ``execute_plan`` raise ``ValueError``.
 """
 
 from __future__ import annotations

@@ -63,8 +63,8 @@ on S2) covers all of them; :data:`CORRIDOR_SLACK` = 1.5 s.  The price is the bac
 states on S1 and S2, S2 45 with a 1.7 s slack, which covers S2's 1.6 s).  S3's heuristic
 depression is not removed: the corridor follows the 2-D route through the bend that the
 scooting robot cannot take, so A* still explores the depression (Sec. 6.2.3.3) -- that is
-HA*'s job (Sec. 6.2.4); with the oriented prone footprint S3 has no plan at all and A*
-exhausts its reachable lattice (0.9 M expansions).
+HA*'s job (Sec. 6.2.4): A* expands 0.9 M states on S3 (its bend moved 1.6 m east so that
+the oriented prone footprint has a plan, :data:`~ubot.navigation.scenarios.S3_BEND_SHIFT`).
 
 The oriented prone footprint (:mod:`.world`): the 2-D table searches the relaxation
 :meth:`~ubot.navigation.world.World.obstacles` ("prone"), the cells free at *some* heading, and

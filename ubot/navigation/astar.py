@@ -310,7 +310,7 @@ def local_search(occ_p: np.ndarray, posture: int, start: tuple[int, int, int], g
                   max(sy, gy) + margin_cells)
     x0, y0 = max(0, window[0]), max(0, window[1])
     x1, y1 = min(nx, window[2] + 1), min(ny, window[3] + 1)
-    sub = np.ascontiguousarray(occ_p[:, :, y0:y1, x0:x1], dtype=np.uint8)  # this posture's layers only
+    sub = occ_p[:, :, y0:y1, x0:x1]  # this posture's layers only: a view (the search reads it strided)
     ys, xs = np.ogrid[0:sub.shape[2], 0:sub.shape[3]]
     # straight-line time to the goal square (within goal_tol cells): no lattice path is shorter
     reach = np.maximum(np.hypot(xs - (gx - x0), ys - (gy - y0)) - goal_tol * math.sqrt(2.0), 0.0)

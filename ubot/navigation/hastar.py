@@ -38,6 +38,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy.ndimage import distance_transform_edt, label
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -59,10 +60,23 @@ class Subgoal:
 
 
 def line_of_sight(occ: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -> bool:
-    n = int(max(abs(b[0] - a[0]), abs(b[1] - a[1]))) + 1
-    xs = np.rint(np.linspace(a[0], b[0], n)).astype(int)
-    ys = np.rint(np.linspace(a[1], b[1], n)).astype(int)
-    return not occ[ys, xs].any()
+    """No occupied cell of ``occ`` (ny, nx) on the straight line from cell ``a`` to ``b``
+    (one sample per cell along the longer axis, rounded to the nearest cell)."""
+    return _line_free(occ, int(a[0]), int(a[1]), int(b[0]), int(b[1]))
+
+
+@njit(cache=True)
+def _line_free(occ, ax, ay, bx, by):
+    # the samples of np.linspace(a, b, n), rounded half to even as np.rint, endpoint exact
+    n = max(abs(bx - ax), abs(by - ay)) + 1
+    sx = (bx - ax) / (n - 1) if n > 1 else 0.0
+    sy = (by - ay) / (n - 1) if n > 1 else 0.0
+    for k in range(n):
+        x = bx if k == n - 1 else int(np.rint(ax + k * sx))
+        y = by if k == n - 1 else int(np.rint(ay + k * sy))
+        if occ[y, x]:
+            return False
+    return True
 
 
 def forward_reach_length(du: float, dv: float, radius: float) -> float:
@@ -231,11 +245,13 @@ def plan_hierarchical(world: World, start: tuple[float, float, float], goal: tup
         return cache[key]
 
     visible_cache: dict = {}
+    near = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1]) * res <= visibility
+    np.fill_diagonal(near, False)
 
     def visible(i):
         if i not in visible_cache:
-            visible_cache[i] = [j for j in range(len(sgs)) if j != i and math.dist(xy[i], xy[j]) * res <= visibility
-                                and line_of_sight(walls, (sgs[i].x, sgs[i].y), (sgs[j].x, sgs[j].y))]
+            visible_cache[i] = [int(j) for j in np.flatnonzero(near[i])
+                                if line_of_sight(walls, (sgs[i].x, sgs[i].y), (sgs[j].x, sgs[j].y))]
         return visible_cache[i]
 
     # Heuristic: Dijkstra backwards from the goal over (subgoal, posture) with straight-line

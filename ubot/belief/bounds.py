@@ -18,7 +18,7 @@ import time
 import numpy as np
 from numba import njit
 
-from .pbvi import AlphaVectors, _undominated
+from .pbvi import AlphaVectors, _dominators
 from .pomdp import POMDP, back, clock_named
 
 __all__ = ["UpperBound", "LowerBound", "fast_informed_bound", "blind_policy_vectors", "qmdp_bound"]
@@ -259,34 +259,6 @@ class UpperBound:
             self._n = m
             self._order[:m] = np.argsort(self._drop[:m], kind="stable")
         return dropped
-
-
-@njit(cache=True)
-def _dominators(V):
-    """``by[i]``: a row that dominates row i (pointwise >=, the first of equal rows
-    dominating the others) and is itself undominated, or -1 if i is undominated; the rows
-    with ``by == -1`` are :func:`~ubot.belief.pbvi._undominated`'s."""
-    k, S = V.shape
-    by = np.full(k, -1, dtype=np.int64)
-    for i in range(k):
-        for j in range(k):
-            if j == i or by[j] >= 0:
-                continue
-            dominates, equal = True, True
-            for s in range(S):
-                d = V[j, s] - V[i, s]
-                if d < -1e-12:
-                    dominates = False
-                    break
-                if d > 1e-12:
-                    equal = False
-            if dominates and (not equal or j < i):
-                by[i] = j
-                break
-    for i in range(k):  # a dominator found early may have gone since: follow to one that stays
-        while by[i] >= 0 and by[by[i]] >= 0:
-            by[i] = by[by[i]]
-    return by
 
 
 @njit(cache=True)

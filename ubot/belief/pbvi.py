@@ -71,11 +71,19 @@ class AlphaVectors:
 def _undominated(V):
     """``keep[i]`` unless some kept ``V[j] >= V[i]`` everywhere (of equal vectors the first is
     kept); each comparison stops at the first entry that refutes it."""
+    return _dominators(V) < 0
+
+
+@njit(cache=True)
+def _dominators(V):
+    """``by[i]``: a row that dominates row i (pointwise >=, the first of equal rows
+    dominating the others) and is itself undominated, or -1 if i is undominated; the rows
+    with ``by == -1`` are :func:`_undominated`'s."""
     k, S = V.shape
-    keep = np.ones(k, dtype=np.bool_)
+    by = np.full(k, -1, dtype=np.int64)
     for i in range(k):
         for j in range(k):
-            if j == i or not keep[j]:
+            if j == i or by[j] >= 0:
                 continue
             dominates, equal = True, True
             for s in range(S):
@@ -86,9 +94,12 @@ def _undominated(V):
                 if d > 1e-12:
                     equal = False
             if dominates and (not equal or j < i):
-                keep[i] = False
+                by[i] = j
                 break
-    return keep
+    for i in range(k):  # a dominator found early may have gone since: follow to one that stays
+        while by[i] >= 0 and by[by[i]] >= 0:
+            by[i] = by[by[i]]
+    return by
 
 
 @njit(cache=True)

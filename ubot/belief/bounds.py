@@ -18,6 +18,7 @@ import time
 import numpy as np
 from numba import njit
 
+from .hsvi_trial import _upper_value
 from .pbvi import AlphaVectors, _dominators
 from .pomdp import POMDP, back, clock_named
 
@@ -110,38 +111,9 @@ def _upper_bound(B, fib, corner, idx, val, drop, order):
     so once ``drop`` reaches the best correction so far the scan ends.  Each support is
     stored by decreasing ``b_i(s)``, where the ratio is most likely to be small.  The FIB's
     value is the first "best so far", so only points that beat it are scanned to the end."""
-    n, S = B.shape
-    out = np.empty(n)
-    for r in range(n):
-        cb = 0.0
-        for s in range(S):
-            cb += B[r, s] * corner[s]
-        f = -np.inf
-        for a in range(fib.shape[0]):
-            v = 0.0
-            for s in range(S):
-                v += B[r, s] * fib[a, s]
-            if v > f:
-                f = v
-        best = min(f - cb, 0.0)  # the correction the FIB (or the corners alone) already achieves
-        for k in range(order.shape[0]):
-            i = order[k]
-            d = drop[i]
-            if d >= best:
-                break
-            phi = 1.0
-            for j in range(idx.shape[1]):
-                s = idx[i, j]
-                if s >= S:
-                    break
-                ratio = B[r, s] / val[i, j]
-                if ratio < phi:
-                    phi = ratio
-                    if phi * d >= best:
-                        break
-            if phi * d < best:
-                best = phi * d
-        out[r] = cb + best
+    out = np.empty(B.shape[0])
+    for r in range(B.shape[0]):  # per row the compiled trials' own kernel
+        out[r] = _upper_value(B[r], fib, corner, idx, val, drop, order, order.shape[0])
     return out
 
 

@@ -106,6 +106,9 @@ class PostureSupervisor(LeafSystem):
         self.end_time = t  # of the reference alone: the steps' design durations added up
         self._starts = np.array([p[3] for p in self.phases])
         self._held = [self._held_actuators(ph) for _, _, ph, _ in self.phases]
+        # per phase, the sign of its wheels' whole rolling motion (+1 forward, -1 back, 0 held)
+        self._wheel_sense = [np.sign(ph.trajectory.value(ph.duration).ravel()[self._wheels]
+                                     - ph.trajectory.value(0.0).ravel()[self._wheels]) for _, _, ph, _ in self.phases]
         arms = [n for n in self.names if not n.endswith("_wheel")]
         # the governor watches the limbs (shoulders, elbows): the head and torso carry no load,
         # and a head resting on the floor must not hold a transition up
@@ -262,8 +265,7 @@ class PostureSupervisor(LeafSystem):
                 return True
             # stalled: the base blocked short of its target (e.g. the body lying on the floor),
             # or carried past it (the body sank faster than the reference)
-            total = ph.trajectory.value(ph.duration).ravel()[self._wheels] - ph.trajectory.value(0.0).ravel()[self._wheels]
-            ahead = np.sign(total) * signed > 0
+            ahead = self._wheel_sense[k] * signed > 0
             return bool(np.all((err < self.stall_tol) | ahead) and np.all(np.abs(rolling_rate) < 0.05))
         return abs(float(s[4])) < self.qd_tol  # balancing: the body has stopped pitching
 

@@ -17,8 +17,10 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/ubot demo
 
+# The suite runs on every core (pytest-xdist); a file's tests stay on one worker so that
+# its module fixtures (the Table 3.3 transitions, the skill scenes) are built once.
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto --dist loadfile
 
 bench: $(STAMP)
 	$(BIN)/ubot bench plant

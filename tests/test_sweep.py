@@ -275,3 +275,20 @@ def test_every_sweep_has_its_help(command, capsys):
         assert exit_.value.code == 0
         out = capsys.readouterr().out
         assert ("--workers" in out and "--scheduler" in out) if command == "sweep" else "--results" in out, out
+
+
+def test_a_batch_writes_each_new_key_once_and_a_foreign_row_refuses_it_whole(tmp_path):
+    path = tmp_path / "table51.jsonl"
+    specs = _specs(2, (30,))
+    run_sweep("table51", specs[:1], path, workers=0, progress=False)
+    rows = read_rows(path)
+    mine = {**rows[0], "key": "table51|fresh"}
+    with ResultsFile(path, "table51") as rf:
+        # a key already in the file, a fresh one, and the fresh one again in the same batch
+        assert rf.append_many([rows[0], mine, dict(mine)]) == [False, True, False]
+        assert rf.duplicates_skipped == 2
+        before = path.read_bytes()
+        with pytest.raises(ValueError, match="is from sweep 'push-survival', not 'table51'"):
+            rf.append_many([{**mine, "key": "table51|other"}, {**mine, "key": "p|1", "sweep": "push-survival"}])
+        assert path.read_bytes() == before and "table51|other" not in rf.rows
+    assert _keys_in_file(path).count("table51|fresh") == 1 and len(_keys_in_file(path)) == 2

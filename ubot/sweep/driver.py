@@ -61,14 +61,23 @@ class SweepReport:
 
 #: worker processes' environment: single-threaded BLAS (see :func:`local_client`)
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-#: Dask settings for the local workers: no statistical profiler (it samples every thread's
-#: stack every 10 ms, which a trial of pure Python pays for in the GIL), no GIL monitor, and
-#: a 128 MiB glibc trim threshold instead of the nanny's 64 KiB (which hands freed memory
-#: back to the OS at once, so a trial's numpy temporaries are paged in again and again;
-#: measured within the run-to-run noise, kept as the bare processes' behaviour is closer)
+#: Dask settings for the local workers, each measured on ``ubot bench sweep`` (2 cores):
+#: no statistical profiler (it samples every thread's stack every 10 ms, which a trial of
+#: pure Python pays for in the GIL) and no GIL monitor; one malloc arena (a task runs in the
+#: worker's executor thread, whose own arena made a trial up to 25% slower than in a plain
+#: process: 1 worker 69-78 -> 83 trials/s, a bare process 90-97); the event loop's tick,
+#: the memory and the system monitors at 1-2 s instead of every 20-500 ms (each wakes the
+#: loop, which takes the GIL from the trial); no work stealing (the driver already deals
+#: shrinking tasks); and a 128 MiB glibc trim threshold instead of the nanny's 64 KiB (which
+#: hands freed memory back to the OS at once, so a trial's temporaries are paged in again)
 WORKER_DASK_CONFIG = {"distributed.worker.profile.enabled": False,
                       "distributed.admin.system-monitor.gil.enabled": False,
-                      "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": 128 * 1024 * 1024}
+                      "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": 128 * 1024 * 1024,
+                      "distributed.nanny.pre-spawn-environ.MALLOC_ARENA_MAX": 1,
+                      "distributed.admin.tick.interval": "1s",
+                      "distributed.worker.memory.monitor-interval": "1s",
+                      "distributed.admin.system-monitor.interval": "2s",
+                      "distributed.scheduler.work-stealing": False}
 
 
 def local_client(n_workers: int):
@@ -113,12 +122,13 @@ def task_key(sweep: str, first_trial: str, tag: str) -> str:
 
 def _chunks(specs: list[TrialSpec], size: int, workers: int = 1) -> list[list[dict]]:
     """Tasks of at most ``size`` trials, shrinking towards the end (guided self-scheduling,
-    Polychronopoulos & Kuck 1987): a task takes ``ceil(remaining / (4 workers))`` trials,
+    Polychronopoulos & Kuck 1987): a task takes ``ceil(remaining / (2 workers))`` trials,
     so the last tasks are single trials and no worker idles while another finishes a long
-    one (measured on ``table51``, 2 workers, 8 per task: one worker idled 0.28 s of 2.7)."""
+    one (measured on ``table51``, 2 workers, 8 per task and no shrinking: one worker idled
+    0.28 s of 2.7)."""
     out, i, n = [], 0, len(specs)
     while i < n:
-        k = max(1, min(size, math.ceil((n - i) / (4 * max(workers, 1)))))
+        k = max(1, min(size, math.ceil((n - i) / (2 * max(workers, 1)))))
         out.append([s.as_dict() for s in specs[i:i + k]])
         i += k
     return out
@@ -167,6 +177,7 @@ def run_sweep(name: str, specs: list[TrialSpec], path: str | os.PathLike, *, wor
                    smoothing=0.1)
 
         def take(items: list[dict]) -> None:
+            rows = []
             for item in items:
                 if "error" in item:
                     report.failed[item["key"]] = item["error"]
@@ -175,13 +186,16 @@ def run_sweep(name: str, specs: list[TrialSpec], path: str | os.PathLike, *, wor
                     report.failed[item["key"]] = f"ran on other ubot sources ({item['code']['sources']})"
                     log(f"sweep {name}: row {item['key']} from pid {item['pid']} on {item['host']} ran other "
                         f"ubot sources ({item['code']['sources']} != {mine}); not written")
-                elif rf.append(item):
+                else:
+                    rows.append(item)
+            for item, written in zip(rows, rf.append_many(rows)):  # one write + fsync for the batch
+                if written:
                     report.written += 1
                     if on_row is not None:
                         on_row(item, report)
                 else:
                     report.duplicates_skipped += 1
-                bar.update(1)
+            bar.update(len(items))
 
         own = None
         try:
@@ -214,14 +228,16 @@ def run_sweep(name: str, specs: list[TrialSpec], path: str | os.PathLike, *, wor
                 # every task finished so far is fetched in one gather, not one round trip each
                 for batch in as_completed(futures).batches():
                     got = client.gather({f.key: f for f in batch if f.status != "error"}, errors="skip")
+                    items = []
                     for fut in batch:
                         if fut.key in got:
-                            take(got[fut.key])
+                            items.extend(got[fut.key])
                         else:  # e.g. KilledWorker: the chunk's workers kept dying
                             exc = fut.exception()
-                            take([{"key": s["key"], "error": f"{type(exc).__name__}: {exc}"}
-                                  for s in index[fut.key]])
+                            items.extend({"key": s["key"], "error": f"{type(exc).__name__}: {exc}"}
+                                         for s in index[fut.key])
                         fut.release()
+                    take(items)
         finally:
             bar.close()
             if isinstance(own, tuple):

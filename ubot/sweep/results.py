@@ -1,7 +1,9 @@
 """The append-only results file: one JSON object per line, one line per trial.
 
-Each row is written with a single ``write`` and then flushed and ``fsync``-ed, so a
-crash (driver killed, machine off) loses at most the row being written.  Opening the
+Rows are written with a single ``write`` per batch (the rows of the tasks that finished
+together, :meth:`ResultsFile.append_many`) and then flushed and ``fsync``-ed, so a crash
+(driver killed, machine off) loses at most the batch being written, whose trials the
+next run runs again.  Opening the
 file again reads every row; a last line cut short by such a crash is moved to
 ``<file>.broken`` and cut from the file, so its trial is simply run again.  A broken
 line anywhere else is not a crash's doing and is refused with its line number.  While a
@@ -144,16 +146,29 @@ class ResultsFile:
 
     def append(self, row: dict) -> bool:
         """Write ``row`` unless its key is already in the file; True if written."""
+        return self.append_many([row])[0]
+
+    def append_many(self, rows: list[dict]) -> list[bool]:
+        """Write every row whose key is not yet in the file (nor earlier in ``rows``) in one
+        ``write`` + ``fsync``; per row, True if written.  A row of another sweep refuses the
+        whole batch before anything is written."""
         if self._fh is None:
             raise RuntimeError(f"results file '{self.path}' is not open")
-        if row["sweep"] != self.sweep:
-            raise ValueError(f"row {row['key']!r} is from sweep {row['sweep']!r}, not {self.sweep!r}")
-        if row["key"] in self.rows:
-            self.duplicates_skipped += 1
-            return False
-        self._write(encode_row(row))
-        self.rows[row["key"]] = row
-        return True
+        for row in rows:
+            if row["sweep"] != self.sweep:
+                raise ValueError(f"row {row['key']!r} is from sweep {row['sweep']!r}, not {self.sweep!r}")
+        fresh, written = {}, []
+        for row in rows:
+            new = row["key"] not in self.rows and row["key"] not in fresh
+            if new:
+                fresh[row["key"]] = row
+            else:
+                self.duplicates_skipped += 1
+            written.append(new)
+        if fresh:
+            self._write(b"".join(encode_row(r) for r in fresh.values()))
+            self.rows.update(fresh)
+        return written
 
     def close(self) -> None:
         if self._fh is not None:

@@ -18,7 +18,7 @@ import numpy as np
 
 DESCRIPTION = __doc__
 DEFAULT_TRIALS = 30
-CHUNK = 8  # ~10 ms trials: several per Dask task keep the scheduler's share small
+CHUNK = 32  # ~10 ms trials: up to 32 per Dask task (~0.3 s) keep the scheduler's share small
 SEED_FIELDS = ("size", "model_seed")
 SIZES = (30, 60, 120)
 METHODS = ("random", "abp")

@@ -79,7 +79,7 @@ def test_manipulation_plan_rejects_unknown_skills_and_out_of_reach_cubes(ubot6):
         manipulation_plan(model, home, ManipulationRequest(1, "FLIP", 1.0, height=0.1))  # a cube on the floor
     plan = manipulation_plan(model, home, ManipulationRequest(1, "FLIP", 1.0, height=0.25))
     names = [p.name for p in plan]
-    assert names[:3] == ["approach", "open", "grasp"] and names[-1] == "back off"
+    assert names[:4] == ["approach", "open", "align", "grasp"] and names[-1] == "back off"
     assert plan[0].amount == pytest.approx(1.0 - 0.48)
 
 
@@ -112,8 +112,9 @@ def test_a_uniform_cube_gets_the_outcome_sec_5_2_1_describes_while_the_robot_bal
     FLIP turns its front face to the top; compared with the hand-built row's most likely outcome."""
     from ubot.belief.arcube import outcome_distribution
     from ubot.diagrams.skills import run_skill
+    from ubot.perception.arcube_body import CubeMass
 
-    scene = _skill_scene()
+    scene = _skill_scene(CubeMass("uniform", ()))  # o_0's own model has its mass at a face
     out = run_skill(scene, skill)
     assert out.ok, out.status
     dist = outcome_distribution(out.node_before, skill, None)
@@ -130,23 +131,24 @@ def test_a_uniform_cube_gets_the_outcome_sec_5_2_1_describes_while_the_robot_bal
 
 
 @pytest.mark.slow
-def test_a_top_heavy_cube_flips_so_that_its_mass_moves_to_the_base():
-    """Sec. 5.2.1 (FLIP): "if the center of mass is not on a side face, the most likely outcome
-    will be a rotation such that the center of mass moves to the base"."""
-    from ubot.belief.arcube import FACE_NORMALS
+@pytest.mark.parametrize("skill", ["FLIP", "LIFT"])
+def test_a_top_heavy_cube_turns_so_that_its_mass_moves_to_the_base(skill):
+    """Sec. 5.2.1: FLIP, "if the center of mass is not on a side face, the most likely outcome will
+    be a rotation such that the center of mass moves to the base"; LIFT, "if the center of mass is
+    at the top-most face of the cube, the action results in the object flipping 180 deg around the
+    axis between the hands such that the eccentric mass is now at the bottom"."""
+    from ubot.belief.arcube import FACE_NORMALS, ROTATIONS, manual_outcome_nodes
     from ubot.diagrams.skills import run_skill
     from ubot.perception.arcube_body import CubeMass
 
     scene = _skill_scene(CubeMass("face", (4,)))  # the insert at the cube's top face
-    out = run_skill(scene, "FLIP")
+    out = run_skill(scene, skill)
     assert out.ok, out.status
-    plant = scene.station.plant
-    # the last context is gone; read the outcome from the node: face 4 now points down
-    from ubot.belief.arcube import ROTATIONS
-
     R = ROTATIONS[out.node_after // 2]
-    assert (R @ FACE_NORMALS[4])[2] == -1, out.node_after
-    del plant
+    assert (R @ FACE_NORMALS[4])[2] == -1, out.node_after  # face 4 now points down
+    if skill == "LIFT":  # turned about the grip line: the half turn of the LIFT outcomes
+        assert manual_outcome_nodes(out.node_before, "LIFT")["q=2"] == out.node_after
+    assert out.max_pitch_error_deg < 10
 
 
 def test_manual_rows_by_mass_position_reproduce_the_hand_built_model_and_learned_rows_replace_them():

@@ -19,10 +19,12 @@ down to about 0.2 m with both hands, not to the grasp points of a cube on the fl
 shoulders are 0.61 m up and its arms 0.70 m long); the thesis's ARcubes are sized to the robot
 (Sec. 5.1) and the robot "can reach table-tops as well as the ground" (Sec. 3.1).
 
-Contact: the station's SAP at 1 ms with point contact; the cube is a box plus corner spheres
-(friction 0.6, :func:`ubot.perception.arcube_body.AddArcube`), the hands rubber spheres
-(friction 1.1).  Two hands squeezing a cube are two point contacts, so the cube is free to pivot
-about the line between them: the mechanism of FLIP and of LIFT's turn of a top-heavy cube.  The
+Contact: the station's SAP at 1 ms; the cube is a box plus corner spheres (friction 0.6,
+:func:`ubot.perception.arcube_body.AddArcube`), the hands rubber spheres (friction 1.1).  The
+hands press hydroelastic patches into the box, so a grip resists turning by its torsional
+friction only (about the line between the hands): a cube whose weight pulls harder than that
+turns about the line, the mechanism of FLIP and of LIFT's turn of a top-heavy cube, and the
+friction stops the swing (with point contacts nothing did, :data:`~ubot.plant.generate.HAND_RUBBER`).  The
 arms' effort limit is :data:`ARM_TORQUE_FACTOR` x Table 3.2's continuous torque (gear motors
 give that for the seconds a grasp lasts).
 """

@@ -21,7 +21,7 @@ from pydrake.geometry import Box, GeometryInstance, IllustrationProperties, Mesh
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
-from pydrake.geometry import AddContactMaterial
+from pydrake.geometry import AddContactMaterial, AddRigidHydroelasticProperties
 
 from ..belief.arcube import EDGE_LENGTH, FACE_NORMALS, ARCube
 from .tags import cube_mesh, validate_labeling
@@ -106,8 +106,9 @@ def AddArcube(plant: MultibodyPlant, cube: ARCube, name: str | None = None, mass
               friction: float = 0.6, label: int | None = None) -> ArcubeBody:
     """Add ``cube`` to ``plant`` (before ``Finalize``) as a free body in its own model instance.
 
-    Collision: the box plus a 1 mm sphere at each corner (point contact on a box face gives
-    one deepest point; the corners let it rest flat).  Visual: the textured OBJ, with
+    Collision: the box (rigid hydroelastic: the hands grip it with pressure patches) plus a
+    1 mm sphere at each corner (point contact on a box face gives one deepest point; the
+    corners let it rest flat on a table).  Visual: the textured OBJ, with
     illustration and perception roles (the camera renders it); ``label`` (default: a fresh
     one per cube) marks its pixels in the label image.
     """
@@ -121,6 +122,7 @@ def AddArcube(plant: MultibodyPlant, cube: ARCube, name: str | None = None, mass
     body = plant.AddRigidBody(name, instance, cube_spatial_inertia(mass, cube.edge))
     e = cube.edge
     props = _contact_props(friction)
+    AddRigidHydroelasticProperties(props)  # the hands' compliant patches press on it; all else: point
     plant.RegisterCollisionGeometry(body, RigidTransform(), Box(e, e, e), f"{name}_box", props)
     for k, corner in enumerate(np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).T.reshape(-1, 3)):
         plant.RegisterCollisionGeometry(body, RigidTransform(corner * (e / 2 - 1e-3)), Sphere(1e-3),

@@ -3,7 +3,10 @@
 The model text is generated (:func:`ubot.plant.generate.describe`) and parsed with
 ``pydrake.multibody.parsing.Parser`` in strict mode, so any parser warning is an
 error.  Contact follows the project's measured settings: discrete SAP at a 1 ms
-step with point contact (TAMSI is deprecated and tracks PD targets wrongly).
+step (TAMSI is deprecated and tracks PD targets wrongly) with point contact, except
+where both geometries are hydroelastic: the hands (compliant) on an ARcube's box
+(rigid), whose pressure patch gives a grip torsional friction
+(:data:`ubot.plant.generate.HAND_RUBBER`).
 """
 
 from __future__ import annotations
@@ -69,7 +72,7 @@ def plant_config(time_step: float = 1e-3) -> MultibodyPlantConfig:
     return MultibodyPlantConfig(
         time_step=time_step,
         discrete_contact_approximation="sap",
-        contact_model="point",
+        contact_model="hydroelastic_with_fallback",
         penetration_allowance=1e-3,
         stiction_tolerance=1e-4,
         use_sampled_output_ports=False,

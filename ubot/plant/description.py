@@ -39,12 +39,17 @@ class Cylinder:
 
 @dataclass(frozen=True)
 class Contact:
-    """Proximity properties for point contact under SAP."""
+    """Proximity properties under SAP: point contact, and optionally a compliant hydroelastic
+    body (used where the other geometry is rigid hydroelastic)."""
 
     mu: float
     stiffness: float = 2.0e5  # [N/m]
     dissipation: float = 20.0  # Hunt-Crossley [s/m]
     relaxation_time: float = 0.002  # SAP [s]
+    #: [Pa]: a compliant hydroelastic body against rigid hydroelastic ones (a patch, so torsional
+    #: friction); point contact against everything else.  None: point contact only
+    hydroelastic_modulus: float | None = None
+    resolution_hint: float = 0.01  # [m], the compliant mesh's
 
 
 @dataclass(frozen=True)
@@ -245,7 +250,11 @@ def _proximity(c: Contact) -> str:
             f"<drake:point_contact_stiffness>{c.stiffness:.9g}</drake:point_contact_stiffness>"
             f"<drake:hunt_crossley_dissipation>{c.dissipation:.9g}</drake:hunt_crossley_dissipation>"
             f"<drake:relaxation_time>{c.relaxation_time:.9g}</drake:relaxation_time>"
-            "</drake:proximity_properties>")
+            + ("" if c.hydroelastic_modulus is None else
+               "<drake:compliant_hydroelastic/>"
+               f"<drake:hydroelastic_modulus>{c.hydroelastic_modulus:.9g}</drake:hydroelastic_modulus>"
+               f"<drake:mesh_resolution_hint>{c.resolution_hint:.9g}</drake:mesh_resolution_hint>")
+            + "</drake:proximity_properties>")
 
 
 def _sdf_geometry(kind: str, g: Geometry) -> str:

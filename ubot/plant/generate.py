@@ -42,6 +42,14 @@ HEAD_SLIDE_PER_RAD = 0.035
 SEA_MOTOR_MASS = 0.02
 
 RUBBER = Contact(mu=1.1)  # wheels' tyres and the hands' grippy rubber (Sec. 3.4)
+#: The hands' rubber against an ARcube: a compliant hydroelastic sphere on the cube's rigid box, so
+#: the grip is a pressure patch with torsional friction (two point contacts would leave a held cube
+#: swinging on the grip line with nothing to damp it: a top-heavy cube LIFTed whirled round it and
+#: was put down wherever it happened to be).  The modulus sets the patch, hence the friction torque
+#: that damps a turn: at 1e7 Pa a squeezed cube could not turn in the grip at all (a top-heavy one
+#: stayed upright), at 1e9 Pa it turns under its weight and is stopped by the friction, hanging
+#: with its mass below the grip (Sec. 5.2.1).  Point contact against the floor and tables.
+HAND_RUBBER = Contact(mu=1.1, hydroelastic_modulus=1e9, resolution_hint=0.01)
 PAD = Contact(mu=0.6)
 BODY = Contact(mu=0.5)
 _GREY = (0.55, 0.57, 0.6, 1.0)
@@ -320,6 +328,6 @@ def _arm(robot: RobotDescription, spec: RobotSpec, lay: Layout, side: str) -> No
     mh, rh = ms["hand"], lay.hand_radius
     hand = Link(f"{side}_hand", Inertial(mh, (0, 0, -rh), sphere_inertia(mh, rh)),
                 visuals=[Geometry(f"{side}_hand_visual", Sphere(rh), (0, 0, -rh), color=_DARK)],
-                collisions=[Geometry(f"{side}_hand_collision", Sphere(rh), (0, 0, -rh), contact=RUBBER)])
+                collisions=[Geometry(f"{side}_hand_collision", Sphere(rh), (0, 0, -rh), contact=HAND_RUBBER)])
     robot.links.append(hand)
     robot.joints.append(Joint(f"{side}_wrist_ft", "fixed", f"{side}_forearm", hand.name, xyz=(0.0, 0.0, -f)))

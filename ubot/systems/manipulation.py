@@ -15,7 +15,9 @@ robot's frame through the cube's estimated pose: its range, bearing and height f
 * **LIFT / FLIP**: face, approach, open both hands beside the grasp points, close them to
   :data:`SQUEEZE` inside the cube's sides (the PD's error is the grip force), raise by
   :data:`RAISE`, lower until the wrists feel the table take the load, open, arms home, back off.
-  LIFT grasps above the geometric centre, FLIP near the front face (Sec. 5.2.1);
+  LIFT grasps above the geometric centre (:data:`LIFT_GRIP`), FLIP near the front face (Sec. 5.2.1).
+  Before closing, the "align" drive servos the open hands onto the grasp points along the
+  heading (:data:`ALIGN_TOL`);
 * **PICK-AND-PLACE** (the structure copy's skill, Sec. 5.4.3): grasp and raise as LIFT, then carry
   the cube while balancing and driving (back by :data:`CARRY_BACK`, turn, drive across, turn back,
   drive in) until it hangs above the target (``ManipulationRequest.place``, the robot's frame),
@@ -71,8 +73,13 @@ SQUEEZE = 0.04  # m, the grip presses each hand this far into its side face: the
 #: carrying it; the grip line must rise to sqrt(1.5^2 + 1) / 2 = 0.90 edge above the table (0.08 m
 #: above its start) before the cube passes 56 deg and swings under the grip (Sec. 5.2.1: the
 #: front face to the top), with a margin for the arms' sag under the load.  LIFT: high enough for
-#: a top-heavy cube's corners (0.90 edge from the grip line) to clear the table as it turns over.
+#: a top-heavy cube's corners (0.80 edge from the grip line) to clear the table as it turns over.
 RAISE = {"FLIP": 0.10, "LIFT": 0.12, "PICK-AND-PLACE": 0.12}
+#: LIFT's grip line above the cube's centre, in half-edges (Sec. 5.2.1: "above the geometric
+#: center"): a uniform cube hangs below it, while the centre of mass of a cube with its insert at
+#: the top face (0.45 half-edge up, :class:`~ubot.perception.arcube_body.CubeMass`) is above it, so
+#: that cube turns over.  At 0.5 the insert's mass hung 5 mm below the line: it stayed upright.
+LIFT_GRIP = 0.25
 CLEAR = 0.12  # m backed away with the hands open before they go home
 CARRY_BACK = 0.30  # m backed off with the cube before driving across: the wheels and the held cube clear the table
 CARRY_SPEED = 0.15  # m/s with the cube in the hands
@@ -91,14 +98,25 @@ PHASE_TIMEOUT = 20.0  # s
 SETTLED = 1.0  # N: the held cube has stopped swinging when the wrists' force stays within this ...
 SETTLE_TIME = 0.5  # s ... for this long
 SETTLE_MAX = 4.0  # s: a cube still rocking after this is put down as it is (not a failure: it is held)
-#: Anti-sway while settling: two point contacts exert no torque about the grip line, so a cube that
-#: has turned over swings on it like a pendulum that nothing damps.  Like a crane's trolley the hands
+#: Anti-sway while settling: the grip's torsional friction (the hands' hydroelastic patches) damps a
+#: cube that has turned over on the grip line; what swing is left, like a crane's trolley the hands
 #: then move with ``d pivot/dt = -SWAY_GAIN F_x - pivot / SWAY_LEAK`` (``F_x`` the wrists' summed
 #: force along the heading: the cube's pull, in phase with its swing), which draws the swing's energy
 #: out through the pivot, bounded by ``SWAY_MAX``.
 SWAY_GAIN = 0.012  # m/s per N
 SWAY_LEAK = 1.5  # s
 SWAY_MAX = 0.05  # m
+#: m: the "align" drive ends when the hands' centres are this close to their grasp point along the
+#: heading.  With the hands open beside the cube, the robot compares where its own kinematics put
+#: them (joint encoders, the IMU's pitch) with where the cube is (the request's range less the
+#: odometry's travel since) and drives the difference out, servoing on both as they change.  The
+#: arm targets are solved at the balancing pitch the planner predicts; the robot balances at
+#: another and creeps as the arms swing out.  Measured on a 1 kg LIFT without it: the robot rolled
+#: 2.3 cm on while the hands opened, which left them 1.7 cm ahead of the cube's centre (the robot's
+#: belief of the miss within 2 mm of the truth), and a cube gripped 5 cm above its centre hung
+#: 22 deg from upright and swung +-11 deg.
+ALIGN_TOL = 0.003
+ALIGN_TIME = 3.0  # s: a balancing base that has not servoed the hands home by then goes on as it is
 GRAVITY = 9.81
 
 
@@ -121,7 +139,8 @@ class ManipulationRequest:
 class Phase:
     name: str
     kind: str  # "turn" (amount: rad), "drive" (amount: m along the heading from where the skill started,
-    # so a drift while the arms worked is driven out), "arms" (targets: joint -> rad)
+    # so a drift while the arms worked is driven out), "arms" (targets: joint -> rad), "align" (amount: m,
+    # where the hands' centres should be ahead of the cube's: a drive that servos them there, :data:`ALIGN_TOL`)
     amount: float = 0.0
     speed: float = APPROACH_SPEED
     targets: tuple = ()  # ((joint, angle), ...)
@@ -153,6 +172,8 @@ class ManipulationStatus:
     settle_t: float = 0.0
     pivot: float = 0.0  # m, the hands' anti-sway shift along the heading
     slipped: bool = False  # the grasp held less than DROPPED after the raise: released where the cube lay
+    cube_range: float = math.nan  # m, the request's range: the cube's centre ahead of the axle at the start
+    align_miss: float = math.nan  # m, how far the hands missed their grasp point when the "align" drive began
 
     def __deepcopy__(self, memo):
         """Drake copies abstract state every 10 ms: every field is immutable except the list,
@@ -197,7 +218,7 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
         return phases
     # FLIP: near the front face; LIFT and PICK-AND-PLACE: above the centre, so a uniform cube hangs
     # below the grip line (through the centre it would turn with the first touch of the table and stay turned)
-    gx, gz = (xc - s / 2, zc) if req.skill == "FLIP" else (xc, zc + s / 2)
+    gx, gz = (xc - s / 2, zc) if req.skill == "FLIP" else (xc, zc + LIFT_GRIP * s)
 
     def hands(y: float, dz: float = 0.0) -> dict[str, np.ndarray]:
         return {"left": np.array([gx, y, gz + dz]), "right": np.array([gx, -y, gz + dz])}
@@ -209,7 +230,8 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
     raised = arm_press(model, arm_reach(model, touch, hands(s + rh, RAISE[req.skill])), inward)
     released = arm_reach(model, grip, hands(s + rh + OPEN))
     sway = _sway(model, raised)
-    phases += [arms("open", opened), arms("grasp", grip, "grip"), arms("raise", raised, "grip", LIFT_SPEED),
+    phases += [arms("open", opened), Phase("align", "align", gx - xc, PUSH_SPEED), arms("grasp", grip, "grip"),
+               arms("raise", raised, "grip", LIFT_SPEED),
                replace(arms("settle", raised, "settle"), sway=sway)]
     back_off, at_release = 0.0, approach
     if req.skill in CARRY_SKILLS:
@@ -347,6 +369,19 @@ class ManipulationSkill(LeafSystem):
                                                        model.base.body_frame()).ravel() for s in SIDES], axis=0)
         return total, mid
 
+    def _hands_ahead(self, context) -> float:
+        """How far ahead of the axle the hands' centres are, on average, level [m]: the robot's own
+        kinematics (joint encoders, the IMU's pitch), as :meth:`_wrists` senses them."""
+        model, ctx = self._model, self._kin
+        enc = self._enc.Eval(context)
+        pitch = float(self._state_in.Eval(context)[1])
+        model.plant.SetFreeBodyPose(ctx, model.base, RigidTransform(RotationMatrix.MakeYRotation(pitch), [0, 0, 0]))
+        model.set_joint_positions(ctx, dict(zip(self._names, enc[:len(self._names)])))
+        rh = model.layout.hand_radius
+        return float(np.mean([model.plant.CalcPointsPositions(ctx, model.body(f"{side}_hand").body_frame(),
+                                                              [0.0, 0.0, -rh], model.plant.world_frame())[0, 0]
+                              for side in SIDES]))
+
     def _update(self, context, state) -> None:
         t = context.get_time()
         s = self._state_in.Eval(context)
@@ -359,6 +394,7 @@ class ManipulationSkill(LeafSystem):
         if req.id > 0 and req.id != st.id and req.skill in SKILLS:
             st = ManipulationStatus(id=req.id, skill=req.skill, phase=0, t_start=t, phase_t0=t, psi0=float(s[2]),
                                     x0=float(s[0]), x_start=float(s[0]), q_from=tuple(q_ref.tolist()),
+                                    cube_range=float(req.range),
                                     pitch_from=balance_pitch(self._model, self._home, level_head=False))
             try:
                 self.plan(req)
@@ -422,6 +458,13 @@ class ManipulationSkill(LeafSystem):
         if phase.kind == "drive":
             cmd, done = line_command(phase.amount, x - st.x_start, xd, st.psi0, psi, speed=phase.speed)
             return cmd, q_from, np.zeros(n), done
+        if phase.kind == "align":
+            travelled = x - st.x_start
+            miss = (st.cube_range - travelled + phase.amount) - self._hands_ahead(context)
+            if math.isnan(st.align_miss):
+                st.align_miss = float(miss)
+            cmd, done = line_command(travelled + miss, travelled, xd, st.psi0, psi, speed=phase.speed, tol=ALIGN_TOL)
+            return cmd, q_from, np.zeros(n), done or t - st.phase_t0 > ALIGN_TIME
         goal = np.array([dict(phase.targets)[j] for j in self._arm])
         span = float(np.max(np.abs(goal - q_from))) / (phase.arm_speed or ARM_SPEED)
         f = 1.0 if span <= 0 else min(1.0, (t - st.phase_t0) / span)

@@ -85,11 +85,12 @@ def turn_command(psi_target: float, psi: float, psid: float, rate: float = TURN_
 
 
 def line_command(length: float, travelled: float, xd: float, psi_ref: float, psi: float, yaw_rate: float = 0.0,
-                 speed: float = ARC_SPEED) -> tuple[np.ndarray, bool]:
+                 speed: float = ARC_SPEED, tol: float = 0.01) -> tuple[np.ndarray, bool]:
     """Drive ``length`` metres (negative: backwards) on odometry; ``yaw_rate`` per metre of travel
-    bends the line into an arc (``1/r``), ``psi_ref`` is the heading it should have now."""
+    bends the line into an arc (``1/r``), ``psi_ref`` is the heading it should have now; done
+    within ``tol`` metres and still."""
     remaining = length - travelled
-    if abs(remaining) < 0.01 and abs(xd) < SPEED_TOL:
+    if abs(remaining) < tol and abs(xd) < SPEED_TOL:
         return np.zeros(2), True
     v = float(np.clip(K_DISTANCE * remaining, -speed, speed))
     w = yaw_rate * v + K_HEADING * (psi_ref - psi)

@@ -349,16 +349,22 @@ class ManipulationSkill(LeafSystem):
             return 0.0
         return float(np.clip(s[1] - st.pitch_from, -0.2, 0.2))
 
-    def _wrists(self, context) -> tuple[np.ndarray, np.ndarray]:
-        """(the forces the forearms give both hands, summed, world axes [N]; the midpoint of the hand
-        centres, base frame [m]): the wrist sensors' forces (hand frame) turned to the world by the
-        robot's own kinematics (joint encoders, the IMU's pitch).  Its ``[2]`` is the vertical load:
-        the hands' weight plus any payload."""
+    def _sensed_pose(self, context):
+        """The kinematics context posed as the robot senses itself: the base on the axle at the
+        origin, pitched by the IMU, the joints at their encoders' angles."""
         model, ctx = self._model, self._kin
         enc = self._enc.Eval(context)
         pitch = float(self._state_in.Eval(context)[1])
         model.plant.SetFreeBodyPose(ctx, model.base, RigidTransform(RotationMatrix.MakeYRotation(pitch), [0, 0, 0]))
         model.set_joint_positions(ctx, dict(zip(self._names, enc[:len(self._names)])))
+        return ctx
+
+    def _wrists(self, context) -> tuple[np.ndarray, np.ndarray]:
+        """(the forces the forearms give both hands, summed, world axes [N]; the midpoint of the hand
+        centres, base frame [m]): the wrist sensors' forces (hand frame) turned to the world by the
+        robot's own kinematics (joint encoders, the IMU's pitch).  Its ``[2]`` is the vertical load:
+        the hands' weight plus any payload."""
+        model, ctx = self._model, self._sensed_pose(context)
         w = self._wrench.Eval(context)
         total = np.zeros(3)
         for k, side in enumerate(SIDES):
@@ -372,11 +378,7 @@ class ManipulationSkill(LeafSystem):
     def _hands_ahead(self, context) -> float:
         """How far ahead of the axle the hands' centres are, on average, level [m]: the robot's own
         kinematics (joint encoders, the IMU's pitch), as :meth:`_wrists` senses them."""
-        model, ctx = self._model, self._kin
-        enc = self._enc.Eval(context)
-        pitch = float(self._state_in.Eval(context)[1])
-        model.plant.SetFreeBodyPose(ctx, model.base, RigidTransform(RotationMatrix.MakeYRotation(pitch), [0, 0, 0]))
-        model.set_joint_positions(ctx, dict(zip(self._names, enc[:len(self._names)])))
+        model, ctx = self._model, self._sensed_pose(context)
         rh = model.layout.hand_radius
         return float(np.mean([model.plant.CalcPointsPositions(ctx, model.body(f"{side}_hand").body_frame(),
                                                               [0.0, 0.0, -rh], model.plant.world_frame())[0, 0]

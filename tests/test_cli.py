@@ -5,7 +5,8 @@ import json
 import numpy as np
 import pytest
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
 
 from ubot.bench import plant as bench_plant
 from ubot.cli import build_parser, main
@@ -16,12 +17,18 @@ from ubot.diagrams.visualize import start_meshcat
 def test_export_writes_a_model_drake_parses_strictly(tmp_path, fmt, capsys):
     out = tmp_path / f"ubot7.{fmt}"
     assert main(["export", "--variant", "ubot7", "--format", fmt, "-o", str(out)]) == 0
-    plant = MultibodyPlant(1e-3)
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 1e-3)  # with a SceneGraph: collisions parsed too
     parser = Parser(plant)
     parser.SetStrictParsing()
     parser.AddModels(str(out))
     plant.Finalize()
     assert plant.num_actuators() == 14
+    inspector = scene_graph.model_inspector()
+    hand = [g for g in inspector.GetAllGeometryIds() if inspector.GetName(g).endswith("left_hand_collision")]
+    props = inspector.GetProximityProperties(hand[0])
+    assert props.GetProperty("hydroelastic", "hydroelastic_modulus") == pytest.approx(1e9)
+    assert props.GetProperty("material", "coulomb_friction").static_friction() == pytest.approx(1.1)
     assert "wrote" in capsys.readouterr().out
 
 

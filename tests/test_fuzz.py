@@ -18,9 +18,11 @@ from ubot.belief.pomdp_file import format_pomdp, parse_pomdp
 from ubot.bench import fuzz
 from ubot.navigation.world import load_world, save_world
 
-FUZZ = settings(max_examples=60, deadline=2000, derandomize=True, database=None,
+# no deadlines: the suite shares its cores (pytest-xdist, Dask workers, notebook kernels), and these
+# tests check what the parsers and planners do, not how fast
+FUZZ = settings(max_examples=60, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-ROUND = settings(max_examples=25, deadline=2000, derandomize=True, database=None,
+ROUND = settings(max_examples=25, deadline=None, derandomize=True, database=None,
                  suppress_health_check=[HealthCheck.function_scoped_fixture])
 SEEDS = st.randoms(use_true_random=False)
 GOOD = ("clean_rejections", "valid_accepts")
@@ -142,7 +144,7 @@ def test_every_bad_command_line_is_refused_cleanly():
     assert not bad, bad
 
 
-@settings(max_examples=60, deadline=2000, derandomize=True, database=None)
+@settings(max_examples=60, deadline=None, derandomize=True, database=None)
 @given(rng=SEEDS)
 def test_reward_grid_equals_the_dense_four_index_reward(rng):
     """The reader keeps R(a, s, s', z) on the grid of named indices; random R: entries in

@@ -21,10 +21,10 @@ FORBIDDEN = {
 }
 
 
-def _imported_packages(path: Path) -> set[str]:
+def _imported_packages(path: Path, package: Path = PACKAGE) -> set[str]:
     """Top-level ``ubot`` subpackages imported anywhere in ``path`` (lazy imports included)."""
     tree = ast.parse(path.read_text(), filename=str(path))
-    depth = len(path.relative_to(PACKAGE).parts) - 1  # 1 for ubot/belief/x.py
+    depth = len(path.relative_to(package).parts) - 1  # 1 for ubot/belief/x.py
     out: set[str] = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
@@ -53,10 +53,10 @@ def test_no_upward_imports(layer):
 
 
 def test_the_checker_sees_a_lazy_upward_import(tmp_path):
-    """The grep must catch what it is for: a relative import inside a function."""
-    fake = PACKAGE / "belief" / "_layering_probe.py"
+    """The grep must catch what it is for: a relative import inside a function.  The probe lives
+    in a copy of the package layout under ``tmp_path``, never in ``ubot/`` itself: a sweep test
+    on another xdist worker hashing the sources would see it come and go."""
+    fake = tmp_path / "ubot" / "belief" / "_layering_probe.py"
+    fake.parent.mkdir(parents=True)
     fake.write_text("def f():\n    from ..diagrams.visualize import start_meshcat\n")
-    try:
-        assert "diagrams" in _imported_packages(fake)
-    finally:
-        fake.unlink()
+    assert "diagrams" in _imported_packages(fake, tmp_path / "ubot")

@@ -219,7 +219,7 @@ class RobotDescription:
                     f'    <mechanicalReduction>1</mechanicalReduction>\n'
                     f'  </transmission>')
         if not self.self_collision:
-            out.append(_filter_group(self.links))
+            out.append(_filter_group(self.links, urdf=True))
         out += ["</robot>", ""]
         return "\n".join(line for line in out if line != "")
 
@@ -244,16 +244,15 @@ def _shape_urdf(s) -> str:
     return f'<cylinder radius="{s.radius:.9g}" length="{s.length:.9g}"/>'
 
 
-def _proximity(c: Contact) -> str:
-    return ("<drake:proximity_properties>"
-            f"<drake:mu_dynamic>{c.mu:.9g}</drake:mu_dynamic><drake:mu_static>{c.mu:.9g}</drake:mu_static>"
-            f"<drake:point_contact_stiffness>{c.stiffness:.9g}</drake:point_contact_stiffness>"
-            f"<drake:hunt_crossley_dissipation>{c.dissipation:.9g}</drake:hunt_crossley_dissipation>"
-            f"<drake:relaxation_time>{c.relaxation_time:.9g}</drake:relaxation_time>"
-            + ("" if c.hydroelastic_modulus is None else
-               "<drake:compliant_hydroelastic/>"
-               f"<drake:hydroelastic_modulus>{c.hydroelastic_modulus:.9g}</drake:hydroelastic_modulus>"
-               f"<drake:mesh_resolution_hint>{c.resolution_hint:.9g}</drake:mesh_resolution_hint>")
+def _proximity(c: Contact, urdf: bool = False) -> str:
+    """Drake's proximity tags: SDFormat puts each value in the element, URDF in its ``value``."""
+    values = [("mu_dynamic", c.mu), ("mu_static", c.mu), ("point_contact_stiffness", c.stiffness),
+              ("hunt_crossley_dissipation", c.dissipation), ("relaxation_time", c.relaxation_time)]
+    if c.hydroelastic_modulus is not None:
+        values += [("hydroelastic_modulus", c.hydroelastic_modulus), ("mesh_resolution_hint", c.resolution_hint)]
+    tag = (lambda k, v: f'<drake:{k} value="{v:.9g}"/>') if urdf else (lambda k, v: f"<drake:{k}>{v:.9g}</drake:{k}>")
+    return ("<drake:proximity_properties>" + "".join(tag(k, v) for k, v in values)
+            + ("" if c.hydroelastic_modulus is None else "<drake:compliant_hydroelastic/>")
             + "</drake:proximity_properties>")
 
 
@@ -274,7 +273,7 @@ def _urdf_geometry(kind: str, g: Geometry) -> str:
     if kind == "visual":
         body.append(f'      <material><color rgba="{_fmt(g.color)}"/></material>')
     elif g.contact is not None:
-        body.append("      " + _proximity(g.contact))
+        body.append("      " + _proximity(g.contact, urdf=True))
     body.append(f"    </{kind}>")
     return "\n".join(body)
 
@@ -341,9 +340,14 @@ def _urdf_joint(j: Joint) -> str:
     return "\n".join(lines)
 
 
-def _filter_group(links: list[Link]) -> str:
-    members = "".join(f"<drake:member>{link.name}</drake:member>" for link in links)
-    return (f'  <drake:collision_filter_group name="self">{members}'
-            '<drake:ignored_collision_filter_group>self</drake:ignored_collision_filter_group>'
-            "</drake:collision_filter_group>")
+def _filter_group(links: list[Link], urdf: bool = False) -> str:
+    """No collisions within the robot; URDF names members and groups in attributes, SDFormat in text."""
+    if urdf:
+        members = "".join(f"<drake:member link={quoteattr(link.name)}/>" for link in links)
+        ignored = '<drake:ignored_collision_filter_group name="self"/>'
+    else:
+        members = "".join(f"<drake:member>{link.name}</drake:member>" for link in links)
+        ignored = "<drake:ignored_collision_filter_group>self</drake:ignored_collision_filter_group>"
+    return f'  <drake:collision_filter_group name="self">{members}{ignored}</drake:collision_filter_group>'
+
 

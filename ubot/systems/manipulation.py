@@ -80,6 +80,9 @@ RAISE = {"FLIP": 0.10, "LIFT": 0.12, "PICK-AND-PLACE": 0.12}
 #: the top face (0.45 half-edge up, :class:`~ubot.perception.arcube_body.CubeMass`) is above it, so
 #: that cube turns over.  At 0.5 the insert's mass hung 5 mm below the line: it stayed upright.
 LIFT_GRIP = 0.25
+#: PICK-AND-PLACE's grip line [half-edges above the centre]: higher than LIFT's, so that the cube
+#: keeps its orientation while it is carried (a structure copy places it as it was oriented)
+PLACE_GRIP = 0.5
 CLEAR = 0.12  # m backed away with the hands open before they go home
 CARRY_BACK = 0.30  # m backed off with the cube before driving across: the wheels and the held cube clear the table
 CARRY_SPEED = 0.15  # m/s with the cube in the hands
@@ -174,6 +177,7 @@ class ManipulationStatus:
     slipped: bool = False  # the grasp held less than DROPPED after the raise: released where the cube lay
     cube_range: float = math.nan  # m, the request's range: the cube's centre ahead of the axle at the start
     align_miss: float = math.nan  # m, how far the hands missed their grasp point when the "align" drive began
+    align_left: float = math.nan  # m, ... and when it ended (within ALIGN_TOL, or as ALIGN_TIME left it)
 
     def __deepcopy__(self, memo):
         """Drake copies abstract state every 10 ms: every field is immutable except the list,
@@ -218,7 +222,8 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
         return phases
     # FLIP: near the front face; LIFT and PICK-AND-PLACE: above the centre, so a uniform cube hangs
     # below the grip line (through the centre it would turn with the first touch of the table and stay turned)
-    gx, gz = (xc - s / 2, zc) if req.skill == "FLIP" else (xc, zc + LIFT_GRIP * s)
+    grips = {"FLIP": (xc - s / 2, zc), "LIFT": (xc, zc + LIFT_GRIP * s), "PICK-AND-PLACE": (xc, zc + PLACE_GRIP * s)}
+    gx, gz = grips[req.skill]
 
     def hands(y: float, dz: float = 0.0) -> dict[str, np.ndarray]:
         return {"left": np.array([gx, y, gz + dz]), "right": np.array([gx, -y, gz + dz])}
@@ -463,8 +468,12 @@ class ManipulationSkill(LeafSystem):
         if phase.kind == "align":
             travelled = x - st.x_start
             miss = (st.cube_range - travelled + phase.amount) - self._hands_ahead(context)
+            if not math.isfinite(miss):
+                st.failure = f"align: the hands' miss of the grasp point is {miss} (range {st.cube_range})"
+                return np.zeros(2), q_from, np.zeros(n), True
             if math.isnan(st.align_miss):
                 st.align_miss = float(miss)
+            st.align_left = float(miss)
             cmd, done = line_command(travelled + miss, travelled, xd, st.psi0, psi, speed=phase.speed, tol=ALIGN_TOL)
             return cmd, q_from, np.zeros(n), done or t - st.phase_t0 > ALIGN_TIME
         goal = np.array([dict(phase.targets)[j] for j in self._arm])

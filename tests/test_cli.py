@@ -9,6 +9,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
 from ubot.bench import plant as bench_plant
+from ubot.plant.generate import HAND_RUBBER
 from ubot.cli import build_parser, main
 from ubot.diagrams.visualize import start_meshcat
 
@@ -27,7 +28,7 @@ def test_export_writes_a_model_drake_parses_strictly(tmp_path, fmt, capsys):
     inspector = scene_graph.model_inspector()
     hand = [g for g in inspector.GetAllGeometryIds() if inspector.GetName(g).endswith("left_hand_collision")]
     props = inspector.GetProximityProperties(hand[0])
-    assert props.GetProperty("hydroelastic", "hydroelastic_modulus") == pytest.approx(1e9)
+    assert props.GetProperty("hydroelastic", "hydroelastic_modulus") == pytest.approx(HAND_RUBBER.hydroelastic_modulus)
     assert props.GetProperty("material", "coulomb_friction").static_friction() == pytest.approx(1.1)
     assert "wrote" in capsys.readouterr().out
 

@@ -47,9 +47,11 @@ RUBBER = Contact(mu=1.1)  # wheels' tyres and the hands' grippy rubber (Sec. 3.4
 #: swinging on the grip line with nothing to damp it: a top-heavy cube LIFTed whirled round it and
 #: was put down wherever it happened to be).  The modulus sets the patch, hence the friction torque
 #: that damps a turn: at 1e7 Pa a squeezed cube could not turn in the grip at all (a top-heavy one
-#: stayed upright), at 1e9 Pa it turns under its weight and is stopped by the friction, hanging
-#: with its mass below the grip (Sec. 5.2.1).  Point contact against the floor and tables.
-HAND_RUBBER = Contact(mu=1.1, hydroelastic_modulus=1e9, resolution_hint=0.01)
+#: stayed upright); at 1e9 Pa it turned under its weight and the friction stopped it hanging with
+#: its mass below the grip (Sec. 5.2.1), but a top-heavy FLIP stuck half-turned, leaning on the
+#: table, and the balancing base dragged it off (2 of 6 seeded trials); at 1e10 Pa both turn over
+#: (measured on the same seeds).  Point contact against the floor and tables.
+HAND_RUBBER = Contact(mu=1.1, hydroelastic_modulus=1e10, resolution_hint=0.01)
 PAD = Contact(mu=0.6)
 BODY = Contact(mu=0.5)
 _GREY = (0.55, 0.57, 0.6, 1.0)

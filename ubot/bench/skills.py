@@ -176,7 +176,8 @@ def run(args) -> BenchResult:
                      " ".join(f"{100 * r['place_error_m']:.0f}cm/{r['tilt_deg']:.0f}deg" if r["ok"] else "failed"
                               for r in places),
                      float(np.median([r["duration_s"] for r in done])) if done else math.nan, math.nan, math.nan])
-    notes = [f"success {succ:.0%} (goal >= 95%); commanded bin reached in "
+    notes = [f"ORBIT success {succ:.0%}, lowest success of any skill x mass class "
+             f"{figures['success_rate_min']:.0%} (goal >= 95%); ORBIT's commanded bin reached in "
              f"{figures['orbit_uniform_expected_outcome_rate']:.0%} (hand-built row: 60%); camera agreed with the "
              f"poses after {figures['camera_agreement_rate']:.0%} of orbits; worst pitch error "
              f"{figures['balance_pitch_max_deg']:.1f} deg",

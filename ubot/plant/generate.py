@@ -50,7 +50,9 @@ RUBBER = Contact(mu=1.1)  # wheels' tyres and the hands' grippy rubber (Sec. 3.4
 #: stayed upright); at 1e9 Pa it turned under its weight and the friction stopped it hanging with
 #: its mass below the grip (Sec. 5.2.1), but a top-heavy FLIP stuck half-turned, leaning on the
 #: table, and the balancing base dragged it off (2 of 6 seeded trials); at 1e10 Pa both turn over
-#: (measured on the same seeds).  Point contact against the floor and tables.
+#: in the same scenes placed without the camera (with it, as in the learning run, the edge-insert
+#: one still went off the table: an eccentric FLIP is not yet reliable).  Point contact against
+#: the floor and tables.
 HAND_RUBBER = Contact(mu=1.1, hydroelastic_modulus=1e10, resolution_hint=0.01)
 PAD = Contact(mu=0.6)
 BODY = Contact(mu=0.5)

@@ -67,8 +67,9 @@ WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THRE
 #: worker's executor thread, whose own arena made a trial up to 25% slower than in a plain
 #: process: 1 worker 69-78 -> 83 trials/s, a bare process 90-97); the event loop's tick,
 #: the memory and the system monitors at 1-2 s instead of every 20-500 ms (each wakes the
-#: loop, which takes the GIL from the trial); and a 128 MiB glibc trim threshold instead of the nanny's 64 KiB (which
-#: hands freed memory back to the OS at once, so a trial's temporaries are paged in again)
+#: loop, which takes the GIL from the trial); and a 128 MiB glibc trim threshold instead of
+#: the nanny's 64 KiB (which hands freed memory back to the OS at once, so a trial's
+#: temporaries are paged in again)
 WORKER_DASK_CONFIG = {"distributed.worker.profile.enabled": False,
                       "distributed.admin.system-monitor.gil.enabled": False,
                       "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": 128 * 1024 * 1024,

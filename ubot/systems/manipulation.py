@@ -78,7 +78,10 @@ RAISE = {"FLIP": 0.10, "LIFT": 0.12, "PICK-AND-PLACE": 0.12}
 #: LIFT's grip line above the cube's centre, in half-edges (Sec. 5.2.1: "above the geometric
 #: center"): a uniform cube hangs below it, while the centre of mass of a cube with its insert at
 #: the top face (0.45 half-edge up, :class:`~ubot.perception.arcube_body.CubeMass`) is above it, so
-#: that cube turns over.  At 0.5 the insert's mass hung 5 mm below the line: it stayed upright.
+#: that cube turns over.  At 0.5 the insert's centre of mass is 5 mm below the line; with point
+#: contacts that cube then made a quarter turn (3/3).  With the hydroelastic grip 0.5 turns it over
+#: as well in the test scene (checked once); 0.25 is what the committed learned rows and the
+#: session-9 bench were measured with.
 LIFT_GRIP = 0.25
 #: PICK-AND-PLACE's grip line [half-edges above the centre]: higher than LIFT's, so that the cube
 #: keeps its orientation while it is carried (a structure copy places it as it was oriented)
@@ -375,19 +378,18 @@ class ManipulationSkill(LeafSystem):
         for k, side in enumerate(SIDES):
             R_WH = model.plant.EvalBodyPoseInWorld(ctx, model.body(f"{side}_hand")).rotation().matrix()
             total += R_WH @ w[6 * k + 3:6 * k + 6]
-        rh = model.layout.hand_radius
-        mid = np.mean([model.plant.CalcPointsPositions(ctx, model.body(f"{s}_hand").body_frame(), [0.0, 0.0, -rh],
-                                                       model.base.body_frame()).ravel() for s in SIDES], axis=0)
-        return total, mid
+        return total, self._hands_mid(ctx, model.base.body_frame())
 
     def _hands_ahead(self, context) -> float:
         """How far ahead of the axle the hands' centres are, on average, level [m]: the robot's own
         kinematics (joint encoders, the IMU's pitch), as :meth:`_wrists` senses them."""
-        model, ctx = self._model, self._sensed_pose(context)
-        rh = model.layout.hand_radius
-        return float(np.mean([model.plant.CalcPointsPositions(ctx, model.body(f"{side}_hand").body_frame(),
-                                                              [0.0, 0.0, -rh], model.plant.world_frame())[0, 0]
-                              for side in SIDES]))
+        return float(self._hands_mid(self._sensed_pose(context), self._model.plant.world_frame())[0])
+
+    def _hands_mid(self, ctx, frame) -> np.ndarray:
+        """The midpoint of the two hands' sphere centres in ``frame``, posed as ``ctx`` [m]."""
+        model, rh = self._model, self._model.layout.hand_radius
+        return np.mean([model.plant.CalcPointsPositions(ctx, model.body(f"{s}_hand").body_frame(), [0.0, 0.0, -rh],
+                                                        frame).ravel() for s in SIDES], axis=0)
 
     def _update(self, context, state) -> None:
         t = context.get_time()

@@ -47,18 +47,23 @@ class PhysicalWorld:
     executive: SkillExecutive
 
 
-def MakePhysicalArcubeWorld(model, config: SkillSceneConfig, hypothesis=0, meshcat=None) -> PhysicalWorld:
+def MakePhysicalArcubeWorld(model, config: SkillSceneConfig, hypothesis=0, meshcat=None,
+                            hypotheses: tuple | None = None) -> PhysicalWorld:
+    """``hypotheses``: the object hypotheses of a multi-object scene (``config.others``; the
+    executive surveys the scene for them); default one, ``hypothesis``."""
     scene = MakeSkillScene(config, meshcat)
     builder = DiagramBuilder()
     sd = builder.AddNamedSystem("skill_scene", scene.diagram)
     executive = builder.AddNamedSystem("executive", SkillExecutive(model, hypothesis, radius=config.distance,
-                                                                   camera_lead=scene.camera_lead))
+                                                                   camera_lead=scene.camera_lead,
+                                                                   hypotheses=hypotheses))
     builder.Connect(executive.GetOutputPort("orbit_request"), sd.GetInputPort("orbit_request"))
     builder.Connect(sd.GetOutputPort("orbit_status"), executive.GetInputPort("orbit_status"))
     builder.Connect(executive.GetOutputPort("manipulation_request"), sd.GetInputPort("manipulation_request"))
     builder.Connect(sd.GetOutputPort("manipulation_status"), executive.GetInputPort("manipulation_status"))
     builder.Connect(sd.GetOutputPort("observations"), executive.GetInputPort("observations"))
     builder.Connect(sd.GetOutputPort("frame_time"), executive.GetInputPort("frame_time"))
+    builder.Connect(sd.GetOutputPort("camera_pose"), executive.GetInputPort("camera_pose"))
     builder.ExportInput(executive.GetInputPort("action"), "action")
     builder.ExportOutput(executive.GetOutputPort("observation"), "observation")
     builder.ExportOutput(executive.GetOutputPort("skill_done"), "skill_done")
@@ -89,6 +94,8 @@ class EpisodeStep:
     object_belief: float  # of the true object, after the update
     entropy: float  # over objects [nats]
     sim_time: float
+    hypothesis: object = 0  # the object hypothesis acted on (and observed)
+    true_object: str = ""  # the cube that hypothesis is, from the poses (logged only)
 
 
 @dataclass
@@ -98,7 +105,10 @@ class PhysicalEpisode:
     reason: str = ""  # why it ended: task done, action limit, robot fell, skill failed, timeout
     sim_time: float = 0.0
     wall_time: float = 0.0
-    success: bool = False  # the true object most probable at the end (Table 5.3's criterion)
+    success: bool = False  # every hypothesis's most probable object is its true cube (Table 5.3's criterion)
+    truth: dict = field(default_factory=dict)  # hypothesis -> the cube it is (from the poses)
+    identified: dict = field(default_factory=dict)  # hypothesis -> its most probable object at the end
+    object_belief: dict = field(default_factory=dict)  # hypothesis -> its true object's belief at the end
 
     @property
     def failed(self) -> bool:
@@ -106,41 +116,55 @@ class PhysicalEpisode:
         return not (self.reason.startswith("task done") or self.reason.startswith("action limit"))
 
 
-def _true_node(world: PhysicalWorld, context) -> int:
-    scene = world.scene
-    plant = scene.station.plant
-    pc = plant.GetMyContextFromRoot(context)
-    X_WO = plant.EvalBodyPoseInWorld(pc, scene.station.cubes[0].body)
-    X_WB = plant.EvalBodyPoseInWorld(pc, scene.model.base)
-    return node_of_view(view_rotation(X_WO.rotation().matrix(), X_WO.translation(), X_WB.translation()))[0]
-
-
-def _cube_height(world: PhysicalWorld, context) -> float:
+def _cube_poses(world: PhysicalWorld, context) -> list:
     plant = world.scene.station.plant
-    return float(plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context),
-                                           world.scene.station.cubes[0].body).translation()[2])
+    pc = plant.GetMyContextFromRoot(context)
+    return [plant.EvalBodyPoseInWorld(pc, c.body) for c in world.scene.station.cubes]
+
+
+def _true_cube(world: PhysicalWorld, context, h, ex) -> int:
+    """Which of the scene's cubes hypothesis ``h`` is: the one nearest where the executive saw it
+    (one cube: that one)."""
+    poses = _cube_poses(world, context)
+    target = ex.targets.get(h)
+    if len(poses) == 1 or target is None:
+        return 0
+    return int(np.argmin([np.linalg.norm(X.translation()[:2] - target.position[:2]) for X in poses]))
+
+
+def _true_node(world: PhysicalWorld, context, index: int = 0) -> int:
+    plant = world.scene.station.plant
+    X_WO = _cube_poses(world, context)[index]
+    X_WB = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context), world.scene.model.base)
+    return node_of_view(view_rotation(X_WO.rotation().matrix(), X_WO.translation(), X_WB.translation()))[0]
 
 
 def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory, max_actions: int = 8,
                              beta: float = 0.95, distance: float = 1.0, cube_yaw: float = 0.0, cube_bearing: float = 0.0,
                              cube_rotation: int = 0, max_time: float = 600.0, learned=None, observation=None, meshcat=None,
-                             progress=None) -> PhysicalEpisode:
+                             progress=None, others: tuple = ()) -> PhysicalEpisode:
     """One recognition episode (Sec. 5.3.2) in the contact simulation.
 
     ``planner_factory(model, task)`` builds the planner (e.g. ``ActiveBeliefPlanner``); it is
     restricted to the built skills.  ``learned`` / ``observation``: learned transition tables
-    and a measured confusion matrix for the planning model.
+    and a measured confusion matrix for the planning model.  ``others``
+    (:class:`~ubot.diagrams.skills.CubePlacement`): the multi-object scene (Sec. 5.3.3), every cube
+    at ``distance`` from the robot's start; the robot surveys it, the planner keeps a belief per
+    hypothesis (Sec. 4.3.2) and the task is done when every one is recognised.
     """
     model = compile_arcube_set(cubes, learned=learned)
     if observation is not None:
         model.set_confusion(observation)
     task = recognition(model)
+    hypotheses = tuple(range(1 + len(others)))
     world = MakePhysicalArcubeWorld(model, SkillSceneConfig(cube, distance=distance, cube_yaw=cube_yaw,
                                                             cube_bearing=cube_bearing, cube_rotation=cube_rotation,
-                                                            library_cubes=cubes), 0, meshcat)
+                                                            library_cubes=cubes, others=tuple(others)),
+                                    0, meshcat, hypotheses)
+    scene_cubes = [p.cube for p in world.scene.config.placements()]
     planner = BuiltSkillsPlanner(planner_factory(model, task))
-    diagram, _, decide = MakeBeliefEpisodeDiagram(model, task, planner, {0: cube.name}, {}, max_actions=max_actions,
-                                                  beta=beta, world=world.diagram)
+    diagram, _, decide = MakeBeliefEpisodeDiagram(model, task, planner, {h: None for h in hypotheses}, {},
+                                                  max_actions=max_actions, beta=beta, world=world.diagram)
     context = diagram.CreateDefaultContext()
     scene = world.scene
     apply_posture(scene.model, scene.station.plant.GetMyMutableContextFromRoot(context), skill_posture(scene.model))
@@ -159,32 +183,42 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
     vis = scene.station.visualizer
     if vis is not None:
         vis.StartRecording(set_transforms_while_recording=False)
-    truth = model.object_index(cube.name)
-    episode = PhysicalEpisode(cube.name)
+    episode = PhysicalEpisode(",".join(c.name for c in scene_cubes))
     dctx, ectx = decide.GetMyContextFromRoot(context), world.executive.GetMyContextFromRoot(context)
     seen, start = 0, time.perf_counter()
 
+    def log_step(seq, action, key, h, ex) -> None:
+        i = _true_cube(world, context, h, ex)
+        node = _true_node(world, context, i)
+        episode.steps.append(EpisodeStep(seq, action, key, node_name(node), aspect_key(scene_cubes[i].labeling, node),
+                                         math.nan, math.nan, context.get_time(), h, scene_cubes[i].name))
+        if progress is not None:
+            progress(episode.steps[-1])
+
     def unfinished(ex) -> None:  # an action that failed or felled the robot counts: its time, its step, no view
         if ex.executing.sequence > (episode.steps[-1].sequence if episode.steps else 0):
-            node = _true_node(world, context)
-            episode.steps.append(EpisodeStep(ex.executing.sequence, ex.executing.action, None, node_name(node),
-                                             aspect_key(cube.labeling, node), math.nan, math.nan, context.get_time()))
+            log_step(ex.executing.sequence, ex.executing.action, None, ex.executing.hypothesis, ex)
+
+    def fill_beliefs(log, final: bool = False) -> None:  # the decision system updates a period after the view
+        for step in episode.steps:
+            if math.isnan(step.object_belief) and (final or log.processed >= step.sequence):
+                ob = object_belief(model, log.beliefs[step.hypothesis])
+                step.object_belief = float(ob[model.object_index(step.true_object)])
+                step.entropy = float(entropy(ob))
 
     while True:
         result = simulator.AdvanceTo(context.get_time() + 0.5)
         log, ex = decide.log(dctx), world.executive.log(ectx)
         if len(ex.history) > seen:  # a skill finished and the camera looked: log it beside the truth
-            for seq, action, _, _, key in ex.history[seen:]:  # beliefs filled in once the planner has updated
-                node = _true_node(world, context)
-                episode.steps.append(EpisodeStep(seq, action, key, node_name(node), aspect_key(cube.labeling, node),
-                                                 math.nan, math.nan, context.get_time()))
-                if progress is not None:
-                    progress(episode.steps[-1])
+            for e in ex.history[seen:]:
+                if e.action == "SURVEY":  # one first view per hypothesis
+                    for h in hypotheses:
+                        z = ex.observation.get(h)
+                        log_step(0, e.action, model.aspect_keys[z] if z is not None else None, h, ex)
+                else:
+                    log_step(e.sequence, e.action, e.key, e.hypothesis, ex)
             seen = len(ex.history)
-        for step in episode.steps:  # the decision system applies an update a period after the observation
-            if math.isnan(step.object_belief) and log.processed >= step.sequence:
-                ob = object_belief(model, log.beliefs[0])
-                step.object_belief, step.entropy = float(ob[truth]), float(entropy(ob))
+        fill_beliefs(log)
         if result.reason() == result.ReturnReason.kReachedTerminationCondition:
             episode.reason = "robot fell"
             unfinished(ex)
@@ -193,8 +227,8 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
             episode.reason = ex.failed
             unfinished(ex)
             break
-        if _cube_height(world, context) < world.scene.config.table_height - 0.05:  # judged from the poses, like a
-            episode.reason = "cube fell off the table"  # fall: it ends the episode, it is never an observation
+        if min(X.translation()[2] for X in _cube_poses(world, context)) < scene.config.table_height - 0.05:
+            episode.reason = "cube fell off the table"  # judged from the poses, like a fall: never an observation
             unfinished(ex)
             break
         if log.done:
@@ -205,13 +239,17 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
             episode.reason = "timeout"
             unfinished(ex)
             break
-    ob = object_belief(model, decide.log(dctx).beliefs[0])
-    for step in episode.steps:
-        if math.isnan(step.object_belief):
-            step.object_belief, step.entropy = float(ob[truth]), float(entropy(ob))
+    log, ex = decide.log(dctx), world.executive.log(ectx)
+    fill_beliefs(log, final=True)
+    for h in hypotheses:
+        truth = scene_cubes[_true_cube(world, context, h, ex)].name
+        ob = object_belief(model, log.beliefs[h])
+        episode.truth[h], episode.identified[h] = truth, model.objects[int(np.argmax(ob))]
+        episode.object_belief[h] = float(ob[model.object_index(truth)])
     if vis is not None:
         vis.StopRecording()
         vis.PublishRecording()
     episode.sim_time, episode.wall_time = context.get_time(), time.perf_counter() - start
-    episode.success = bool(np.argmax(ob) == truth) and episode.reason not in ("robot fell",)
+    episode.success = (all(episode.identified[h] == episode.truth[h] for h in hypotheses)
+                       and episode.reason not in ("robot fell",))
     return episode

@@ -54,7 +54,7 @@ from ..systems.skill_executive import orbit_angle
 from .perception_scene import HOLD_TILT
 from .station import BoxObstacle, CubeConfig, MakeUbotStation, RobotConfig, StationConfig, pd_targets
 
-__all__ = ["SkillSceneConfig", "SkillScene", "MakeSkillScene", "camera_lead", "SkillOutcome", "run_orbit", "run_manipulation",
+__all__ = ["SkillSceneConfig", "CubePlacement", "MIN_CUBE_SEPARATION", "SkillScene", "MakeSkillScene", "camera_lead", "SkillOutcome", "run_orbit", "run_manipulation",
            "run_skill", "skill_posture", "TABLE_HEIGHT", "TABLE_SIZE", "ARM_TORQUE_FACTOR"]
 
 TABLE_HEIGHT = 0.15  # m
@@ -66,6 +66,30 @@ MOVING_LAG = 0.4
 #: a smooth (laminated) table top; with the cube's 0.6 the pair slides at 0.44 g x mass (Drake
 #: combines 2 mu1 mu2 / (mu1 + mu2)): 4.3 N for a 1 kg cube, within what the balancer pushes
 TABLE_FRICTION = 0.35
+
+
+#: m between two cubes' centres in a multi-object scene: an ORBIT about one at the observing radius
+#: (1 m) passes a neighbour's table (0.32 m half-diagonal) with the robot's half-width (0.31 m) and
+#: 0.5 m to spare for the odometry's drift
+MIN_CUBE_SEPARATION = 2.1
+
+
+@dataclass(frozen=True)
+class CubePlacement:
+    """One more ARcube of a scene, on its own table at the scene's ``distance`` and ``bearing`` [rad]
+    from the robot's start, turned by ``yaw`` after ``rotation`` (as :class:`SkillSceneConfig`)."""
+
+    cube: ARCube
+    bearing: float = 0.0
+    yaw: float = 0.0
+    rotation: int = 0
+    mass: object | None = None
+
+    def validate(self, where: str) -> None:
+        if not (math.isfinite(self.bearing) and math.isfinite(self.yaw)):
+            raise ValueError(f"{where}: bearing = {self.bearing}, yaw = {self.yaw} must be finite")
+        if not (isinstance(self.rotation, int) and 0 <= self.rotation < len(ROTATIONS)):
+            raise ValueError(f"{where}.rotation = {self.rotation!r} must be an index in 0..{len(ROTATIONS) - 1}")
 
 
 @dataclass
@@ -85,6 +109,14 @@ class SkillSceneConfig:
     #: PICK-AND-PLACE: (x, y) [m, world] of a second table like the first (same height, turned with the cube),
     #: whose centre is the place target; None: one table
     place_table: tuple | None = None
+    #: more ARcubes, each on a table like the first at ``distance`` from the robot's start (the
+    #: multi-object scene, Sec. 5.3.3); ``cube`` stays the one the single-cube runs act on
+    others: tuple = ()
+
+    def placements(self) -> list["CubePlacement"]:
+        """Every cube of the scene, ``cube`` first."""
+        return [CubePlacement(self.cube, self.cube_bearing, self.cube_yaw, self.cube_rotation, self.mass),
+                *self.others]
 
     def validate(self) -> None:
         if not (math.isfinite(self.distance) and 0.45 <= self.distance <= 2.0):
@@ -107,6 +139,18 @@ class SkillSceneConfig:
                 raise ValueError(f"SkillSceneConfig.place_table = {tuple(self.place_table)} is {apart:.2f} m from the "
                                  f"cube's table: the {TABLE_SIZE} m tables need {TABLE_SIZE + 0.1:.2f} m between "
                                  "centres (room for the robot between them)")
+        centres = [(self.distance * math.cos(p.bearing), self.distance * math.sin(p.bearing))
+                   for p in self.placements()]
+        for i, p in enumerate(self.others, start=1):
+            if not isinstance(p, CubePlacement):
+                raise ValueError(f"SkillSceneConfig.others[{i - 1}] = {p!r} must be a CubePlacement")
+            p.validate(f"SkillSceneConfig.others[{i - 1}]")
+            for j in range(i):
+                apart = math.dist(centres[i], centres[j])
+                if apart < MIN_CUBE_SEPARATION:
+                    raise ValueError(f"SkillSceneConfig.others[{i - 1}] (bearing {math.degrees(p.bearing):.0f} deg) is "
+                                     f"{apart:.2f} m from cube {j}: an ORBIT about one cube needs its neighbours' "
+                                     f"centres {MIN_CUBE_SEPARATION} m away")
         if not (math.isfinite(self.table_height) and 0.0 <= self.table_height <= 0.4):
             raise ValueError(f"SkillSceneConfig.table_height = {self.table_height} m must be in [0, 0.4]")
 
@@ -148,21 +192,23 @@ def camera_lead(model) -> float:
 
 def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
     config.validate()
-    c = config.cube
-    b, h = config.cube_bearing, config.table_height
-    xy = (config.distance * math.cos(b), config.distance * math.sin(b))
-    R_WO = RotationMatrix.MakeZRotation(config.cube_yaw) @ RotationMatrix(ROTATIONS[config.cube_rotation].astype(float))
-    cube_pose = (*xy, h + c.edge / 2, *RollPitchYaw(R_WO).vector())
-    # the table turned with the cube: the robot faces a side of both when it squares up to the cube
-    tables = [BoxObstacle("table", (TABLE_SIZE, TABLE_SIZE, h), (*xy, h / 2), friction=TABLE_FRICTION,
-                          yaw=config.cube_yaw)] if h > 0 else []
+    c, h = config.cube, config.table_height
+    cubes, tables = [], []
+    for i, p in enumerate(config.placements()):
+        xy = (config.distance * math.cos(p.bearing), config.distance * math.sin(p.bearing))
+        R_WO = RotationMatrix.MakeZRotation(p.yaw) @ RotationMatrix(ROTATIONS[p.rotation].astype(float))
+        cubes.append(CubeConfig(p.cube, (*xy, h + p.cube.edge / 2, *RollPitchYaw(R_WO).vector()), mass=p.mass))
+        # the table turned with the cube: the robot faces a side of both when it squares up to the cube
+        if h > 0:
+            tables.append(BoxObstacle("table" if i == 0 else f"table_{i}", (TABLE_SIZE, TABLE_SIZE, h), (*xy, h / 2),
+                                      friction=TABLE_FRICTION, yaw=p.yaw))
     if config.place_table is not None and h > 0:
         tables.append(BoxObstacle("place_table", (TABLE_SIZE, TABLE_SIZE, h), (*config.place_table, h / 2),
                                   friction=TABLE_FRICTION, yaw=config.cube_yaw, color=(0.35, 0.45, 0.3, 1.0)))
     station = MakeUbotStation(StationConfig(robots=[RobotConfig("ubot6", name="ubot",
                                                                 intermittent_torque_factor=ARM_TORQUE_FACTOR)],
                                             ground_friction=config.friction, obstacles=tables,
-                                            cubes=[CubeConfig(c, cube_pose, mass=config.mass)], camera=config.camera),
+                                            cubes=cubes, camera=config.camera),
                               meshcat)
     builder = DiagramBuilder()
     builder.AddNamedSystem("station", station.diagram)
@@ -192,7 +238,7 @@ def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
     builder.Connect(manip.GetOutputPort("desired_state"), sd.GetInputPort("ubot.desired_state"))
     perception = None
     if config.camera:
-        library = AspectLibrary.from_cubes(config.library_cubes or [c])
+        library = AspectLibrary.from_cubes(config.library_cubes or [p.cube for p in config.placements()])
         perception = builder.AddNamedSystem("perception", ArcubePerception(library, config.perception_period))
         builder.Connect(sd.GetOutputPort("ubot.camera_rgb"), perception.GetInputPort("color_image"))
         builder.Connect(sd.GetOutputPort("ubot.camera_depth"), perception.GetInputPort("depth_image"))
@@ -200,6 +246,7 @@ def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
     if perception is not None:
         builder.ExportOutput(perception.GetOutputPort("observations"), "observations")
         builder.ExportOutput(perception.GetOutputPort("frame_time"), "frame_time")
+        builder.ExportOutput(sd.GetOutputPort("ubot.camera_pose"), "camera_pose")
     builder.ExportInput(orbit.GetInputPort("request"), "orbit_request")
     builder.ExportOutput(orbit.GetOutputPort("status"), "orbit_status")
     builder.ExportInput(manip.GetInputPort("request"), "manipulation_request")

@@ -13,6 +13,10 @@ turning slower than :data:`RATE_TOL`; the arc's length reached and the robot slo
 :data:`SPEED_TOL`), never on a timer, so the skill's duration emerges from the dynamics.
 The skill's state lives in the context (abstract state), its request arrives on an input
 port, and its progress is an output port.
+
+A request may instead carry its own ``phases`` (``"turn"``, ``"arc"`` about an object
+``radius`` ahead, ``"line"`` straight on): the skill executive drives the robot between the
+objects of a multi-object scene with them (Sec. 5.3.3), closed on the same odometry.
 """
 
 from __future__ import annotations
@@ -44,6 +48,22 @@ class OrbitRequest:
     id: int = 0
     theta: float = 0.0
     radius: float = 0.8
+    #: [(kind, amount)] in place of the orbit's own (:func:`orbit_phases`): "turn" [rad], "arc"
+    #: [rad about the object ``radius`` ahead], "line" [m, negative backwards]
+    phases: tuple = ()
+
+    def plan(self) -> list[tuple[str, float]]:
+        """The phases this request drives (checked: a bad route is refused, not driven)."""
+        if not self.phases:
+            return orbit_phases(self.theta, self.radius)
+        for i, ph in enumerate(self.phases):
+            if not (len(ph) == 2 and ph[0] in PHASE_KINDS and math.isfinite(ph[1])):
+                raise ValueError(f"OrbitRequest.phases[{i}] = {ph!r}: must be (kind, finite amount), kind in "
+                                 f"{PHASE_KINDS}")
+        return [(str(k), float(a)) for k, a in self.phases]
+
+
+PHASE_KINDS = ("turn", "arc", "line")
 
 
 @dataclass
@@ -122,7 +142,7 @@ class OrbitSkill(LeafSystem):
         cmd = np.zeros(2)
         if req.id > 0 and req.id != st.id:  # a new request
             st = SkillStatus(id=req.id, phase=0, done=False, t_start=t, phase_times=[], psi0=s[2], x0=s[0])
-        phases = orbit_phases(req.theta, req.radius) if st.phase >= 0 else []
+        phases = req.plan() if st.phase >= 0 else []
         if st.phase >= 0 and not st.done:
             while st.phase < len(phases):
                 kind, amount = phases[st.phase]
@@ -143,6 +163,8 @@ class OrbitSkill(LeafSystem):
         x, psi, xd, psid = s[0], s[2], s[3], s[5]
         if kind == "turn":
             return turn_command(st.psi0 + amount, psi, psid)
+        if kind == "line":
+            return line_command(amount, x - st.x0, xd, st.psi0, psi)
         sign = 1.0 if amount > 0 else -1.0
         travelled = x - st.x0
         return line_command(abs(amount) * radius, travelled, xd, st.psi0 + sign * travelled / radius, psi,

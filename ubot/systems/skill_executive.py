@@ -21,6 +21,22 @@ nearest face (from a diagonal view -45 deg, as the ATG's model of those actions 
 takes the cube's range and bearing from the next frame, then acts.
 A skill that reports a failure, or one not in :data:`BUILT_SKILLS`, ends the episode with
 ``failed`` set, never with an invented outcome.
+
+**Several objects** (Sec. 4.3.2, 5.3.3; ``hypotheses`` with more than one name): the robot starts
+at a hub among the cubes and first **surveys** it, turning in place by :data:`SURVEY_STEP` for a
+full turn; the detections of those frames, clustered by their world positions (single linkage
+within :data:`HYPOTHESIS_GATE`, ``scipy.cluster.hierarchy``), are the spatial hypotheses h_k,
+each with its first observation from the frame that saw it nearest the optical axis.  The
+decision system then commands (hypothesis, action).  The ATG's aspect nodes are relative to the
+robot's view, so a hypothesis's belief stays true only if the robot comes back to where it last
+saw that cube from: the executive remembers, per hypothesis, the cube's position and the
+direction it was last seen from, and a command on another hypothesis than the one the robot
+stands at first **travels** there through the hub: ORBIT about the current cube to the hub's
+side, drive to the hub, drive to the target's observing circle (:data:`VIEW_RADIUS`) on the hub's
+side, and ORBIT about it to the remembered direction (all closed on odometry, the legs planned
+from the robot's own head pose).  Only the commanded hypothesis gets an observation (Eq. 4.8-4.9);
+a frame's detection belongs to a hypothesis when it lies within :data:`HYPOTHESIS_GATE` of where
+that cube was last seen.  The travel's time is part of the action's.
 """
 
 from __future__ import annotations
@@ -30,18 +46,28 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
+from scipy.cluster.hierarchy import fclusterdata
 
 from .abp_decision import ActionCommand, SkillStatus as DoneStatus
 from .manipulation import MANUAL_SKILLS, ManipulationRequest, ManipulationStatus
 from .orbit import OrbitRequest, SkillStatus as OrbitStatus
 
-__all__ = ["SkillExecutive", "ExecutiveLog", "BUILT_SKILLS", "orbit_angle", "square_offset"]
+__all__ = ["SkillExecutive", "ExecutiveLog", "Executed", "Target", "BUILT_SKILLS", "orbit_angle", "square_offset",
+           "axle_pose", "cluster_hypotheses", "SURVEY_STEP", "HYPOTHESIS_GATE", "VIEW_RADIUS"]
 
 BUILT_SKILLS = ("ORBIT", "PUSH", "LIFT", "FLIP")
 
 
 SQUARE_TOL = math.radians(4.0)  # a manual skill starts without repositioning when this square to a face
+SURVEY_STEP = math.radians(60.0)  # the survey's turns: within the camera's 58 deg field, every bearing is seen
+#: m: detections this close are one hypothesis (the scene's cubes stand >= 2.1 m apart,
+#: :data:`~ubot.diagrams.skills.MIN_CUBE_SEPARATION`, and a PUSH moves one by 10-15 cm)
+HYPOTHESIS_GATE = 0.4
+VIEW_RADIUS = 1.0  # m, axle to cube: the observing circle a travel ends on (the single-cube scenes' distance)
+SKIP_ANGLE = math.radians(3.0)  # a travel leg's orbit smaller than this is not driven
+SKIP_LINE = 0.05  # m, nor a drive shorter than this
 
 
 def square_offset(R_WO: np.ndarray, to_camera: np.ndarray) -> float:
@@ -73,35 +99,99 @@ def orbit_angle(action: str) -> float:
     return theta - 2 * math.pi if theta >= math.pi - 1e-9 else theta
 
 
+
+def _wrap(a: float) -> float:
+    return float(math.remainder(a, 2 * math.pi))
+
+
+def axle_pose(X_WC: RigidTransform, lead: float) -> tuple[np.ndarray, float]:
+    """The robot's floor position (the wheel axle's centre) and heading from its head camera's
+    pose: the optical axis's direction in the floor plane, the axle ``lead`` behind the camera."""
+    ahead = X_WC.rotation().matrix()[:, 2]
+    psi = math.atan2(ahead[1], ahead[0])
+    return X_WC.translation()[:2] - lead * np.array([math.cos(psi), math.sin(psi)]), psi
+
+
+def cluster_hypotheses(positions: np.ndarray, gate: float = HYPOTHESIS_GATE) -> np.ndarray:
+    """Spatial hypotheses (Sec. 4.3.2) of detections at ``positions`` (n x 2 or 3, world):
+    single-linkage clusters within ``gate`` metres, labelled 0, 1, ... in order of first detection."""
+    p = np.asarray(positions, float)
+    if len(p) == 0:
+        return np.zeros(0, int)
+    if len(p) == 1:
+        return np.zeros(1, int)
+    raw = fclusterdata(p, t=gate, criterion="distance", method="single")
+    order = {c: i for i, c in enumerate(dict.fromkeys(raw.tolist()))}
+    return np.array([order[c] for c in raw.tolist()], int)
+
+
+@dataclass
+class Target:
+    """What the robot remembers of a hypothesis: where its cube is (world, from the camera) and the
+    direction it last saw it from (cube to axle, rad)."""
+
+    position: np.ndarray
+    view_angle: float
+
+
+@dataclass(frozen=True)
+class Executed:
+    sequence: int
+    action: str
+    t_start: float  # when the command arrived (travel and repositioning are part of it)
+    t_end: float  # when the skill ended
+    key: str | None  # the camera's aspect after it
+    hypothesis: object = 0
+
+
 @dataclass
 class ExecutiveLog:
     executing: ActionCommand = field(default_factory=ActionCommand)
     finished: int = -1  # last sequence whose observation is published (-1: not even the first view, so the
     #: decision system, which waits for sequence 0, does not update on an empty observation)
     skill_end: float = math.nan  # when the executing skill reported done
+    command_start: float = math.nan
     observation: dict = field(default_factory=dict)
     radius: float = 1.2
     bearing: float = 0.0  # rad, the located cube off the heading
     height: float = 0.25  # m, its centre above the floor
     failed: str = ""
-    stage: str = ""  # a manual skill off square: "reposition" (an ORBIT), "await_view", then "act"
-    reposition_end: float = math.nan
+    #: "survey"; then per command: "travel" (another hypothesis), "reposition" (a manual skill off
+    #: square, an ORBIT), "await_view" (the next frame locates the cube), "act" (the skill itself)
+    stage: str = ""
+    after_view: str = ""  # the stage "await_view" goes on to
+    view_after: float = math.nan  # a frame taken after this time locates the cube
     square_offset: float = 0.0  # rad, the orbit that would face the located cube's nearest face square-on
-    history: list = field(default_factory=list)  # (sequence, action, t_start, t_end, camera aspect key)
+    orbit: OrbitRequest = field(default_factory=OrbitRequest)  # the last orbit / route request sent
+    route: tuple = ()  # travel legs still to drive
+    targets: dict = field(default_factory=dict)  # hypothesis -> Target
+    focus: object = None  # the hypothesis whose observing circle the robot is on (None: the hub)
+    hub: tuple = ()  # (x, y) the robot started from
+    survey: list = field(default_factory=list)  # [(position, key, off-axis angle)] of the survey's frames
+    history: list = field(default_factory=list)  # [Executed]
 
 
 class SkillExecutive(LeafSystem):
-    def __init__(self, model, hypothesis=0, period: float = 0.05, radius: float = 1.2, camera_lead: float = 0.0):
+    def __init__(self, model, hypothesis=0, period: float = 0.05, radius: float = 1.2, camera_lead: float = 0.0,
+                 hypotheses: tuple | None = None):
         """``camera_lead``: the camera's horizontal offset ahead of the wheel axle [m] in the posture
-        the robot observes from (:func:`ubot.diagrams.skills.camera_lead`, from the kinematics)."""
+        the robot observes from (:func:`ubot.diagrams.skills.camera_lead`, from the kinematics).
+        ``hypotheses``: the scene's object hypotheses (default ``(hypothesis,)``: one cube, no survey)."""
         super().__init__()
         self._lead = float(camera_lead)
-        self._model, self._h = model, hypothesis
+        self._model = model
+        self._hs = tuple(hypotheses) if hypotheses is not None else (hypothesis,)
+        if len(set(self._hs)) != len(self._hs) or not self._hs:
+            raise ValueError(f"SkillExecutive hypotheses = {self._hs!r} must be distinct and at least one")
+        self._h = self._hs[0]
         self._action = self.DeclareAbstractInputPort("action", AbstractValue.Make(ActionCommand()))
         self._orbit = self.DeclareAbstractInputPort("orbit_status", AbstractValue.Make(OrbitStatus()))
         self._manip = self.DeclareAbstractInputPort("manipulation_status", AbstractValue.Make(ManipulationStatus()))
         self._obs = self.DeclareAbstractInputPort("observations", AbstractValue.Make([]))
         self._frame_time = self.DeclareVectorInputPort("frame_time", 1)
+        #: the robot's own head pose (on the robot: odometry and the joint encoders); only a multi-object
+        #: scene's survey and travel read it
+        self._pose = self.DeclareAbstractInputPort("camera_pose", AbstractValue.Make(RigidTransform()))
         self._log = self.DeclareAbstractState(AbstractValue.Make(ExecutiveLog(radius=radius)))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
         held = {self.abstract_state_ticket(self._log)}
@@ -116,11 +206,25 @@ class SkillExecutive(LeafSystem):
                                        lambda c, o: o.set_value(DoneStatus(self.log(c).finished)),
                                        prerequisites_of_calc=held)
 
+    @property
+    def hypotheses(self) -> tuple:
+        return self._hs
+
+    @property
+    def multi(self) -> bool:
+        return len(self._hs) > 1
+
     def log(self, context) -> ExecutiveLog:
         return context.get_abstract_state(int(self._log)).get_value()
 
-    def _aspect(self, frames, log: ExecutiveLog) -> tuple[int | None, str | None]:
+    # -- perception ------------------------------------------------------------------------------
+    def _locate(self, frames, log: ExecutiveLog, h) -> tuple[int | None, str | None]:
+        """The aspect of hypothesis ``h`` in this frame (its best-scoring detection; with several
+        hypotheses only one near where that cube was), and its range, bearing and height."""
         keys = [o for o in frames if o.key is not None]
+        target = log.targets.get(h)
+        if self.multi and target is not None:
+            keys = [o for o in keys if np.linalg.norm(o.X_WO.translation()[:2] - target.position[:2]) < HYPOTHESIS_GATE]
         if not keys:
             return None, None
         o = max(keys, key=lambda o: o.score)
@@ -131,10 +235,106 @@ class SkillExecutive(LeafSystem):
                 log.bearing = float(math.remainder(math.atan2(d[1], d[0]) - o.camera_heading, 2 * math.pi))
             log.height = float(o.X_WO.translation()[2])
             log.square_offset = square_offset(o.X_WO.rotation().matrix(), -d)
+            if target is not None:
+                log.targets = {**log.targets, h: replace(target, position=o.X_WO.translation().copy())}
         try:
             return self._model.aspect_index(o.key), o.key
         except KeyError:  # an aspect no model of the set has: no observation
             return None, o.key
+
+    def _record_survey(self, frames, log: ExecutiveLog) -> None:
+        for o in frames:
+            p = o.X_WO.translation()
+            d = p[:2] - o.camera_position[:2]
+            if np.all(np.isfinite(p)) and np.all(np.isfinite(d)) and math.isfinite(o.camera_heading):
+                off = abs(_wrap(math.atan2(d[1], d[0]) - o.camera_heading))
+                log.survey = [*log.survey, (p.copy(), o.key, off)]
+
+    def _end_survey(self, log: ExecutiveLog) -> None:
+        """The survey's detections -> one Target and first observation per hypothesis."""
+        labels = cluster_hypotheses(np.array([p for p, _, _ in log.survey]).reshape(-1, 3))
+        n = int(labels.max()) + 1 if len(labels) else 0
+        if n != len(self._hs):
+            log.failed = (f"the survey found {n} object hypotheses ({len(log.survey)} detections), the scene's task "
+                          f"names {len(self._hs)}")
+            return
+        hub = np.array(log.hub)
+        observation, targets = {}, {}
+        for k, h in enumerate(self._hs):
+            members = [log.survey[i] for i in np.flatnonzero(labels == k)]
+            p, key, _ = min(members, key=lambda m: (m[1] is None, m[2]))  # located, nearest the optical axis
+            targets[h] = Target(p, math.atan2(hub[1] - p[1], hub[0] - p[0]))
+            try:
+                observation[h] = self._model.aspect_index(key) if key is not None else None
+            except KeyError:
+                observation[h] = None
+        log.targets, log.observation, log.focus = targets, observation, None
+
+    # -- driving ---------------------------------------------------------------------------------
+    def _send(self, log: ExecutiveLog, theta: float = 0.0, radius: float = 1.0, phases: tuple = ()) -> None:
+        log.orbit = OrbitRequest(log.orbit.id + 1, theta, float(np.clip(radius, 0.3, 3.0)), tuple(phases))
+
+    def _orbit_done(self, context, log: ExecutiveLog) -> bool:
+        st = self._orbit.Eval(context)
+        if st.id == log.orbit.id and st.done:
+            log.view_after = st.t_end
+            return True
+        return False
+
+    def _travel_legs(self, h) -> tuple:
+        return ("leave", "hub", "entry", "approach")
+
+    def _next_leg(self, log: ExecutiveLog, pose: RigidTransform) -> bool:
+        """Start the next travel leg that has anything to drive; False when none is left."""
+        p, psi = axle_pose(pose, self._lead)
+        h = log.executing.hypothesis
+        hub, target = np.array(log.hub), log.targets[h]
+        while log.route:
+            leg, log.route = log.route[0], log.route[1:]
+            if leg in ("leave", "approach"):
+                if leg == "leave" and log.focus is None:  # at the hub already
+                    continue
+                if leg == "leave":  # to the hub's side of the cube it stands at
+                    about = log.targets[log.focus].position[:2]
+                    angle = math.atan2(hub[1] - about[1], hub[0] - about[0])
+                else:  # to where it last saw the target from
+                    about, angle = target.position[:2], target.view_angle
+                rel = p - about
+                theta = _wrap(angle - math.atan2(rel[1], rel[0]))
+                if abs(theta) > SKIP_ANGLE:
+                    self._send(log, theta, float(np.linalg.norm(rel)))
+                    return True
+            else:
+                c = target.position[:2]
+                goal = hub if leg == "hub" else c + VIEW_RADIUS * (hub - c) / np.linalg.norm(hub - c)
+                d = goal - p
+                if np.linalg.norm(d) > SKIP_LINE:
+                    heading = math.atan2(d[1], d[0])
+                    phases = [("turn", _wrap(heading - psi)), ("line", float(np.linalg.norm(d)))]
+                    if leg == "entry":  # face the cube from the circle
+                        phases.append(("turn", _wrap(math.atan2(*(c - goal)[::-1]) - heading)))
+                    self._send(log, phases=tuple(phases))
+                    return True
+        return False
+
+    def _remembered(self, log: ExecutiveLog, h, pose: RigidTransform) -> None:
+        p, psi = axle_pose(pose, self._lead)
+        d = log.targets[h].position[:2] - p
+        log.radius, log.bearing = float(np.linalg.norm(d)), _wrap(math.atan2(d[1], d[0]) - psi)
+        log.height, log.square_offset = float(log.targets[h].position[2]), 0.0
+
+    def _begin(self, log: ExecutiveLog) -> None:
+        """The commanded skill itself, the robot in front of its cube."""
+        cmd = log.executing
+        if cmd.type in MANUAL_SKILLS:  # Sec. 5.2.2's model: from a diagonal node, reposition first
+            if abs(log.square_offset) > SQUARE_TOL:
+                log.stage, log.after_view = "reposition", "act"
+                self._send(log, log.square_offset, log.radius)
+            else:
+                log.stage = "act"
+        else:
+            log.stage = "act"
+            self._send(log, orbit_angle(cmd.action), log.radius)
 
     def _update(self, context, state) -> None:
         log = replace(self.log(context))
@@ -143,39 +343,83 @@ class SkillExecutive(LeafSystem):
         frames = self._obs.Eval(context)
         frame_time = float(self._frame_time.Eval(context)[0])  # -1 before the first frame
         cmd: ActionCommand = self._action.Eval(context)
-        changed = False
-        if log.finished < 0 and frame_time >= 0:  # the first view, before any action
-            z, key = self._aspect(frames, log)
-            log.observation, log.finished, changed = {self._h: z}, 0, True
-            log.history.append((0, "VIEW", t, t, key))
+        if log.failed:
+            return
+        if log.finished < 0 and frame_time >= 0 and log.stage != "survey":  # the first view, before any action
+            pose = self._pose.Eval(context)
+            log.hub = tuple(axle_pose(pose, self._lead)[0])
+            if self.multi:
+                log.stage = "survey"
+                self._record_survey(frames, log)
+                self._send(log, phases=(("turn", SURVEY_STEP),))
+            else:
+                z, key = self._locate(frames, log, self._h)
+                obs = [o for o in frames if o.key is not None]
+                if obs:
+                    log.targets = {self._h: Target(max(obs, key=lambda o: o.score).X_WO.translation().copy(), 0.0)}
+                log.observation, log.finished = {self._h: z}, 0
+                log.history.append(Executed(0, "VIEW", t, t, key, self._h))
+        elif log.stage == "survey":
+            if self._orbit_done(context, log) and frame_time > log.view_after:
+                self._record_survey(frames, log)
+                turns = round(2 * math.pi / SURVEY_STEP)
+                if log.orbit.id < turns:  # the survey's turns are the executive's first requests
+                    self._send(log, phases=(("turn", SURVEY_STEP),))
+                else:
+                    self._end_survey(log)
+                    if not log.failed:
+                        log.stage, log.finished = "", 0
+                        log.history.append(Executed(0, "SURVEY", 0.0, t, None, self._hs))
         elif cmd.sequence > log.executing.sequence and cmd.type not in ("NONE", "DONE") and log.finished >= 0:
+            log.executing, log.skill_end, log.command_start = cmd, math.nan, t
             if cmd.type not in BUILT_SKILLS:
                 log.failed = f"skill {cmd.type} is not built in the physical world"
-            log.executing, log.skill_end, changed = cmd, math.nan, True
-            if cmd.type in MANUAL_SKILLS:  # Sec. 5.2.2's model: from a diagonal node, reposition first
-                log.stage = "reposition" if abs(log.square_offset) > SQUARE_TOL else "act"
-        if log.stage in ("reposition", "await_view") and not log.failed:
-            st = self._orbit.Eval(context)
-            if log.stage == "reposition" and st.id == log.executing.sequence and st.done:
-                log.stage, log.reposition_end, changed = "await_view", st.t_end, True
-            elif log.stage == "await_view" and frame_time > log.reposition_end:
-                self._aspect(frames, log)  # the cube's range and bearing from in front of its face
-                log.stage, changed = "act", True
-        elif log.executing.sequence > log.finished and not log.failed:
+            elif cmd.hypothesis not in self._hs:
+                log.failed = f"hypothesis {cmd.hypothesis!r} is not one of the scene's {self._hs}"
+            elif self.multi and cmd.hypothesis != log.focus:
+                log.stage, log.route = "travel", self._travel_legs(cmd.hypothesis)
+                if not self._next_leg(log, self._pose.Eval(context)):
+                    log.stage, log.after_view, log.view_after = "await_view", "begin", t
+            else:
+                self._begin(log)
+        if log.failed:
+            pass
+        elif log.stage == "travel":
+            if self._orbit_done(context, log) and not self._next_leg(log, self._pose.Eval(context)):
+                log.stage, log.after_view = "await_view", "begin"
+        elif log.stage == "reposition":
+            if self._orbit_done(context, log):
+                log.stage = "await_view"
+        elif log.stage == "await_view" and frame_time > log.view_after:
+            h = log.executing.hypothesis
+            z, key = self._locate(frames, log, h)  # the cube's range and bearing from in front of it
+            if key is None and self.multi and h in log.targets:  # not seen: where the robot remembers it
+                self._remembered(log, h, self._pose.Eval(context))
+            if log.after_view == "begin":
+                self._begin(log)
+            else:
+                log.stage = "act"
+        elif log.stage == "act" and log.executing.sequence > log.finished:
             manual = log.executing.type in MANUAL_SKILLS
             st = self._manip.Eval(context) if manual else self._orbit.Eval(context)
-            if st.id == log.executing.sequence and st.done and math.isnan(log.skill_end):
-                log.skill_end, changed = st.t_end, True
+            sid = log.executing.sequence if manual else log.orbit.id
+            if st.id == sid and st.done and math.isnan(log.skill_end):
+                log.skill_end = st.t_end
                 if st.failure:
                     log.failed = f"{log.executing.action} failed: {st.failure}"
-            if not math.isnan(log.skill_end) and frame_time > log.skill_end:
-                z, key = self._aspect(frames, log)
-                log.observation = {self._h: z}
-                log.finished = log.executing.sequence
-                log.history.append((log.executing.sequence, log.executing.action, st.t_start, st.t_end, key))
-                changed = True
-        if changed:
-            state.get_mutable_abstract_state(int(self._log)).set_value(log)
+            if not math.isnan(log.skill_end) and frame_time > log.skill_end and not log.failed:
+                h = log.executing.hypothesis
+                z, key = self._locate(frames, log, h)
+                log.observation = {h: z}
+                log.finished, log.stage, log.focus = log.executing.sequence, "", h
+                if h in log.targets:  # where the robot saw it from: a later travel comes back here
+                    p, _ = axle_pose(self._pose.Eval(context), self._lead)
+                    c = log.targets[h].position
+                    log.targets = {**log.targets, h: replace(log.targets[h],
+                                                             view_angle=math.atan2(p[1] - c[1], p[0] - c[0]))}
+                log.history.append(Executed(log.executing.sequence, log.executing.action, log.command_start,
+                                            log.skill_end, key, h))
+        state.get_mutable_abstract_state(int(self._log)).set_value(log)
 
     def _manip_request(self, context, output) -> None:
         log = self.log(context)
@@ -187,10 +431,4 @@ class SkillExecutive(LeafSystem):
 
     def _request(self, context, output) -> None:
         log = self.log(context)
-        cmd = log.executing
-        if cmd.type == "ORBIT" and not log.failed:
-            output.set_value(OrbitRequest(cmd.sequence, orbit_angle(cmd.action), log.radius))
-        elif cmd.type in MANUAL_SKILLS and log.stage == "reposition" and not log.failed:
-            output.set_value(OrbitRequest(cmd.sequence, log.square_offset, log.radius))
-        else:
-            output.set_value(OrbitRequest())
+        output.set_value(log.orbit if not log.failed else OrbitRequest())

@@ -39,7 +39,8 @@ def cmd_simulate_skill(args) -> int:
 
         parent = Path(args.html).resolve().parent
         parent.mkdir(parents=True, exist_ok=True)
-    meshcat = start_meshcat(camera=((-1.5, -2.5, 2.2), (0.6, 0.0, 0.2))) if args.html else None
+    view = ((-1.5, -2.5, 2.2), (0.6, 0.0, 0.2)) if len(chosen) == 1 else ((-3.0, -4.0, 4.0), (0.0, 0.0, 0.2))
+    meshcat = start_meshcat(camera=view) if args.html else None
     mass = None
     if args.mass_face is not None:
         mass = CubeMass("face", (args.mass_face,))
@@ -158,9 +159,16 @@ def cmd_simulate_recognition(args) -> int:
         return 2
     cubes = named_model_set(30)
     names = {c.name: c for c in cubes}
-    if args.cube not in names:
-        print(f"ubot simulate recognition: --cube {args.cube!r} is not in the |M| = 30 set", file=sys.stderr)
+    chosen = [n.strip() for n in args.cube.split(",")]
+    unknown = [n for n in chosen if n not in names]
+    if unknown or len(set(chosen)) != len(chosen) or len(chosen) > 3:
+        why = (f"{', '.join(map(repr, unknown))} not in the |M| = 30 set" if unknown
+               else "names a cube twice" if len(set(chosen)) != len(chosen) else "names more than 3 cubes")
+        print(f"ubot simulate recognition: --cube {args.cube!r} {why}", file=sys.stderr)
         return 2
+    from .diagrams.physical_world import hub_scene
+
+    scene = hub_scene([names[n] for n in chosen]) if len(chosen) > 1 else dict(cube=names[chosen[0]])
     learned = observation = None
     if args.learned:
         from .belief.learned import read_learned
@@ -175,14 +183,17 @@ def cmd_simulate_recognition(args) -> int:
 
         doc = read_observation_model(Path(__file__).parent / "perception" / "data" / "observation_model_m30.json")
         observation = confusion_for_model(doc, compile_arcube_set(cubes).aspect_keys)
-    meshcat = start_meshcat(camera=((-1.5, -2.5, 2.2), (0.6, 0.0, 0.2))) if args.html else None
+    view = ((-1.5, -2.5, 2.2), (0.6, 0.0, 0.2)) if len(chosen) == 1 else ((-3.0, -4.0, 4.0), (0.0, 0.0, 0.2))
+    meshcat = start_meshcat(camera=view) if args.html else None
 
     def show(step):
-        print(f"  {step.sequence:2d} {step.action:<10} camera {str(step.camera_aspect):<9} truth {step.true_node} "
-              f"({step.true_aspect})  t = {step.sim_time:6.1f} s", flush=True)
+        on = f"h{step.hypothesis} " if len(chosen) > 1 else ""
+        print(f"  {step.sequence:2d} {on}{step.action:<10} camera {str(step.camera_aspect):<9} truth "
+              f"{step.true_object} {step.true_node} ({step.true_aspect})  t = {step.sim_time:6.1f} s", flush=True)
 
     label = "ABP" if args.method == "abp" else "random action selection"
-    print(f"recognition of {args.cube} (|M| = 30, {label}, the skills built in physics):")
+    what = args.cube if len(chosen) == 1 else f"{len(chosen)} cubes around the hub ({args.cube}; Sec. 5.3.3)"
+    print(f"recognition of {what} (|M| = 30, {label}, the skills built in physics):")
     world_meshcat = meshcat
     if args.method == "random":
         import numpy as np
@@ -193,16 +204,20 @@ def cmd_simulate_recognition(args) -> int:
         factory = lambda m, task: RandomPolicy(m, rng)  # noqa: E731
     else:
         factory = lambda m, task: ActiveBeliefPlanner(m, task)  # noqa: E731
-    ep = run_physical_recognition(names[args.cube], cubes, factory,
-                                  max_actions=args.max_actions, learned=learned, observation=observation,
-                                  meshcat=world_meshcat, progress=show)
-    print(f"ended: {ep.reason}; {len(ep.steps) - 1} actions, {ep.sim_time:.1f} s simulated, {ep.wall_time:.0f} s wall")
+    ep = run_physical_recognition(cubes=cubes, planner_factory=factory, max_actions=args.max_actions, learned=learned,
+                                  observation=observation, meshcat=world_meshcat, progress=show, **scene)
+    actions = len([s for s in ep.steps if s.sequence > 0])
+    print(f"ended: {ep.reason}; {actions} actions, {ep.sim_time:.1f} s simulated, {ep.wall_time:.0f} s wall")
     for s in ep.steps:
-        print(f"  after {s.action:<10} belief in {args.cube}: {s.object_belief:.3f}, entropy {s.entropy:.3f}")
-    print("identified" if ep.success else "not identified", "(the true object most probable at the end)")
+        print(f"  after {s.action:<10} belief in {s.true_object}: {s.object_belief:.3f}, entropy {s.entropy:.3f}")
+    for h in sorted(ep.truth):
+        print(f"  hypothesis {h}: is {ep.truth[h]}, identified as {ep.identified[h]} "
+              f"(belief {ep.object_belief[h]:.3f})")
+    print("identified" if ep.success else "not identified", "(each true object most probable at the end)")
     if args.plot:
-        png = plot_rollout({f"{label} (physics)": [(s.object_belief, s.entropy) for s in ep.steps]},
-                           f"{args.cube}: recognition in the contact simulation")
+        curves = {(f"{label} (physics)" if len(chosen) == 1 else f"h{h} = {ep.truth[h]}"):
+                  [(s.object_belief, s.entropy) for s in ep.steps if s.hypothesis == h] for h in sorted(ep.truth)}
+        png = plot_rollout(curves, f"{args.cube}: recognition in the contact simulation")
         print(f"wrote {atomic_write_bytes(args.plot, png)}")
     if args.html:
         print(f"wrote {write_static_html(meshcat, args.html)}")
@@ -214,7 +229,10 @@ def add_simulate_recognition_parser(scen) -> None:
                         description="The ABP chooses skills, uBot-6 executes them in physics, the head camera's "
                                     "aspects update the belief; prints each step beside the ground truth. Exit 1 "
                                     "if the robot falls or a skill fails.")
-    s.add_argument("--cube", default="o_0", help="the true cube, of the |M| = 30 set (default o_0)")
+    s.add_argument("--cube", default="o_0",
+                   help="the true cube, of the |M| = 30 set (default o_0); two or three names, comma-separated "
+                        "(e.g. o_0,o_3,o_7), make the multi-object scene of Sec. 5.3.3: the cubes stand around "
+                        "the robot's start, it surveys them and identifies every one")
     s.add_argument("--max-actions", type=int, default=6, help="action limit (default 6)")
     s.add_argument("--method", choices=("abp", "random"), default="abp",
                    help="the greedy ABP (default) or random action selection (Sec. 5.3.1)")

@@ -34,10 +34,15 @@ from ..plant.postures import apply_posture
 from ..systems.skill_executive import BUILT_SKILLS, SkillExecutive
 from .balancing import FALL_PITCH
 from .recognition import MakeBeliefEpisodeDiagram
-from .skills import MakeSkillScene, SkillScene, SkillSceneConfig, skill_posture
+from .skills import CubePlacement, MakeSkillScene, SkillScene, SkillSceneConfig, skill_posture
 
 __all__ = ["PhysicalWorld", "MakePhysicalArcubeWorld", "BuiltSkillsPlanner", "PhysicalEpisode", "EpisodeStep",
-           "run_physical_recognition"]
+           "run_physical_recognition", "hub_scene", "HUB_DISTANCE"]
+
+#: m, hub to each cube of a multi-object scene: far enough apart for an ORBIT about one to pass the
+#: others' tables (:data:`~ubot.diagrams.skills.MIN_CUBE_SEPARATION`), near enough that the survey
+#: from the hub locates every cube (measured: the hub's view of a cube at 1.25 m gives the true aspect)
+HUB_DISTANCE = 1.25
 
 
 @dataclass
@@ -72,6 +77,18 @@ def MakePhysicalArcubeWorld(model, config: SkillSceneConfig, hypothesis=0, meshc
     diagram = builder.Build()
     diagram.set_name("physical_arcube_world")
     return PhysicalWorld(diagram, scene, executive)
+
+
+def hub_scene(cubes: list[ARCube]) -> dict:
+    """``run_physical_recognition`` keywords of the multi-object scene (Sec. 5.3.3, Fig. 5.5): the
+    cubes upright at :data:`HUB_DISTANCE` around the robot's start, evenly spread (bearing
+    360 deg k / K), the first straight ahead."""
+    k = len(cubes)
+    if not 2 <= k <= 3:
+        raise ValueError(f"a multi-object scene has 2 or 3 cubes around its hub, not {k} "
+                         f"({', '.join(c.name for c in cubes)})")
+    return dict(cube=cubes[0], distance=HUB_DISTANCE,
+                others=tuple(CubePlacement(c, 2 * math.pi * i / k) for i, c in enumerate(cubes[1:], start=1)))
 
 
 class BuiltSkillsPlanner:

@@ -1,0 +1,121 @@
+"""The multi-object scene in physics (Sec. 4.3.2, 5.3.3; issue 14): the robot surveys cubes standing
+around it into spatial hypotheses, keeps a belief per hypothesis, and travels between the cubes so
+that each hypothesis's view-relative belief stays true."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+
+from ubot.belief.abp import ActiveBeliefPlanner
+from ubot.belief.arcube import named_model_set
+from ubot.diagrams.skills import CubePlacement, SkillSceneConfig
+from ubot.systems.orbit import OrbitRequest
+from ubot.systems.skill_executive import axle_pose, cluster_hypotheses
+
+CUBES = named_model_set(30)
+
+
+def test_detections_cluster_into_one_hypothesis_per_cube_in_the_order_first_seen():
+    rng = np.random.default_rng(0)
+    cubes = np.array([[1.25, 0.0, 0.25], [-0.62, 1.08, 0.25], [-0.62, -1.08, 0.25]])
+    order = [2, 2, 0, 1, 0, 2, 1]
+    points = cubes[order] + rng.normal(0, 0.03, (len(order), 3))
+    labels = cluster_hypotheses(points)
+    assert labels.tolist() == [0, 0, 1, 2, 1, 0, 2]
+    # a detection 0.6 m from every other is an object of its own, not a neighbour's
+    assert cluster_hypotheses(np.vstack([points, [[0.0, 0.0, 0.25]]])).max() == 3
+    assert cluster_hypotheses(np.zeros((0, 3))).tolist() == []
+
+
+def test_the_axle_pose_is_the_head_cameras_pose_less_its_lead():
+    # camera 0.9 m up, looking along +y and tilted 40 deg down: optical axis z, image right x, image down y
+    c, s_ = math.cos(math.radians(40)), math.sin(math.radians(40))
+    z, x = np.array([0.0, c, -s_]), np.array([1.0, 0.0, 0.0])
+    X_WC = RigidTransform(RotationMatrix(np.column_stack([x, np.cross(z, x), z])), [1.0, 2.0, 0.9])
+    p, psi = axle_pose(X_WC, 0.1)
+    assert math.degrees(psi) == pytest.approx(90.0, abs=1e-6)
+    assert p == pytest.approx([1.0, 1.9], abs=1e-9)
+
+
+def test_a_route_with_a_bad_phase_is_refused_naming_it():
+    with pytest.raises(ValueError, match=r"phases\[1\].*'hop'"):
+        OrbitRequest(1, phases=(("turn", 0.5), ("hop", 1.0))).plan()
+    with pytest.raises(ValueError, match=r"phases\[0\]"):
+        OrbitRequest(1, phases=(("line", math.nan),)).plan()
+    assert OrbitRequest(1, phases=(("turn", 0.5), ("line", -0.2))).plan() == [("turn", 0.5), ("line", -0.2)]
+
+
+def test_cubes_too_close_for_an_orbit_between_them_are_refused():
+    with pytest.raises(ValueError, match=r"others\[0\].*1\.73 m from cube 0"):
+        SkillSceneConfig(CUBES[0], distance=1.0, others=(CubePlacement(CUBES[1], math.radians(120)),)).validate()
+    with pytest.raises(ValueError, match=r"others\[1\]\.rotation"):
+        SkillSceneConfig(CUBES[0], distance=1.25, others=(CubePlacement(CUBES[1], 2.1),
+                                                          CubePlacement(CUBES[2], -2.1, rotation=99))).validate()
+    from ubot.diagrams.physical_world import hub_scene
+
+    with pytest.raises(ValueError, match="2 or 3 cubes.*o_0, o_1, o_2, o_3"):
+        hub_scene(CUBES[:4])
+
+
+class _Order:
+    """The ABP restricted to one hypothesis per decision, in a fixed order (forces the travels)."""
+
+    def __init__(self, model, task, order):
+        self.planner, self.order, self.calls = ActiveBeliefPlanner(model, task), order, 0
+
+    def plan(self, beliefs, feasible=None):
+        h = self.order[min(self.calls, len(self.order) - 1)]
+        self.calls += 1
+        return self.planner.plan(beliefs, feasible=lambda k, a: k == h and (feasible is None or feasible(k, a)))
+
+
+def test_the_robot_surveys_three_cubes_then_travels_to_each_one_it_acts_on():
+    from ubot.diagrams.physical_world import hub_scene, run_physical_recognition
+
+    scene = hub_scene([CUBES[0], CUBES[3], CUBES[7]])
+    ep = run_physical_recognition(cubes=CUBES, planner_factory=lambda m, t: _Order(m, t, (2, 1)), max_actions=2,
+                                  **scene)
+    assert ep.reason == "action limit (2)", ep.reason  # no collision on the way, no fall, no lost cube
+    survey = [s for s in ep.steps if s.action == "SURVEY"]
+    # one hypothesis per cube, each seen from the hub with its true aspect
+    assert sorted(s.true_object for s in survey) == ["o_0", "o_3", "o_7"]
+    assert [s.camera_aspect for s in survey] == [s.true_aspect for s in survey]
+    first = {s.hypothesis: s for s in survey}
+    acted = [s for s in ep.steps if s.sequence > 0]
+    assert [s.hypothesis for s in acted] == [2, 1]
+    for s in acted:  # the robot acted on (and looked at) the cube of the commanded hypothesis ...
+        assert s.true_object == first[s.hypothesis].true_object
+        # ... and its observation raised that hypothesis's belief in its true object (Eq. 4.9)
+        assert s.object_belief > first[s.hypothesis].object_belief
+    assert ep.truth == {h: first[h].true_object for h in (0, 1, 2)}
+
+
+def test_a_survey_that_finds_fewer_objects_than_the_task_names_ends_the_episode_with_the_reason():
+    from pydrake.systems.analysis import Simulator
+
+    from ubot.belief.arcube import compile_arcube_set
+    from ubot.diagrams.physical_world import MakePhysicalArcubeWorld
+    from ubot.diagrams.skills import skill_posture
+    from ubot.plant.postures import apply_posture
+    from ubot.systems.abp_decision import ActionCommand
+
+    model = compile_arcube_set(CUBES)
+    config = SkillSceneConfig(CUBES[0], distance=1.25, library_cubes=CUBES,
+                              others=(CubePlacement(CUBES[3], math.radians(120)),))
+    world = MakePhysicalArcubeWorld(model, config, hypotheses=(0, 1, 2))
+    context = world.diagram.CreateDefaultContext()
+    apply_posture(world.scene.model, world.scene.station.plant.GetMyMutableContextFromRoot(context),
+                  skill_posture(world.scene.model))
+    world.diagram.GetInputPort("action").FixValue(context, ActionCommand())
+    simulator = Simulator(world.diagram, context)
+    ectx = world.executive.GetMyContextFromRoot(context)
+    while not world.executive.log(ectx).failed and context.get_time() < 30.0:
+        simulator.AdvanceTo(context.get_time() + 1.0)
+    log = world.executive.log(ectx)
+    assert log.failed.startswith("the survey found 2 object hypotheses"), log.failed
+    assert "names 3" in log.failed
+    assert log.finished < 0  # no observation was published: the planner never starts on a wrong scene

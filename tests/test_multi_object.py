@@ -119,3 +119,23 @@ def test_a_survey_that_finds_fewer_objects_than_the_task_names_ends_the_episode_
     assert log.failed.startswith("the survey found 2 object hypotheses"), log.failed
     assert "names 3" in log.failed
     assert log.finished < 0  # no observation was published: the planner never starts on a wrong scene
+
+
+def test_every_method_meets_the_same_three_distinct_cubes_for_a_trial_index():
+    import argparse
+
+    from ubot.sweep.multi_object import configs, scene_draw
+    from ubot.sweep.spec import trial_specs
+
+    args = argparse.Namespace(methods=["abp", "random"], models=["handbuilt"], max_actions=18)
+    specs = trial_specs(configs(args), 4, 0, ("size", "objects"))
+    by_index: dict = {}
+    for s in specs:
+        by_index.setdefault(s.trial, set()).add(s.seed)
+    assert all(len(seeds) == 1 for seeds in by_index.values())  # common random numbers across methods
+    draws = [scene_draw(s) for s in sorted({s.seed for s in specs})]
+    assert all(len(set(d["cubes"])) == 3 for d in draws)
+    assert len({tuple(d["cubes"]) for d in draws}) == len(draws)  # the scenes differ between indices
+    assert scene_draw(specs[0].seed) == scene_draw(specs[0].seed)
+    with pytest.raises(ValueError, match="--max-actions = 0"):
+        configs(argparse.Namespace(methods=["abp"], models=["handbuilt"], max_actions=0))

@@ -22,6 +22,7 @@ BENCHMARKS = {"plant": "ubot.bench.plant", "balance": "ubot.bench.balance", "abp
               "perception": "ubot.bench.perception",
               "skills": "ubot.bench.skills",
               "recognition": "ubot.bench.recognition",
+              "multi-object": "ubot.bench.multi_object",
               "fuzz": "ubot.bench.fuzz",
               "sweep": "ubot.bench.sweep",
               "mobility": "ubot.bench.mobility"}

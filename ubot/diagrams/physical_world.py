@@ -79,16 +79,21 @@ def MakePhysicalArcubeWorld(model, config: SkillSceneConfig, hypothesis=0, meshc
     return PhysicalWorld(diagram, scene, executive)
 
 
-def hub_scene(cubes: list[ARCube]) -> dict:
+def hub_scene(cubes: list[ARCube], poses: list[tuple[int, float]] | None = None) -> dict:
     """``run_physical_recognition`` keywords of the multi-object scene (Sec. 5.3.3, Fig. 5.5): the
-    cubes upright at :data:`HUB_DISTANCE` around the robot's start, evenly spread (bearing
-    360 deg k / K), the first straight ahead."""
+    cubes at :data:`HUB_DISTANCE` around the robot's start, evenly spread (bearing 360 deg k / K),
+    the first straight ahead; ``poses``: per cube (rotation index, yaw [rad]), default upright."""
     k = len(cubes)
     if not 2 <= k <= 3:
         raise ValueError(f"a multi-object scene has 2 or 3 cubes around its hub, not {k} "
                          f"({', '.join(c.name for c in cubes)})")
-    return dict(cube=cubes[0], distance=HUB_DISTANCE,
-                others=tuple(CubePlacement(c, 2 * math.pi * i / k) for i, c in enumerate(cubes[1:], start=1)))
+    poses = list(poses) if poses is not None else [(0, 0.0)] * k
+    if len(poses) != k:
+        raise ValueError(f"hub_scene: {len(poses)} poses for {k} cubes")
+    (r0, y0), rest = poses[0], poses[1:]
+    return dict(cube=cubes[0], distance=HUB_DISTANCE, cube_rotation=int(r0), cube_yaw=float(y0),
+                others=tuple(CubePlacement(c, 2 * math.pi * i / k, float(y), int(r))
+                             for i, (c, (r, y)) in enumerate(zip(cubes[1:], rest), start=1)))
 
 
 class BuiltSkillsPlanner:

@@ -24,6 +24,7 @@ SWEEPS = {
     "perception": "ubot.sweep.perception",
     "transitions": "ubot.sweep.transitions",
     "recognition": "ubot.sweep.recognition",
+    "multi-object": "ubot.sweep.multi_object",
     "turn-radius": "ubot.sweep.turn_radius",
 }
 

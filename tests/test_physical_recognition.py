@@ -57,3 +57,37 @@ def test_a_blind_camera_gives_no_aspect_not_the_ground_truth():
     assert [s.camera_aspect for s in ep.steps] == [None, None]
     assert all(s.true_aspect for s in ep.steps)  # the truth is logged beside ...
     assert all(abs(s.object_belief - 1 / 30) < 1e-12 for s in ep.steps)  # ... never fed to the belief
+
+
+def test_a_find_task_in_physics_raises_the_belief_that_the_cube_is_the_wanted_model():
+    """Sec. 5.4.2's find by model (o_24): the camera's views after an action raise the belief in
+    the task cell the truth is in (c1: the cube is o_24), which the episode reports per step."""
+    from ubot.belief.tasks import task_from_spec
+    from ubot.diagrams.physical_world import run_physical_episode
+
+    names = {c.name: c for c in CUBES}
+    ep = run_physical_episode(names["o_24"], CUBES, _abp, max_actions=1,
+                              task=lambda m: task_from_spec(m, "find-model", "o_24"))
+    assert ep.task == "find o_24"
+    assert ep.cells[0][0] == 1  # by the truth the cube is in c1
+    first, after = ep.steps[0], ep.steps[1]
+    assert after.task_belief > first.task_belief, (first, after)
+    # for a find by model, the task cell's belief is the target's object belief
+    assert after.task_belief == pytest.approx(after.object_belief)
+
+
+def test_task_specs_name_what_is_wrong():
+    from ubot.belief.tasks import parse_faces, task_from_spec
+
+    model = compile_arcube_set(CUBES)
+    assert parse_faces("front=1, top=4") == {"front": 1, "top": 4}
+    with pytest.raises(ValueError, match="'top:4' must be POSITION=TAG"):
+        parse_faces("front=1,top:4")
+    with pytest.raises(ValueError, match="target 'o_99' is not a model"):
+        task_from_spec(model, "find-model", "o_99")
+    with pytest.raises(ValueError, match="unknown position 'up'"):
+        task_from_spec(model, "orient", faces={"up": 4})
+    with pytest.raises(ValueError, match="unknown task 'sort'"):
+        task_from_spec(model, "sort")
+    t = task_from_spec(model, "orient")
+    assert t.kind == "orient" and t.goal_cell == 1 and t.cell_of_node.sum() > 0

@@ -167,8 +167,18 @@ def cmd_simulate_recognition(args) -> int:
         print(f"ubot simulate recognition: --cube {args.cube!r} {why}", file=sys.stderr)
         return 2
     from .diagrams.physical_world import hub_scene
+    from .belief.arcube import compile_arcube_set
+    from .belief.tasks import parse_faces, task_from_spec
 
     scene = hub_scene([names[n] for n in chosen]) if len(chosen) > 1 else dict(cube=names[chosen[0]])
+    try:
+        faces = parse_faces(args.faces) if args.faces else None
+        target = args.target or chosen[0]
+        spec = task_from_spec(compile_arcube_set(cubes), args.task, target, faces)  # checked before the run
+    except ValueError as e:
+        print(f"ubot simulate recognition: --task {args.task}: {e}", file=sys.stderr)
+        return 2
+    task = lambda m: task_from_spec(m, args.task, target, faces)  # noqa: E731
     learned = observation = None
     if args.learned:
         from .belief.learned import read_learned
@@ -193,7 +203,7 @@ def cmd_simulate_recognition(args) -> int:
 
     label = "ABP" if args.method == "abp" else "random action selection"
     what = args.cube if len(chosen) == 1 else f"{len(chosen)} cubes around the hub ({args.cube}; Sec. 5.3.3)"
-    print(f"recognition of {what} (|M| = 30, {label}, the skills built in physics):")
+    print(f"{spec.name}: {what} (|M| = 30, {label}, the skills built in physics):")
     world_meshcat = meshcat
     if args.method == "random":
         import numpy as np
@@ -205,15 +215,20 @@ def cmd_simulate_recognition(args) -> int:
     else:
         factory = lambda m, task: ActiveBeliefPlanner(m, task)  # noqa: E731
     ep = run_physical_recognition(cubes=cubes, planner_factory=factory, max_actions=args.max_actions, learned=learned,
-                                  observation=observation, meshcat=world_meshcat, progress=show, **scene)
+                                  observation=observation, meshcat=world_meshcat, progress=show, task=task, **scene)
     actions = len([s for s in ep.steps if s.sequence > 0])
     print(f"ended: {ep.reason}; {actions} actions, {ep.sim_time:.1f} s simulated, {ep.wall_time:.0f} s wall")
     for s in ep.steps:
-        print(f"  after {s.action:<10} belief in {s.true_object}: {s.object_belief:.3f}, entropy {s.entropy:.3f}")
+        extra = f", task cell {s.task_belief:.3f}" if args.task != "recognition" else ""
+        print(f"  after {s.action:<10} belief in {s.true_object}: {s.object_belief:.3f}, entropy {s.entropy:.3f}{extra}")
     for h in sorted(ep.truth):
+        truth_cell, best_cell, belief = ep.cells[h]
         print(f"  hypothesis {h}: is {ep.truth[h]}, identified as {ep.identified[h]} "
-              f"(belief {ep.object_belief[h]:.3f})")
-    print("identified" if ep.success else "not identified", "(each true object most probable at the end)")
+              f"(belief {ep.object_belief[h]:.3f}); task cell {truth_cell} by the truth, {best_cell} by the belief "
+              f"({belief:.3f})")
+    print(("succeeded" if ep.success else "did not succeed") + (
+        " (each true object most probable at the end)" if args.task == "recognition" else
+        " (the goal believed, and the object believed to meet it truly does)"))
     if args.plot:
         curves = {(f"{label} (physics)" if len(chosen) == 1 else f"h{h} = {ep.truth[h]}"):
                   [(s.object_belief, s.entropy) for s in ep.steps if s.hypothesis == h] for h in sorted(ep.truth)}
@@ -233,6 +248,13 @@ def add_simulate_recognition_parser(scen) -> None:
                    help="the true cube, of the |M| = 30 set (default o_0); two or three names, comma-separated "
                         "(e.g. o_0,o_3,o_7), make the multi-object scene of Sec. 5.3.3: the cubes stand around "
                         "the robot's start, it surveys them and identifies every one")
+    s.add_argument("--task", choices=("recognition", "find-model", "find-features", "orient"), default="recognition",
+                   help="the task (Sec. 5.4): recognition (default); find-model: is it --target?; find-features: "
+                        "an object that can show --faces (default front=1,top=4,bottom=2); orient: turn it to "
+                        "--faces (default front=1,top=4)")
+    s.add_argument("--target", metavar="MODEL", help="find-model's model (default: the first --cube)")
+    s.add_argument("--faces", metavar="POS=TAG,...", help="find-features / orient: tags at positions "
+                                                          "(front, back, left, right, top, bottom), e.g. front=1,top=4")
     s.add_argument("--max-actions", type=int, default=6, help="action limit (default 6)")
     s.add_argument("--method", choices=("abp", "random"), default="abp",
                    help="the greedy ABP (default) or random action selection (Sec. 5.3.1)")

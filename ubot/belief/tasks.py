@@ -24,7 +24,8 @@ import numpy as np
 from .compiled import CompiledModel
 
 __all__ = ["TaskPartition", "recognition", "localization", "find", "orient", "entropy", "kl_divergence",
-           "WeightedTasks", "faces_mask", "object_mask", "mask_from_predicate"]
+           "WeightedTasks", "faces_mask", "object_mask", "mask_from_predicate", "task_from_spec", "parse_faces",
+           "TASK_KINDS", "DEFAULT_FACES"]
 
 _TINY = 1e-300
 
@@ -162,3 +163,41 @@ def mask_from_predicate(model: CompiledModel, predicate) -> np.ndarray:
     for g, nodes in zip(model.atgs, model.node_ids):
         out += [bool(predicate(g.nodes[n])) for n in nodes]
     return np.array(out)
+
+
+TASK_KINDS = ("recognition", "find-model", "find-features", "orient")
+#: Sec. 5.4.2's find by features ('1' front, '4' top, '2' bottom) and an orient to '4' top, '1' front
+DEFAULT_FACES = {"find-features": {"front": 1, "top": 4, "bottom": 2}, "orient": {"front": 1, "top": 4}}
+
+
+def parse_faces(text: str) -> dict[str, int]:
+    """``"front=1,top=4"`` -> ``{"front": 1, "top": 4}`` (the positions of :func:`faces_mask`)."""
+    out = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        pos, eq, tag = part.partition("=")
+        if not eq or not tag.strip().lstrip("-").isdigit():
+            raise ValueError(f"faces {text!r}: {part!r} must be POSITION=TAG, e.g. front=1,top=4")
+        out[pos.strip()] = int(tag)
+    if not out:
+        raise ValueError(f"faces {text!r}: name at least one POSITION=TAG")
+    return out
+
+
+def task_from_spec(model: CompiledModel, kind: str, target: str | None = None,
+                   faces: dict[str, int] | None = None) -> TaskPartition:
+    """The task partitions of Sec. 5.4 by name: ``recognition``; ``find-model`` (is it ``target``?
+    Eq. 4.14-4.16 with y(x) = 1 on the target's nodes); ``find-features`` (an object that can show
+    ``faces``); ``orient`` (bring it to ``faces``, Eq. 4.17-4.18)."""
+    if kind == "recognition":
+        return recognition(model)
+    if kind == "find-model":
+        if target is None or target not in model.objects:
+            raise ValueError(f"task find-model: target {target!r} is not a model of the set")
+        return find(model, object_mask(model, target), name=f"find {target}")
+    if kind in ("find-features", "orient"):
+        faces = dict(DEFAULT_FACES[kind] if faces is None else faces)
+        label = " ".join(f"'{t}' {p}" for p, t in faces.items())
+        mask = faces_mask(model, **faces)
+        return (find(model, mask, name=f"find {label}") if kind == "find-features"
+                else orient(model, mask, name=f"orient {label}"))
+    raise ValueError(f"unknown task {kind!r}; choose one of {', '.join(TASK_KINDS)}")

@@ -27,7 +27,8 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 
-from ..belief.arcube import ARCube, aspect_key, compile_arcube_set, node_name, node_of_view, view_rotation
+from ..belief.arcube import (ARCube, aspect_key, compile_arcube_set, node_from_name, node_name, node_of_view,
+                             view_rotation)
 from ..belief.belief import object_belief
 from ..belief.tasks import entropy, recognition
 from ..plant.postures import apply_posture
@@ -37,7 +38,7 @@ from .recognition import MakeBeliefEpisodeDiagram
 from .skills import CubePlacement, MakeSkillScene, SkillScene, SkillSceneConfig, skill_posture
 
 __all__ = ["PhysicalWorld", "MakePhysicalArcubeWorld", "BuiltSkillsPlanner", "PhysicalEpisode", "EpisodeStep",
-           "run_physical_recognition", "hub_scene", "HUB_DISTANCE"]
+           "run_physical_episode", "run_physical_recognition", "hub_scene", "HUB_DISTANCE"]
 
 #: m, hub to each cube of a multi-object scene: far enough apart for an ORBIT about one to pass the
 #: others' tables (:data:`~ubot.diagrams.skills.MIN_CUBE_SEPARATION`), near enough that the survey
@@ -118,6 +119,9 @@ class EpisodeStep:
     sim_time: float
     hypothesis: object = 0  # the object hypothesis acted on (and observed)
     true_object: str = ""  # the cube that hypothesis is, from the poses (logged only)
+    #: the belief in the task cell the truth is in (Sec. 4.3.3.2: for a recognition the true object, for a
+    #: find whether the true object is suitable, for an orient whether the true node is the goal)
+    task_belief: float = math.nan
 
 
 @dataclass
@@ -131,6 +135,9 @@ class PhysicalEpisode:
     truth: dict = field(default_factory=dict)  # hypothesis -> the cube it is (from the poses)
     identified: dict = field(default_factory=dict)  # hypothesis -> its most probable object at the end
     object_belief: dict = field(default_factory=dict)  # hypothesis -> its true object's belief at the end
+    task: str = "recognition"
+    #: hypothesis -> (the task cell the truth is in, the most probable cell, the belief in the truth's cell)
+    cells: dict = field(default_factory=dict)
 
     @property
     def failed(self) -> bool:
@@ -161,11 +168,17 @@ def _true_node(world: PhysicalWorld, context, index: int = 0) -> int:
     return node_of_view(view_rotation(X_WO.rotation().matrix(), X_WO.translation(), X_WB.translation()))[0]
 
 
-def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory, max_actions: int = 8,
-                             beta: float = 0.95, distance: float = 1.0, cube_yaw: float = 0.0, cube_bearing: float = 0.0,
-                             cube_rotation: int = 0, max_time: float = 600.0, learned=None, observation=None, meshcat=None,
-                             progress=None, others: tuple = ()) -> PhysicalEpisode:
-    """One recognition episode (Sec. 5.3.2) in the contact simulation.
+def _truth_index(model, step: EpisodeStep) -> int:
+    """The true (object, node) of a step as an index into the model's X."""
+    return int(model.node_offset[model.object_index(step.true_object)]) + node_from_name(step.true_node)
+
+
+def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max_actions: int = 8,
+                         beta: float = 0.95, distance: float = 1.0, cube_yaw: float = 0.0, cube_bearing: float = 0.0,
+                         cube_rotation: int = 0, max_time: float = 600.0, learned=None, observation=None, meshcat=None,
+                         progress=None, others: tuple = (), task=None) -> PhysicalEpisode:
+    """One episode of a task (default recognition, Sec. 5.3.2; ``task(model) -> TaskPartition``
+    for the find and orient tasks of Sec. 5.4.1-5.4.2) in the contact simulation.
 
     ``planner_factory(model, task)`` builds the planner (e.g. ``ActiveBeliefPlanner``); it is
     restricted to the built skills.  ``learned`` / ``observation``: learned transition tables
@@ -173,11 +186,16 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
     (:class:`~ubot.diagrams.skills.CubePlacement`): the multi-object scene (Sec. 5.3.3), every cube
     at ``distance`` from the robot's start; the robot surveys it, the planner keeps a belief per
     hypothesis (Sec. 4.3.2) and the task is done when every one is recognised.
+
+    Success: a recognition (or localization) when every hypothesis's most probable cell is the
+    one its truth is in (Table 5.3's criterion); a find or orient when the task's goal was
+    believed (Eq. 4.13) and the hypothesis most believed to be in the goal cell truly is there
+    (a suitable object; for an orient, the cube's true node at the end).
     """
     model = compile_arcube_set(cubes, learned=learned)
     if observation is not None:
         model.set_confusion(observation)
-    task = recognition(model)
+    task = recognition(model) if task is None else task(model)
     hypotheses = tuple(range(1 + len(others)))
     world = MakePhysicalArcubeWorld(model, SkillSceneConfig(cube, distance=distance, cube_yaw=cube_yaw,
                                                             cube_bearing=cube_bearing, cube_rotation=cube_rotation,
@@ -224,9 +242,11 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
     def fill_beliefs(log, final: bool = False) -> None:  # the decision system updates a period after the view
         for step in episode.steps:
             if math.isnan(step.object_belief) and (final or log.processed >= step.sequence):
-                ob = object_belief(model, log.beliefs[step.hypothesis])
+                b = log.beliefs[step.hypothesis]
+                ob = object_belief(model, b)
                 step.object_belief = float(ob[model.object_index(step.true_object)])
                 step.entropy = float(entropy(ob))
+                step.task_belief = float(task.cell_belief(b)[task.cell_of_node[_truth_index(model, step)]])
 
     while True:
         result = simulator.AdvanceTo(context.get_time() + 0.5)
@@ -263,15 +283,28 @@ def run_physical_recognition(cube: ARCube, cubes: list[ARCube], planner_factory,
             break
     log, ex = decide.log(dctx), world.executive.log(ectx)
     fill_beliefs(log, final=True)
+    episode.task = task.name
     for h in hypotheses:
-        truth = scene_cubes[_true_cube(world, context, h, ex)].name
+        i = _true_cube(world, context, h, ex)
+        truth = scene_cubes[i].name
         ob = object_belief(model, log.beliefs[h])
         episode.truth[h], episode.identified[h] = truth, model.objects[int(np.argmax(ob))]
         episode.object_belief[h] = float(ob[model.object_index(truth)])
+        cb = task.cell_belief(log.beliefs[h])
+        true_cell = int(task.cell_of_node[int(model.node_offset[model.object_index(truth)]) + _true_node(world, context, i)])
+        episode.cells[h] = (true_cell, int(np.argmax(cb)), float(cb[true_cell]))
     if vis is not None:
         vis.StopRecording()
         vis.PublishRecording()
     episode.sim_time, episode.wall_time = context.get_time(), time.perf_counter() - start
-    episode.success = (all(episode.identified[h] == episode.truth[h] for h in hypotheses)
-                       and episode.reason not in ("robot fell",))
+    if task.kind in ("recognition", "localization"):
+        right = all(episode.cells[h][0] == episode.cells[h][1] for h in hypotheses)
+    else:  # the hypothesis the robot would hand on as suitable / oriented
+        best = max(hypotheses, key=lambda h: task.cell_belief(log.beliefs[h])[task.goal_cell])
+        right = task.succeeded(log.beliefs, beta) and episode.cells[best][0] == task.goal_cell
+    episode.success = right and episode.reason not in ("robot fell",)
     return episode
+
+
+#: the recognition task is the default of :func:`run_physical_episode`
+run_physical_recognition = run_physical_episode

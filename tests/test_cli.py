@@ -206,3 +206,10 @@ def test_simulate_balance_holds_speed_and_turn_each_until_its_own_change(monkeyp
         main(["simulate", "balance", "--duration", "5", "--speed", "0.5@1", "--turn", "0.6@2", "--speed", "0@3",
               "--turn", "0@4"])
     assert seen and seen[0].commands == expected
+
+
+def test_simulate_skill_builds_its_scene_then_refuses_an_orbit_off_the_atgs_angles(capsys):
+    from ubot.cli import main
+
+    assert main(["simulate", "skill", "orbit", "--theta", "30"]) == 2
+    assert "--theta = 30.0 deg must be a non-zero multiple of 45" in capsys.readouterr().err

@@ -14,7 +14,7 @@ from ubot.belief.abp import ActiveBeliefPlanner
 from ubot.belief.arcube import named_model_set
 from ubot.diagrams.skills import CubePlacement, SkillSceneConfig
 from ubot.systems.orbit import OrbitRequest
-from ubot.systems.skill_executive import axle_pose, cluster_hypotheses
+from ubot.systems.skill_executive import cluster_hypotheses
 
 CUBES = named_model_set(30)
 
@@ -26,19 +26,35 @@ def test_detections_cluster_into_one_hypothesis_per_cube_in_the_order_first_seen
     points = cubes[order] + rng.normal(0, 0.03, (len(order), 3))
     labels = cluster_hypotheses(points)
     assert labels.tolist() == [0, 0, 1, 2, 1, 0, 2]
-    # a detection 0.6 m from every other is an object of its own, not a neighbour's
+    # a detection 1.25 m from every cube is an object of its own, not a neighbour's
     assert cluster_hypotheses(np.vstack([points, [[0.0, 0.0, 0.25]]])).max() == 3
     assert cluster_hypotheses(np.zeros((0, 3))).tolist() == []
 
 
-def test_the_axle_pose_is_the_head_cameras_pose_less_its_lead():
-    # camera 0.9 m up, looking along +y and tilted 40 deg down: optical axis z, image right x, image down y
-    c, s_ = math.cos(math.radians(40)), math.sin(math.radians(40))
-    z, x = np.array([0.0, c, -s_]), np.array([1.0, 0.0, 0.0])
-    X_WC = RigidTransform(RotationMatrix(np.column_stack([x, np.cross(z, x), z])), [1.0, 2.0, 0.9])
-    p, psi = axle_pose(X_WC, 0.1)
-    assert math.degrees(psi) == pytest.approx(90.0, abs=1e-6)
-    assert p == pytest.approx([1.0, 1.9], abs=1e-9)
+def test_dead_reckoning_integrates_travel_along_the_heading():
+    from ubot.systems.skill_executive import Odometry
+
+    odom = Odometry().step(0.0, 0.0)
+    for k in range(1, 101):  # a quarter circle of radius 1 m: travel pi/2 m while the heading turns 90 deg
+        odom = odom.step(k * math.pi / 200, k * math.pi / 200)
+    assert odom.xy == pytest.approx((1.0, 1.0), abs=1e-4)
+    assert math.degrees(odom.psi) == pytest.approx(90.0)
+
+
+def test_a_detection_is_placed_where_the_camera_measured_it_from_the_odometry():
+    """The camera's offset (range and bearing off its axis) is kept; the world frame's is not."""
+    from types import SimpleNamespace
+
+    from ubot.systems.skill_executive import Odometry, in_odometry
+
+    # truly: camera at (5, 5) looking along +y, the cube 1 m ahead and 0.2 m to its left (-x)
+    o = SimpleNamespace(X_WO=RigidTransform([4.8, 6.0, 0.25]), camera_position=np.array([5.0, 5.0, 0.9]),
+                        camera_heading=math.pi / 2)
+    # the odometry believes the axle is at (0, 0) heading +x, the camera 0.1 m ahead of it
+    p = in_odometry(o, Odometry((0.0, 0.0), 0.0, 0.0), lead=0.1)
+    assert p == pytest.approx([1.1, 0.2, 0.25])
+    o.camera_heading = math.nan
+    assert in_odometry(o, Odometry((0.0, 0.0), 0.0, 0.0), 0.1) is None
 
 
 def test_a_route_with_a_bad_phase_is_refused_naming_it():
@@ -62,38 +78,53 @@ def test_cubes_too_close_for_an_orbit_between_them_are_refused():
 
 
 class _Order:
-    """The ABP restricted to one hypothesis per decision, in a fixed order (forces the travels)."""
+    """The ABP restricted per decision to one hypothesis (and optionally one skill), in a fixed
+    order: it forces the travels."""
 
     def __init__(self, model, task, order):
         self.planner, self.order, self.calls = ActiveBeliefPlanner(model, task), order, 0
 
     def plan(self, beliefs, feasible=None):
-        h = self.order[min(self.calls, len(self.order) - 1)]
+        h, skill = self.order[min(self.calls, len(self.order) - 1)]
         self.calls += 1
-        return self.planner.plan(beliefs, feasible=lambda k, a: k == h and (feasible is None or feasible(k, a)))
+        return self.planner.plan(beliefs, feasible=lambda k, a: k == h and a.startswith(skill)
+                                 and (feasible is None or feasible(k, a)))
 
 
-def test_the_robot_surveys_three_cubes_then_travels_to_each_one_it_acts_on():
+@pytest.mark.slow
+def test_the_robot_surveys_three_cubes_then_travels_to_each_one_it_acts_on_and_back():
     from ubot.diagrams.physical_world import hub_scene, run_physical_recognition
+    from ubot.systems.skill_executive import orbit_angle
 
     scene = hub_scene([CUBES[0], CUBES[3], CUBES[7]])
-    ep = run_physical_recognition(cubes=CUBES, planner_factory=lambda m, t: _Order(m, t, (2, 1)), max_actions=2,
+    order = ((2, ""), (1, ""), (2, "ORBIT"))
+    ep = run_physical_recognition(cubes=CUBES, planner_factory=lambda m, t: _Order(m, t, order), max_actions=3,
                                   **scene)
-    assert ep.reason == "action limit (2)", ep.reason  # no collision on the way, no fall, no lost cube
+    assert ep.reason == "action limit (3)", ep.reason  # no collision on the way, no fall, no lost cube
     survey = [s for s in ep.steps if s.action == "SURVEY"]
     # one hypothesis per cube, each seen from the hub with its true aspect
     assert sorted(s.true_object for s in survey) == ["o_0", "o_3", "o_7"]
     assert [s.camera_aspect for s in survey] == [s.true_aspect for s in survey]
     first = {s.hypothesis: s for s in survey}
     acted = [s for s in ep.steps if s.sequence > 0]
-    assert [s.hypothesis for s in acted] == [2, 1]
-    for s in acted:  # the robot acted on (and looked at) the cube of the commanded hypothesis ...
+    assert len(acted) == 3
+    for s in acted:
+        # by the poses, the robot ended in front of the cube the hypothesis was surveyed as: at the
+        # observing radius and facing it (its odometry took it there; nothing read the truth)
         assert s.true_object == first[s.hypothesis].true_object
-        # ... and its observation raised that hypothesis's belief in its true object (Eq. 4.9)
-        assert s.object_belief > first[s.hypothesis].object_belief
-    assert ep.truth == {h: first[h].true_object for h in (0, 1, 2)}
+        assert abs(s.range_m - 1.0) < 0.15, s
+        assert abs(s.facing_deg) < 12.0, s
+    # the first observation of each acted hypothesis raised its belief in its true object (Eq. 4.9)
+    assert acted[0].object_belief > first[2].object_belief
+    assert acted[1].object_belief > first[1].object_belief
+    # back at cube 2, the robot returned to the side it had left it from before orbiting: the view
+    # after the orbit is the departure view turned by the orbit's angle (the belief's frame kept)
+    turned = math.degrees(orbit_angle(acted[2].action))
+    assert abs(math.remainder(math.radians(acted[2].view_deg - acted[0].view_deg - turned), 2 * math.pi)) \
+        < math.radians(15.0), (acted[0], acted[2])
 
 
+@pytest.mark.slow
 def test_a_survey_that_finds_fewer_objects_than_the_task_names_ends_the_episode_with_the_reason():
     from pydrake.systems.analysis import Simulator
 

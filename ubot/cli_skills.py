@@ -39,8 +39,7 @@ def cmd_simulate_skill(args) -> int:
 
         parent = Path(args.html).resolve().parent
         parent.mkdir(parents=True, exist_ok=True)
-    view = ((-1.5, -2.5, 2.2), (0.6, 0.0, 0.2)) if len(chosen) == 1 else ((-3.0, -4.0, 4.0), (0.0, 0.0, 0.2))
-    meshcat = start_meshcat(camera=view) if args.html else None
+    meshcat = start_meshcat(camera=((-1.5, -2.5, 2.2), (0.6, 0.0, 0.2))) if args.html else None
     mass = None
     if args.mass_face is not None:
         mass = CubeMass("face", (args.mass_face,))
@@ -222,6 +221,9 @@ def cmd_simulate_recognition(args) -> int:
         extra = f", task cell {s.task_belief:.3f}" if args.task != "recognition" else ""
         print(f"  after {s.action:<10} belief in {s.true_object}: {s.object_belief:.3f}, entropy {s.entropy:.3f}{extra}")
     for h in sorted(ep.truth):
+        if ep.cells[h] is None:
+            print(f"  hypothesis {h}: not found in the scene")
+            continue
         truth_cell, best_cell, belief = ep.cells[h]
         print(f"  hypothesis {h}: is {ep.truth[h]}, identified as {ep.identified[h]} "
               f"(belief {ep.object_belief[h]:.3f}); task cell {truth_cell} by the truth, {best_cell} by the belief "

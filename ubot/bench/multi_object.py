@@ -84,6 +84,8 @@ def run(args) -> BenchResult:
             fig.update({f"{m}_accuracy": acc, f"{m}_scene_success": scene, f"{m}_actions_mean": acts,
                         f"{m}_time_mean_s": t})
             table.append([m, "handbuilt", "thesis robot", "", THESIS_ACCURACY[m], "", "", "", "", "Table 5.3"])
+    if "handbuilt" not in args.models:
+        raise ValueError("bench multi-object compares the methods with the hand-built model: --models needs handbuilt")
     every = [r for recs in groups.values() for r in recs]
     fig["trials"] = float(args.trials)
     fig["actions_ratio"] = fig["abp_actions_mean"] / max(fig["random_actions_mean"], 1e-9)

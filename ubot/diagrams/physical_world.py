@@ -57,6 +57,9 @@ def MakePhysicalArcubeWorld(model, config: SkillSceneConfig, hypothesis=0, meshc
                             hypotheses: tuple | None = None) -> PhysicalWorld:
     """``hypotheses``: the object hypotheses of a multi-object scene (``config.others``; the
     executive surveys the scene for them); default one, ``hypothesis``."""
+    if config.others and (hypotheses is None or len(hypotheses) < 2):
+        raise ValueError(f"MakePhysicalArcubeWorld: a scene of {1 + len(config.others)} cubes needs object hypotheses "
+                         f"(hypotheses = {hypotheses!r}): one hypothesis would take any cube's detection as its own")
     scene = MakeSkillScene(config, meshcat)
     builder = DiagramBuilder()
     sd = builder.AddNamedSystem("skill_scene", scene.diagram)
@@ -69,7 +72,7 @@ def MakePhysicalArcubeWorld(model, config: SkillSceneConfig, hypothesis=0, meshc
     builder.Connect(sd.GetOutputPort("manipulation_status"), executive.GetInputPort("manipulation_status"))
     builder.Connect(sd.GetOutputPort("observations"), executive.GetInputPort("observations"))
     builder.Connect(sd.GetOutputPort("frame_time"), executive.GetInputPort("frame_time"))
-    builder.Connect(sd.GetOutputPort("camera_pose"), executive.GetInputPort("camera_pose"))
+    builder.Connect(sd.GetOutputPort("planar_state"), executive.GetInputPort("planar_state"))
     builder.ExportInput(executive.GetInputPort("action"), "action")
     builder.ExportOutput(executive.GetOutputPort("observation"), "observation")
     builder.ExportOutput(executive.GetOutputPort("skill_done"), "skill_done")
@@ -122,6 +125,11 @@ class EpisodeStep:
     #: the belief in the task cell the truth is in (Sec. 4.3.3.2: for a recognition the true object, for a
     #: find whether the true object is suitable, for an orient whether the true node is the goal)
     task_belief: float = math.nan
+    #: the robot relative to that cube after the step, from the poses (logged only): the direction
+    #: cube -> base [deg, world], the base's distance [m], the cube's bearing off the heading [deg]
+    view_deg: float = math.nan
+    range_m: float = math.nan
+    facing_deg: float = math.nan
 
 
 @dataclass
@@ -151,14 +159,25 @@ def _cube_poses(world: PhysicalWorld, context) -> list:
     return [plant.EvalBodyPoseInWorld(pc, c.body) for c in world.scene.station.cubes]
 
 
-def _true_cube(world: PhysicalWorld, context, h, ex) -> int:
-    """Which of the scene's cubes hypothesis ``h`` is: the one nearest where the executive saw it
-    (one cube: that one)."""
+def _true_cube(world: PhysicalWorld, context, h, ex) -> int | None:
+    """Which of the scene's cubes hypothesis ``h`` is: the one nearest where the executive believes
+    it is, mapped from its odometry frame into the world through the robot's true pose (one cube:
+    that one; None: the executive has no such hypothesis, e.g. after a failed survey)."""
     poses = _cube_poses(world, context)
-    target = ex.targets.get(h)
-    if len(poses) == 1 or target is None:
+    if len(poses) == 1:
         return 0
-    return int(np.argmin([np.linalg.norm(X.translation()[:2] - target.position[:2]) for X in poses]))
+    target = ex.targets.get(h)
+    if target is None:
+        return None
+    p = world.executive.world_position(ex, target.position, _base_pose(world, context))
+    return int(np.argmin([np.linalg.norm(X.translation()[:2] - p) for X in poses]))
+
+
+def _base_pose(world: PhysicalWorld, context) -> tuple[np.ndarray, float]:
+    plant = world.scene.station.plant
+    X_WB = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context), world.scene.model.base)
+    heading = np.cross(X_WB.rotation().matrix()[:, 1], [0, 0, 1.0])
+    return X_WB.translation()[:2], math.atan2(heading[1], heading[0])
 
 
 def _true_node(world: PhysicalWorld, context, index: int = 0) -> int:
@@ -229,9 +248,17 @@ def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max
 
     def log_step(seq, action, key, h, ex) -> None:
         i = _true_cube(world, context, h, ex)
-        node = _true_node(world, context, i)
-        episode.steps.append(EpisodeStep(seq, action, key, node_name(node), aspect_key(scene_cubes[i].labeling, node),
-                                         math.nan, math.nan, context.get_time(), h, scene_cubes[i].name))
+        if i is None:  # no such hypothesis: nothing true to log beside it
+            episode.steps.append(EpisodeStep(seq, action, key, "", "", math.nan, math.nan, context.get_time(), h))
+        else:
+            node = _true_node(world, context, i)
+            xy, heading = _base_pose(world, context)
+            d = xy - _cube_poses(world, context)[i].translation()[:2]
+            episode.steps.append(EpisodeStep(
+                seq, action, key, node_name(node), aspect_key(scene_cubes[i].labeling, node), math.nan, math.nan,
+                context.get_time(), h, scene_cubes[i].name, view_deg=math.degrees(math.atan2(d[1], d[0])),
+                range_m=float(np.linalg.norm(d)),
+                facing_deg=math.degrees(math.remainder(math.atan2(-d[1], -d[0]) - heading, 2 * math.pi))))
         if progress is not None:
             progress(episode.steps[-1])
 
@@ -241,7 +268,7 @@ def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max
 
     def fill_beliefs(log, final: bool = False) -> None:  # the decision system updates a period after the view
         for step in episode.steps:
-            if math.isnan(step.object_belief) and (final or log.processed >= step.sequence):
+            if math.isnan(step.object_belief) and step.true_object and (final or log.processed >= step.sequence):
                 b = log.beliefs[step.hypothesis]
                 ob = object_belief(model, b)
                 step.object_belief = float(ob[model.object_index(step.true_object)])
@@ -286,18 +313,26 @@ def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max
     episode.task = task.name
     for h in hypotheses:
         i = _true_cube(world, context, h, ex)
-        truth = scene_cubes[i].name
         ob = object_belief(model, log.beliefs[h])
-        episode.truth[h], episode.identified[h] = truth, model.objects[int(np.argmax(ob))]
+        # a belief never updated (uniform) identifies nothing; its argmax would be an arbitrary model
+        episode.identified[h] = model.objects[int(np.argmax(ob))] if np.ptp(ob) > 1e-9 else None
+        if i is None:  # no hypothesis h (a failed survey): no truth, and no success
+            episode.truth[h], episode.cells[h] = None, None
+            continue
+        truth = scene_cubes[i].name
+        episode.truth[h] = truth
         episode.object_belief[h] = float(ob[model.object_index(truth)])
         cb = task.cell_belief(log.beliefs[h])
         true_cell = int(task.cell_of_node[int(model.node_offset[model.object_index(truth)]) + _true_node(world, context, i)])
-        episode.cells[h] = (true_cell, int(np.argmax(cb)), float(cb[true_cell]))
+        episode.cells[h] = (true_cell, int(np.argmax(cb)) if np.ptp(cb) > 1e-9 else None, float(cb[true_cell]))
+    mapped = [episode.truth[h] for h in hypotheses]
     if vis is not None:
         vis.StopRecording()
         vis.PublishRecording()
     episode.sim_time, episode.wall_time = context.get_time(), time.perf_counter() - start
-    if task.kind in ("recognition", "localization"):
+    if None in mapped or len(set(mapped)) != len(mapped):  # a hypothesis with no cube, or two on one cube
+        right = False
+    elif task.kind in ("recognition", "localization"):
         right = all(episode.cells[h][0] == episode.cells[h][1] for h in hypotheses)
     else:  # the hypothesis the robot would hand on as suitable / oriented
         best = max(hypotheses, key=lambda h: task.cell_belief(log.beliefs[h])[task.goal_cell])

@@ -70,8 +70,12 @@ TABLE_FRICTION = 0.35
 
 #: m between two cubes' centres in a multi-object scene: an ORBIT about one at the observing radius
 #: (1 m) passes a neighbour's table (0.32 m half-diagonal) with the robot's half-width (0.31 m) and
-#: 0.5 m to spare for the odometry's drift
+#: 0.47 m to spare for the odometry's drift
 MIN_CUBE_SEPARATION = 2.1
+
+
+def _is_index(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
 @dataclass(frozen=True)
@@ -88,7 +92,7 @@ class CubePlacement:
     def validate(self, where: str) -> None:
         if not (math.isfinite(self.bearing) and math.isfinite(self.yaw)):
             raise ValueError(f"{where}: bearing = {self.bearing}, yaw = {self.yaw} must be finite")
-        if not (isinstance(self.rotation, int) and 0 <= self.rotation < len(ROTATIONS)):
+        if not (_is_index(self.rotation) and 0 <= self.rotation < len(ROTATIONS)):
             raise ValueError(f"{where}.rotation = {self.rotation!r} must be an index in 0..{len(ROTATIONS) - 1}")
 
 
@@ -124,7 +128,7 @@ class SkillSceneConfig:
         if not (math.isfinite(self.cube_yaw) and math.isfinite(self.cube_bearing)):
             raise ValueError(f"SkillSceneConfig.cube_yaw = {self.cube_yaw}, cube_bearing = {self.cube_bearing}: "
                              "must be finite")
-        if not (isinstance(self.cube_rotation, int) and 0 <= self.cube_rotation < len(ROTATIONS)):
+        if not (_is_index(self.cube_rotation) and 0 <= self.cube_rotation < len(ROTATIONS)):
             raise ValueError(f"SkillSceneConfig.cube_rotation = {self.cube_rotation!r} must be an index in "
                              f"0..{len(ROTATIONS) - 1} (arcube.ROTATIONS)")
         if not (math.isfinite(self.friction) and 0.1 <= self.friction <= 2.0):
@@ -139,12 +143,13 @@ class SkillSceneConfig:
                 raise ValueError(f"SkillSceneConfig.place_table = {tuple(self.place_table)} is {apart:.2f} m from the "
                                  f"cube's table: the {TABLE_SIZE} m tables need {TABLE_SIZE + 0.1:.2f} m between "
                                  "centres (room for the robot between them)")
+        for i, p in enumerate(self.others):
+            if not isinstance(p, CubePlacement):
+                raise ValueError(f"SkillSceneConfig.others[{i}] = {p!r} must be a CubePlacement")
+            p.validate(f"SkillSceneConfig.others[{i}]")
         centres = [(self.distance * math.cos(p.bearing), self.distance * math.sin(p.bearing))
                    for p in self.placements()]
         for i, p in enumerate(self.others, start=1):
-            if not isinstance(p, CubePlacement):
-                raise ValueError(f"SkillSceneConfig.others[{i - 1}] = {p!r} must be a CubePlacement")
-            p.validate(f"SkillSceneConfig.others[{i - 1}]")
             for j in range(i):
                 apart = math.dist(centres[i], centres[j])
                 if apart < MIN_CUBE_SEPARATION:
@@ -246,7 +251,6 @@ def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
     if perception is not None:
         builder.ExportOutput(perception.GetOutputPort("observations"), "observations")
         builder.ExportOutput(perception.GetOutputPort("frame_time"), "frame_time")
-        builder.ExportOutput(sd.GetOutputPort("ubot.camera_pose"), "camera_pose")
     builder.ExportInput(orbit.GetInputPort("request"), "orbit_request")
     builder.ExportOutput(orbit.GetOutputPort("status"), "orbit_status")
     builder.ExportInput(manip.GetInputPort("request"), "manipulation_request")

@@ -81,8 +81,8 @@ def trial(config: dict, seed: int) -> dict:
     ep = run_physical_recognition(cubes=cubes, planner_factory=factory, max_actions=max_actions,
                                   max_time=120.0 * max_actions, learned=learned, **scene)
     steps = ep.steps
-    per = {str(h): {"truth": ep.truth[h], "identified": ep.identified[h], "object_belief": ep.object_belief[h],
-                    "correct": ep.truth[h] == ep.identified[h]} for h in sorted(ep.truth)}
+    per = {str(h): {"truth": ep.truth[h], "identified": ep.identified[h], "object_belief": ep.object_belief.get(h),
+                    "correct": ep.truth[h] is not None and ep.truth[h] == ep.identified[h]} for h in sorted(ep.truth)}
     return {"cubes": [c.name for c in chosen], "rotations": draw["rotations"], "yaw_deg": draw["yaw_deg"],
             "hypotheses": per, "n_actions": len([s for s in steps if s.sequence > 0]),
             "steps": [{"hypothesis": s.hypothesis, "action": s.action, "camera": s.camera_aspect,

@@ -33,10 +33,18 @@ saw that cube from: the executive remembers, per hypothesis, the cube's position
 direction it was last seen from, and a command on another hypothesis than the one the robot
 stands at first **travels** there through the hub: ORBIT about the current cube to the hub's
 side, drive to the hub, drive to the target's observing circle (:data:`VIEW_RADIUS`) on the hub's
-side, and ORBIT about it to the remembered direction (all closed on odometry, the legs planned
-from the robot's own head pose).  Only the commanded hypothesis gets an observation (Eq. 4.8-4.9);
-a frame's detection belongs to a hypothesis when it lies within :data:`HYPOTHESIS_GATE` of where
-that cube was last seen.  The travel's time is part of the action's.
+side, and ORBIT about it to the remembered direction.  The robot knows where it is only by dead
+reckoning (:class:`Odometry`: the estimator's wheel travel and heading, integrated), and where a
+cube is only as the camera measured it from there (range and bearing from the camera, placed in
+the odometry frame), so drift across travels is real; each sighting re-measures the cube from the
+current odometry.  Each leg is planned from the odometry when it starts and closed on it.
+
+Only the commanded hypothesis gets an observation (its update is Eq. 4.8-4.9).  This departs
+from Sec. 5.3.3, where "the belief update uses these benefits" of seeing several cubes at once:
+here another cube seen in the background is not seen from the view its belief is relative to, so
+its detection is not an observation of its node.  A frame's detection belongs to a hypothesis when
+it lies within :data:`HYPOTHESIS_GATE` of where that cube was last seen.  The travel's time is
+part of the action's.
 """
 
 from __future__ import annotations
@@ -46,22 +54,23 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 from scipy.cluster.hierarchy import fclusterdata
 
 from .abp_decision import ActionCommand, SkillStatus as DoneStatus
 from .manipulation import MANUAL_SKILLS, ManipulationRequest, ManipulationStatus
-from .orbit import OrbitRequest, SkillStatus as OrbitStatus
+from .orbit import OrbitRequest, SkillStatus as OrbitStatus, orbit_phases
 
 __all__ = ["SkillExecutive", "ExecutiveLog", "Executed", "Target", "BUILT_SKILLS", "orbit_angle", "square_offset",
-           "axle_pose", "cluster_hypotheses", "SURVEY_STEP", "HYPOTHESIS_GATE", "VIEW_RADIUS"]
+           "Odometry", "in_odometry", "cluster_hypotheses", "SURVEY_STEP", "HYPOTHESIS_GATE", "VIEW_RADIUS"]
 
 BUILT_SKILLS = ("ORBIT", "PUSH", "LIFT", "FLIP")
 
 
 SQUARE_TOL = math.radians(4.0)  # a manual skill starts without repositioning when this square to a face
-SURVEY_STEP = math.radians(60.0)  # the survey's turns: within the camera's 58 deg field, every bearing is seen
+#: the survey's turns: nine, 18 deg less than the camera's 58 deg field, so every bearing is seen
+#: (and cubes spread at 120 deg are each seen on the optical axis)
+SURVEY_STEP = math.radians(40.0)
 #: m: detections this close are one hypothesis (the scene's cubes stand >= 2.1 m apart,
 #: :data:`~ubot.diagrams.skills.MIN_CUBE_SEPARATION`, and a PUSH moves one by 10-15 cm)
 HYPOTHESIS_GATE = 0.4
@@ -104,12 +113,38 @@ def _wrap(a: float) -> float:
     return float(math.remainder(a, 2 * math.pi))
 
 
-def axle_pose(X_WC: RigidTransform, lead: float) -> tuple[np.ndarray, float]:
-    """The robot's floor position (the wheel axle's centre) and heading from its head camera's
-    pose: the optical axis's direction in the floor plane, the axle ``lead`` behind the camera."""
-    ahead = X_WC.rotation().matrix()[:, 2]
-    psi = math.atan2(ahead[1], ahead[0])
-    return X_WC.translation()[:2] - lead * np.array([math.cos(psi), math.sin(psi)]), psi
+@dataclass(frozen=True)
+class Odometry:
+    """The robot's planar pose by dead reckoning (Sec. 3.1.2.3): the estimator's wheel travel ``x``
+    integrated along its heading ``psi`` (midpoint rule), from (0, 0) where it started."""
+
+    xy: tuple = (0.0, 0.0)
+    psi: float = 0.0
+    travel: float = math.nan  # the estimator's x at the last step (nan: not started)
+
+    def step(self, travel: float, psi: float) -> "Odometry":
+        if math.isnan(self.travel):
+            return Odometry(self.xy, float(psi), float(travel))
+        d, mid = travel - self.travel, 0.5 * (self.psi + psi)
+        return Odometry((self.xy[0] + d * math.cos(mid), self.xy[1] + d * math.sin(mid)), float(psi), float(travel))
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.array(self.xy, float)
+
+
+def in_odometry(o, odom: Odometry, lead: float) -> np.ndarray | None:
+    """Where the camera puts detection ``o`` (an ``ArcubeObservation``) in the odometry frame: its
+    offset from the camera (range and bearing off the optical axis, and height), placed ahead of
+    the odometry's axle by the camera's ``lead``; None if the frame has no finite offset."""
+    p = o.X_WO.translation()
+    d = p[:2] - o.camera_position[:2]
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(d)) and math.isfinite(o.camera_heading)):
+        return None
+    c, s = math.cos(-o.camera_heading), math.sin(-o.camera_heading)
+    fwd, left = c * d[0] - s * d[1] + lead, s * d[0] + c * d[1]
+    c, s = math.cos(odom.psi), math.sin(odom.psi)
+    return np.array([odom.xy[0] + c * fwd - s * left, odom.xy[1] + s * fwd + c * left, float(p[2])])
 
 
 def cluster_hypotheses(positions: np.ndarray, gate: float = HYPOTHESIS_GATE) -> np.ndarray:
@@ -127,8 +162,8 @@ def cluster_hypotheses(positions: np.ndarray, gate: float = HYPOTHESIS_GATE) -> 
 
 @dataclass
 class Target:
-    """What the robot remembers of a hypothesis: where its cube is (world, from the camera) and the
-    direction it last saw it from (cube to axle, rad)."""
+    """What the robot remembers of a hypothesis: where its cube is (odometry frame, from the camera)
+    and the direction it last saw it from (cube to axle, rad)."""
 
     position: np.ndarray
     view_angle: float
@@ -166,7 +201,8 @@ class ExecutiveLog:
     route: tuple = ()  # travel legs still to drive
     targets: dict = field(default_factory=dict)  # hypothesis -> Target
     focus: object = None  # the hypothesis whose observing circle the robot is on (None: the hub)
-    hub: tuple = ()  # (x, y) the robot started from
+    hub: tuple = ()  # (x, y) the robot started from (odometry frame)
+    odometry: Odometry = field(default_factory=Odometry)
     survey: list = field(default_factory=list)  # [(position, key, off-axis angle)] of the survey's frames
     history: list = field(default_factory=list)  # [Executed]
 
@@ -189,9 +225,8 @@ class SkillExecutive(LeafSystem):
         self._manip = self.DeclareAbstractInputPort("manipulation_status", AbstractValue.Make(ManipulationStatus()))
         self._obs = self.DeclareAbstractInputPort("observations", AbstractValue.Make([]))
         self._frame_time = self.DeclareVectorInputPort("frame_time", 1)
-        #: the robot's own head pose (on the robot: odometry and the joint encoders); only a multi-object
-        #: scene's survey and travel read it
-        self._pose = self.DeclareAbstractInputPort("camera_pose", AbstractValue.Make(RigidTransform()))
+        #: the estimator's [x, theta, psi, xd, thetad, psid] (wheel odometry and the IMU): dead reckoning
+        self._planar = self.DeclareVectorInputPort("planar_state", 6)
         self._log = self.DeclareAbstractState(AbstractValue.Make(ExecutiveLog(radius=radius)))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
         held = {self.abstract_state_ticket(self._log)}
@@ -217,14 +252,26 @@ class SkillExecutive(LeafSystem):
     def log(self, context) -> ExecutiveLog:
         return context.get_abstract_state(int(self._log)).get_value()
 
+    @staticmethod
+    def world_position(log: ExecutiveLog, p_odom, base_pose: tuple) -> np.ndarray:
+        """A point of the odometry frame in the world, through the robot's true ``(xy, heading)``
+        now (for logging the ground truth beside what the robot believes; never fed back)."""
+        xy, heading = base_pose
+        dpsi = heading - log.odometry.psi
+        c, s = math.cos(dpsi), math.sin(dpsi)
+        d = np.asarray(p_odom, float)[:2] - log.odometry.position
+        return np.asarray(xy, float) + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+
     # -- perception ------------------------------------------------------------------------------
     def _locate(self, frames, log: ExecutiveLog, h) -> tuple[int | None, str | None]:
         """The aspect of hypothesis ``h`` in this frame (its best-scoring detection; with several
         hypotheses only one near where that cube was), and its range, bearing and height."""
         keys = [o for o in frames if o.key is not None]
         target = log.targets.get(h)
+        where = {id(o): in_odometry(o, log.odometry, self._lead) for o in keys}
         if self.multi and target is not None:
-            keys = [o for o in keys if np.linalg.norm(o.X_WO.translation()[:2] - target.position[:2]) < HYPOTHESIS_GATE]
+            keys = [o for o in keys if where[id(o)] is not None
+                    and np.linalg.norm(where[id(o)][:2] - target.position[:2]) < HYPOTHESIS_GATE]
         if not keys:
             return None, None
         o = max(keys, key=lambda o: o.score)
@@ -235,20 +282,21 @@ class SkillExecutive(LeafSystem):
                 log.bearing = float(math.remainder(math.atan2(d[1], d[0]) - o.camera_heading, 2 * math.pi))
             log.height = float(o.X_WO.translation()[2])
             log.square_offset = square_offset(o.X_WO.rotation().matrix(), -d)
-            if target is not None:
-                log.targets = {**log.targets, h: replace(target, position=o.X_WO.translation().copy())}
+            if target is not None and where[id(o)] is not None:
+                log.targets = {**log.targets, h: replace(target, position=where[id(o)])}
         try:
             return self._model.aspect_index(o.key), o.key
         except KeyError:  # an aspect no model of the set has: no observation
             return None, o.key
 
     def _record_survey(self, frames, log: ExecutiveLog) -> None:
+        """Keep the frame's located detections (an aspect found: a stray partial view is no object)."""
         for o in frames:
-            p = o.X_WO.translation()
-            d = p[:2] - o.camera_position[:2]
-            if np.all(np.isfinite(p)) and np.all(np.isfinite(d)) and math.isfinite(o.camera_heading):
+            p = in_odometry(o, log.odometry, self._lead) if o.key is not None else None
+            if p is not None:
+                d = o.X_WO.translation()[:2] - o.camera_position[:2]
                 off = abs(_wrap(math.atan2(d[1], d[0]) - o.camera_heading))
-                log.survey = [*log.survey, (p.copy(), o.key, off)]
+                log.survey = [*log.survey, (p, o.key, off)]
 
     def _end_survey(self, log: ExecutiveLog) -> None:
         """The survey's detections -> one Target and first observation per hypothesis."""
@@ -262,7 +310,7 @@ class SkillExecutive(LeafSystem):
         observation, targets = {}, {}
         for k, h in enumerate(self._hs):
             members = [log.survey[i] for i in np.flatnonzero(labels == k)]
-            p, key, _ = min(members, key=lambda m: (m[1] is None, m[2]))  # located, nearest the optical axis
+            p, key, _ = min(members, key=lambda m: m[2])  # the view nearest the optical axis
             targets[h] = Target(p, math.atan2(hub[1] - p[1], hub[0] - p[0]))
             try:
                 observation[h] = self._model.aspect_index(key) if key is not None else None
@@ -284,9 +332,10 @@ class SkillExecutive(LeafSystem):
     def _travel_legs(self, h) -> tuple:
         return ("leave", "hub", "entry", "approach")
 
-    def _next_leg(self, log: ExecutiveLog, pose: RigidTransform) -> bool:
-        """Start the next travel leg that has anything to drive; False when none is left."""
-        p, psi = axle_pose(pose, self._lead)
+    def _next_leg(self, log: ExecutiveLog) -> bool:
+        """Start the next travel leg that has anything to drive (planned from the odometry); False
+        when none is left."""
+        p, psi = log.odometry.position, log.odometry.psi
         h = log.executing.hypothesis
         hub, target = np.array(log.hub), log.targets[h]
         while log.route:
@@ -301,8 +350,10 @@ class SkillExecutive(LeafSystem):
                     about, angle = target.position[:2], target.view_angle
                 rel = p - about
                 theta = _wrap(angle - math.atan2(rel[1], rel[0]))
-                if abs(theta) > SKIP_ANGLE:
-                    self._send(log, theta, float(np.linalg.norm(rel)))
+                if abs(theta) > SKIP_ANGLE:  # face the cube first: the orbit turns about what is ahead
+                    face = _wrap(math.atan2(-rel[1], -rel[0]) - psi)
+                    radius = float(np.linalg.norm(rel))
+                    self._send(log, theta, radius, (("turn", face), *orbit_phases(theta, radius)))
                     return True
             else:
                 c = target.position[:2]
@@ -317,8 +368,8 @@ class SkillExecutive(LeafSystem):
                     return True
         return False
 
-    def _remembered(self, log: ExecutiveLog, h, pose: RigidTransform) -> None:
-        p, psi = axle_pose(pose, self._lead)
+    def _remembered(self, log: ExecutiveLog, h) -> None:
+        p, psi = log.odometry.position, log.odometry.psi
         d = log.targets[h].position[:2] - p
         log.radius, log.bearing = float(np.linalg.norm(d)), _wrap(math.atan2(d[1], d[0]) - psi)
         log.height, log.square_offset = float(log.targets[h].position[2]), 0.0
@@ -345,9 +396,10 @@ class SkillExecutive(LeafSystem):
         cmd: ActionCommand = self._action.Eval(context)
         if log.failed:
             return
+        s = self._planar.Eval(context)
+        log.odometry = log.odometry.step(float(s[0]), float(s[2]))
         if log.finished < 0 and frame_time >= 0 and log.stage != "survey":  # the first view, before any action
-            pose = self._pose.Eval(context)
-            log.hub = tuple(axle_pose(pose, self._lead)[0])
+            log.hub = tuple(log.odometry.xy)
             if self.multi:
                 log.stage = "survey"
                 self._record_survey(frames, log)
@@ -355,8 +407,9 @@ class SkillExecutive(LeafSystem):
             else:
                 z, key = self._locate(frames, log, self._h)
                 obs = [o for o in frames if o.key is not None]
-                if obs:
-                    log.targets = {self._h: Target(max(obs, key=lambda o: o.score).X_WO.translation().copy(), 0.0)}
+                p = in_odometry(max(obs, key=lambda o: o.score), log.odometry, self._lead) if obs else None
+                if p is not None:
+                    log.targets = {self._h: Target(p, math.atan2(-p[1], -p[0]))}
                 log.observation, log.finished = {self._h: z}, 0
                 log.history.append(Executed(0, "VIEW", t, t, key, self._h))
         elif log.stage == "survey":
@@ -378,14 +431,14 @@ class SkillExecutive(LeafSystem):
                 log.failed = f"hypothesis {cmd.hypothesis!r} is not one of the scene's {self._hs}"
             elif self.multi and cmd.hypothesis != log.focus:
                 log.stage, log.route = "travel", self._travel_legs(cmd.hypothesis)
-                if not self._next_leg(log, self._pose.Eval(context)):
+                if not self._next_leg(log):
                     log.stage, log.after_view, log.view_after = "await_view", "begin", t
             else:
                 self._begin(log)
         if log.failed:
             pass
         elif log.stage == "travel":
-            if self._orbit_done(context, log) and not self._next_leg(log, self._pose.Eval(context)):
+            if self._orbit_done(context, log) and not self._next_leg(log):
                 log.stage, log.after_view = "await_view", "begin"
         elif log.stage == "reposition":
             if self._orbit_done(context, log):
@@ -394,7 +447,7 @@ class SkillExecutive(LeafSystem):
             h = log.executing.hypothesis
             z, key = self._locate(frames, log, h)  # the cube's range and bearing from in front of it
             if key is None and self.multi and h in log.targets:  # not seen: where the robot remembers it
-                self._remembered(log, h, self._pose.Eval(context))
+                self._remembered(log, h)
             if log.after_view == "begin":
                 self._begin(log)
             else:
@@ -413,8 +466,7 @@ class SkillExecutive(LeafSystem):
                 log.observation = {h: z}
                 log.finished, log.stage, log.focus = log.executing.sequence, "", h
                 if h in log.targets:  # where the robot saw it from: a later travel comes back here
-                    p, _ = axle_pose(self._pose.Eval(context), self._lead)
-                    c = log.targets[h].position
+                    p, c = log.odometry.position, log.targets[h].position
                     log.targets = {**log.targets, h: replace(log.targets[h],
                                                              view_angle=math.atan2(p[1] - c[1], p[0] - c[0]))}
                 log.history.append(Executed(log.executing.sequence, log.executing.action, log.command_start,

@@ -84,9 +84,11 @@ def MakePhysicalArcubeWorld(model, config: SkillSceneConfig, hypothesis=0, meshc
 
 
 def hub_scene(cubes: list[ARCube], poses: list[tuple[int, float]] | None = None) -> dict:
-    """``run_physical_recognition`` keywords of the multi-object scene (Sec. 5.3.3, Fig. 5.5): the
-    cubes at :data:`HUB_DISTANCE` around the robot's start, evenly spread (bearing 360 deg k / K),
-    the first straight ahead; ``poses``: per cube (rotation index, yaw [rad]), default upright."""
+    """``run_physical_recognition`` keywords of a multi-object scene (Sec. 5.3.3): the cubes at
+    :data:`HUB_DISTANCE` around the robot's start, evenly spread (bearing 360 deg k / K), the first
+    straight ahead; ``poses``: per cube (rotation index, yaw [rad]), default upright.  The layout is
+    ours: the thesis's three cubes (Fig. 5.5) stand in one view, too close together for our ORBIT
+    about one of them to pass the others."""
     k = len(cubes)
     if not 2 <= k <= 3:
         raise ValueError(f"a multi-object scene has 2 or 3 cubes around its hub, not {k} "
@@ -121,7 +123,7 @@ class EpisodeStep:
     entropy: float  # over objects [nats]
     sim_time: float
     hypothesis: object = 0  # the object hypothesis acted on (and observed)
-    true_object: str = ""  # the cube that hypothesis is, from the poses (logged only)
+    true_object: str = ""  # the cube that hypothesis is: the one nearest where the robot believes it (logged only)
     #: the belief in the task cell the truth is in (Sec. 4.3.3.2: for a recognition the true object, for a
     #: find whether the true object is suitable, for an orient whether the true node is the goal)
     task_belief: float = math.nan

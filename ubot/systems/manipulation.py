@@ -123,6 +123,15 @@ SWAY_MAX = 0.05  # m
 #: 22 deg from upright and swung +-11 deg.
 ALIGN_TOL = 0.003
 ALIGN_TIME = 3.0  # s: a balancing base that has not servoed the hands home by then goes on as it is
+#: The base holds its place on the odometry while the hands grip, raise, settle and lower the cube
+#: (``v = HOLD_GAIN (x_hold - x)``, within ``HOLD_SPEED``, outside ``HOLD_DEADBAND``).  Without it,
+#: measured on a top-heavy FLIP whose cube lodged half-turned (110 deg) on the table's edge: the
+#: balancer's position loop alone let the base roll back 18 cm during the raise, and it dragged
+#: the cube off the table.
+HOLD_GUARDS = ("grip", "settle", "unload")
+HOLD_GAIN = 0.8  # 1/s
+HOLD_SPEED = 0.06  # m/s
+HOLD_DEADBAND = 0.005  # m
 GRAVITY = 9.81
 
 
@@ -170,6 +179,7 @@ class ManipulationStatus:
     psi0: float = 0.0
     x0: float = 0.0
     x_start: float = 0.0  # odometry travel when the skill started
+    x_hold: float = math.nan  # odometry travel the base holds while the hands grip (nan: no hold)
     q_from: tuple = ()  # the arm targets at the phase start
     pitch_from: float = math.nan  # the pitch those targets were solved at
     load0: float = 0.0  # wrists' vertical force with free hands
@@ -447,6 +457,11 @@ class ManipulationSkill(LeafSystem):
                 st.phase_t0, st.psi0, st.x0, st.q_from = t, float(s[2]), float(s[0]), tuple(q_ref.tolist())
                 if phase.kind == "arms":
                     st.pitch_from = phase.pitch
+                nxt = phases[st.phase] if st.phase < len(phases) else None
+                if nxt is None or nxt.kind != "arms":
+                    st.x_hold = math.nan  # a drive moves the base on purpose
+                elif nxt.guard in HOLD_GUARDS and math.isnan(st.x_hold):
+                    st.x_hold = float(s[0])  # where the hands close on the cube
                 if st.phase < len(phases) and phases[st.phase].name == "grasp":
                     st.load0 = float(feel()[0][2])  # the free hands' own weight
                 cmd, rate = np.zeros(2), np.zeros(n)
@@ -483,8 +498,11 @@ class ManipulationSkill(LeafSystem):
         f = 1.0 if span <= 0 else min(1.0, (t - st.phase_t0) / span)
         q_ref = q_from + f * (goal - q_from)
         rate = (goal - q_from) / span if 0 < f < 1.0 else np.zeros(n)
-        hold = np.zeros(2)  # stay put while the arms work: the balancer holds its reference (a commanded speed
-        # would loosen its position band, :class:`~ubot.systems.balancer.BalanceController`)
+        hold = np.zeros(2)  # stay put while the arms work: the balancer holds its reference
+        if phase.guard in HOLD_GUARDS and math.isfinite(st.x_hold):  # ... and against a load, the odometry
+            err = st.x_hold - x
+            if abs(err) > HOLD_DEADBAND:
+                hold = np.array([float(np.clip(HOLD_GAIN * err, -HOLD_SPEED, HOLD_SPEED)), 0.0])
         if phase.guard == "unload" and not st.slipped and feel()[0][2] - st.load0 < UNLOAD * st.load:
             return hold, q_ref, np.zeros(n), True  # the table carries the cube again
         if phase.guard == "settle":  # hold until the cube in the hands has stopped swinging (damping it)

@@ -127,7 +127,10 @@ ALIGN_TIME = 3.0  # s: a balancing base that has not servoed the hands home by t
 #: (``v = HOLD_GAIN (x_hold - x)``, within ``HOLD_SPEED``, outside ``HOLD_DEADBAND``).  Without it,
 #: measured on a top-heavy FLIP whose cube lodged half-turned (110 deg) on the table's edge: the
 #: balancer's position loop alone let the base roll back 18 cm during the raise, and it dragged
-#: the cube off the table.
+#: the cube off the table.  With the hold (bench skills' seeds, camera on): top-insert FLIP 2/3
+#: done (was 1/3), edge insert 2/3 (unchanged: one fall), uniform FLIP and every LIFT 3/3.  A
+#: stiffer hold (2 1/s, 0.1 m/s) rocked the base +-15 cm with the swinging cube; a higher FLIP
+#: raise (0.14 m) let the cube swing free and felled the robot.
 HOLD_GUARDS = ("grip", "settle", "unload")
 HOLD_GAIN = 0.8  # 1/s
 HOLD_SPEED = 0.06  # m/s

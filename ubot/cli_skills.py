@@ -233,7 +233,8 @@ def cmd_simulate_recognition(args) -> int:
         " (the goal believed, and the object believed to meet it truly does)"))
     if args.plot:
         curves = {(f"{label} (physics)" if len(chosen) == 1 else f"h{h} = {ep.truth[h]}"):
-                  [(s.object_belief, s.entropy) for s in ep.steps if s.hypothesis == h] for h in sorted(ep.truth)}
+                  [(s.sequence, s.object_belief, s.entropy) for s in ep.steps if s.hypothesis == h]
+                  for h in sorted(ep.truth)}
         png = plot_rollout(curves, f"{args.cube}: recognition in the contact simulation")
         print(f"wrote {atomic_write_bytes(args.plot, png)}")
     if args.html:

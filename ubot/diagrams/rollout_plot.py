@@ -27,7 +27,9 @@ def label_rollout_axes(ax1, ax2, legend_size=None) -> None:
 
 def plot_rollout(episodes: dict, title: str = "") -> bytes:
     """PNG bytes of one or more roll-outs; ``episodes`` maps a label (e.g. "ABP") to a list of
-    ``(object belief, entropy)`` per step (step 0: the first view)."""
+    ``(object belief, entropy)`` per step (step 0: the first view), or of ``(action number,
+    object belief, entropy)`` when a roll-out's steps are not consecutive (one hypothesis of a
+    multi-object episode: the actions the planner spent on it)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -35,8 +37,8 @@ def plot_rollout(episodes: dict, title: str = "") -> bytes:
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.4))
     for label, steps in episodes.items():
-        steps = np.asarray(steps, float)
-        x = np.arange(len(steps))
+        steps = np.asarray(steps, float).reshape(len(steps), -1)
+        x, steps = (steps[:, 0], steps[:, 1:]) if steps.shape[1] == 3 else (np.arange(len(steps)), steps)
         ax1.plot(x, steps[:, 0], "o-", label=label)
         ax2.plot(x, steps[:, 1], "o-", label=label)
     label_rollout_axes(ax1, ax2)

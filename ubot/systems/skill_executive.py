@@ -320,7 +320,12 @@ class SkillExecutive(LeafSystem):
 
     # -- driving ---------------------------------------------------------------------------------
     def _send(self, log: ExecutiveLog, theta: float = 0.0, radius: float = 1.0, phases: tuple = ()) -> None:
-        log.orbit = OrbitRequest(log.orbit.id + 1, theta, float(np.clip(radius, 0.3, 3.0)), tuple(phases))
+        """Send the next orbit / route request; an orbit about a cube the robot places outside
+        ORBIT's 0.3-3 m ends the episode with the reason (it would circle the wrong centre)."""
+        if (theta or any(k == "arc" for k, _ in phases)) and not (math.isfinite(radius) and 0.3 <= radius <= 3.0):
+            log.failed = f"ORBIT about a cube {radius:.2f} m away: outside 0.3-3 m (the cube's estimate is lost)"
+            return
+        log.orbit = OrbitRequest(log.orbit.id + 1, theta, float(radius), tuple(phases))
 
     def _orbit_done(self, context, log: ExecutiveLog) -> bool:
         st = self._orbit.Eval(context)

@@ -49,19 +49,12 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> BenchResult:
-    from ..sweep import run_sweep, trial_specs
-    from ..sweep.multi_object import SEED_FIELDS, THESIS_ACCURACY, cells, configs
-    from ..sweep.results import read_rows
+    from ..sweep import completed_rows
+    from ..sweep.multi_object import THESIS_ACCURACY, cells
 
     if "abp" not in args.methods or "random" not in args.methods:
         raise ValueError("bench multi-object compares abp with random: --methods needs both")
-    specs = trial_specs(configs(args), args.trials, args.seed, SEED_FIELDS)
-    report = run_sweep("multi-object", specs, Path(args.results), workers=args.workers)
-    if not report.complete:
-        raise RuntimeError(f"bench multi-object: {len(report.failed)} trials failed to run; re-run to retry "
-                           f"({report.summary()})")
-    wanted = {s.key for s in specs}
-    rows = [r for r in read_rows(args.results, sweep="multi-object") if r["key"] in wanted]
+    rows, report = completed_rows("multi-object", args, Path(args.results), args.workers)
     groups = cells(rows)
     columns = ["method", "model", "world", "scenes", "accuracy", "all three", "actions", "time [s]", "failed",
                "ended by"]

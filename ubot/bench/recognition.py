@@ -69,19 +69,12 @@ def _mean_std(x) -> tuple[float, float]:
 
 
 def run(args) -> BenchResult:
-    from ..sweep import run_sweep, trial_specs
-    from ..sweep.recognition import (SEED_FIELDS, THESIS_ACCURACY, THESIS_TABLE_5_2, cells, configs)
-    from ..sweep.results import read_rows
+    from ..sweep import completed_rows
+    from ..sweep.recognition import THESIS_ACCURACY, THESIS_TABLE_5_2, cells
 
     if "abp" not in args.methods or "random" not in args.methods:
         raise ValueError("bench recognition compares abp with random: --methods needs both")
-    specs = trial_specs(configs(args), args.trials, args.seed, SEED_FIELDS)
-    report = run_sweep("recognition", specs, Path(args.results), workers=args.workers)
-    if not report.complete:
-        raise RuntimeError(f"bench recognition: {len(report.failed)} trials failed to run; re-run to retry "
-                           f"({report.summary()})")
-    wanted = {s.key for s in specs}
-    rows = [r for r in read_rows(args.results, sweep="recognition") if r["key"] in wanted]
+    rows, report = completed_rows("recognition", args, Path(args.results), args.workers)
     groups = cells(rows)
     #: the cells the thesis has a row for (Table 5.2 ran the hand-built model), by their key prefix
     thesis_row = {("abp", "handbuilt"): "abp", ("random", "handbuilt"): "random"}

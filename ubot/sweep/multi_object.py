@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from .recognition import METHODS, MODELS, SIZE, YAW_JITTER_DEG, _planning_model
+from .recognition import METHODS, MODELS, SIZE, YAW_JITTER_DEG, _planning_model, cells
 
 DESCRIPTION = __doc__
 DEFAULT_TRIALS = 10
@@ -91,13 +91,6 @@ def trial(config: dict, seed: int) -> dict:
             "accuracy": float(np.mean([v["correct"] for v in per.values()])) if per else 0.0,
             "all_correct": bool(ep.success), "reason": ep.reason, "failed": ep.failed,
             "sim_time_s": float(ep.sim_time), "volatile": {"wall_s": float(ep.wall_time)}}
-
-
-def cells(rows: list[dict]) -> dict:
-    out: dict = {}
-    for r in rows:
-        out.setdefault((r["config"]["method"], r["config"]["model"]), []).append(r["record"])
-    return out
 
 
 def plot(rows: list[dict], path) -> dict:

@@ -248,6 +248,37 @@ def test_a_pick_and_place_plan_carries_the_cube_above_its_target_and_backs_off_i
         manipulation_plan(model, home, ManipulationRequest(1, "PICK-AND-PLACE", 1.0, height=0.25))
 
 
+def test_a_carry_through_waypoints_passes_each_and_puts_the_cube_down_at_the_place_heading(ubot6):
+    """The structure copy's carry (Sec. 5.4.3): the axle passes every waypoint of ``via`` (the
+    request's frame) in order, and the held cube ends on the target with the robot at
+    ``place_heading``, from a request made off the cube's bearing; a bad waypoint is refused by name."""
+    from ubot.systems.manipulation import STANDOFF, ManipulationRequest, manipulation_plan
+
+    model, home = ubot6
+    place, via = (0.3, 1.6), ((0.9, 0.5), (0.2, 0.9))
+    for bearing, heading in ((0.0, math.pi / 2), (0.1, -2.8)):
+        req = ManipulationRequest(1, "PICK-AND-PLACE", 1.0, bearing, 0.25, 0.2, place, via=via, place_heading=heading)
+        plan = manipulation_plan(model, home, req)
+        pos, psi, travelled, ends = np.zeros(2), 0.0, 0.0, []
+        for p in plan:
+            if p.kind == "turn":
+                psi += p.amount
+            elif p.kind == "drive":
+                pos = pos + (p.amount - travelled) * np.array([math.cos(psi), math.sin(psi)])
+                travelled = p.amount
+                if p.name in ("carry", "carry in"):
+                    ends.append(pos.copy())
+            if p.name == "carry in":
+                break
+        held = pos + STANDOFF["PICK-AND-PLACE"] * np.array([math.cos(psi), math.sin(psi)])
+        assert np.allclose(ends[:2], via, atol=1e-9), ends
+        assert np.linalg.norm(held - place) < 1e-9
+        assert math.remainder(psi - heading, 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
+    with pytest.raises(ValueError, match="via"):
+        manipulation_plan(model, home, ManipulationRequest(1, "PICK-AND-PLACE", 1.0, 0.0, 0.25, 0.2, place,
+                                                           via=((0.1, float("nan")),)))
+
+
 @pytest.mark.parametrize("skill", ["LIFT", "FLIP", "PICK-AND-PLACE"])
 def test_the_open_hands_back_away_from_the_cube_before_they_swing_home(ubot6, skill):
     """A cube left leaning on a hand (a grasp that slipped) blocked the arm's way home in a Table 5.2

@@ -311,6 +311,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_simulate_skill_parser(scen)
     add_simulate_recognition_parser(scen)
+    from .cli_structure_copy import add_simulate_structure_copy_parser
+
+    add_simulate_structure_copy_parser(scen)
     from .cli_mobility import add_simulate_door_parser, add_simulate_drive_parser
 
     add_simulate_drive_parser(scen)

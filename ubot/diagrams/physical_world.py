@@ -54,9 +54,10 @@ class PhysicalWorld:
 
 
 def MakePhysicalArcubeWorld(model, config: SkillSceneConfig, hypothesis=0, meshcat=None,
-                            hypotheses: tuple | None = None) -> PhysicalWorld:
+                            hypotheses: tuple | None = None, layout=None) -> PhysicalWorld:
     """``hypotheses``: the object hypotheses of a multi-object scene (``config.others``; the
-    executive surveys the scene for them); default one, ``hypothesis``."""
+    executive surveys the scene for them); default one, ``hypothesis``.  ``layout``: a structure
+    copy's :class:`~ubot.systems.skill_executive.StructureLayout` (:mod:`ubot.diagrams.structure_copy`)."""
     if config.others and (hypotheses is None or len(hypotheses) < 2):
         raise ValueError(f"MakePhysicalArcubeWorld: a scene of {1 + len(config.others)} cubes needs object hypotheses "
                          f"(hypotheses = {hypotheses!r}): one hypothesis would take any cube's detection as its own")
@@ -65,7 +66,7 @@ def MakePhysicalArcubeWorld(model, config: SkillSceneConfig, hypothesis=0, meshc
     sd = builder.AddNamedSystem("skill_scene", scene.diagram)
     executive = builder.AddNamedSystem("executive", SkillExecutive(model, hypothesis, radius=config.distance,
                                                                    camera_lead=scene.camera_lead,
-                                                                   hypotheses=hypotheses))
+                                                                   hypotheses=hypotheses, layout=layout))
     builder.Connect(executive.GetOutputPort("orbit_request"), sd.GetInputPort("orbit_request"))
     builder.Connect(sd.GetOutputPort("orbit_status"), executive.GetInputPort("orbit_status"))
     builder.Connect(executive.GetOutputPort("manipulation_request"), sd.GetInputPort("manipulation_request"))

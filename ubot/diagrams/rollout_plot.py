@@ -6,7 +6,7 @@ import io
 
 import numpy as np
 
-__all__ = ["plot_rollout", "label_rollout_axes"]
+__all__ = ["plot_rollout", "label_rollout_axes", "plot_structure_copy"]
 
 
 def label_rollout_axes(ax1, ax2, legend_size=None) -> None:
@@ -42,6 +42,43 @@ def plot_rollout(episodes: dict, title: str = "") -> bytes:
         ax1.plot(x, steps[:, 0], "o-", label=label)
         ax2.plot(x, steps[:, 1], "o-", label=label)
     label_rollout_axes(ax1, ax2)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def plot_structure_copy(trace: list, parts: dict, title: str = "") -> bytes:
+    """PNG bytes of Fig. 5.12's roll-out for a structure copy: one panel per template part, the
+    belief in the goal cell of its phase before each decision (*find*: the best hypothesis's belief
+    that its cube is suitable, Eq. 4.14-4.16; *orient*: that the chosen cube shows the part,
+    Eq. 4.17-4.18), the PICK-AND-PLACE marked.  ``trace``: the sequencer's
+    ``(slot, phase, hypothesis, action, {h: belief})`` per decision; ``parts``: slot -> label."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    slots = sorted(parts)
+    fig, axes = plt.subplots(1, max(1, len(slots)), figsize=(4.6 * max(1, len(slots)), 3.4), squeeze=False)
+    colours = {"find": "tab:blue", "orient": "tab:orange", "place": "tab:green"}
+    for ax, slot in zip(axes[0], slots):
+        rows = [r for r in trace if r[0] == slot]
+        for i, (_, phase, h, action, beliefs) in enumerate(rows):
+            ax.plot(i, beliefs[h] if h in beliefs else max(beliefs.values()), "o", color=colours[phase],
+                    label=phase if phase not in [r[1] for r in rows[:i]] else None)
+            ax.annotate(action, (i, 0.03), fontsize=6, rotation=90, ha="center")
+        if rows:
+            ax.plot(range(len(rows)), [r[4].get(r[2], max(r[4].values())) for r in rows], "-", color="0.6", lw=0.8)
+        ax.set_title(f"slot {slot}: {parts[slot]}", fontsize=9)
+        ax.set_xlabel("decisions")
+        ax.set_ylabel("belief in the goal cell")
+        ax.set_ylim(0, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="center right")
     if title:
         fig.suptitle(title)
     fig.tight_layout()

@@ -54,7 +54,7 @@ from ..systems.skill_executive import orbit_angle
 from .perception_scene import HOLD_TILT
 from .station import BoxObstacle, CubeConfig, MakeUbotStation, RobotConfig, StationConfig, pd_targets
 
-__all__ = ["SkillSceneConfig", "CubePlacement", "MIN_CUBE_SEPARATION", "SkillScene", "MakeSkillScene", "camera_lead", "SkillOutcome", "run_orbit", "run_manipulation",
+__all__ = ["SkillSceneConfig", "CubePlacement", "FixedCube", "SceneTable", "MIN_CUBE_SEPARATION", "SkillScene", "MakeSkillScene", "camera_lead", "SkillOutcome", "run_orbit", "run_manipulation",
            "run_skill", "skill_posture", "TABLE_HEIGHT", "TABLE_SIZE", "ARM_TORQUE_FACTOR"]
 
 TABLE_HEIGHT = 0.15  # m
@@ -96,6 +96,40 @@ class CubePlacement:
             raise ValueError(f"{where}.rotation = {self.rotation!r} must be an index in 0..{len(ROTATIONS) - 1}")
 
 
+@dataclass(frozen=True)
+class FixedCube:
+    """An ARcube at a world position ``xy`` [m] on one of the scene's :class:`SceneTable` s, turned
+    by ``yaw`` after ``rotation`` (the structure copy's template, Sec. 5.4.3)."""
+
+    cube: ARCube
+    xy: tuple
+    yaw: float = 0.0
+    rotation: int = 0
+
+    def validate(self, where: str) -> None:
+        if len(self.xy) != 2 or not all(math.isfinite(v) for v in self.xy) or not math.isfinite(self.yaw):
+            raise ValueError(f"{where}: xy = {self.xy!r}, yaw = {self.yaw} must be finite (x, y) [m] and [rad]")
+        if not (_is_index(self.rotation) and 0 <= self.rotation < len(ROTATIONS)):
+            raise ValueError(f"{where}.rotation = {self.rotation!r} must be an index in 0..{len(ROTATIONS) - 1}")
+
+
+@dataclass(frozen=True)
+class SceneTable:
+    """One more table of the scene's height: centre ``xy`` and ``size`` (x, y) [m], world axes
+    (the structure copy's template and staging tables)."""
+
+    name: str
+    xy: tuple
+    size: tuple
+    color: tuple = (0.35, 0.45, 0.3, 1.0)
+
+    def validate(self, where: str) -> None:
+        if (len(self.xy) != 2 or len(self.size) != 2 or not all(math.isfinite(v) for v in (*self.xy, *self.size))
+                or min(self.size) <= 0):
+            raise ValueError(f"{where} '{self.name}': xy = {self.xy!r} and size = {self.size!r} must be finite, the "
+                             "size positive [m]")
+
+
 @dataclass
 class SkillSceneConfig:
     cube: ARCube
@@ -116,6 +150,15 @@ class SkillSceneConfig:
     #: more ARcubes, each on a table like the first at ``distance`` from the robot's start (the
     #: multi-object scene, Sec. 5.3.3); ``cube`` stays the one the single-cube runs act on
     others: tuple = ()
+    #: cubes at fixed world positions (:class:`FixedCube`) on the extra ``tables`` (:class:`SceneTable`):
+    #: the structure copy's template and staging area (Sec. 5.4.3).  No ORBIT goes round them, so
+    #: :data:`MIN_CUBE_SEPARATION` does not apply; the station lists them after ``placements()``.
+    fixed: tuple = ()
+    tables: tuple = ()
+
+    def all_cubes(self) -> list[ARCube]:
+        """Every cube of the scene in the station's order: ``placements()``, then ``fixed``."""
+        return [p.cube for p in self.placements()] + [f.cube for f in self.fixed]
 
     def placements(self) -> list["CubePlacement"]:
         """Every cube of the scene, ``cube`` first."""
@@ -156,6 +199,14 @@ class SkillSceneConfig:
                     raise ValueError(f"SkillSceneConfig.others[{i - 1}] (bearing {math.degrees(p.bearing):.0f} deg) is "
                                      f"{apart:.2f} m from cube {j}: an ORBIT about one cube needs its neighbours' "
                                      f"centres {MIN_CUBE_SEPARATION} m away")
+        for i, f in enumerate(self.fixed):
+            if not isinstance(f, FixedCube):
+                raise ValueError(f"SkillSceneConfig.fixed[{i}] = {f!r} must be a FixedCube")
+            f.validate(f"SkillSceneConfig.fixed[{i}]")
+        for i, t in enumerate(self.tables):
+            if not isinstance(t, SceneTable):
+                raise ValueError(f"SkillSceneConfig.tables[{i}] = {t!r} must be a SceneTable")
+            t.validate(f"SkillSceneConfig.tables[{i}]")
         if not (math.isfinite(self.table_height) and 0.0 <= self.table_height <= 0.4):
             raise ValueError(f"SkillSceneConfig.table_height = {self.table_height} m must be in [0, 0.4]")
 
@@ -207,6 +258,12 @@ def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
         if h > 0:
             tables.append(BoxObstacle("table" if i == 0 else f"table_{i}", (TABLE_SIZE, TABLE_SIZE, h), (*xy, h / 2),
                                       friction=TABLE_FRICTION, yaw=p.yaw))
+    for f in config.fixed:
+        R_WO = RotationMatrix.MakeZRotation(f.yaw) @ RotationMatrix(ROTATIONS[f.rotation].astype(float))
+        cubes.append(CubeConfig(f.cube, (*f.xy, h + f.cube.edge / 2, *RollPitchYaw(R_WO).vector())))
+    for t in config.tables:
+        if h > 0:
+            tables.append(BoxObstacle(t.name, (*t.size, h), (*t.xy, h / 2), friction=TABLE_FRICTION, color=t.color))
     if config.place_table is not None and h > 0:
         tables.append(BoxObstacle("place_table", (TABLE_SIZE, TABLE_SIZE, h), (*config.place_table, h / 2),
                                   friction=TABLE_FRICTION, yaw=config.cube_yaw, color=(0.35, 0.45, 0.3, 1.0)))
@@ -243,7 +300,7 @@ def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
     builder.Connect(manip.GetOutputPort("desired_state"), sd.GetInputPort("ubot.desired_state"))
     perception = None
     if config.camera:
-        library = AspectLibrary.from_cubes(config.library_cubes or [p.cube for p in config.placements()])
+        library = AspectLibrary.from_cubes(config.library_cubes or config.all_cubes())
         perception = builder.AddNamedSystem("perception", ArcubePerception(library, config.perception_period))
         builder.Connect(sd.GetOutputPort("ubot.camera_rgb"), perception.GetInputPort("color_image"))
         builder.Connect(sd.GetOutputPort("ubot.camera_depth"), perception.GetInputPort("depth_image"))

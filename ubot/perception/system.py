@@ -37,6 +37,8 @@ class ArcubeObservation:
     time: float
     camera_position: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))  # p_WC of the frame
     camera_heading: float = float("nan")  # rad, the optical axis's direction in the floor plane
+    #: ((tag id, (x, y, z) world [m]), ...): where the camera saw each tag the aspect explains
+    tag_positions: tuple = ()
 
 
 def perceive(rgb, depth, X_WC: RigidTransform, library: AspectLibrary, camera: CameraModel = XTION,
@@ -51,8 +53,20 @@ def perceive(rgb, depth, X_WC: RigidTransform, library: AspectLibrary, camera: C
     for d in dets:
         X_CO = RigidTransform(_proper(d.rotation), d.position)
         out.append(ArcubeObservation(d.key, d.ids, X_WC @ X_CO, d.score, d.reason, time, X_WC.translation().copy(),
-                                     heading))
+                                     heading, _tag_positions(feats, d, X_WC)))
     return out
+
+
+def _tag_positions(feats, d: AspectDetection, X_WC: RigidTransform) -> tuple:
+    """The world positions of the tags ``d`` explains; of two tags with one id (two cubes in the
+    frame), the one nearer the detection's centre."""
+    out = []
+    for i in d.ids:
+        seen = [f.position for f in feats if f.id == i]
+        if seen:
+            p = min(seen, key=lambda q: float(np.linalg.norm(np.asarray(q) - d.position)))
+            out.append((int(i), tuple(float(v) for v in X_WC @ np.asarray(p, float))))
+    return tuple(out)
 
 
 def _proper(R: np.ndarray):

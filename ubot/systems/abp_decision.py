@@ -13,7 +13,8 @@ abstract state.  Ports (all abstract):
   (Eq. 4.12 / 4.13) or the action limit is reached.
 
 It decides only when ``skill_done`` reports the action it last issued: it then applies
-the Bayes update (Eq. 4.8-4.9) with that action and the new observation, and plans the
+the Bayes update (Eq. 4.8-4.9) with that action and the new observation (an action outside
+the ATG, the structure copy's PICK-AND-PLACE, leaves the belief as it was), and plans the
 next one with any planner that has ``plan(beliefs) -> Decision`` (the ABP, PBVI or HSVI;
 a POMDP planner's ``at_goal`` ends the episode like the task's own success test).
 
@@ -70,6 +71,7 @@ class AbpDecisionSystem(LeafSystem):
         self._beta, self._max_actions = beta, max_actions
         self._params_of = params_of or (lambda h, action, belief: {})
         self._hypotheses = tuple(hypotheses)
+        self._atg_actions = frozenset(model.actions) if hasattr(model, "actions") else None
         self._observation = self.DeclareAbstractInputPort("observation", AbstractValue.Make({}))
         self._status = self.DeclareAbstractInputPort("skill_done", AbstractValue.Make(SkillStatus()))
         prior = {h: uniform_prior(model) for h in self._hypotheses}
@@ -95,7 +97,9 @@ class AbpDecisionSystem(LeafSystem):
         else:
             cmd = log.issued
             h = cmd.hypothesis
-            if z.get(h) is None:  # no aspect seen: the action's process update only (Eq. 4.6)
+            if self._atg_actions is not None and cmd.action not in self._atg_actions:  # e.g. the structure copy's PICK-AND-PLACE: no ATG
+                pass  # edge models it, so the belief stays as it was (the cube left the search scene)
+            elif z.get(h) is None:  # no aspect seen: the action's process update only (Eq. 4.6)
                 beliefs[h] = process_update(self._model, beliefs[h], cmd.action)
             else:
                 beliefs[h] = bayes_update(self._model, beliefs[h], cmd.action, z[h])

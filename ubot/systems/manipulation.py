@@ -151,6 +151,12 @@ class ManipulationRequest:
     height: float = 0.1
     edge: float = 0.2
     place: tuple = ()  # PICK-AND-PLACE: (x, y) [m] of the cube centre's target, the robot's frame at the request
+    #: PICK-AND-PLACE: axle waypoints (x, y) [m, the request's frame] driven through after backing off
+    #: with the cube (around its own table, :func:`~ubot.systems.carry_route.carry_waypoints`)
+    via: tuple = ()
+    #: PICK-AND-PLACE: the heading [rad, the request's frame] to put the cube down with; nan keeps the
+    #: heading the robot grasped it with.  The cube turns with the robot, so its front faces the robot.
+    place_heading: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -213,6 +219,10 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
         raise ValueError(f"manipulation_plan: skill {req.skill!r} is not one of {SKILLS}")
     if req.skill in CARRY_SKILLS and (len(req.place) != 2 or not np.all(np.isfinite(req.place))):
         raise ValueError(f"manipulation_plan: {req.skill} needs place = (x, y) finite [m], got {req.place!r}")
+    if req.skill in CARRY_SKILLS and not all(len(v) == 2 and np.all(np.isfinite(v)) for v in req.via):
+        raise ValueError(f"manipulation_plan: {req.skill}'s via waypoints must be (x, y) finite [m], got {req.via!r}")
+    if req.skill in CARRY_SKILLS and math.isinf(req.place_heading):
+        raise ValueError(f"manipulation_plan: {req.skill}'s place_heading = {req.place_heading} (nan keeps the heading)")
     s, rh = req.edge / 2, model.layout.hand_radius
     xc, zc = STANDOFF[req.skill], req.height
     approach = req.range - xc
@@ -269,27 +279,40 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
 
 def _carry(req: ManipulationRequest, approach: float, xc: float) -> tuple[list[Phase], float]:
     """The drive that carries a raised cube from ``xc`` ahead of the axle (after ``approach``) to
-    hang above ``req.place``, the robot keeping its heading at the end, and the odometry travel to
-    back off to (the observing range in front of the placed cube).  In the frame after the
-    "face" turn: axle waypoints W0 = A - (b, 0), W1 = P - (b, 0), P = T - (xc, 0); drive amounts
-    are odometry travel since the skill began (:class:`Phase`)."""
+    hang above ``req.place``, and the odometry travel to back off to (the observing range in front
+    of the placed cube).  In the frame after the "face" turn: back off to W0 = A - (b, 0), drive
+    through the ``req.via`` waypoints to W1 = P - b h, turn to the place heading h and drive in to
+    P = T - xc h (h: ``req.place_heading``, default the heading kept).  A leg whose goal lies behind
+    is driven backwards, still facing ahead.  Drive amounts are odometry travel since the skill
+    began (:class:`Phase`); turns are relative to the heading at the phase's start."""
     c, s = math.cos(-req.bearing), math.sin(-req.bearing)
-    tx, ty = c * req.place[0] - s * req.place[1], s * req.place[0] + c * req.place[1]
+
+    def rot(v) -> np.ndarray:  # the request's frame -> the frame after "face"
+        return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]], float)
+
+    target = rot(req.place)
+    hd = 0.0 if math.isnan(req.place_heading) else math.remainder(req.place_heading - req.bearing, 2 * math.pi)
+    h = np.array([math.cos(hd), math.sin(hd)])
     b = CARRY_BACK
-    w0 = np.array([approach - b, 0.0])
-    w1 = np.array([tx - xc - b, ty])
-    d = w1 - w0
-    across = float(np.linalg.norm(d))
-    phi = math.atan2(d[1], d[0]) if across > 0.01 else 0.0
-    if abs(phi) > math.radians(100.0):  # the target lies behind: drive there backwards, still facing ahead
-        phi = math.remainder(phi + math.pi, 2 * math.pi)
-        across = -across
-    travel = approach - b
+    pos, heading, travel = np.array([approach - b, 0.0]), 0.0, approach - b
     phases = [Phase("carry back", "drive", travel, CARRY_SPEED)]
-    if abs(across) > 0.01:
+    for w in [*(rot(v) for v in req.via), target - (xc + b) * h]:
+        d = w - pos
+        across = float(np.linalg.norm(d))
+        if across <= 0.01:
+            continue
+        phi = math.remainder(math.atan2(d[1], d[0]) - heading, 2 * math.pi)
+        if abs(phi) > math.radians(100.0):  # behind: drive there backwards, still facing ahead
+            phi = math.remainder(phi + math.pi, 2 * math.pi)
+            across = -across
         travel += across
-        phases += [Phase("carry turn", "turn", phi), Phase("carry", "drive", travel, CARRY_SPEED),
-                   Phase("carry face", "turn", -phi)]
+        if abs(phi) > 1e-3:
+            phases.append(Phase("carry turn", "turn", phi))
+        phases.append(Phase("carry", "drive", travel, CARRY_SPEED))
+        heading, pos = math.remainder(heading + phi, 2 * math.pi), w
+    face = math.remainder(hd - heading, 2 * math.pi)
+    if abs(face) > 1e-3:
+        phases.append(Phase("carry face", "turn", face))
     travel += b
     phases.append(Phase("carry in", "drive", travel, CARRY_SPEED))
     return phases, travel - approach  # "steady" (a settle above the target) is added by the caller

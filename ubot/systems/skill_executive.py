@@ -57,11 +57,14 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from scipy.cluster.hierarchy import fclusterdata
 
+from ..perception.faces import observed_faces
 from .abp_decision import ActionCommand, SkillStatus as DoneStatus
-from .manipulation import MANUAL_SKILLS, ManipulationRequest, ManipulationStatus
+from .carry_route import carry_waypoints
+from .manipulation import CARRY_BACK, CARRY_SKILLS, MANUAL_SKILLS, STANDOFF, ManipulationRequest, ManipulationStatus
 from .orbit import OrbitRequest, SkillStatus as OrbitStatus, orbit_phases
 
-__all__ = ["SkillExecutive", "ExecutiveLog", "Executed", "Target", "BUILT_SKILLS", "orbit_angle", "square_offset",
+__all__ = ["SkillExecutive", "ExecutiveLog", "Executed", "Target", "StructureLayout", "TemplatePart", "BUILT_SKILLS",
+           "orbit_angle", "square_offset",
            "Odometry", "in_odometry", "cluster_hypotheses", "SURVEY_STEP", "HYPOTHESIS_GATE", "VIEW_RADIUS"]
 
 BUILT_SKILLS = ("ORBIT", "PUSH", "LIFT", "FLIP")
@@ -77,6 +80,52 @@ HYPOTHESIS_GATE = 0.4
 VIEW_RADIUS = 1.0  # m, axle to cube: the observing circle a travel ends on (the single-cube scenes' distance)
 SKIP_ANGLE = math.radians(3.0)  # a travel leg's orbit smaller than this is not driven
 SKIP_LINE = 0.05  # m, nor a drive shorter than this
+TEMPLATE_GATE = 0.2  # m: the template's detections this close are one cube (its cubes stand >= 0.35 m apart)
+
+
+def _inside(area: tuple, p) -> bool:
+    return area[0] <= p[0] <= area[1] and area[2] <= p[1] <= area[3]
+
+
+@dataclass(frozen=True)
+class StructureLayout:
+    """What the robot knows of a structure copy's scene (Sec. 5.4.3: "both the original assembly and
+    staging area ... are known to the robot"), in the odometry frame of its start: the template's
+    and the staging area's rectangles (xmin, xmax, ymin, ymax), where the template's cubes stand
+    (``template_slots``) and where each one's copy goes (``slots``, index for index), and the
+    heading to put a copy down with (the copy's front then faces back along it, as the
+    template's faces the robot's start)."""
+
+    template_area: tuple
+    staging_area: tuple
+    template_slots: tuple
+    slots: tuple
+    place_heading: float
+
+    def validate(self) -> None:
+        for name in ("template_area", "staging_area"):
+            a = getattr(self, name)
+            if len(a) != 4 or not all(math.isfinite(v) for v in a) or a[0] >= a[1] or a[2] >= a[3]:
+                raise ValueError(f"StructureLayout.{name} = {a!r} must be (xmin, xmax, ymin, ymax) finite, min < max")
+        if not self.slots or len(self.slots) != len(self.template_slots):
+            raise ValueError(f"StructureLayout: {len(self.template_slots)} template slots and {len(self.slots)} "
+                             "staging slots: one staging slot per template slot, at least one")
+        for name in ("template_slots", "slots"):
+            if not all(len(v) == 2 and all(math.isfinite(x) for x in v) for v in getattr(self, name)):
+                raise ValueError(f"StructureLayout.{name} = {getattr(self, name)!r} must be finite (x, y) [m]")
+        if not math.isfinite(self.place_heading):
+            raise ValueError(f"StructureLayout.place_heading = {self.place_heading} must be finite [rad]")
+
+
+@dataclass(frozen=True)
+class TemplatePart:
+    """One cube of the template as the survey's camera saw it: which template slot, where, its aspect
+    and which tag was in front and on top (:func:`~ubot.perception.faces.observed_faces`)."""
+
+    slot: int
+    position: tuple
+    key: str | None
+    faces: dict | None
 
 
 def square_offset(R_WO: np.ndarray, to_camera: np.ndarray) -> float:
@@ -203,17 +252,27 @@ class ExecutiveLog:
     focus: object = None  # the hypothesis whose observing circle the robot is on (None: the hub)
     hub: tuple = ()  # (x, y) the robot started from (odometry frame)
     odometry: Odometry = field(default_factory=Odometry)
-    survey: list = field(default_factory=list)  # [(position, key, off-axis angle)] of the survey's frames
+    survey: list = field(default_factory=list)  # [(position, key, off-axis angle, faces)] of the survey's frames
+    template: tuple = ()  # structure copy: the template's parts (TemplatePart) the survey saw
+    #: structure copy, the carry under way: (place, via, place heading), the request's frame
+    carry: tuple = ()
     history: list = field(default_factory=list)  # [Executed]
 
 
 class SkillExecutive(LeafSystem):
     def __init__(self, model, hypothesis=0, period: float = 0.05, radius: float = 1.2, camera_lead: float = 0.0,
-                 hypotheses: tuple | None = None):
+                 hypotheses: tuple | None = None, layout: StructureLayout | None = None):
         """``camera_lead``: the camera's horizontal offset ahead of the wheel axle [m] in the posture
         the robot observes from (:func:`ubot.diagrams.skills.camera_lead`, from the kinematics).
-        ``hypotheses``: the scene's object hypotheses (default ``(hypothesis,)``: one cube, no survey)."""
+        ``hypotheses``: the scene's object hypotheses (default ``(hypothesis,)``: one cube, no survey).
+        ``layout``: a structure copy's scene (Sec. 5.4.3): the survey also perceives the template, and
+        ``PICK-AND-PLACE+k`` carries a hypothesis's cube to staging slot k."""
         super().__init__()
+        if layout is not None:
+            layout.validate()
+            if hypotheses is None:
+                raise ValueError("SkillExecutive: a structure copy (layout) needs the search scene's hypotheses")
+        self._layout = layout
         self._lead = float(camera_lead)
         self._model = model
         self._hs = tuple(hypotheses) if hypotheses is not None else (hypothesis,)
@@ -247,7 +306,11 @@ class SkillExecutive(LeafSystem):
 
     @property
     def multi(self) -> bool:
-        return len(self._hs) > 1
+        return len(self._hs) > 1 or self._layout is not None
+
+    @property
+    def layout(self) -> StructureLayout | None:
+        return self._layout
 
     def log(self, context) -> ExecutiveLog:
         return context.get_abstract_state(int(self._log)).get_value()
@@ -296,27 +359,53 @@ class SkillExecutive(LeafSystem):
             if p is not None:
                 d = o.X_WO.translation()[:2] - o.camera_position[:2]
                 off = abs(_wrap(math.atan2(d[1], d[0]) - o.camera_heading))
-                log.survey = [*log.survey, (p, o.key, off)]
+                faces = observed_faces(o) if self._layout is not None else None
+                log.survey = [*log.survey, (p, o.key, off, faces)]
 
     def _end_survey(self, log: ExecutiveLog) -> None:
-        """The survey's detections -> one Target and first observation per hypothesis."""
-        labels = cluster_hypotheses(np.array([p for p, _, _ in log.survey]).reshape(-1, 3))
+        """The survey's detections -> one Target and first observation per hypothesis (and, for a
+        structure copy, the template's parts; detections in the staging area are no hypothesis)."""
+        survey = list(log.survey)
+        lay = self._layout
+        if lay is not None:
+            template = [m for m in survey if _inside(lay.template_area, m[0])]
+            survey = [m for m in survey if not (_inside(lay.template_area, m[0]) or _inside(lay.staging_area, m[0]))]
+            log.template = self._template_parts(template)
+            if not log.template:
+                log.failed = f"the survey saw no cube of the template ({len(template)} detections in its area)"
+                return
+        labels = cluster_hypotheses(np.array([m[0] for m in survey]).reshape(-1, 3))
         n = int(labels.max()) + 1 if len(labels) else 0
         if n != len(self._hs):
-            log.failed = (f"the survey found {n} object hypotheses ({len(log.survey)} detections), the scene's task "
+            log.failed = (f"the survey found {n} object hypotheses ({len(survey)} detections), the scene's task "
                           f"names {len(self._hs)}")
             return
         hub = np.array(log.hub)
         observation, targets = {}, {}
         for k, h in enumerate(self._hs):
-            members = [log.survey[i] for i in np.flatnonzero(labels == k)]
-            p, key, _ = min(members, key=lambda m: m[2])  # the view nearest the optical axis
+            members = [survey[i] for i in np.flatnonzero(labels == k)]
+            p, key = min(members, key=lambda m: m[2])[:2]  # the view nearest the optical axis
             targets[h] = Target(p, math.atan2(hub[1] - p[1], hub[0] - p[0]))
             try:
                 observation[h] = self._model.aspect_index(key) if key is not None else None
             except KeyError:
                 observation[h] = None
         log.targets, log.observation, log.focus = targets, observation, None
+
+    def _template_parts(self, detections: list) -> tuple:
+        """The template's cubes: its detections clustered (:data:`TEMPLATE_GATE`), each cluster's
+        view nearest the optical axis with faces read, given the template slot it stands nearest."""
+        if not detections:
+            return ()
+        labels = cluster_hypotheses(np.array([m[0] for m in detections]).reshape(-1, 3), TEMPLATE_GATE)
+        parts = []
+        for k in range(int(labels.max()) + 1):
+            members = [detections[i] for i in np.flatnonzero(labels == k)]
+            with_faces = [m for m in members if m[3] is not None] or members
+            p, key, _, faces = min(with_faces, key=lambda m: m[2])
+            slot = int(np.argmin([math.dist(p[:2], q) for q in self._layout.template_slots]))
+            parts.append(TemplatePart(slot, tuple(float(v) for v in p), key, faces))
+        return tuple(sorted(parts, key=lambda t: t.slot))
 
     # -- driving ---------------------------------------------------------------------------------
     def _send(self, log: ExecutiveLog, theta: float = 0.0, radius: float = 1.0, phases: tuple = ()) -> None:
@@ -382,15 +471,47 @@ class SkillExecutive(LeafSystem):
     def _begin(self, log: ExecutiveLog) -> None:
         """The commanded skill itself, the robot in front of its cube."""
         cmd = log.executing
-        if cmd.type in MANUAL_SKILLS:  # Sec. 5.2.2's model: from a diagonal node, reposition first
+        if cmd.type in MANUAL_SKILLS + CARRY_SKILLS:  # Sec. 5.2.2's model: from a diagonal node, reposition first
             if abs(log.square_offset) > SQUARE_TOL:
                 log.stage, log.after_view = "reposition", "act"
                 self._send(log, log.square_offset, log.radius)
             else:
-                log.stage = "act"
+                self._act(log)
         else:
             log.stage = "act"
             self._send(log, orbit_angle(cmd.action), log.radius)
+
+    def _act(self, log: ExecutiveLog) -> None:
+        """Stage "act"; a carry is planned now, from the odometry and the cube the camera located."""
+        log.stage = "act"
+        if log.executing.type in CARRY_SKILLS:
+            log.carry = ()
+            try:
+                log.carry = self._plan_carry(log)
+            except ValueError as e:
+                log.failed = f"{log.executing.action}: {e}"
+
+    def _plan_carry(self, log: ExecutiveLog) -> tuple:
+        """(place, via, place heading) of ``PICK-AND-PLACE+k`` in the request's frame (the robot
+        now): staging slot k, the carry's waypoints round the cube's table from where the robot
+        backs off to (:func:`~ubot.systems.carry_route.carry_waypoints`), the layout's heading."""
+        lay, cmd = self._layout, log.executing
+        k = int(cmd.action.split("+")[1]) if "+" in cmd.action else -1
+        if lay is None or not 0 <= k < len(lay.slots):
+            raise ValueError(f"no staging slot {k} (the layout has {len(lay.slots) if lay else 0})")
+        p, psi = log.odometry.position, log.odometry.psi
+        c = p + log.radius * np.array([math.cos(psi + log.bearing), math.sin(psi + log.bearing)])
+        u = (c - p) / np.linalg.norm(c - p)
+        back = STANDOFF[cmd.type] + CARRY_BACK
+        slot, hw = np.asarray(lay.slots[k], float), lay.place_heading
+        via = carry_waypoints(c, c - back * u, slot - back * np.array([math.cos(hw), math.sin(hw)]))
+        cs, sn = math.cos(-psi), math.sin(-psi)
+
+        def rel(v) -> tuple:
+            d = np.asarray(v, float) - p
+            return (float(cs * d[0] - sn * d[1]), float(sn * d[0] + cs * d[1]))
+
+        return rel(slot), tuple(rel(v) for v in via), _wrap(hw - psi)
 
     def _update(self, context, state) -> None:
         log = replace(self.log(context))
@@ -430,7 +551,7 @@ class SkillExecutive(LeafSystem):
                         log.history.append(Executed(0, "SURVEY", 0.0, t, None, self._hs))
         elif cmd.sequence > log.executing.sequence and cmd.type not in ("NONE", "DONE") and log.finished >= 0:
             log.executing, log.skill_end, log.command_start = cmd, math.nan, t
-            if cmd.type not in BUILT_SKILLS:
+            if cmd.type not in BUILT_SKILLS and not (self._layout is not None and cmd.type in CARRY_SKILLS):
                 log.failed = f"skill {cmd.type} is not built in the physical world"
             elif cmd.hypothesis not in self._hs:
                 log.failed = f"hypothesis {cmd.hypothesis!r} is not one of the scene's {self._hs}"
@@ -456,9 +577,9 @@ class SkillExecutive(LeafSystem):
             if log.after_view == "begin":
                 self._begin(log)
             else:
-                log.stage = "act"
+                self._act(log)
         elif log.stage == "act" and log.executing.sequence > log.finished:
-            manual = log.executing.type in MANUAL_SKILLS
+            manual = log.executing.type in MANUAL_SKILLS + CARRY_SKILLS
             st = self._manip.Eval(context) if manual else self._orbit.Eval(context)
             sid = log.executing.sequence if manual else log.orbit.id
             if st.id == sid and st.done and math.isnan(log.skill_end):
@@ -467,9 +588,16 @@ class SkillExecutive(LeafSystem):
                     log.failed = f"{log.executing.action} failed: {st.failure}"
             if not math.isnan(log.skill_end) and frame_time > log.skill_end and not log.failed:
                 h = log.executing.hypothesis
+                carried = log.executing.type in CARRY_SKILLS
+                if carried and h in log.targets:  # the robot believes the cube is where it put it
+                    slot = self._layout.slots[int(log.executing.action.split("+")[1])]
+                    log.targets = {**log.targets, h: replace(log.targets[h], position=np.array(
+                        [*slot, log.targets[h].position[2]]))}
                 z, key = self._locate(frames, log, h)
                 log.observation = {h: z}
-                log.finished, log.stage, log.focus = log.executing.sequence, "", h
+                # after a carry the robot stands at the staging area, at no search cube: a travel goes
+                # straight to the hub
+                log.finished, log.stage, log.focus = log.executing.sequence, "", (None if carried else h)
                 if h in log.targets:  # where the robot saw it from: a later travel comes back here
                     p, c = log.odometry.position, log.targets[h].position
                     log.targets = {**log.targets, h: replace(log.targets[h],
@@ -483,6 +611,10 @@ class SkillExecutive(LeafSystem):
         cmd = log.executing
         if cmd.type in MANUAL_SKILLS and log.stage == "act" and not log.failed:
             output.set_value(ManipulationRequest(cmd.sequence, cmd.type, log.radius, log.bearing, log.height))
+        elif cmd.type in CARRY_SKILLS and log.stage == "act" and log.carry and not log.failed:
+            place, via, heading = log.carry
+            output.set_value(ManipulationRequest(cmd.sequence, cmd.type, log.radius, log.bearing, log.height,
+                                                 place=place, via=via, place_heading=heading))
         else:
             output.set_value(ManipulationRequest())
 

@@ -1,0 +1,229 @@
+"""The structure copy in physics (Sec. 5.4.3, Fig. 5.10-5.13; issue 14).
+
+The scene (:func:`structure_scene`, the layout is ours): the robot starts at a hub.  Two search
+cubes stand on their own tables :data:`~ubot.diagrams.physical_world.HUB_DISTANCE` ahead and
+behind it; the template, two cubes side by side on one table, is to its right
+(:data:`TEMPLATE_Y`), and the empty staging table is to its left.  The robot knows where the
+template and the staging area are (the thesis's wall fiducials), in the frame it starts in.
+
+The episode (:func:`run_structure_copy`):
+
+1. the survey (a full turn in place) perceives the template through the head camera: per
+   template cube the tag in front and the tag on top, from Algorithm 1's pose
+   (:func:`~ubot.perception.faces.observed_faces`), and the search cubes' hypotheses with their
+   first observations;
+2. :class:`~ubot.belief.structure_copy.StructureCopySequencer` runs, for each part in a seeded
+   random order, a *find*, an *orient* (the ABP choosing ORBIT / PUSH / LIFT / FLIP) and a
+   PICK-AND-PLACE into the part's staging slot, the robot carrying the cube round its table and
+   putting it down facing back towards the hub, as the template faces it;
+3. success per part is judged from the final poses: the cube nearest the slot on the staging
+   table shows, seen from the hub, the template cube's true front and top tags; its distance from
+   the slot is the placement error.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import EventStatus
+
+from ..belief.arcube import ARCube, compile_arcube_set, face_at, node_of_view, view_rotation
+from ..belief.structure_copy import CopyPart, StructureCopySequencer
+from ..plant.postures import apply_posture
+from ..systems.skill_executive import StructureLayout
+from .balancing import FALL_PITCH
+from .physical_world import HUB_DISTANCE, BuiltSkillsPlanner, MakePhysicalArcubeWorld, _cube_poses
+from .recognition import MakeBeliefEpisodeDiagram
+from .skills import TABLE_HEIGHT, CubePlacement, FixedCube, SceneTable, SkillSceneConfig, skill_posture
+
+__all__ = ["structure_scene", "run_structure_copy", "StructureCopy", "PartResult", "TEMPLATE_Y", "SLOT_X",
+           "STRUCTURE_LAYOUT", "true_faces"]
+
+#: m, the template table's centre is (0, TEMPLATE_Y), the staging table's (0, -TEMPLATE_Y): near
+#: enough for the hub's camera to read both tags of a cube there, far enough (with the tables
+#: :data:`SIDE_TABLE` wide) that an ORBIT at 1 m about a search cube passes their corners with the
+#: robot's half-width (0.31 m) and 6 cm to spare
+TEMPLATE_Y = -1.3
+#: m, the template's cubes stand at x = +-SLOT_X; slot k of the template is copied to staging slot k,
+#: which is on the same side as seen from the hub (the template's left, +x, is the staging's -x)
+SLOT_X = 0.18
+SIDE_TABLE = (0.8, 0.45)  # m, the template and staging tables (x, y)
+#: where the robot places a copy: its axle facing +y (the staging table), so the copy's front faces the hub
+PLACE_HEADING = math.pi / 2
+
+
+def _area(y: float) -> tuple:
+    return (-0.5, 0.5, y - 0.3, y + 0.3)
+
+
+STRUCTURE_LAYOUT = StructureLayout(template_area=_area(TEMPLATE_Y), staging_area=_area(-TEMPLATE_Y),
+                                   template_slots=((SLOT_X, TEMPLATE_Y), (-SLOT_X, TEMPLATE_Y)),
+                                   slots=((-SLOT_X, -TEMPLATE_Y), (SLOT_X, -TEMPLATE_Y)),
+                                   place_heading=PLACE_HEADING)
+
+
+def structure_scene(search: list[ARCube], template: list[ARCube], search_poses=None, template_rotations=None,
+                    library_cubes=None) -> SkillSceneConfig:
+    """The scene of the module docstring: ``search`` (two cubes, poses (rotation, yaw) each,
+    default upright) at bearings 0 and 180 deg, ``template`` (one or two cubes, rotation indices)
+    in template slots 0, 1."""
+    if len(search) != 2:
+        raise ValueError(f"structure_scene: the search scene has 2 cubes, not {len(search)}")
+    if not 1 <= len(template) <= 2:
+        raise ValueError(f"structure_scene: the template has 1 or 2 cubes, not {len(template)}")
+    poses = list(search_poses) if search_poses is not None else [(0, 0.0)] * 2
+    rotations = list(template_rotations) if template_rotations is not None else [0] * len(template)
+    if len(poses) != 2 or len(rotations) != len(template):
+        raise ValueError(f"structure_scene: {len(poses)} search poses and {len(rotations)} template rotations for "
+                         f"{len(search)} and {len(template)} cubes")
+    (r0, y0), (r1, y1) = poses
+    fixed = tuple(FixedCube(c, STRUCTURE_LAYOUT.template_slots[k], 0.0, int(r))
+                  for k, (c, r) in enumerate(zip(template, rotations)))
+    tables = (SceneTable("template_table", (0.0, TEMPLATE_Y), SIDE_TABLE, (0.3, 0.3, 0.5, 1.0)),
+              SceneTable("staging_table", (0.0, -TEMPLATE_Y), SIDE_TABLE))
+    return SkillSceneConfig(search[0], distance=HUB_DISTANCE, cube_rotation=int(r0), cube_yaw=float(y0),
+                            others=(CubePlacement(search[1], math.pi, float(y1), int(r1)),), fixed=fixed,
+                            tables=tables, library_cubes=library_cubes)
+
+
+def true_faces(cube: ARCube, X_WO, viewer) -> dict:
+    """``{"front", "top"}`` tags of ``cube`` at pose ``X_WO`` seen from ``viewer`` (the truth, for judging)."""
+    node, _ = node_of_view(view_rotation(X_WO.rotation().matrix(), X_WO.translation(), viewer))
+    r = node // 2
+    return {"front": int(cube.labeling[face_at(r, "front")]), "top": int(cube.labeling[face_at(r, "top")])}
+
+
+@dataclass
+class PartResult:
+    slot: int
+    template_cube: str
+    template_true: dict  # the template cube's front / top tags, from the poses
+    template_seen: dict | None  # ... as the survey's camera read them
+    hypothesis: object = None  # the search cube chosen for it
+    cube: str = ""  # the cube standing at its staging slot at the end ("" none)
+    copy_faces: dict | None = None  # that cube's front / top tags from the hub, from the poses
+    place_error_m: float = math.nan  # horizontal distance of that cube from the slot
+    find_actions: int = 0
+    orient_actions: int = 0
+    success: bool = False
+
+
+@dataclass
+class StructureCopy:
+    parts: list = field(default_factory=list)  # PartResult per template slot
+    actions: list = field(default_factory=list)  # (hypothesis, action, sim time at its end)
+    trace: list = field(default_factory=list)  # the sequencer's per-decision log (Fig. 5.12)
+    reason: str = ""
+    sim_time: float = 0.0
+    wall_time: float = 0.0
+    planning_time: float = 0.0
+
+    @property
+    def success(self) -> bool:
+        return bool(self.parts) and all(p.success for p in self.parts)
+
+
+SLOT_GATE = 0.15  # m: a cube this near a staging slot's centre, on the table, stands in it
+
+
+def run_structure_copy(search: list[ARCube], template: list[ARCube], cubes: list[ARCube], planner_factory,
+                       search_poses=None, template_rotations=None, max_actions: int = 20, beta: float = 0.95,
+                       seed: int = 0, max_time: float = 2400.0, meshcat=None, progress=None) -> StructureCopy:
+    """One structure copy (module docstring) with the model set ``cubes``; ``planner_factory(model,
+    task)`` builds the ABP of each find and orient (restricted to the built skills)."""
+    model = compile_arcube_set(cubes)
+    config = structure_scene(search, template, search_poses, template_rotations, library_cubes=cubes)
+    hypotheses = (0, 1)
+    world = MakePhysicalArcubeWorld(model, config, 0, meshcat, hypotheses, layout=STRUCTURE_LAYOUT)
+    fsm = StructureCopySequencer(model, lambda m, task: BuiltSkillsPlanner(planner_factory(m, task)), hypotheses,
+                                 beta, seed)
+    diagram, _, decide = MakeBeliefEpisodeDiagram(model, fsm, fsm, {h: None for h in hypotheses}, {},
+                                                  max_actions=max_actions, beta=beta, world=world.diagram)
+    context = diagram.CreateDefaultContext()
+    scene = world.scene
+    apply_posture(scene.model, scene.station.plant.GetMyMutableContextFromRoot(context), skill_posture(scene.model))
+    simulator = Simulator(diagram, context)
+    wd, ex_sys = world.diagram, world.executive
+    ectx = ex_sys.GetMyContextFromRoot(context)
+    plant = scene.station.plant
+    viewer = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context), scene.model.base).translation().copy()
+
+    def monitor(root):
+        wc = wd.GetMyContextFromRoot(root)
+        s = wd.GetOutputPort("planar_state").Eval(wc)
+        if abs(s[1] - wd.GetOutputPort("pitch_setpoint").Eval(wc)[0]) > FALL_PITCH:
+            return EventStatus.ReachedTermination(diagram, "robot fell")
+        if fsm.parts is None:  # the survey's template reaches the sequencer before its first decision
+            ex = ex_sys.log(ectx)  # (the executive publishes the survey 0.05 s before the decision's tick)
+            if ex.template and ex.finished >= 0:
+                parts = [CopyPart(t.slot, t.faces["front"], t.faces["top"]) for t in ex.template if t.faces]
+                if not parts:
+                    problem.append("the survey read no template cube's front and top tags")
+                    return EventStatus.ReachedTermination(diagram, problem[-1])
+                fsm.set_template(parts)
+        return EventStatus.DidNothing()
+
+    problem: list = []
+    simulator.set_monitor(monitor)
+    vis = scene.station.visualizer
+    if vis is not None:
+        vis.StartRecording(set_transforms_while_recording=False)
+    out, start, seen = StructureCopy(), time.perf_counter(), 0
+    dctx = decide.GetMyContextFromRoot(context)
+    all_cubes = config.all_cubes()
+    reason = ""
+    while True:
+        result = simulator.AdvanceTo(context.get_time() + 0.5)
+        log, ex = decide.log(dctx), ex_sys.log(ectx)
+        for e in ex.history[seen:]:
+            if e.action not in ("SURVEY", "VIEW"):
+                out.actions.append((e.hypothesis, e.action, e.t_end))
+                if progress is not None:
+                    progress(e)
+        seen = len(ex.history)
+        if result.reason() == result.ReturnReason.kReachedTerminationCondition:
+            reason = problem[-1] if problem else "robot fell"
+            break
+        if ex.failed:
+            reason = ex.failed
+            break
+        if min(X.translation()[2] for X in _cube_poses(world, context)) < config.table_height - 0.05:
+            reason = "cube fell off the table"
+            break
+        if log.done:
+            reason = fsm.reason or f"action limit ({max_actions})"
+            break
+        if context.get_time() > max_time:
+            reason = "timeout"
+            break
+    if vis is not None:
+        vis.StopRecording()
+        vis.PublishRecording()
+    out.reason = reason
+    out.sim_time, out.wall_time = context.get_time(), time.perf_counter() - start
+    out.trace = list(fsm.trace)
+    out.planning_time = float(sum(p for _, _, p in decide.log(dctx).history))
+    ex, poses = ex_sys.log(ectx), _cube_poses(world, context)
+    seen_faces = {t.slot: t.faces for t in ex.template}
+    chosen = {p.part.slot: p for p in (fsm.parts or [])}
+    n_search = len(config.placements())
+    for k, tcube in enumerate(template):
+        X_T = poses[n_search + k]
+        part = PartResult(k, tcube.name, true_faces(tcube, X_T, viewer), seen_faces.get(k))
+        if k in chosen:
+            part.hypothesis = chosen[k].hypothesis
+            part.find_actions, part.orient_actions = chosen[k].find_actions, chosen[k].orient_actions
+        slot = np.asarray(STRUCTURE_LAYOUT.slots[k], float)
+        near = [(float(np.linalg.norm(X.translation()[:2] - slot)), i) for i, X in enumerate(poses[:n_search])]
+        d, i = min(near)
+        on_table = abs(poses[i].translation()[2] - (TABLE_HEIGHT + all_cubes[i].edge / 2)) < 0.03
+        if d < SLOT_GATE and on_table:
+            part.cube, part.place_error_m = all_cubes[i].name, d
+            part.copy_faces = true_faces(all_cubes[i], poses[i], viewer)
+            part.success = part.copy_faces == part.template_true
+        out.parts.append(part)
+    return out

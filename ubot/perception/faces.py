@@ -1,0 +1,40 @@
+"""Which tag of a located ARcube is on top and which faces the camera: a structure copy's
+task specification from one view (Sec. 5.4.3: "the task specification is only based on
+observations from a single vantage point (one aspect)").
+
+An aspect key names its tags but not their places: a square view ``2:a-b`` is either ``a`` on top
+and ``b`` in front or the other way round.  The tags' own positions settle it: the top tag's centre
+is the highest (an edge above the side tags' centres, half an edge above the cube's), and it stands
+over the cube's centre, so of the others the front tag is the one displaced furthest towards the
+camera from it.  (Algorithm 1's rotation is no help here: with two tags it can put the aspect
+model's tags a quarter turn off, measured on a template cube seen from 1.3 m.)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["observed_faces"]
+
+#: m: the top tag must stand this much higher than every other tag (a quarter of a 0.2 m edge;
+#: the true difference is half an edge)
+TOP_MARGIN = 0.05
+
+
+def observed_faces(obs) -> dict[str, int] | None:
+    """``{"front": tag, "top": tag}`` of ``obs`` (an ``ArcubeObservation``), or None if it has no
+    aspect, fewer than two located tags, or no tag clearly on top."""
+    if obs.key is None or len(obs.tag_positions) < 2:
+        return None
+    tags = {int(i): np.asarray(p, float) for i, p in obs.tag_positions}
+    camera = np.asarray(obs.camera_position, float)
+    if not (all(np.all(np.isfinite(p)) for p in tags.values()) and np.all(np.isfinite(camera))):
+        return None
+    top = max(tags, key=lambda i: tags[i][2])
+    rest = [i for i in tags if i != top]
+    if max(tags[i][2] for i in rest) > tags[top][2] - TOP_MARGIN:
+        return None
+    to_camera = camera[:2] - tags[top][:2]
+    u = to_camera / np.linalg.norm(to_camera)
+    front = max(rest, key=lambda i: float((tags[i][:2] - tags[top][:2]) @ u))
+    return {"front": front, "top": top}

@@ -213,3 +213,23 @@ def test_simulate_skill_builds_its_scene_then_refuses_an_orbit_off_the_atgs_angl
 
     assert main(["simulate", "skill", "orbit", "--theta", "30"]) == 2
     assert "--theta = 30.0 deg must be a non-zero multiple of 45" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, names", [
+    (["--template", "o_7,o_99"], "'o_99' not in the |M| = 30 set"),
+    (["--template", "o_1,o_2,o_3"], "3 cubes, expected 1 or 2"),
+    (["--search", "o_1"], "1 cubes, expected 2"),
+    (["--template-rotations", "1,99"], "rotation indices in 0..23"),
+    (["--search-poses", "2:x,0:0"], "ROT:YAW_DEG"),
+    (["--search-poses", "2:0,0:inf"], "not finite"),
+    (["--max-actions", "0"], "--max-actions = 0"),
+    (["--seed", "-1"], "--seed = -1"),
+    (["--search-poses", "2:0"], "1 ROT:YAW pairs, expected 2"),
+])
+def test_simulate_structure_copy_refuses_bad_arguments_before_simulating(capsys, argv, names):
+    """Exit 2 with one line naming the option and the bad value; nothing is simulated."""
+    from ubot.cli import main
+
+    assert main(["simulate", "structure-copy", *argv]) == 2
+    err = capsys.readouterr().err
+    assert names in err, err

@@ -251,12 +251,13 @@ def test_a_pick_and_place_plan_carries_the_cube_above_its_target_and_backs_off_i
 def test_a_carry_through_waypoints_passes_each_and_puts_the_cube_down_at_the_place_heading(ubot6):
     """The structure copy's carry (Sec. 5.4.3): the axle passes every waypoint of ``via`` (the
     request's frame) in order, and the held cube ends on the target with the robot at
-    ``place_heading``, from a request made off the cube's bearing; a bad waypoint is refused by name."""
+    ``place_heading``, from a request made off the cube's bearing (also one below the 1 deg the
+    robot turns for, planned in the frame it did not turn into); a bad waypoint is refused by name."""
     from ubot.systems.manipulation import STANDOFF, ManipulationRequest, manipulation_plan
 
     model, home = ubot6
     place, via = (0.3, 1.6), ((0.9, 0.5), (0.2, 0.9))
-    for bearing, heading in ((0.0, math.pi / 2), (0.1, -2.8)):
+    for bearing, heading in ((0.0, math.pi / 2), (0.1, -2.8), (0.01, 1.0)):  # 0.01: too small to turn for
         req = ManipulationRequest(1, "PICK-AND-PLACE", 1.0, bearing, 0.25, 0.2, place, via=via, place_heading=heading)
         plan = manipulation_plan(model, home, req)
         pos, psi, travelled, ends = np.zeros(2), 0.0, 0.0, []

@@ -202,24 +202,87 @@ def test_the_scene_and_layout_refuse_bad_input_by_name():
 
 
 # -- in physics --------------------------------------------------------------------------------
-def test_the_survey_reads_each_template_cube_s_front_and_top_tags_through_the_camera():
-    """Sec. 5.4.3's task specification from one vantage point: the survey's frames of the template
-    give, per template cube, the tag in front and the tag on top as the poses have them (two
-    rotations whose square aspects name the same pair of tags either way round would be told apart
-    only by Algorithm 1's pose), and both search cubes become hypotheses (else the survey fails the
-    episode).  No action: nothing is in the staging slots."""
+def test_the_robot_reads_the_template_by_camera_then_finds_orients_and_places_a_copy_of_its_first_part():
+    """Sec. 5.4.3 in the contact simulation, cut at three actions (one part of two).
+
+    * The survey reads each template cube's front and top tags as the poses have them.  ``o_5``
+      stands so that its key ``2:2-3`` has ``3`` in front: read from Algorithm 1's rotation it came
+      out the wrong way round, read from the tags' seen heights it is right.
+    * The first part (``o_7``: 3 in front, 4 on top) is found among the two search cubes, oriented
+      and carried round its table to staging slot 0: judged from the final poses, the cube there
+      shows 3 in front (square to the hub within 20 deg) and 4 on top, within 15 cm of the slot
+      (measured 7.8 cm: the odometry's drift over the carry), and the robot stood throughout.
+    * The second part is not begun: nothing is in slot 1 and the run ended at its action limit.
+    """
     from ubot.belief.abp import ActiveBeliefPlanner
     from ubot.belief.arcube import named_model_set
     from ubot.diagrams.structure_copy import run_structure_copy
 
     cubes = named_model_set(30)
     by = {c.name: c for c in cubes}
-    out = run_structure_copy([by["o_3"], by["o_7"]], [by["o_5"], by["o_3"]], cubes,
-                             lambda m, task: ActiveBeliefPlanner(m, task), search_poses=[(0, 0.0), (0, 0.2)],
-                             template_rotations=[3, 8], max_actions=0)
-    assert out.reason == "action limit (0)", out.reason
-    assert [p.slot for p in out.parts] == [0, 1]
+    out = run_structure_copy([by["o_3"], by["o_7"]], [by["o_7"], by["o_5"]], cubes,
+                             lambda m, task: ActiveBeliefPlanner(m, task), search_poses=[(2, 0.0), (0, 0.3)],
+                             template_rotations=[1, 3], max_actions=3)
+    assert out.reason == "action limit (3)", out.reason
+    first, second = out.parts
     for p in out.parts:
         assert p.template_seen == p.template_true, p
-        assert p.cube == "" and not p.success
-    assert out.parts[0].template_true != out.parts[1].template_true
+    assert first.template_true == {"front": 3, "top": 4} and second.template_true == {"front": 3, "top": 2}
+    assert first.success, first
+    assert first.copy_faces == first.template_true and first.copy_view_deg < 20
+    assert first.place_error_m < 0.15
+    assert [a for _, a, _ in out.actions][-1] == "PICK-AND-PLACE+0"
+    assert second.cube == "" and not second.success and not out.success
+
+
+# -- the executive's structure mode ------------------------------------------------------------
+@pytest.fixture(scope="module")
+def structure_executive(model30):
+    from ubot.diagrams.structure_copy import STRUCTURE_LAYOUT
+    from ubot.systems.skill_executive import SkillExecutive
+
+    return SkillExecutive(model30, 0, hypotheses=(0, 1), layout=STRUCTURE_LAYOUT)
+
+
+def test_the_template_keeps_one_part_per_slot_and_drops_what_stands_in_no_slot(structure_executive):
+    from ubot.diagrams.structure_copy import STRUCTURE_LAYOUT
+
+    (x0, y0), (x1, y1) = STRUCTURE_LAYOUT.template_slots
+    f = {"front": 1, "top": 4}
+    g = {"front": 2, "top": 5}
+    dets = [(np.array([x0 - 0.10, y0, 0.25]), "2:1-4", 0.2, f),
+            (np.array([x0 - 0.09, y0 + 0.01, 0.25]), "2:1-4", 0.1, f),  # the same cube, nearer the optical axis
+            (np.array([x0 + 0.11, y0, 0.25]), "2:2-5", 0.1, g),  # 0.2 m on: a second cluster, nearest slot 0 too
+            (np.array([x1, y1 + 0.4, 0.25]), "2:0-3", 0.1, {"front": 0, "top": 3})]  # 0.4 m from slot 1: no part
+    parts = structure_executive._template_parts(dets)
+    assert [p.slot for p in parts] == [0]  # one part per slot: the cluster nearer it
+    assert parts[0].position[0] == pytest.approx(x0 - 0.09) and parts[0].faces == f
+
+
+def test_a_carry_is_planned_round_the_table_to_its_staging_slot_in_the_request_frame(structure_executive):
+    """From the far side of search cube 0 (odometry frame, the robot turned off the frame's axes),
+    PICK-AND-PLACE+1's place, waypoints and heading, mapped back out of the robot's frame, are the
+    staging slot, points on the circle about the cube's table, and the layout's heading."""
+    from ubot.diagrams.structure_copy import STRUCTURE_LAYOUT
+    from ubot.systems.abp_decision import ActionCommand
+    from ubot.systems.carry_route import KEEP_OUT
+    from ubot.systems.skill_executive import ExecutiveLog, Odometry, Target
+
+    table = np.array([1.25, 0.0])
+    cube = table + [0.04, 0.02]  # pushed a little off its table's centre
+    psi = math.pi + 0.3
+    robot = cube - 1.0 * np.array([math.cos(psi), math.sin(psi)])
+    log = ExecutiveLog(executing=ActionCommand(3, "PICK-AND-PLACE", "PICK-AND-PLACE+1", 0),
+                       odometry=Odometry(tuple(robot), psi, 0.0), radius=1.0, bearing=0.0,
+                       targets={0: Target(np.array([*cube, 0.25]), 0.0, table)})
+    place, via, heading = structure_executive._plan_carry(log)
+    c, s = math.cos(psi), math.sin(psi)
+    out = lambda v: robot + np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])  # noqa: E731
+    assert np.allclose(out(place), STRUCTURE_LAYOUT.slots[1])
+    assert math.remainder(heading + psi - STRUCTURE_LAYOUT.place_heading, 2 * math.pi) == pytest.approx(0.0)
+    assert via, "the far side: the carry must go round the table"
+    for w in via:
+        assert math.dist(out(w), table) >= KEEP_OUT
+    log.executing = ActionCommand(3, "PICK-AND-PLACE", "PICK-AND-PLACE+5", 0)
+    with pytest.raises(ValueError, match="no staging slot 5"):
+        structure_executive._plan_carry(log)

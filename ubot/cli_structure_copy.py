@@ -42,13 +42,13 @@ def _poses(text: str, what: str) -> list:
         if not math.isfinite(pose[1]):
             raise ValueError(f"{what} {text!r}: yaw {yaw} is not finite")
         out.append(pose)
+    if len(out) != 2:
+        raise ValueError(f"{what} {text!r}: {len(out)} ROT:YAW pairs, expected 2 (one per search cube)")
     _rotations(",".join(str(r) for r, _ in out), what, 2)
     return out
 
 
 def cmd_simulate_structure_copy(args) -> int:
-    from pathlib import Path
-
     from .belief.abp import ActiveBeliefPlanner
     from .belief.arcube import named_model_set
     from .diagrams.rollout_plot import plot_structure_copy
@@ -61,6 +61,8 @@ def cmd_simulate_structure_copy(args) -> int:
     try:
         if not 1 <= args.max_actions <= 40:
             raise ValueError(f"--max-actions = {args.max_actions} must be in 1..40")
+        if args.seed < 0:
+            raise ValueError(f"--seed = {args.seed} must be >= 0")
         template = _names(args.template, "--template", (1, 2), names)
         search = _names(args.search, "--search", (2,), names)
         rotations = _rotations(args.template_rotations, "--template-rotations", len(template))
@@ -68,9 +70,6 @@ def cmd_simulate_structure_copy(args) -> int:
     except ValueError as e:
         print(f"ubot simulate structure-copy: {e}", file=sys.stderr)
         return 2
-    for out in (args.html, args.plot, args.json):
-        if out:
-            Path(out).resolve().parent.mkdir(parents=True, exist_ok=True)
     meshcat = start_meshcat(camera=((-3.0, -4.0, 4.0), (0.0, 0.0, 0.2))) if args.html else None
     print(f"structure copy (Sec. 5.4.3): template {args.template} (rotations {args.template_rotations}), search scene "
           f"{args.search}; |M| = 30, the ABP choosing the skills built in physics")
@@ -86,8 +85,8 @@ def cmd_simulate_structure_copy(args) -> int:
     for p in result.parts:
         seen = "not read" if p.template_seen is None else f"front {p.template_seen['front']} top {p.template_seen['top']}"
         copy = ("no cube in the slot" if not p.cube else
-                f"{p.cube} shows front {p.copy_faces['front']} top {p.copy_faces['top']}, {100 * p.place_error_m:.1f} cm "
-                "from the slot")
+                f"{p.cube} shows front {p.copy_faces['front']} top {p.copy_faces['top']} "
+                f"({p.copy_view_deg:.0f} deg from square), {100 * p.place_error_m:.1f} cm from the slot")
         print(f"  slot {p.slot}: template {p.template_cube} front {p.template_true['front']} top "
               f"{p.template_true['top']} (camera: {seen}); hypothesis {p.hypothesis}, {p.find_actions} find + "
               f"{p.orient_actions} orient actions; {copy}: {'copied' if p.success else 'NOT copied'}")
@@ -109,6 +108,8 @@ def cmd_simulate_structure_copy(args) -> int:
 
 
 def add_simulate_structure_copy_parser(scen) -> None:
+    from .argtypes import output_file
+
     s = scen.add_parser("structure-copy", help="copy a two-cube template in the contact simulation (Sec. 5.4.3)",
                         description="uBot-6 surveys the scene from its start: the head camera reads the template "
                                     "(per cube the tag in front and the tag on top) and finds the search cubes. "
@@ -126,7 +127,7 @@ def add_simulate_structure_copy_parser(scen) -> None:
                    help="their rotation indices and yaws [deg] (default 2:0,0:17)")
     s.add_argument("--max-actions", type=int, default=20, help="action limit of the whole copy (default 20)")
     s.add_argument("--seed", type=int, default=0, help="seed of the order the parts are copied in (default 0)")
-    s.add_argument("--plot", metavar="PNG", help="write the belief roll-out per part (Fig. 5.12 style)")
-    s.add_argument("--json", metavar="FILE", help="write the result (parts, actions, times) as JSON")
-    s.add_argument("--html", metavar="FILE", help="record to a standalone MeshCat page")
+    s.add_argument("--plot", type=output_file, metavar="PNG", help="write the belief roll-out per part (Fig. 5.12 style)")
+    s.add_argument("--json", type=output_file, metavar="FILE", help="write the result (parts, actions, times) as JSON")
+    s.add_argument("--html", type=output_file, metavar="FILE", help="record to a standalone MeshCat page")
     s.set_defaults(func=cmd_simulate_structure_copy)

@@ -7,9 +7,11 @@ object to obtain"):
 
 1. **find** (Eq. 4.14-4.16, y(x) = 1 on the nodes with that front and top): the ABP plans over
    every search hypothesis not yet placed until one is believed suitable (Eq. 4.13);
-2. **orient** (Eq. 4.17-4.18) that hypothesis until the goal aspect is believed;
+2. **orient** (Eq. 4.16-4.18) that hypothesis until the goal aspect is believed.  If the belief
+   that it is suitable falls below one half (the orient's observations told otherwise), back to
+   find; after ``part_actions`` actions on a part it is given up;
 3. **PICK-AND-PLACE+k** it into staging slot k.  The world ends the episode if the carry fails,
-   so the next decision after it starts the next part.
+   so the next decision after it (or the success test before it) counts the part placed.
 
 :class:`StructureCopySequencer` is both the planner (``plan(beliefs) -> Decision``) and the task
 (``succeeded(beliefs, beta)``) of :class:`~ubot.systems.abp_decision.AbpDecisionSystem`; the ABP
@@ -57,14 +59,19 @@ class PartLog:
 
 
 class StructureCopySequencer:
-    def __init__(self, model, planner_factory, hypotheses: tuple, beta: float = 0.95, seed: int = 0):
+    def __init__(self, model, planner_factory, hypotheses: tuple, beta: float = 0.95, seed: int = 0,
+                 part_actions: int = 10):
+        if part_actions < 1:
+            raise ValueError(f"structure copy: part_actions = {part_actions} must be >= 1")
         self.model, self._factory, self._hs, self.beta = model, planner_factory, tuple(hypotheses), float(beta)
+        self.part_actions = int(part_actions)
         self._rng = np.random.default_rng(seed)
         self._planners: dict = {}
         self.parts: list[PartLog] | None = None
         self.remaining = list(self._hs)
         self.k, self.phase, self.done, self.reason = 0, "find", False, ""
-        #: per decision: (part slot, phase, hypothesis, action, the goal cell's belief of each hypothesis planned over)
+        #: per decision: (part slot, phase, hypothesis, action, the goal cell's belief of each hypothesis planned
+        #: over); phase "found" marks where the find succeeded (no action)
         self.trace: list = []
         self.name, self.kind = "structure copy", "structure-copy"
 
@@ -81,7 +88,21 @@ class StructureCopySequencer:
         self.parts = [PartLog(parts[int(i)]) for i in order]
 
     def succeeded(self, beliefs, beta: float | None = None) -> bool:
+        """Every part done (placed, or given up); the decision system asks before each decision, so
+        a carry that just finished is counted here, before its action limit can end the episode."""
+        self._advance()
+        if self.parts is not None and self.k >= len(self.parts) and not self.done:
+            self.done = True
+            self.reason = "every part placed" if all(p.placed for p in self.parts) else "every part tried"
         return self.done
+
+    def _advance(self) -> None:
+        """Count the carry issued last as placed (it finished: a failed one ends the episode)."""
+        if self.parts is not None and self.phase == "place" and self.k < len(self.parts):
+            log = self.parts[self.k]
+            log.placed = True
+            self.remaining.remove(log.hypothesis)
+            self.k, self.phase = self.k + 1, "find"
 
     def _mask(self, part: CopyPart) -> np.ndarray:
         return faces_mask(self.model, front=part.front, top=part.top)
@@ -108,16 +129,18 @@ class StructureCopySequencer:
             if self.k >= len(self.parts):
                 return self._finish(start, "every part placed" if all(p.placed for p in self.parts)
                                     else "every part tried")
+            self._advance()
+            if self.k >= len(self.parts):
+                continue
             log = self.parts[self.k]
             part = log.part
-            if self.phase == "place":  # the carry issued last has finished (a failed one ends the episode)
-                log.placed = True
-                self.remaining.remove(log.hypothesis)
-                self.k, self.phase = self.k + 1, "find"
-                continue
             if not self._mask(part).any():
                 log.skipped = "no model of the set affords it"
                 self.k += 1
+                continue
+            if log.find_actions + log.orient_actions >= self.part_actions:
+                log.skipped = f"not oriented in {self.part_actions} actions"
+                self.k, self.phase = self.k + 1, "find"
                 continue
             if self.phase == "find":
                 if not self.remaining:
@@ -127,6 +150,8 @@ class StructureCopySequencer:
                 if task.succeeded(cand, self.beta):
                     log.hypothesis = max(cand, key=lambda h: task.cell_belief(cand[h])[task.goal_cell])
                     self.phase = "orient"
+                    self.trace.append((part.slot, "found", log.hypothesis, "",
+                                       {h: float(task.cell_belief(b)[task.goal_cell]) for h, b in cand.items()}))
                     continue
                 d = planner.plan(cand)
                 log.find_actions += 1
@@ -134,8 +159,12 @@ class StructureCopySequencer:
                                    {h: float(task.cell_belief(b)[task.goal_cell]) for h, b in cand.items()}))
                 return Decision(d.hypothesis, d.action, d.action_index, d.gain, d.depth,
                                 time.perf_counter() - start, d.ranking)
-            task, planner = self._planner("orient", part)
+            find_task, _ = self._planner("find", part)
             h = log.hypothesis
+            if find_task.cell_belief(bs[h])[find_task.goal_cell] < 0.5:  # not suitable after all: find again
+                self.phase = "find"
+                continue
+            task, planner = self._planner("orient", part)
             if task.succeeded([bs[h]], self.beta):
                 self.phase = "place"
                 action = f"{PLACE_ACTION}+{part.slot}"

@@ -299,7 +299,8 @@ def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max
             episode.reason = ex.failed
             unfinished(ex)
             break
-        if min(X.translation()[2] for X in _cube_poses(world, context)) < scene.config.table_height - 0.05:
+        # a cube's centre below its table's top: on the floor, or leaning on the table
+        if min(X.translation()[2] for X in _cube_poses(world, context)) < scene.config.table_height:
             episode.reason = "cube fell off the table"  # judged from the poses, like a fall: never an observation
             unfinished(ex)
             break

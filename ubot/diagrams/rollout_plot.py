@@ -53,10 +53,11 @@ def plot_rollout(episodes: dict, title: str = "") -> bytes:
 
 def plot_structure_copy(trace: list, parts: dict, title: str = "") -> bytes:
     """PNG bytes of Fig. 5.12's roll-out for a structure copy: one panel per template part, the
-    belief in the goal cell of its phase before each decision (*find*: the best hypothesis's belief
-    that its cube is suitable, Eq. 4.14-4.16; *orient*: that the chosen cube shows the part,
-    Eq. 4.17-4.18), the PICK-AND-PLACE marked.  ``trace``: the sequencer's
-    ``(slot, phase, hypothesis, action, {h: belief})`` per decision; ``parts``: slot -> label."""
+    belief in the goal cell of its phase before each decision (*find*: the acted-on hypothesis's
+    belief that its cube is suitable, Eq. 4.14-4.16; *found*: the chosen one's, where the find
+    succeeded; *orient*: that the chosen cube shows the part, Eq. 4.16-4.18), the PICK-AND-PLACE
+    marked.  ``trace``: the sequencer's ``(slot, phase, hypothesis, action, {h: belief})`` per
+    decision; ``parts``: slot -> label."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -64,7 +65,7 @@ def plot_structure_copy(trace: list, parts: dict, title: str = "") -> bytes:
 
     slots = sorted(parts)
     fig, axes = plt.subplots(1, max(1, len(slots)), figsize=(4.6 * max(1, len(slots)), 3.4), squeeze=False)
-    colours = {"find": "tab:blue", "orient": "tab:orange", "place": "tab:green"}
+    colours = {"find": "tab:blue", "found": "tab:purple", "orient": "tab:orange", "place": "tab:green"}
     for ax, slot in zip(axes[0], slots):
         rows = [r for r in trace if r[0] == slot]
         for i, (_, phase, h, action, beliefs) in enumerate(rows):

@@ -470,7 +470,7 @@ def run_skill(scene: SkillScene, action: str, settle: float = 0.6, timeout: floa
     node1, err, xy, yaw, cube_xy = _nodes(scene, context)
     simulator.clear_monitor()
     X_WO = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context), scene.station.cubes[0].body)
-    if status == "done" and X_WO.translation()[2] < scene.config.table_height - 0.05:
+    if status == "done" and X_WO.translation()[2] < scene.config.table_height:  # on the floor or leaning on the table
         status = "failed: cube fell off the table"
     place_error = tilt = math.nan
     if action in CARRY_SKILLS:

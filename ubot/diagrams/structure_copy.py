@@ -9,7 +9,7 @@ template and the staging area are (the thesis's wall fiducials), in the frame it
 The episode (:func:`run_structure_copy`):
 
 1. the survey (a full turn in place) perceives the template through the head camera: per
-   template cube the tag in front and the tag on top, from Algorithm 1's pose
+   template cube the tag in front and the tag on top, from where the camera saw the tags
    (:func:`~ubot.perception.faces.observed_faces`), and the search cubes' hypotheses with their
    first observations;
 2. :class:`~ubot.belief.structure_copy.StructureCopySequencer` runs, for each part in a seeded
@@ -17,8 +17,13 @@ The episode (:func:`run_structure_copy`):
    PICK-AND-PLACE into the part's staging slot, the robot carrying the cube round its table and
    putting it down facing back towards the hub, as the template faces it;
 3. success per part is judged from the final poses: the cube nearest the slot on the staging
-   table shows, seen from the hub, the template cube's true front and top tags; its distance from
-   the slot is the placement error.
+   table shows, seen square from the hub (within :data:`SQUARE_JUDGE`), the template cube's true
+   front and top tags; its distance from the slot is the placement error.
+
+Departures from Sec. 5.4.3, stated: the thesis's robot "can then check the staging area to
+determine what parts are missing"; ours starts with it empty and ignores what it sees there.
+Its wall fiducials re-localise the robot; ours knows the areas in the frame it started in and
+navigates by dead reckoning only, so the odometry's drift is part of the placement error.
 """
 
 from __future__ import annotations
@@ -34,11 +39,11 @@ from pydrake.systems.framework import EventStatus
 from ..belief.arcube import ARCube, compile_arcube_set, face_at, node_of_view, view_rotation
 from ..belief.structure_copy import CopyPart, StructureCopySequencer
 from ..plant.postures import apply_posture
-from ..systems.skill_executive import StructureLayout
+from ..systems.skill_executive import SLOT_GATE, StructureLayout
 from .balancing import FALL_PITCH
 from .physical_world import HUB_DISTANCE, BuiltSkillsPlanner, MakePhysicalArcubeWorld, _cube_poses
 from .recognition import MakeBeliefEpisodeDiagram
-from .skills import TABLE_HEIGHT, CubePlacement, FixedCube, SceneTable, SkillSceneConfig, skill_posture
+from .skills import CubePlacement, FixedCube, SceneTable, SkillSceneConfig, skill_posture
 
 __all__ = ["structure_scene", "run_structure_copy", "StructureCopy", "PartResult", "TEMPLATE_Y", "SLOT_X",
            "STRUCTURE_LAYOUT", "true_faces"]
@@ -90,11 +95,14 @@ def structure_scene(search: list[ARCube], template: list[ARCube], search_poses=N
                             tables=tables, library_cubes=library_cubes)
 
 
-def true_faces(cube: ARCube, X_WO, viewer) -> dict:
-    """``{"front", "top"}`` tags of ``cube`` at pose ``X_WO`` seen from ``viewer`` (the truth, for judging)."""
-    node, _ = node_of_view(view_rotation(X_WO.rotation().matrix(), X_WO.translation(), viewer))
-    r = node // 2
-    return {"front": int(cube.labeling[face_at(r, "front")]), "top": int(cube.labeling[face_at(r, "top")])}
+def true_faces(cube: ARCube, X_WO, viewer) -> tuple[dict, float]:
+    """``{"front", "top"}`` tags of ``cube`` at pose ``X_WO`` seen from ``viewer``, and how far
+    [deg] the view is from square-on to that front (the truth, for judging)."""
+    R_VO = view_rotation(X_WO.rotation().matrix(), X_WO.translation(), viewer)
+    node, err = node_of_view(R_VO)
+    r, view = divmod(node, 2)
+    off = math.degrees(err) + (45.0 if view == 1 else 0.0)  # a diagonal node's view is 45 deg off its front
+    return {"front": int(cube.labeling[face_at(r, "front")]), "top": int(cube.labeling[face_at(r, "top")])}, off
 
 
 @dataclass
@@ -107,6 +115,7 @@ class PartResult:
     cube: str = ""  # the cube standing at its staging slot at the end ("" none)
     copy_faces: dict | None = None  # that cube's front / top tags from the hub, from the poses
     place_error_m: float = math.nan  # horizontal distance of that cube from the slot
+    copy_view_deg: float = math.nan  # how far from square-on the hub sees the copy's front
     find_actions: int = 0
     orient_actions: int = 0
     success: bool = False
@@ -127,7 +136,8 @@ class StructureCopy:
         return bool(self.parts) and all(p.success for p in self.parts)
 
 
-SLOT_GATE = 0.15  # m: a cube this near a staging slot's centre, on the table, stands in it
+#: deg: a copy counts only if the hub sees it square within this (a copy turned by 45 deg shows a corner)
+SQUARE_JUDGE = 20.0
 
 
 def run_structure_copy(search: list[ARCube], template: list[ARCube], cubes: list[ARCube], planner_factory,
@@ -157,14 +167,21 @@ def run_structure_copy(search: list[ARCube], template: list[ARCube], cubes: list
         s = wd.GetOutputPort("planar_state").Eval(wc)
         if abs(s[1] - wd.GetOutputPort("pitch_setpoint").Eval(wc)[0]) > FALL_PITCH:
             return EventStatus.ReachedTermination(diagram, "robot fell")
-        if fsm.parts is None:  # the survey's template reaches the sequencer before its first decision
-            ex = ex_sys.log(ectx)  # (the executive publishes the survey 0.05 s before the decision's tick)
+        # the survey's template reaches the sequencer before its first decision: the monitor runs after
+        # every step, and the decision system's update at the instant the executive publishes the
+        # survey reads the state from before it, so it sees the survey one step after this has run
+        if fsm.parts is None:
+            ex = ex_sys.log(ectx)
             if ex.template and ex.finished >= 0:
-                parts = [CopyPart(t.slot, t.faces["front"], t.faces["top"]) for t in ex.template if t.faces]
-                if not parts:
-                    problem.append("the survey read no template cube's front and top tags")
+                unread = [t.slot for t in ex.template if not t.faces]
+                if unread:
+                    problem.append(f"the survey read no front and top tags of template slot(s) {unread}")
                     return EventStatus.ReachedTermination(diagram, problem[-1])
-                fsm.set_template(parts)
+                try:
+                    fsm.set_template([CopyPart(t.slot, t.faces["front"], t.faces["top"]) for t in ex.template])
+                except ValueError as e:
+                    problem.append(str(e))
+                    return EventStatus.ReachedTermination(diagram, problem[-1])
         return EventStatus.DidNothing()
 
     problem: list = []
@@ -191,11 +208,11 @@ def run_structure_copy(search: list[ARCube], template: list[ARCube], cubes: list
         if ex.failed:
             reason = ex.failed
             break
-        if min(X.translation()[2] for X in _cube_poses(world, context)) < config.table_height - 0.05:
+        if min(X.translation()[2] for X in _cube_poses(world, context)) < config.table_height:
             reason = "cube fell off the table"
             break
         if log.done:
-            reason = fsm.reason or f"action limit ({max_actions})"
+            reason = fsm.reason if fsm.done else f"action limit ({max_actions})"
             break
         if context.get_time() > max_time:
             reason = "timeout"
@@ -213,17 +230,17 @@ def run_structure_copy(search: list[ARCube], template: list[ARCube], cubes: list
     n_search = len(config.placements())
     for k, tcube in enumerate(template):
         X_T = poses[n_search + k]
-        part = PartResult(k, tcube.name, true_faces(tcube, X_T, viewer), seen_faces.get(k))
+        part = PartResult(k, tcube.name, true_faces(tcube, X_T, viewer)[0], seen_faces.get(k))
         if k in chosen:
             part.hypothesis = chosen[k].hypothesis
             part.find_actions, part.orient_actions = chosen[k].find_actions, chosen[k].orient_actions
         slot = np.asarray(STRUCTURE_LAYOUT.slots[k], float)
         near = [(float(np.linalg.norm(X.translation()[:2] - slot)), i) for i, X in enumerate(poses[:n_search])]
         d, i = min(near)
-        on_table = abs(poses[i].translation()[2] - (TABLE_HEIGHT + all_cubes[i].edge / 2)) < 0.03
+        on_table = abs(poses[i].translation()[2] - (config.table_height + all_cubes[i].edge / 2)) < 0.03
         if d < SLOT_GATE and on_table:
             part.cube, part.place_error_m = all_cubes[i].name, d
-            part.copy_faces = true_faces(all_cubes[i], poses[i], viewer)
-            part.success = part.copy_faces == part.template_true
+            part.copy_faces, part.copy_view_deg = true_faces(all_cubes[i], poses[i], viewer)
+            part.success = part.copy_faces == part.template_true and part.copy_view_deg < SQUARE_JUDGE
         out.parts.append(part)
     return out

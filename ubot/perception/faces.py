@@ -4,7 +4,7 @@ observations from a single vantage point (one aspect)").
 
 An aspect key names its tags but not their places: a square view ``2:a-b`` is either ``a`` on top
 and ``b`` in front or the other way round.  The tags' own positions settle it: the top tag's centre
-is the highest (an edge above the side tags' centres, half an edge above the cube's), and it stands
+is the highest (half an edge above the side tags' centres, which are at the cube's), and it stands
 over the cube's centre, so of the others the front tag is the one displaced furthest towards the
 camera from it.  (Algorithm 1's rotation is no help here: with two tags it can put the aspect
 model's tags a quarter turn off, measured on a template cube seen from 1.3 m.)

@@ -231,8 +231,9 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
                      pitch=balance_pitch(model, q, level_head=False))
 
     phases = []
-    if abs(req.bearing) > math.radians(1.0):
-        phases.append(Phase("face", "turn", req.bearing))
+    turned = req.bearing if abs(req.bearing) > math.radians(1.0) else 0.0  # the "face" turn, if any
+    if turned:
+        phases.append(Phase("face", "turn", turned))
     phases.append(Phase("approach", "drive", approach))
     if req.skill == "PUSH":
         hand = np.array([xc - s - rh - PUSH_GAP, 0.0, zc - s + PUSH_HEIGHT])
@@ -266,7 +267,7 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
                replace(arms("settle", raised, "settle"), sway=sway)]
     back_off, at_release = 0.0, approach
     if req.skill in CARRY_SKILLS:
-        carry, back_off = _carry(req, approach, xc)
+        carry, back_off = _carry(req, approach, xc, turned)
         at_release = back_off + approach
         phases += carry + [replace(arms("steady", raised, "settle"), sway=sway)]
     # the open hands back away from the cube before they swing home: a cube left leaning on a hand
@@ -277,21 +278,22 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
     return phases
 
 
-def _carry(req: ManipulationRequest, approach: float, xc: float) -> tuple[list[Phase], float]:
+def _carry(req: ManipulationRequest, approach: float, xc: float, turned: float) -> tuple[list[Phase], float]:
     """The drive that carries a raised cube from ``xc`` ahead of the axle (after ``approach``) to
     hang above ``req.place``, and the odometry travel to back off to (the observing range in front
     of the placed cube).  In the frame after the "face" turn: back off to W0 = A - (b, 0), drive
     through the ``req.via`` waypoints to W1 = P - b h, turn to the place heading h and drive in to
     P = T - xc h (h: ``req.place_heading``, default the heading kept).  A leg whose goal lies behind
     is driven backwards, still facing ahead.  Drive amounts are odometry travel since the skill
-    began (:class:`Phase`); turns are relative to the heading at the phase's start."""
-    c, s = math.cos(-req.bearing), math.sin(-req.bearing)
+    began (:class:`Phase`); turns are relative to the heading at the phase's start.  ``turned``: the
+    "face" turn made (0 when the bearing was too small to turn for)."""
+    c, s = math.cos(-turned), math.sin(-turned)
 
     def rot(v) -> np.ndarray:  # the request's frame -> the frame after "face"
         return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]], float)
 
     target = rot(req.place)
-    hd = 0.0 if math.isnan(req.place_heading) else math.remainder(req.place_heading - req.bearing, 2 * math.pi)
+    hd = 0.0 if math.isnan(req.place_heading) else math.remainder(req.place_heading - turned, 2 * math.pi)
     h = np.array([math.cos(hd), math.sin(hd)])
     b = CARRY_BACK
     pos, heading, travel = np.array([approach - b, 0.0]), 0.0, approach - b

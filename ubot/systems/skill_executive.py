@@ -81,6 +81,7 @@ VIEW_RADIUS = 1.0  # m, axle to cube: the observing circle a travel ends on (the
 SKIP_ANGLE = math.radians(3.0)  # a travel leg's orbit smaller than this is not driven
 SKIP_LINE = 0.05  # m, nor a drive shorter than this
 TEMPLATE_GATE = 0.2  # m: the template's detections this close are one cube (its cubes stand >= 0.35 m apart)
+SLOT_GATE = 0.15  # m: a template cube seen this near a template slot stands in it; a copy this near a staging slot
 
 
 def _inside(area: tuple, p) -> bool:
@@ -216,6 +217,8 @@ class Target:
 
     position: np.ndarray
     view_angle: float
+    #: where the survey first placed the cube: its table's centre (a PUSH moves the cube, not the table)
+    table: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -326,15 +329,15 @@ class SkillExecutive(LeafSystem):
         return np.asarray(xy, float) + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
 
     # -- perception ------------------------------------------------------------------------------
-    def _locate(self, frames, log: ExecutiveLog, h) -> tuple[int | None, str | None]:
+    def _locate(self, frames, log: ExecutiveLog, h, gate: float = HYPOTHESIS_GATE) -> tuple[int | None, str | None]:
         """The aspect of hypothesis ``h`` in this frame (its best-scoring detection; with several
-        hypotheses only one near where that cube was), and its range, bearing and height."""
+        hypotheses only one within ``gate`` of where that cube was), and its range, bearing and height."""
         keys = [o for o in frames if o.key is not None]
         target = log.targets.get(h)
         where = {id(o): in_odometry(o, log.odometry, self._lead) for o in keys}
         if self.multi and target is not None:
             keys = [o for o in keys if where[id(o)] is not None
-                    and np.linalg.norm(where[id(o)][:2] - target.position[:2]) < HYPOTHESIS_GATE]
+                    and np.linalg.norm(where[id(o)][:2] - target.position[:2]) < gate]
         if not keys:
             return None, None
         o = max(keys, key=lambda o: o.score)
@@ -385,7 +388,7 @@ class SkillExecutive(LeafSystem):
         for k, h in enumerate(self._hs):
             members = [survey[i] for i in np.flatnonzero(labels == k)]
             p, key = min(members, key=lambda m: m[2])[:2]  # the view nearest the optical axis
-            targets[h] = Target(p, math.atan2(hub[1] - p[1], hub[0] - p[0]))
+            targets[h] = Target(p, math.atan2(hub[1] - p[1], hub[0] - p[0]), np.array(p[:2], float))
             try:
                 observation[h] = self._model.aspect_index(key) if key is not None else None
             except KeyError:
@@ -398,14 +401,16 @@ class SkillExecutive(LeafSystem):
         if not detections:
             return ()
         labels = cluster_hypotheses(np.array([m[0] for m in detections]).reshape(-1, 3), TEMPLATE_GATE)
-        parts = []
+        best: dict = {}  # slot -> (distance to it, part): one part per slot, the cluster nearest it
         for k in range(int(labels.max()) + 1):
             members = [detections[i] for i in np.flatnonzero(labels == k)]
             with_faces = [m for m in members if m[3] is not None] or members
             p, key, _, faces = min(with_faces, key=lambda m: m[2])
-            slot = int(np.argmin([math.dist(p[:2], q) for q in self._layout.template_slots]))
-            parts.append(TemplatePart(slot, tuple(float(v) for v in p), key, faces))
-        return tuple(sorted(parts, key=lambda t: t.slot))
+            near = [math.dist(p[:2], q) for q in self._layout.template_slots]
+            slot = int(np.argmin(near))
+            if near[slot] < SLOT_GATE and (slot not in best or near[slot] < best[slot][0]):
+                best[slot] = (near[slot], TemplatePart(slot, tuple(float(v) for v in p), key, faces))
+        return tuple(best[k][1] for k in sorted(best))
 
     # -- driving ---------------------------------------------------------------------------------
     def _send(self, log: ExecutiveLog, theta: float = 0.0, radius: float = 1.0, phases: tuple = ()) -> None:
@@ -504,7 +509,9 @@ class SkillExecutive(LeafSystem):
         u = (c - p) / np.linalg.norm(c - p)
         back = STANDOFF[cmd.type] + CARRY_BACK
         slot, hw = np.asarray(lay.slots[k], float), lay.place_heading
-        via = carry_waypoints(c, c - back * u, slot - back * np.array([math.cos(hw), math.sin(hw)]))
+        table = log.targets[cmd.hypothesis].table if cmd.hypothesis in log.targets else None
+        via = carry_waypoints(c if table is None else table, c - back * u,
+                              slot - back * np.array([math.cos(hw), math.sin(hw)]))
         cs, sn = math.cos(-psi), math.sin(-psi)
 
         def rel(v) -> tuple:
@@ -593,7 +600,8 @@ class SkillExecutive(LeafSystem):
                     slot = self._layout.slots[int(log.executing.action.split("+")[1])]
                     log.targets = {**log.targets, h: replace(log.targets[h], position=np.array(
                         [*slot, log.targets[h].position[2]]))}
-                z, key = self._locate(frames, log, h)
+                # a copy is looked for only in its own slot: the staging slots are nearer than the gate
+                z, key = self._locate(frames, log, h, SLOT_GATE if carried else HYPOTHESIS_GATE)
                 log.observation = {h: z}
                 # after a carry the robot stands at the staging area, at no search cube: a travel goes
                 # straight to the hub

@@ -211,18 +211,24 @@ def test_the_reposition_before_a_manual_skill_faces_the_nearest_face_and_undoes_
     assert math.degrees(square_offset(R, to_camera)) == pytest.approx(0.0, abs=1e-9)
 
 
-def _dead_reckon(plan, x_start=0.0):
-    """The axle's pose after each phase of a plan, by the phases' own semantics (turns add to the
-    heading; a drive's amount is odometry travel since the skill began)."""
-    pos, psi, travelled, poses = np.zeros(2), 0.0, x_start, {}
+def _dead_reckon_path(plan, x_start=0.0):
+    """The axle's pose after each phase of a plan, in order: ``[(phase, position, heading)]``, by the
+    phases' own semantics (turns add to the heading; a drive's amount is odometry travel since the
+    skill began)."""
+    pos, psi, travelled, path = np.zeros(2), 0.0, x_start, []
     for p in plan:
         if p.kind == "turn":
             psi += p.amount
         elif p.kind == "drive":
             pos = pos + (p.amount - travelled) * np.array([math.cos(psi), math.sin(psi)])
             travelled = p.amount
-        poses[p.name] = (pos.copy(), psi)
-    return poses
+        path.append((p, pos.copy(), psi))
+    return path
+
+
+def _dead_reckon(plan, x_start=0.0):
+    """:func:`_dead_reckon_path` by phase name (the last phase of a name)."""
+    return {p.name: (pos, psi) for p, pos, psi in _dead_reckon_path(plan, x_start)}
 
 
 def test_a_pick_and_place_plan_carries_the_cube_above_its_target_and_backs_off_in_front_of_it(ubot6):
@@ -259,18 +265,9 @@ def test_a_carry_through_waypoints_passes_each_and_puts_the_cube_down_at_the_pla
     place, via = (0.3, 1.6), ((0.9, 0.5), (0.2, 0.9))
     for bearing, heading in ((0.0, math.pi / 2), (0.1, -2.8), (0.01, 1.0)):  # 0.01: too small to turn for
         req = ManipulationRequest(1, "PICK-AND-PLACE", 1.0, bearing, 0.25, 0.2, place, via=via, place_heading=heading)
-        plan = manipulation_plan(model, home, req)
-        pos, psi, travelled, ends = np.zeros(2), 0.0, 0.0, []
-        for p in plan:
-            if p.kind == "turn":
-                psi += p.amount
-            elif p.kind == "drive":
-                pos = pos + (p.amount - travelled) * np.array([math.cos(psi), math.sin(psi)])
-                travelled = p.amount
-                if p.name in ("carry", "carry in"):
-                    ends.append(pos.copy())
-            if p.name == "carry in":
-                break
+        path = _dead_reckon_path(manipulation_plan(model, home, req))
+        ends = [pos for p, pos, _ in path if p.name == "carry"]
+        _, pos, psi = next(step for step in path if step[0].name == "carry in")
         held = pos + STANDOFF["PICK-AND-PLACE"] * np.array([math.cos(psi), math.sin(psi)])
         assert np.allclose(ends[:2], via, atol=1e-9), ends
         assert np.linalg.norm(held - place) < 1e-9

@@ -38,6 +38,7 @@ from .recognition import MakeBeliefEpisodeDiagram
 from .skills import CubePlacement, MakeSkillScene, SkillScene, SkillSceneConfig, skill_posture
 
 __all__ = ["PhysicalWorld", "MakePhysicalArcubeWorld", "BuiltSkillsPlanner", "PhysicalEpisode", "EpisodeStep",
+           "episode_simulator", "robot_fell",
            "run_physical_episode", "run_physical_recognition", "hub_scene", "HUB_DISTANCE"]
 
 #: m, hub to each cube of a multi-object scene: far enough apart for an ORBIT about one to pass the
@@ -195,6 +196,26 @@ def _truth_index(model, step: EpisodeStep) -> int:
     return int(model.node_offset[model.object_index(step.true_object)]) + node_from_name(step.true_node)
 
 
+def episode_simulator(world: PhysicalWorld, model, task, planner, hypotheses: tuple, max_actions: int,
+                      beta: float) -> tuple:
+    """``(diagram, decision system, context, Simulator)`` of a belief episode in ``world`` (the
+    robot balancing in its skill posture); ``task`` and ``planner`` as ``MakeBeliefEpisodeDiagram``'s."""
+    diagram, _, decide = MakeBeliefEpisodeDiagram(model, task, planner, {h: None for h in hypotheses}, {},
+                                                  max_actions=max_actions, beta=beta, world=world.diagram)
+    context = diagram.CreateDefaultContext()
+    scene = world.scene
+    apply_posture(scene.model, scene.station.plant.GetMyMutableContextFromRoot(context), skill_posture(scene.model))
+    return diagram, decide, context, Simulator(diagram, context)
+
+
+def robot_fell(world: PhysicalWorld, root_context) -> bool:
+    """The balancer's pitch error past :data:`~ubot.diagrams.balancing.FALL_PITCH` (the state, like a fall)."""
+    wd = world.diagram
+    wc = wd.GetMyContextFromRoot(root_context)
+    s = wd.GetOutputPort("planar_state").Eval(wc)
+    return abs(s[1] - wd.GetOutputPort("pitch_setpoint").Eval(wc)[0]) > FALL_PITCH
+
+
 def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max_actions: int = 8,
                          beta: float = 0.95, distance: float = 1.0, cube_yaw: float = 0.0, cube_bearing: float = 0.0,
                          cube_rotation: int = 0, max_time: float = 600.0, learned=None, observation=None, meshcat=None,
@@ -225,19 +246,11 @@ def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max
                                     0, meshcat, hypotheses)
     scene_cubes = [p.cube for p in world.scene.config.placements()]
     planner = BuiltSkillsPlanner(planner_factory(model, task))
-    diagram, _, decide = MakeBeliefEpisodeDiagram(model, task, planner, {h: None for h in hypotheses}, {},
-                                                  max_actions=max_actions, beta=beta, world=world.diagram)
-    context = diagram.CreateDefaultContext()
+    diagram, decide, context, simulator = episode_simulator(world, model, task, planner, hypotheses, max_actions, beta)
     scene = world.scene
-    apply_posture(scene.model, scene.station.plant.GetMyMutableContextFromRoot(context), skill_posture(scene.model))
-    simulator = Simulator(diagram, context)
-    wd = world.diagram
 
     def monitor(root):
-        wc = wd.GetMyContextFromRoot(root)
-        s = wd.GetOutputPort("planar_state").Eval(wc)
-        sp = wd.GetOutputPort("pitch_setpoint").Eval(wc)
-        if abs(s[1] - sp[0]) > FALL_PITCH:
+        if robot_fell(world, root):
             return EventStatus.ReachedTermination(diagram, "robot fell")
         return EventStatus.DidNothing()
 

@@ -42,6 +42,13 @@ def plot_rollout(episodes: dict, title: str = "") -> bytes:
         ax1.plot(x, steps[:, 0], "o-", label=label)
         ax2.plot(x, steps[:, 1], "o-", label=label)
     label_rollout_axes(ax1, ax2)
+    return _png(fig, title)
+
+
+def _png(fig, title: str = "") -> bytes:
+    """The figure as PNG bytes (closed after), with ``title`` over it."""
+    import matplotlib.pyplot as plt
+
     if title:
         fig.suptitle(title)
     fig.tight_layout()
@@ -79,11 +86,8 @@ def plot_structure_copy(trace: list, parts: dict, title: str = "") -> bytes:
         ax.set_ylabel("belief in the goal cell")
         ax.set_ylim(0, 1.02)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="center right")
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
+        if rows:
+            ax.legend(fontsize=7, loc="center right")
+        else:
+            ax.text(0.5, 0.5, "no decision on this part", ha="center", transform=ax.transAxes)
+    return _png(fig, title)

@@ -33,17 +33,14 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
 from ..belief.arcube import ARCube, compile_arcube_set, face_at, node_of_view, view_rotation
 from ..belief.structure_copy import CopyPart, StructureCopySequencer
-from ..plant.postures import apply_posture
 from ..systems.skill_executive import SLOT_GATE, StructureLayout
-from .balancing import FALL_PITCH
-from .physical_world import HUB_DISTANCE, BuiltSkillsPlanner, MakePhysicalArcubeWorld, _cube_poses
-from .recognition import MakeBeliefEpisodeDiagram
-from .skills import CubePlacement, FixedCube, SceneTable, SkillSceneConfig, skill_posture
+from .physical_world import (HUB_DISTANCE, BuiltSkillsPlanner, MakePhysicalArcubeWorld, _cube_poses, episode_simulator,
+                             robot_fell)
+from .skills import CubePlacement, FixedCube, SceneTable, SkillSceneConfig
 
 __all__ = ["structure_scene", "run_structure_copy", "StructureCopy", "PartResult", "TEMPLATE_Y", "SLOT_X",
            "STRUCTURE_LAYOUT", "true_faces"]
@@ -151,21 +148,15 @@ def run_structure_copy(search: list[ARCube], template: list[ARCube], cubes: list
     world = MakePhysicalArcubeWorld(model, config, 0, meshcat, hypotheses, layout=STRUCTURE_LAYOUT)
     fsm = StructureCopySequencer(model, lambda m, task: BuiltSkillsPlanner(planner_factory(m, task)), hypotheses,
                                  beta, seed)
-    diagram, _, decide = MakeBeliefEpisodeDiagram(model, fsm, fsm, {h: None for h in hypotheses}, {},
-                                                  max_actions=max_actions, beta=beta, world=world.diagram)
-    context = diagram.CreateDefaultContext()
+    diagram, decide, context, simulator = episode_simulator(world, model, fsm, fsm, hypotheses, max_actions, beta)
     scene = world.scene
-    apply_posture(scene.model, scene.station.plant.GetMyMutableContextFromRoot(context), skill_posture(scene.model))
-    simulator = Simulator(diagram, context)
-    wd, ex_sys = world.diagram, world.executive
+    ex_sys = world.executive
     ectx = ex_sys.GetMyContextFromRoot(context)
     plant = scene.station.plant
     viewer = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context), scene.model.base).translation().copy()
 
     def monitor(root):
-        wc = wd.GetMyContextFromRoot(root)
-        s = wd.GetOutputPort("planar_state").Eval(wc)
-        if abs(s[1] - wd.GetOutputPort("pitch_setpoint").Eval(wc)[0]) > FALL_PITCH:
+        if robot_fell(world, root):
             return EventStatus.ReachedTermination(diagram, "robot fell")
         # the survey's template reaches the sequencer before its first decision: the monitor runs after
         # every step, and the decision system's update at the instant the executive publishes the

@@ -209,6 +209,13 @@ def test_the_reposition_before_a_manual_skill_faces_the_nearest_face_and_undoes_
     # a cube on its side: the up-pointing face is never the one to face
     R = RotationMatrix.MakeXRotation(math.pi / 2).matrix()
     assert math.degrees(square_offset(R, to_camera)) == pytest.approx(0.0, abs=1e-9)
+    # the camera saw a corner (a diagonal node): the ATG's front is the clockwise face of the two,
+    # also when the counter-clockwise one is nearer; a square view (two tags): the nearest face
+    for yaw_deg, want in ((30, -60), (10, -80), (-30, -30), (-44, -44)):
+        R = RotationMatrix.MakeZRotation(math.radians(yaw_deg)).matrix()
+        assert math.degrees(square_offset(R, to_camera, diagonal=True)) == pytest.approx(want, abs=1e-9)
+    R = RotationMatrix.MakeZRotation(math.radians(44)).matrix()
+    assert math.degrees(square_offset(R, to_camera, diagonal=False)) == pytest.approx(44.0, abs=1e-9)
 
 
 def _dead_reckon_path(plan, x_start=0.0):

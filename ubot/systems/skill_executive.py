@@ -129,26 +129,39 @@ class TemplatePart:
     faces: dict | None
 
 
-def square_offset(R_WO: np.ndarray, to_camera: np.ndarray) -> float:
-    """The orbit angle [rad] that turns the horizontal line of sight (cube to camera, ``to_camera``)
-    onto the nearest side-face normal of the cube at ``R_WO``: orbiting by it leaves the robot in
-    front of that face, square-on.  From a diagonal view that is -45 deg: the ATG's diagonal node
-    (R, diagonal) is what an ORBIT+45 from (R, square) sees, and its manual actions act on R's front."""
+def square_offset(R_WO: np.ndarray, to_camera: np.ndarray, diagonal: bool | None = None) -> float:
+    """The orbit angle [rad] (counter-clockwise positive) that turns the horizontal line of sight
+    (cube to camera, ``to_camera``) onto a side-face normal of the cube at ``R_WO``: orbiting by it
+    leaves the robot square in front of the face the ATG acts on (Sec. 5.2.2).
+
+    * ``diagonal`` True (the camera saw a corner, a ``3:`` aspect): the ATG's diagonal node (R,
+      diagonal) is what an ORBIT+45 from (R, square) sees, and its manual actions act on R's front,
+      the clockwise one of the two side faces seen: the normal at an angle in (-90, 0] deg.  (The
+      nearer face is the wrong one when it lies counter-clockwise.  Seen in a structure copy: after
+      three-tag views both cubes were carried with the face a quarter turn from the one the belief
+      held in front, and both copies came out with that wrong front.)
+    * ``diagonal`` False (a ``2:`` aspect, a square node): the nearest face.
+    * None (no aspect): the nearest face, or from beyond 40 deg the clockwise one (a diagonal view).
+
+    The angle uses only which way the faces' normals point horizontally, which Algorithm 1's pose
+    gets right even when its rotation puts two tags a quarter turn off."""
     v = np.asarray(to_camera, float)[:2]
     v = v / np.linalg.norm(v)
-    best = None
+    angles = []
     for n in (R_WO[:, 0], -R_WO[:, 0], R_WO[:, 1], -R_WO[:, 1], R_WO[:, 2], -R_WO[:, 2]):
         h = n[:2]
         if np.linalg.norm(h) < 0.7:  # a face pointing up or down
             continue
         h = h / np.linalg.norm(h)
-        angle = math.atan2(v[0] * h[1] - v[1] * h[0], float(v @ h))
-        if best is None or abs(angle) < abs(best):
-            best = angle
-    if best is None:
+        angles.append(math.atan2(v[0] * h[1] - v[1] * h[0], float(v @ h)))
+    if not angles:
         return 0.0
-    # a diagonal view repositions by -45 deg, onto the face the ATG calls its front (Sec. 5.2.2)
-    return float(best - math.pi / 2 if best > math.radians(40.0) else best)
+    best = min(angles, key=abs)
+    if diagonal:  # the clockwise face of the corner seen
+        return float(min((a for a in angles if -math.pi / 2 < a <= 1e-9), key=abs, default=best - math.pi / 2))
+    if diagonal is None and best > math.radians(40.0):  # a diagonal view: onto the ATG's front (-45 deg)
+        return float(best - math.pi / 2)
+    return float(best)
 
 
 def orbit_angle(action: str) -> float:
@@ -347,7 +360,7 @@ class SkillExecutive(LeafSystem):
             if math.isfinite(o.camera_heading):
                 log.bearing = float(math.remainder(math.atan2(d[1], d[0]) - o.camera_heading, 2 * math.pi))
             log.height = float(o.X_WO.translation()[2])
-            log.square_offset = square_offset(o.X_WO.rotation().matrix(), -d)
+            log.square_offset = square_offset(o.X_WO.rotation().matrix(), -d, diagonal=o.key.startswith("3:"))
             if target is not None and where[id(o)] is not None:
                 log.targets = {**log.targets, h: replace(target, position=where[id(o)])}
         try:

@@ -81,6 +81,9 @@ def plot_structure_copy(trace: list, parts: dict, title: str = "") -> bytes:
             ax.annotate(action, (i, 0.03), fontsize=6, rotation=90, ha="center")
         if rows:
             ax.plot(range(len(rows)), [r[4].get(r[2], max(r[4].values())) for r in rows], "-", color="0.6", lw=0.8)
+        from matplotlib.ticker import MaxNLocator
+
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # decisions are counted
         ax.set_title(f"slot {slot}: {parts[slot]}", fontsize=9)
         ax.set_xlabel("decisions")
         ax.set_ylabel("belief in the goal cell")

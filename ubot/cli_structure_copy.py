@@ -123,8 +123,9 @@ def add_simulate_structure_copy_parser(scen) -> None:
                    help="their rotation indices (arcube.ROTATIONS: which face is up; default 1,4)")
     s.add_argument("--search", default="o_3,o_7", help="the two search cubes, ahead and behind the start "
                                                        "(default o_3,o_7)")
-    s.add_argument("--search-poses", default="2:0,0:17", metavar="ROT:YAW,ROT:YAW",
-                   help="their rotation indices and yaws [deg] (default 2:0,0:17)")
+    s.add_argument("--search-poses", default="4:25,1:25", metavar="ROT:YAW,ROT:YAW",
+                   help="their rotation indices and yaws [deg] (default 4:25,1:25: each with its template "
+                        "twin's top tag up, so the orients are orbits; 2:0,0:17 needs FLIPs)")
     s.add_argument("--max-actions", type=int, default=20, help="action limit of the whole copy (default 20)")
     s.add_argument("--seed", type=int, default=0, help="seed of the order the parts are copied in (default 0)")
     s.add_argument("--plot", type=output_file, metavar="PNG", help="write the belief roll-out per part (Fig. 5.12 style)")

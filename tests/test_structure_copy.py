@@ -56,6 +56,39 @@ def test_the_top_tag_is_the_highest_and_the_front_tag_the_one_towards_the_camera
     assert observed_faces(obs(square, key=None)) is None
 
 
+def test_the_front_is_the_side_tag_of_a_square_view_and_the_clockwise_side_tag_of_a_corner():
+    """The ATG's diagonal node acts on the front of the square view an ORBIT+45 came from: seen
+    from above, the clockwise one of the two side faces seen.  The seen tags say which is which even
+    a few degrees off square, where the pose's yaw alone picks a face the camera cannot see."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    from ubot.perception.faces import front_direction
+    from ubot.perception.system import ArcubeObservation
+    from ubot.systems.skill_executive import square_offset
+
+    def obs(tags, camera):
+        return ArcubeObservation("3:1-4-5", tuple(i for i, _ in tags), RigidTransform(), 1.0, "", 0.0,
+                                 np.array(camera), 0.0, tuple(tags))
+
+    # the camera on the cube's -x side, the cube yawed 3 deg: tag 1 (its -x face) 3 deg counter-clockwise
+    # of the line of sight, tag 5 (its -y face) seen edge-on at 87 deg, also counter-clockwise
+    yaw = math.radians(3.0)
+    R = RotationMatrix.MakeZRotation(yaw).matrix()
+    tag = lambda n: tuple(0.1 * (R @ n))  # noqa: E731
+    top = (4, (0.0, 0.0, 0.1))
+    f = front_direction(obs([(1, tag([-1, 0, 0])), (5, tag([0, -1, 0])), top], (-1.0, 0.0, 0.4)))
+    assert f @ (R @ [-1, 0, 0])[:2] > 0.99  # the clockwise one of the two seen: tag 1's face
+    assert math.degrees(square_offset(R, [-1.0, 0.0, 0.0], diagonal=True, toward=f)) == pytest.approx(3.0, abs=1e-6)
+    # from the pose alone the clockwise window (-90, 0] holds only the hidden +y face
+    assert math.degrees(square_offset(R, [-1.0, 0.0, 0.0], diagonal=True)) == pytest.approx(-87.0, abs=1e-6)
+    # seen from the north-west: tags 1 (west, 48 deg counter-clockwise) and 3 (north, 42 deg clockwise)
+    f2 = front_direction(obs([(1, tag([-1, 0, 0])), (3, tag([0, 1, 0])), top], (-0.7, 0.7, 0.4)))
+    assert f2 @ (R @ [0, 1, 0])[:2] > 0.99
+    # a square view: the side tag
+    f3 = front_direction(obs([(1, tag([-1, 0, 0])), top], (-1.0, 0.0, 0.4)))
+    assert f3 @ (R @ [-1, 0, 0])[:2] > 0.99
+
+
 # -- the sequencer -----------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def model30():

@@ -12,9 +12,11 @@ model's tags a quarter turn off, measured on a template cube seen from 1.3 m.)
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["observed_faces"]
+__all__ = ["observed_faces", "front_direction"]
 
 #: m: the top tag must stand this much higher than every other tag (a quarter of a 0.2 m edge;
 #: the true difference is half an edge)
@@ -38,3 +40,29 @@ def observed_faces(obs) -> dict[str, int] | None:
     u = to_camera / np.linalg.norm(to_camera)
     front = max(rest, key=lambda i: float((tags[i][:2] - tags[top][:2]) @ u))
     return {"front": front, "top": top}
+
+
+def front_direction(obs) -> np.ndarray | None:
+    """The horizontal direction (world, unit) the ATG's front face looks along, from the seen tags:
+    for a square view (two tags) the side tag's offset from the top tag; for a corner view (three)
+    the clockwise one, seen from above, of the two side tags, relative to the line of sight (the
+    diagonal node's front, Sec. 5.2.2: the view an ORBIT+45 from that front's square view sees).
+    None without a clear top tag or without a side tag."""
+    faces = observed_faces(obs)
+    if faces is None:
+        return None
+    tags = {int(i): np.asarray(p, float) for i, p in obs.tag_positions}
+    top = tags[faces["top"]][:2]
+    v = np.asarray(obs.camera_position, float)[:2] - top
+    v = v / np.linalg.norm(v)
+    sides = {}
+    for i, p in tags.items():
+        h = p[:2] - top
+        if i != faces["top"] and np.linalg.norm(h) > 1e-6:
+            sides[i] = h / np.linalg.norm(h)
+    if not sides:
+        return None
+    if len(sides) == 1:
+        return next(iter(sides.values()))
+    # the signed angle from the line of sight, counter-clockwise positive: the clockwise face is the least
+    return min(sides.values(), key=lambda h: math.atan2(v[0] * h[1] - v[1] * h[0], float(v @ h)))

@@ -15,10 +15,12 @@ A command starts its skill; when the skill reports done, the executive waits for
 camera frame taken after that moment and publishes its aspect as the observation, then
 the skill as done.  The orbit radius is the horizontal distance from the camera to the cube
 the camera last located, plus the camera's lead over the axle (from the kinematics).  A manual
-skill (PUSH, LIFT, FLIP) asked for off square first orbits to the square view in front of the
-nearest face (from a diagonal view -45 deg, as the ATG's model of those actions has it,
-:mod:`ubot.belief.arcube`; the angle from the camera's pose estimate, :func:`square_offset`),
-takes the cube's range and bearing from the next frame, then acts.
+skill (PUSH, LIFT, FLIP, a carry) asked for off square first orbits to the square view in front
+of the face the ATG acts on: from a square view the face seen in front, from a corner view the
+clockwise one of the two side faces seen (the diagonal node's front, as the ATG's model of those
+actions has it, :mod:`ubot.belief.arcube`; which face from where the tags were seen,
+:func:`~ubot.perception.faces.front_direction`, the angle from the camera's pose estimate,
+:func:`square_offset`), takes the cube's range and bearing from the next frame, then acts.
 A skill that reports a failure, or one not in :data:`BUILT_SKILLS`, ends the episode with
 ``failed`` set, never with an invented outcome.
 
@@ -57,7 +59,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from scipy.cluster.hierarchy import fclusterdata
 
-from ..perception.faces import observed_faces
+from ..perception.faces import front_direction, observed_faces
 from .abp_decision import ActionCommand, SkillStatus as DoneStatus
 from .carry_route import carry_waypoints
 from .manipulation import CARRY_BACK, CARRY_SKILLS, MANUAL_SKILLS, STANDOFF, ManipulationRequest, ManipulationStatus
@@ -129,7 +131,8 @@ class TemplatePart:
     faces: dict | None
 
 
-def square_offset(R_WO: np.ndarray, to_camera: np.ndarray, diagonal: bool | None = None) -> float:
+def square_offset(R_WO: np.ndarray, to_camera: np.ndarray, diagonal: bool | None = None,
+                  toward: np.ndarray | None = None) -> float:
     """The orbit angle [rad] (counter-clockwise positive) that turns the horizontal line of sight
     (cube to camera, ``to_camera``) onto a side-face normal of the cube at ``R_WO``: orbiting by it
     leaves the robot square in front of the face the ATG acts on (Sec. 5.2.2).
@@ -142,6 +145,10 @@ def square_offset(R_WO: np.ndarray, to_camera: np.ndarray, diagonal: bool | None
       held in front, and both copies came out with that wrong front.)
     * ``diagonal`` False (a ``2:`` aspect, a square node): the nearest face.
     * None (no aspect): the nearest face, or from beyond 40 deg the clockwise one (a diagonal view).
+    * ``toward`` (a horizontal direction, e.g. :func:`~ubot.perception.faces.front_direction` from
+      the seen tags): the face whose normal is nearest it, whatever ``diagonal`` says.  From a view
+      a few degrees off square that still shows three tags, the sign of Algorithm 1's yaw would
+      decide between a -3 and a -89 deg reposition; which tag was seen where does not.
 
     The angle uses only which way the faces' normals point horizontally, which Algorithm 1's pose
     gets right even when its rotation puts two tags a quarter turn off."""
@@ -157,6 +164,10 @@ def square_offset(R_WO: np.ndarray, to_camera: np.ndarray, diagonal: bool | None
     if not angles:
         return 0.0
     best = min(angles, key=abs)
+    if toward is not None:
+        t = np.asarray(toward, float)[:2]
+        to = math.atan2(v[0] * t[1] - v[1] * t[0], float(v @ t))
+        return float(min(angles, key=lambda a: abs(math.remainder(a - to, 2 * math.pi))))
     if diagonal:  # the clockwise face of the corner seen
         return float(min((a for a in angles if -math.pi / 2 < a <= 1e-9), key=abs, default=best - math.pi / 2))
     if diagonal is None and best > math.radians(40.0):  # a diagonal view: onto the ATG's front (-45 deg)
@@ -261,7 +272,7 @@ class ExecutiveLog:
     stage: str = ""
     after_view: str = ""  # the stage "await_view" goes on to
     view_after: float = math.nan  # a frame taken after this time locates the cube
-    square_offset: float = 0.0  # rad, the orbit that would face the located cube's nearest face square-on
+    square_offset: float = 0.0  # rad, the orbit that would face the located cube's front (the ATG's) square-on
     orbit: OrbitRequest = field(default_factory=OrbitRequest)  # the last orbit / route request sent
     route: tuple = ()  # travel legs still to drive
     targets: dict = field(default_factory=dict)  # hypothesis -> Target
@@ -360,7 +371,8 @@ class SkillExecutive(LeafSystem):
             if math.isfinite(o.camera_heading):
                 log.bearing = float(math.remainder(math.atan2(d[1], d[0]) - o.camera_heading, 2 * math.pi))
             log.height = float(o.X_WO.translation()[2])
-            log.square_offset = square_offset(o.X_WO.rotation().matrix(), -d, diagonal=o.key.startswith("3:"))
+            log.square_offset = square_offset(o.X_WO.rotation().matrix(), -d, diagonal=o.key.startswith("3:"),
+                                              toward=front_direction(o))
             if target is not None and where[id(o)] is not None:
                 log.targets = {**log.targets, h: replace(target, position=where[id(o)])}
         try:

@@ -168,6 +168,32 @@ def test_the_sequencer_orients_a_found_cube_that_is_not_yet_in_the_goal_aspect(m
     assert d.action in m.actions and fsm.parts[0].orient_actions == 1
 
 
+def test_the_sequencer_goes_back_to_find_when_the_found_cube_proves_unsuitable_and_gives_a_part_up(model30):
+    """Orienting a cube the observations show cannot show the part (its find belief below one half)
+    returns to find over the search; a part with ``part_actions`` actions spent is given up, and the
+    copy ends as "every part tried"."""
+    from ubot.belief.abp import ActiveBeliefPlanner
+    from ubot.belief.atg_pomdp import AT_GOAL
+    from ubot.belief.belief import uniform_prior
+    from ubot.belief.structure_copy import CopyPart, StructureCopySequencer
+    from ubot.belief.tasks import faces_mask
+
+    m = model30
+    part = CopyPart(0, *_faces(m, m.objects[3], 0))
+    mask = faces_mask(m, front=part.front, top=part.top)
+    unsuitable = next(o for o in m.objects if not mask[m.nodes_of(o)].any())
+    fsm = StructureCopySequencer(m, lambda mm, task: ActiveBeliefPlanner(mm, task), (0, 1), part_actions=2)
+    fsm.set_template([part])
+    fsm.phase, fsm.parts[0].hypothesis = "orient", 0  # as if hypothesis 0 had been found
+    d = fsm.plan({0: _delta(m, unsuitable, 0), 1: uniform_prior(m)})
+    assert fsm.phase == "find" and fsm.trace[-1][1] == "find" and d.action in m.actions
+    d = fsm.plan({0: uniform_prior(m), 1: uniform_prior(m)})  # the second action on the part
+    assert d.action in m.actions and fsm.parts[0].find_actions == 2
+    d = fsm.plan({0: uniform_prior(m), 1: uniform_prior(m)})
+    assert d.action == AT_GOAL and fsm.parts[0].skipped == "not oriented in 2 actions"
+    assert fsm.succeeded({}) and fsm.reason == "every part tried" and not fsm.parts[0].placed
+
+
 def test_a_template_is_refused_when_empty_or_when_two_parts_share_a_slot(model30):
     from ubot.belief.structure_copy import CopyPart, StructureCopySequencer
 

@@ -92,9 +92,11 @@ class StructureCopySequencer:
         a carry that just finished is counted here, before its action limit can end the episode."""
         self._advance()
         if self.parts is not None and self.k >= len(self.parts) and not self.done:
-            self.done = True
-            self.reason = "every part placed" if all(p.placed for p in self.parts) else "every part tried"
+            self.done, self.reason = True, self._end_reason()
         return self.done
+
+    def _end_reason(self) -> str:
+        return "every part placed" if all(p.placed for p in self.parts) else "every part tried"
 
     def _advance(self) -> None:
         """Count the carry issued last as placed (it finished: a failed one ends the episode)."""
@@ -127,8 +129,7 @@ class StructureCopySequencer:
             raise RuntimeError("structure copy: the template was not perceived before the first decision")
         while True:
             if self.k >= len(self.parts):
-                return self._finish(start, "every part placed" if all(p.placed for p in self.parts)
-                                    else "every part tried")
+                return self._finish(start, self._end_reason())
             self._advance()
             if self.k >= len(self.parts):
                 continue

@@ -78,6 +78,17 @@ def _is_index(v) -> bool:
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
+def _check_rotation(where: str, rotation) -> None:
+    if not (_is_index(rotation) and 0 <= rotation < len(ROTATIONS)):
+        raise ValueError(f"{where}.rotation = {rotation!r} must be an index in 0..{len(ROTATIONS) - 1}")
+
+
+def _cube_pose(cube: ARCube, xy, table_height: float, yaw: float, rotation: int) -> tuple:
+    """[x, y, z, roll, pitch, yaw] of ``cube`` resting on a table at ``xy``, turned by ``yaw`` after ``rotation``."""
+    R_WO = RotationMatrix.MakeZRotation(yaw) @ RotationMatrix(ROTATIONS[rotation].astype(float))
+    return (*xy, table_height + cube.edge / 2, *RollPitchYaw(R_WO).vector())
+
+
 @dataclass(frozen=True)
 class CubePlacement:
     """One more ARcube of a scene, on its own table at the scene's ``distance`` and ``bearing`` [rad]
@@ -92,8 +103,7 @@ class CubePlacement:
     def validate(self, where: str) -> None:
         if not (math.isfinite(self.bearing) and math.isfinite(self.yaw)):
             raise ValueError(f"{where}: bearing = {self.bearing}, yaw = {self.yaw} must be finite")
-        if not (_is_index(self.rotation) and 0 <= self.rotation < len(ROTATIONS)):
-            raise ValueError(f"{where}.rotation = {self.rotation!r} must be an index in 0..{len(ROTATIONS) - 1}")
+        _check_rotation(where, self.rotation)
 
 
 @dataclass(frozen=True)
@@ -109,8 +119,7 @@ class FixedCube:
     def validate(self, where: str) -> None:
         if len(self.xy) != 2 or not all(math.isfinite(v) for v in self.xy) or not math.isfinite(self.yaw):
             raise ValueError(f"{where}: xy = {self.xy!r}, yaw = {self.yaw} must be finite (x, y) [m] and [rad]")
-        if not (_is_index(self.rotation) and 0 <= self.rotation < len(ROTATIONS)):
-            raise ValueError(f"{where}.rotation = {self.rotation!r} must be an index in 0..{len(ROTATIONS) - 1}")
+        _check_rotation(where, self.rotation)
 
 
 @dataclass(frozen=True)
@@ -252,15 +261,13 @@ def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
     cubes, tables = [], []
     for i, p in enumerate(config.placements()):
         xy = (config.distance * math.cos(p.bearing), config.distance * math.sin(p.bearing))
-        R_WO = RotationMatrix.MakeZRotation(p.yaw) @ RotationMatrix(ROTATIONS[p.rotation].astype(float))
-        cubes.append(CubeConfig(p.cube, (*xy, h + p.cube.edge / 2, *RollPitchYaw(R_WO).vector()), mass=p.mass))
+        cubes.append(CubeConfig(p.cube, _cube_pose(p.cube, xy, h, p.yaw, p.rotation), mass=p.mass))
         # the table turned with the cube: the robot faces a side of both when it squares up to the cube
         if h > 0:
             tables.append(BoxObstacle("table" if i == 0 else f"table_{i}", (TABLE_SIZE, TABLE_SIZE, h), (*xy, h / 2),
                                       friction=TABLE_FRICTION, yaw=p.yaw))
     for f in config.fixed:
-        R_WO = RotationMatrix.MakeZRotation(f.yaw) @ RotationMatrix(ROTATIONS[f.rotation].astype(float))
-        cubes.append(CubeConfig(f.cube, (*f.xy, h + f.cube.edge / 2, *RollPitchYaw(R_WO).vector())))
+        cubes.append(CubeConfig(f.cube, _cube_pose(f.cube, f.xy, h, f.yaw, f.rotation)))
     for t in config.tables:
         if h > 0:
             tables.append(BoxObstacle(t.name, (*t.size, h), (*t.xy, h / 2), friction=TABLE_FRICTION, color=t.color))

@@ -90,7 +90,7 @@ CLEAR = 0.12  # m backed away with the hands open before they go home
 CARRY_BACK = 0.30  # m backed off with the cube before driving across: the wheels and the held cube clear the table
 CARRY_SPEED = 0.15  # m/s with the cube in the hands
 #: phases in which the wrists carry the cube: the balancer is told its weight (Sec. 3.4)
-CARRYING = ("raise", "settle", "carry back", "carry turn", "carry", "carry face", "carry in", "steady", "lower")
+CARRYING = ("raise", "settle", "put back", "carry back", "carry turn", "carry", "carry face", "carry in", "steady", "lower")
 ARM_SPEED = 0.8  # rad/s, the fastest joint's interpolation speed
 LIFT_SPEED = 0.25  # rad/s while the cube is in the hands: slow enough that it turns about the grip quasi-statically
 ARM_STOPPED = 0.04  # rad/s, every arm joint slower than this: the move has ended
@@ -98,6 +98,13 @@ ARM_ARRIVED = 0.08  # rad, a free-space move that stops farther than this is blo
 #: s: an arm move against the cube (guarded) whose target has arrived but whose joints still creep (a
 #: cube balanced on its edge in the grip, the base turning under it) has done what it can: go on
 CREEP_MAX = 3.0
+#: A LIFT or FLIP whose raised grasp holds less than :data:`DROPPED` (the cube slipped out, or leans
+#: half turned on the table's edge, pivoting in the grip) skips these phases and instead opens the
+#: hands where they are ("let go"): the cube falls as its weight takes it.  Lowering hands that
+#: squeeze a leaning cube pressed it back down and pushed the robot back: measured on a top-insert
+#: FLIP (``o_1``) lodged at 43 deg, the base rolled back 15 cm during the lower and the cube
+#: ended 13 cm nearer the robot, and a second FLIP took it off its table.
+SLIPPED_SKIP = ("put back", "steady", "lower")
 UNLOAD = 0.35  # lowering ends when the wrists carry less than this fraction of the lifted load
 DROPPED = 2.0  # N, a raised grasp carrying less than this holds nothing
 PHASE_TIMEOUT = 20.0  # s
@@ -270,9 +277,12 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
         carry, back_off = _carry(req, approach, xc, turned)
         at_release = back_off + approach
         phases += carry + [replace(arms("steady", raised, "settle"), sway=sway)]
+    else:  # put the cube down where it was: the grip line back over the centre it was grasped at
+        phases += [Phase("put back", "align", 0.0, PUSH_SPEED), replace(arms("steady", raised, "settle"), sway=sway)]
     # the open hands back away from the cube before they swing home: a cube left leaning on a hand
     # (a grasp that slipped) would otherwise block the arm
-    phases += [arms("lower", grip, "unload", LIFT_SPEED), arms("release", released),
+    let_go = arm_reach(model, raised, hands(s + rh + OPEN, RAISE[req.skill]))
+    phases += [arms("let go", let_go), arms("lower", grip, "unload", LIFT_SPEED), arms("release", released),
                Phase("clear", "drive", at_release - CLEAR, PUSH_SPEED), arms("home", home),
                Phase("back off", "drive", back_off)]
     return phases
@@ -475,7 +485,7 @@ class ManipulationSkill(LeafSystem):
                         st.failure, st.done, st.t_end = "cube dropped", True, t
                         break
                     # the cube left the grip (or leans on the table, half held): an outcome for the ATG to
-                    # weigh, not a failure; lower the hands all the way (no load to feel leave), let go
+                    # weigh, not a failure; open the hands where they are (SLIPPED_SKIP)
                     st.slipped = st.load < DROPPED
                 if phase.name == "carry in" and float(feel()[0][2]) - st.load0 < DROPPED:
                     st.failure, st.done, st.t_end = "cube dropped while carried", True, t
@@ -510,6 +520,8 @@ class ManipulationSkill(LeafSystem):
         if phase.kind == "drive":
             cmd, done = line_command(phase.amount, x - st.x_start, xd, st.psi0, psi, speed=phase.speed)
             return cmd, q_from, np.zeros(n), done
+        if (phase.name in SLIPPED_SKIP) if st.slipped else phase.name == "let go":
+            return np.zeros(2), q_from, np.zeros(n), True
         if phase.kind == "align":
             travelled = x - st.x_start
             miss = (st.cube_range - travelled + phase.amount) - self._hands_ahead(context)

@@ -109,7 +109,9 @@ def _skill_scene(mass=None):
 @pytest.mark.parametrize("skill", ["PUSH", "LIFT", "FLIP"])
 def test_a_uniform_cube_gets_the_outcome_sec_5_2_1_describes_while_the_robot_balances(skill):
     """Sec. 5.2.1: PUSH moves a uniform cube straight (no visual change), LIFT leaves it unchanged,
-    FLIP turns its front face to the top; compared with the hand-built row's most likely outcome."""
+    FLIP turns its front face to the top; compared with the hand-built row's most likely outcome.
+    LIFT and FLIP put the cube back down where they grasped it (the "put back" drive): here the
+    FLIP's cube moved 2.8 cm and the LIFT's 1.7 cm; before it, 11.5 and 4.0 cm."""
     from ubot.belief.arcube import outcome_distribution
     from ubot.diagrams.skills import run_skill
     from ubot.perception.arcube_body import CubeMass
@@ -126,7 +128,7 @@ def test_a_uniform_cube_gets_the_outcome_sec_5_2_1_describes_while_the_robot_bal
         assert 0.05 < moved < 0.2  # pushed along the face normal, still on the table
     else:
         assert out.load > 0.6 * 9.81  # the wrists carried the cube's weight at the top of the raise
-        assert moved < 0.12
+        assert moved < 0.04
     assert abs(out.cube_z - 0.25) < 0.01  # back on the table, resting on a face
 
 

@@ -46,6 +46,9 @@ KEYS = {
        for m in ("uniform", "face", "edge")
        for k, d in (("success_rate", "fraction done (no fall, drop, stall)"),
                     ("expected_outcome_rate", "fraction ending in the outcome Sec. 5.2.1 describes"))},
+    **{f"{a}_cube_moved_{k}_cm": f"{a.upper()}: {k} horizontal distance the cube's centre moved over all its "
+       f"trials, failed ones included [cm] ({'by design 10-15 cm' if a == 'push' else 'put back where grasped: ideally 0'})"
+       for a in ("push", "lift", "flip") for k in ("median", "max")},
     "manual_duration_median_s": "PUSH / LIFT / FLIP: median simulated duration [s] (thesis costs 30 / 45 / 45 s)",
     "pick_and_place_trials": "PICK-AND-PLACE trials (a uniform cube carried to a second table 0.6-0.7 m aside)",
     "pick_and_place_success_rate": "PICK-AND-PLACE: fraction done (no fall, drop, stall)",
@@ -94,7 +97,7 @@ def run(args) -> BenchResult:
         hits = sum(1 for r in mine if r["ok"] and r["offset"] == 0)
         dist = " ".join(f"{lab[2:]}:{n}" for lab, n in sorted(c.items(), key=lambda kv: int(kv[0][2:])))
         dur = np.median([r["duration_s"] for r in mine if r["ok"]]) if n_ok else math.nan
-        rows.append([a, len(mine), n_ok / len(mine), hits / len(mine), dist or "-", float(dur), 20.0 + 10 * k, kl])
+        rows.append([a, len(mine), n_ok / len(mine), hits / len(mine), dist or "-", float(dur), 20.0 + 10 * k, kl, math.nan])
     succ = len(ok) / len(recs)
     figures = {
         "trials": float(len(recs)),
@@ -134,8 +137,13 @@ def run(args) -> BenchResult:
                 outs[key] = outs.get(key, 0) + 1
             dur = np.median([r["duration_s"] for r in mine if r["ok"]]) if any(r["ok"] for r in mine) else math.nan
             thesis = 30.0 if a == "PUSH" else 45.0
+            moved = [100 * r["cube_moved_m"] for r in mine]
             rows.append([f"{a} ({m})", len(mine), sr, er, " ".join(f"{k}:{n}" for k, n in outs.items()), float(dur),
-                         thesis, math.nan])
+                         thesis, math.nan, float(np.median(moved)) if moved else math.nan])
+        moved = [100 * r["cube_moved_m"] for r in manual if r["skill"] == a]
+        if moved:
+            figures[f"{a.lower()}_cube_moved_median_cm"] = float(np.median(moved))
+            figures[f"{a.lower()}_cube_moved_max_cm"] = float(max(moved))
     if manual:
         from ..diagrams.skill_trials import manual_summary
 
@@ -146,7 +154,7 @@ def run(args) -> BenchResult:
             kl = float(sum(p * math.log(p / hand[lab]) for lab, p in learned.items() if p > 0))
             kls.append(kl)
             rows.append([f"  row {key}", sum(c.values()), math.nan, math.nan,
-                         " ".join(f"{lab}:{n}" for lab, n in sorted(c.items())) or "-", math.nan, math.nan, kl])
+                         " ".join(f"{lab}:{n}" for lab, n in sorted(c.items())) or "-", math.nan, math.nan, kl, math.nan])
         figures["kl_learned_vs_handbuilt_max"] = float(max(kls))
         figures["manual_trials"] = float(len(manual))
         ok_m = [r for r in manual if r["ok"]]
@@ -175,7 +183,8 @@ def run(args) -> BenchResult:
         rows.append(["PICK-AND-PLACE", len(places), sr, math.nan,
                      " ".join(f"{100 * r['place_error_m']:.0f}cm/{r['tilt_deg']:.0f}deg" if r["ok"] else "failed"
                               for r in places),
-                     float(np.median([r["duration_s"] for r in done])) if done else math.nan, math.nan, math.nan])
+                     float(np.median([r["duration_s"] for r in done])) if done else math.nan, math.nan, math.nan,
+                     math.nan])
     notes = [f"ORBIT success {succ:.0%}, lowest success of any skill x mass class "
              f"{figures['success_rate_min']:.0%} (goal >= 95%); ORBIT's commanded bin reached in "
              f"{figures['orbit_uniform_expected_outcome_rate']:.0%} (hand-built row: 60%); camera agreed with the "
@@ -186,4 +195,4 @@ def run(args) -> BenchResult:
              "rows 'SKILL|mass position': the outcomes of the learnable trials (uniform, face insert) and "
              "KL(posterior row || hand-built row)"]
     return BenchResult(["action", "trials", "success", "expected outcome", "outcomes", "median sim [s]",
-                        "thesis cost [s]", "KL(learned||hand)"], rows, figures, notes)
+                        "thesis cost [s]", "KL(learned||hand)", "cube moved [cm]"], rows, figures, notes)

@@ -14,7 +14,11 @@ robot's frame through the cube's estimated pose: its range, bearing and height f
   back rather than the cube forward.  Then withdraw, arm home, back off to the start;
 * **LIFT / FLIP**: face, approach, open both hands beside the grasp points, close them to
   :data:`SQUEEZE` inside the cube's sides (the PD's error is the grip force), raise by
-  :data:`RAISE`, lower until the wrists feel the table take the load, open, arms home, back off.
+  :data:`RAISE`, drive the grip line back over the centre the cube was grasped at ("put back": a
+  FLIP's cube swings under a grip near its front face, half an edge nearer the robot, and the
+  raise leans the robot; only a cube that hangs still, :data:`UNSETTLED_SKIP`), lower until the
+  wrists feel the table take the load, open, arms home, back off.  A grasp that holds nothing
+  after the raise opens where it is (:data:`SLIPPED_SKIP`).
   LIFT grasps above the geometric centre (:data:`LIFT_GRIP`), FLIP near the front face (Sec. 5.2.1).
   Before closing, the "align" drive servos the open hands onto the grasp points along the
   heading (:data:`ALIGN_TOL`);
@@ -90,7 +94,7 @@ CLEAR = 0.12  # m backed away with the hands open before they go home
 CARRY_BACK = 0.30  # m backed off with the cube before driving across: the wheels and the held cube clear the table
 CARRY_SPEED = 0.15  # m/s with the cube in the hands
 #: phases in which the wrists carry the cube: the balancer is told its weight (Sec. 3.4)
-CARRYING = ("raise", "settle", "put back", "carry back", "carry turn", "carry", "carry face", "carry in", "steady", "lower")
+CARRYING = ("raise", "settle", "put back", "resettle", "carry back", "carry turn", "carry", "carry face", "carry in", "steady", "lower")
 ARM_SPEED = 0.8  # rad/s, the fastest joint's interpolation speed
 LIFT_SPEED = 0.25  # rad/s while the cube is in the hands: slow enough that it turns about the grip quasi-statically
 ARM_STOPPED = 0.04  # rad/s, every arm joint slower than this: the move has ended
@@ -104,7 +108,12 @@ CREEP_MAX = 3.0
 #: squeeze a leaning cube pressed it back down and pushed the robot back: measured on a top-insert
 #: FLIP (``o_1``) lodged at 43 deg, the base rolled back 15 cm during the lower and the cube
 #: ended 13 cm nearer the robot, and a second FLIP took it off its table.
-SLIPPED_SKIP = ("put back", "steady", "lower")
+SLIPPED_SKIP = ("put back", "resettle", "lower")
+#: A cube still swinging or rocking when "settle" gives up (:data:`SETTLE_MAX`: an eccentric cube
+#: tumbling about the grip line, or one lodged half turned on the table's edge) is not put back:
+#: the drive chased the swing.  Measured on a top-insert FLIP (``o_5``, learn-transitions seed 7002):
+#: the base rocked +-13 cm and the cube ended 17.7 cm from where it stood (6.8 cm without it).
+UNSETTLED_SKIP = ("put back", "resettle")
 UNLOAD = 0.35  # lowering ends when the wrists carry less than this fraction of the lifted load
 DROPPED = 2.0  # N, a raised grasp carrying less than this holds nothing
 PHASE_TIMEOUT = 20.0  # s
@@ -204,6 +213,7 @@ class ManipulationStatus:
     settle_t: float = 0.0
     pivot: float = 0.0  # m, the hands' anti-sway shift along the heading
     slipped: bool = False  # the grasp held less than DROPPED after the raise: released where the cube lay
+    settled: bool = False  # "settle" ended with the held cube still (not by SETTLE_MAX)
     cube_range: float = math.nan  # m, the request's range: the cube's centre ahead of the axle at the start
     align_miss: float = math.nan  # m, how far the hands missed their grasp point when the "align" drive began
     align_left: float = math.nan  # m, ... and when it ended (within ALIGN_TOL, or as ALIGN_TIME left it)
@@ -278,7 +288,7 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
         at_release = back_off + approach
         phases += carry + [replace(arms("steady", raised, "settle"), sway=sway)]
     else:  # put the cube down where it was: the grip line back over the centre it was grasped at
-        phases += [Phase("put back", "align", 0.0, PUSH_SPEED), replace(arms("steady", raised, "settle"), sway=sway)]
+        phases += [Phase("put back", "align", 0.0, PUSH_SPEED), replace(arms("resettle", raised, "settle"), sway=sway)]
     # the open hands back away from the cube before they swing home: a cube left leaning on a hand
     # (a grasp that slipped) would otherwise block the arm
     let_go = arm_reach(model, raised, hands(s + rh + OPEN, RAISE[req.skill]))
@@ -328,6 +338,14 @@ def _carry(req: ManipulationRequest, approach: float, xc: float, turned: float) 
     travel += b
     phases.append(Phase("carry in", "drive", travel, CARRY_SPEED))
     return phases, travel - approach  # "steady" (a settle above the target) is added by the caller
+
+
+def _skipped(name: str, st: ManipulationStatus) -> bool:
+    """Whether the phase ``name`` is passed over for how the raise left the cube: "let go" unless
+    it slipped (:data:`SLIPPED_SKIP`), the put-back unless it hangs still (:data:`UNSETTLED_SKIP`)."""
+    if name == "let go":
+        return not st.slipped
+    return st.slipped and name in SLIPPED_SKIP or not st.settled and name in UNSETTLED_SKIP
 
 
 def _sway(model, q: dict[str, float], dx: float = 1e-3) -> tuple:
@@ -487,6 +505,7 @@ class ManipulationSkill(LeafSystem):
                     # the cube left the grip (or leans on the table, half held): an outcome for the ATG to
                     # weigh, not a failure; open the hands where they are (SLIPPED_SKIP)
                     st.slipped = st.load < DROPPED
+                    st.settled = t - st.settle_t > SETTLE_TIME
                 if phase.name == "carry in" and float(feel()[0][2]) - st.load0 < DROPPED:
                     st.failure, st.done, st.t_end = "cube dropped while carried", True, t
                     break
@@ -520,7 +539,7 @@ class ManipulationSkill(LeafSystem):
         if phase.kind == "drive":
             cmd, done = line_command(phase.amount, x - st.x_start, xd, st.psi0, psi, speed=phase.speed)
             return cmd, q_from, np.zeros(n), done
-        if (phase.name in SLIPPED_SKIP) if st.slipped else phase.name == "let go":
+        if _skipped(phase.name, st):
             return np.zeros(2), q_from, np.zeros(n), True
         if phase.kind == "align":
             travelled = x - st.x_start

@@ -90,7 +90,7 @@ LIFT_GRIP = 0.25
 #: PICK-AND-PLACE's grip line [half-edges above the centre]: higher than LIFT's, so that the cube
 #: keeps its orientation while it is carried (a structure copy places it as it was oriented)
 PLACE_GRIP = 0.5
-CLEAR = 0.12  # m backed away with the hands open before they go home
+CLEAR = 0.12  # m behind where the hands closed on the cube: backed to with the hands open before they go home
 CARRY_BACK = 0.30  # m backed off with the cube before driving across: the wheels and the held cube clear the table
 CARRY_SPEED = 0.15  # m/s with the cube in the hands
 #: phases in which the wrists carry the cube: the balancer is told its weight (Sec. 3.4)
@@ -140,7 +140,7 @@ SWAY_MAX = 0.05  # m
 ALIGN_TOL = 0.003
 ALIGN_TIME = 3.0  # s: a balancing base that has not servoed the hands home by then goes on as it is
 #: The base holds its place on the odometry while the hands grip, raise, settle and lower the cube
-#: (``v = HOLD_GAIN (x_hold - x)``, within ``HOLD_SPEED``, outside ``HOLD_DEADBAND``).  Without it,
+#: (where the hands closed on it, or where a put-back drive left it; ``v = HOLD_GAIN (x_hold - x)``, within ``HOLD_SPEED``, outside ``HOLD_DEADBAND``).  Without it,
 #: measured on a top-heavy FLIP whose cube lodged half-turned (110 deg) on the table's edge: the
 #: balancer's position loop alone let the base roll back 18 cm during the raise, and it dragged
 #: the cube off the table.  With the hold (bench skills' seeds, camera on): top-insert FLIP 2/3
@@ -512,13 +512,15 @@ class ManipulationSkill(LeafSystem):
                 st.phase_times.append((phase.name, t))
                 st.phase += 1
                 st.phase_t0, st.psi0, st.x0, st.q_from = t, float(s[2]), float(s[0]), tuple(q_ref.tolist())
-                if phase.kind == "arms":
-                    st.pitch_from = phase.pitch
+                if phase.kind == "arms" and not _skipped(phase.name, st):
+                    st.pitch_from = phase.pitch  # (a skipped phase left the targets, so their pitch, as they were)
                 nxt = phases[st.phase] if st.phase < len(phases) else None
-                if nxt is None or nxt.kind != "arms":
-                    st.x_hold = math.nan  # a drive moves the base on purpose
+                if nxt is None or nxt.kind != "arms" and not _skipped(nxt.name, st):
+                    st.x_hold = math.nan  # a drive moves the base on purpose (a skipped one does not)
                 elif nxt.guard in HOLD_GUARDS and math.isnan(st.x_hold):
                     st.x_hold = float(s[0])  # where the hands close on the cube
+                if nxt is not None and nxt.guard == "settle":  # a fresh wait for the cube to hang still and a
+                    st.settle_force, st.pivot = (), 0.0  # fresh anti-sway: the shift so far is in its start targets
                 if st.phase < len(phases) and phases[st.phase].name == "grasp":
                     st.load0 = float(feel()[0][2])  # the free hands' own weight
                 cmd, rate = np.zeros(2), np.zeros(n)
@@ -547,9 +549,10 @@ class ManipulationSkill(LeafSystem):
             if not math.isfinite(miss):
                 st.failure = f"align: the hands' miss of the grasp point is {miss} (range {st.cube_range})"
                 return np.zeros(2), q_from, np.zeros(n), True
-            if math.isnan(st.align_miss):
-                st.align_miss = float(miss)
-            st.align_left = float(miss)
+            if phase.name == "align":  # (not the put-back's)
+                if math.isnan(st.align_miss):
+                    st.align_miss = float(miss)
+                st.align_left = float(miss)
             cmd, done = line_command(travelled + miss, travelled, xd, st.psi0, psi, speed=phase.speed, tol=ALIGN_TOL)
             return cmd, q_from, np.zeros(n), done or t - st.phase_t0 > ALIGN_TIME
         goal = np.array([dict(phase.targets)[j] for j in self._arm])
@@ -562,7 +565,7 @@ class ManipulationSkill(LeafSystem):
             err = st.x_hold - x
             if abs(err) > HOLD_DEADBAND:
                 hold = np.array([float(np.clip(HOLD_GAIN * err, -HOLD_SPEED, HOLD_SPEED)), 0.0])
-        if phase.guard == "unload" and not st.slipped and feel()[0][2] - st.load0 < UNLOAD * st.load:
+        if phase.guard == "unload" and feel()[0][2] - st.load0 < UNLOAD * st.load:
             return hold, q_ref, np.zeros(n), True  # the table carries the cube again
         if phase.guard == "settle":  # hold until the cube in the hands has stopped swinging (damping it)
             force = feel()[0]

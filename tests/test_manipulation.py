@@ -322,7 +322,7 @@ def test_lift_and_flip_put_a_still_cube_back_where_they_grasped_it_and_let_a_sli
         back = plan[i + 1]
         assert back.kind == "align" and back.amount == 0.0  # the hands' centre over the grasped centre
     plan = manipulation_plan(model, home, ManipulationRequest(1, "PICK-AND-PLACE", 1.0, 0.0, 0.25, 0.2, (1.0, 0.6)))
-    assert not {"put back", "resettle"} & {p.name for p in plan}
+    assert not {"put back", "resettle", "let go"} & {p.name for p in plan}
     phases = ("put back", "resettle", "let go", "lower", "release")
     runs = {(slipped, settled): tuple(name for name in phases
                                       if not _skipped(name, ManipulationStatus(slipped=slipped, settled=settled)))

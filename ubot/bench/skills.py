@@ -6,7 +6,8 @@ uBot-6 on wheel odometry.  Per skill: success rate (no fall, no timeout), the ra
 the commanded bin (the hand-built row's most likely outcome, 0.6), the outcome distribution,
 median simulated duration (the action cost the thesis sets at 20 + 10 k s) and wall time,
 real-time factor, KL(learned || hand-built) of each learned row, the worst balance pitch
-error, how far PUSH / LIFT / FLIP moved the cube, and how often the camera's aspect after the skill equals the ground truth's.
+error, how far PUSH / LIFT / FLIP moved the cube, and how often the camera's aspect after the
+skill equals the ground truth's.
 ORBIT only is uniform-mass here (mass does not enter an orbit).
 
 PICK-AND-PLACE (Sec. 5.4.3): --place-trials carries of a uniform cube to a second table; placement error

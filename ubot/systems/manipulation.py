@@ -140,7 +140,8 @@ SWAY_MAX = 0.05  # m
 ALIGN_TOL = 0.003
 ALIGN_TIME = 3.0  # s: a balancing base that has not servoed the hands home by then goes on as it is
 #: The base holds its place on the odometry while the hands grip, raise, settle and lower the cube
-#: (where the hands closed on it, or where a put-back drive left it; ``v = HOLD_GAIN (x_hold - x)``, within ``HOLD_SPEED``, outside ``HOLD_DEADBAND``).  Without it,
+#: (where the hands closed on it, or where a put-back drive left it; ``v = HOLD_GAIN (x_hold - x)``,
+#: within ``HOLD_SPEED``, outside ``HOLD_DEADBAND``).  Without it,
 #: measured on a top-heavy FLIP whose cube lodged half-turned (110 deg) on the table's edge: the
 #: balancer's position loop alone let the base roll back 18 cm during the raise, and it dragged
 #: the cube off the table.  With the hold (bench skills' seeds, camera on): top-insert FLIP 2/3
@@ -287,12 +288,14 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
         carry, back_off = _carry(req, approach, xc, turned)
         at_release = back_off + approach
         phases += carry + [replace(arms("steady", raised, "settle"), sway=sway)]
-    else:  # put the cube down where it was: the grip line back over the centre it was grasped at
-        phases += [Phase("put back", "align", 0.0, PUSH_SPEED), replace(arms("resettle", raised, "settle"), sway=sway)]
+    else:  # put the cube down where it was (the grip line back over the centre it was grasped at), or
+        # open the hands where they are if the grasp holds nothing (SLIPPED_SKIP; a carry fails instead)
+        let_go = arm_reach(model, raised, hands(s + rh + OPEN, RAISE[req.skill]))
+        phases += [Phase("put back", "align", 0.0, PUSH_SPEED), replace(arms("resettle", raised, "settle"), sway=sway),
+                   arms("let go", let_go)]
     # the open hands back away from the cube before they swing home: a cube left leaning on a hand
     # (a grasp that slipped) would otherwise block the arm
-    let_go = arm_reach(model, raised, hands(s + rh + OPEN, RAISE[req.skill]))
-    phases += [arms("let go", let_go), arms("lower", grip, "unload", LIFT_SPEED), arms("release", released),
+    phases += [arms("lower", grip, "unload", LIFT_SPEED), arms("release", released),
                Phase("clear", "drive", at_release - CLEAR, PUSH_SPEED), arms("home", home),
                Phase("back off", "drive", back_off)]
     return phases

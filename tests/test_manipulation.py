@@ -134,6 +134,39 @@ def test_a_uniform_cube_gets_the_outcome_sec_5_2_1_describes_while_the_robot_bal
 
 
 @pytest.mark.slow
+def test_a_push_on_the_far_half_of_the_table_keeps_the_wheels_off_it_and_the_robot_up():
+    """A cube 12 cm beyond its table's centre (where one PUSH leaves it): from the old 0.46 m
+    standoff the wheels met the table's edge and the robot fell (pitch 40 deg, measured); from
+    0.52 m the push goes on and, physics deciding, takes the cube over the far edge."""
+    from ubot.belief.arcube import named_model_set
+    from ubot.diagrams.skills import MakeSkillScene, SkillSceneConfig, run_skill
+    from ubot.perception.arcube_body import CubeMass
+
+    cube = named_model_set(30)[0]
+    scene = MakeSkillScene(SkillSceneConfig(cube, camera=False, mass=CubeMass("uniform", ()), table_shift=0.12))
+    out = run_skill(scene, "PUSH")
+    assert out.status == "failed: cube fell off the table", out.status  # measured: pushed 23 cm, off the far edge
+    assert out.max_pitch_error_deg < 10  # balanced throughout, and backed off again
+
+
+def test_a_guarded_drive_ends_blocked_once_the_odometry_stops_advancing_for_blocked_time():
+    from ubot.systems.manipulation import BLOCKED_MOVE, BLOCKED_TIME, ManipulationStatus, _blocked
+
+    def blocked_at(rate: float) -> float:  # the odometry advancing at ``rate`` [m/s]: when the guard fires
+        st, t, x = ManipulationStatus(), 0.0, 0.0
+        while t < 4 * BLOCKED_TIME:
+            t, x = t + 0.01, x + rate * 0.01
+            if _blocked(st, x, t):
+                return t
+        return math.inf
+
+    creep = BLOCKED_MOVE / BLOCKED_TIME
+    assert blocked_at(1.25 * creep) == blocked_at(-1.25 * creep) == math.inf  # a slow push (or back) goes on
+    assert BLOCKED_TIME < blocked_at(0.0) < BLOCKED_TIME + 0.02
+    assert BLOCKED_TIME < blocked_at(0.5 * creep) < BLOCKED_TIME + 0.02  # creeping less than BLOCKED_MOVE
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("skill", ["FLIP", "LIFT"])
 def test_a_top_heavy_cube_turns_so_that_its_mass_moves_to_the_base(skill):
     """Sec. 5.2.1: FLIP, "if the center of mass is not on a side face, the most likely outcome will
@@ -330,6 +363,38 @@ def test_lift_and_flip_put_a_still_cube_back_where_they_grasped_it_and_let_a_sli
     assert runs[(False, True)] == ("put back", "resettle", "lower", "release")
     assert runs[(False, False)] == ("lower", "release")  # still swinging: no drive under it
     assert runs[(True, True)] == runs[(True, False)] == ("let go", "release")
+
+
+def test_travel_to_table_keeps_the_wheels_front_a_margin_off_a_square_table_from_any_side():
+    from ubot.systems.table_reach import travel_to_table
+
+    def go(axle, heading=0.0, yaw=0.0, margin=0.02):  # a 0.45 m table at (1, 0); the front 0.115 ahead, 0.2 wide
+        return travel_to_table(axle, heading, (1.0, 0.0), yaw, 0.45, 0.115, 0.2, margin)
+
+    assert go((0.0, 0.0)) == pytest.approx(1.0 - 0.225 - 0.02 - 0.115)  # square on: the near side
+    assert go((0.0, 0.0), yaw=math.pi / 4, margin=0.0) == pytest.approx(1.0 - 0.225 * math.sqrt(2) - 0.115)  # a corner
+    assert go((0.0, 0.4)) == pytest.approx(0.64)  # off to one side: the front's end still meets it
+    assert go((0.0, 0.5)) == math.inf  # passes beside it
+    assert go((0.0, 0.0), heading=math.pi) == math.inf  # driving away
+    assert go((0.8, 0.0)) == 0.0  # already over it
+    # the table turned with the robot's view: a heading along the table's diagonal meets the corner
+    assert go((1.0, -1.0), heading=math.pi / 2, yaw=math.pi / 4, margin=0.0) == pytest.approx(
+        1.0 - 0.225 * math.sqrt(2) - 0.115)
+
+
+def test_a_push_stops_at_the_reach_the_table_leaves_the_wheels(ubot6):
+    from ubot.systems.manipulation import STANDOFF, ManipulationRequest, manipulation_plan
+
+    model, home = ubot6
+    free = manipulation_plan(model, home, ManipulationRequest(1, "PUSH", 1.0, 0.0, 0.25, 0.2))
+    short = manipulation_plan(model, home, ManipulationRequest(1, "PUSH", 1.0, 0.0, 0.25, 0.2, reach=0.5))
+    drives = {p.name: p.amount for p in free if p.kind == "drive"}
+    assert drives["push"] > 0.5 and drives["approach"] == pytest.approx(1.0 - STANDOFF["PUSH"])
+    assert max(p.amount for p in short if p.kind == "drive") == pytest.approx(0.5)  # the push stops at the reach
+    flip = manipulation_plan(model, home, ManipulationRequest(1, "FLIP", 1.0, 0.0, 0.25, 0.2, reach=0.3))
+    assert next(p.amount for p in flip if p.name == "approach") == pytest.approx(1.0 - STANDOFF["FLIP"])
+    with pytest.raises(ValueError, match="reach = -0.1"):
+        manipulation_plan(model, home, ManipulationRequest(1, "PUSH", 1.0, 0.0, 0.25, 0.2, reach=-0.1))
 
 
 @pytest.mark.slow

@@ -35,7 +35,7 @@ from ..plant.postures import apply_posture
 from ..systems.skill_executive import BUILT_SKILLS, SkillExecutive
 from .balancing import FALL_PITCH
 from .recognition import MakeBeliefEpisodeDiagram
-from .skills import CubePlacement, MakeSkillScene, SkillScene, SkillSceneConfig, skill_posture
+from .skills import TABLE_SIZE, CubePlacement, MakeSkillScene, SkillScene, SkillSceneConfig, skill_posture
 
 __all__ = ["PhysicalWorld", "MakePhysicalArcubeWorld", "BuiltSkillsPlanner", "PhysicalEpisode", "EpisodeStep",
            "episode_simulator", "robot_fell",
@@ -65,9 +65,11 @@ def MakePhysicalArcubeWorld(model, config: SkillSceneConfig, hypothesis=0, meshc
     scene = MakeSkillScene(config, meshcat)
     builder = DiagramBuilder()
     sd = builder.AddNamedSystem("skill_scene", scene.diagram)
-    executive = builder.AddNamedSystem("executive", SkillExecutive(model, hypothesis, radius=config.distance,
-                                                                   camera_lead=scene.camera_lead,
-                                                                   hypotheses=hypotheses, layout=layout))
+    lay = scene.model.layout  # the wheels' leading edge: what meets a table first
+    front = (lay.wheel_radius, lay.wheel_track_half + lay.wheel_width / 2)
+    executive = builder.AddNamedSystem("executive", SkillExecutive(
+        model, hypothesis, radius=config.distance, camera_lead=scene.camera_lead, hypotheses=hypotheses,
+        layout=layout, table_size=TABLE_SIZE if config.table_height > 0 else 0.0, front=front))
     builder.Connect(executive.GetOutputPort("orbit_request"), sd.GetInputPort("orbit_request"))
     builder.Connect(sd.GetOutputPort("orbit_status"), executive.GetInputPort("orbit_status"))
     builder.Connect(executive.GetOutputPort("manipulation_request"), sd.GetInputPort("manipulation_request"))

@@ -152,6 +152,9 @@ class SkillSceneConfig:
     library_cubes: list | None = None  # the model set the camera pipeline matches against (default: the cube)
     camera: bool = True
     table_height: float = TABLE_HEIGHT  # m; 0: the cube on the floor (no manual skill reaches it)
+    #: m: the first cube's table moved this far toward the robot's start, the cube on its far half
+    #: (where a PUSH leaves it); within the table, ``(TABLE_SIZE - edge) / 2``
+    table_shift: float = 0.0
     mass: object | None = None  # CubeMass; None: the variant the ATG model describes
     #: PICK-AND-PLACE: (x, y) [m, world] of a second table like the first (same height, turned with the cube),
     #: whose centre is the place target; None: one table
@@ -218,6 +221,10 @@ class SkillSceneConfig:
             t.validate(f"SkillSceneConfig.tables[{i}]")
         if not (math.isfinite(self.table_height) and 0.0 <= self.table_height <= 0.4):
             raise ValueError(f"SkillSceneConfig.table_height = {self.table_height} m must be in [0, 0.4]")
+        room = (TABLE_SIZE - self.cube.edge) / 2
+        if not (math.isfinite(self.table_shift) and abs(self.table_shift) <= room):
+            raise ValueError(f"SkillSceneConfig.table_shift = {self.table_shift} m must be within +-{room:.3f} m "
+                             "(the cube on its table)")
 
 
 @dataclass
@@ -264,7 +271,9 @@ def MakeSkillScene(config: SkillSceneConfig, meshcat=None) -> SkillScene:
         cubes.append(CubeConfig(p.cube, _cube_pose(p.cube, xy, h, p.yaw, p.rotation), mass=p.mass))
         # the table turned with the cube: the robot faces a side of both when it squares up to the cube
         if h > 0:
-            tables.append(BoxObstacle("table" if i == 0 else f"table_{i}", (TABLE_SIZE, TABLE_SIZE, h), (*xy, h / 2),
+            shift = config.table_shift if i == 0 else 0.0
+            txy = (xy[0] - shift * math.cos(p.bearing), xy[1] - shift * math.sin(p.bearing))
+            tables.append(BoxObstacle("table" if i == 0 else f"table_{i}", (TABLE_SIZE, TABLE_SIZE, h), (*txy, h / 2),
                                       friction=TABLE_FRICTION, yaw=p.yaw))
     for f in config.fixed:
         cubes.append(CubeConfig(f.cube, _cube_pose(f.cube, f.xy, h, f.yaw, f.rotation)))
@@ -346,6 +355,7 @@ class SkillOutcome:
     load: float = math.nan  # N, what the wrists carried at the top of a LIFT / FLIP
     place_error: float = math.nan  # m, PICK-AND-PLACE: horizontal distance of the cube centre from the target
     place_tilt_deg: float = math.nan  # PICK-AND-PLACE: the cube's turn away from its start orientation, bar yaw
+    blocked: str = ""  # the guarded drive that ended short, blocked (e.g. "push": the wheels met the table)
 
     @property
     def ok(self) -> bool:
@@ -487,7 +497,8 @@ def run_skill(scene: SkillScene, action: str, settle: float = 0.6, timeout: floa
                                                     -1.0, 1.0))))
     return SkillOutcome(name, status, float(duration), wall, node0, node1, math.degrees(err), aspect0,
                         _camera_aspect(scene, context), xy, yaw, cube_xy, math.degrees(worst[0]),
-                        float(X_WO.translation()[2]), st.load if manual else math.nan, place_error, tilt)
+                        float(X_WO.translation()[2]), st.load if manual else math.nan, place_error, tilt,
+                        st.blocked if manual else "")
 
 
 def run_orbit(scene: SkillScene, theta: float, settle: float = 0.6, timeout: float = 40.0,

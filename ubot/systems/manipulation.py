@@ -60,7 +60,11 @@ MANUAL_SKILLS = ("PUSH", "LIFT", "FLIP")
 CARRY_SKILLS = ("PICK-AND-PLACE",)  # not an ARcube ATG action: the structure copy's (Sec. 5.4.3)
 SKILLS = MANUAL_SKILLS + CARRY_SKILLS
 #: cube centre ahead of the axle while acting [m]: the grasp points within reach (Sec. 5.2.1)
-STANDOFF = {"PUSH": 0.46, "LIFT": 0.44, "FLIP": 0.48, "PICK-AND-PLACE": 0.44}
+#: PUSH stands farther off, its hand 2 cm short of the arm's reach (0.54 m is out of it): a
+#: push drives the robot on by 10-15 cm, and from 0.46 m the wheels (0.115 m radius) met the edge
+#: of a 0.45 m table whose cube had been pushed to its far half (Table 5.2 episodes, trials 7 and
+#: 8): propped on the table by its wheels and its hand, the robot could neither push nor back off
+STANDOFF = {"PUSH": 0.52, "LIFT": 0.44, "FLIP": 0.48, "PICK-AND-PLACE": 0.44}
 PUSH_GAP = 0.03  # m, hand surface to the face before the push
 PUSH_HEIGHT = 0.08  # m above the cube's base: low, so the cube slides rather than tips (it tips above edge / 2 mu),
 #: and clear of the table top by the hand's radius and 3.5 cm of arm sag
@@ -117,6 +121,12 @@ UNSETTLED_SKIP = ("put back", "resettle")
 UNLOAD = 0.35  # lowering ends when the wrists carry less than this fraction of the lifted load
 DROPPED = 2.0  # N, a raised grasp carrying less than this holds nothing
 PHASE_TIMEOUT = 20.0  # s
+#: The "push" drive is guarded: it ends once the odometry has advanced less than BLOCKED_MOVE in
+#: BLOCKED_TIME (the cube will not go, or the wheels have met the cube's table): the push did what
+#: it could, and the cube's pose is its outcome (``ManipulationStatus.blocked``).  The time lets the
+#: balancer's reference run MOVING_LAG (0.4 m) ahead at PUSH_SPEED: its full push.
+BLOCKED_MOVE = 0.01  # m
+BLOCKED_TIME = 5.0  # s
 SETTLED = 1.0  # N: the held cube has stopped swinging when the wrists' force stays within this ...
 SETTLE_TIME = 0.5  # s ... for this long
 SETTLE_MAX = 4.0  # s: a cube still rocking after this is put down as it is (not a failure: it is held)
@@ -174,6 +184,10 @@ class ManipulationRequest:
     #: PICK-AND-PLACE: the heading [rad, the request's frame] to put the cube down with; nan keeps the
     #: heading the robot grasped it with.  The cube turns with the robot, so its front faces the robot.
     place_heading: float = math.nan
+    #: m: the odometry travel along the heading (after the "face" turn) that keeps the wheels off the
+    #: cube's table (:func:`~ubot.systems.table_reach.travel_to_table`); a PUSH's drives stop there (a
+    #: LIFT or FLIP, which stand still against the cube, and bring it nearer, approach as they would)
+    reach: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -185,7 +199,8 @@ class Phase:
     amount: float = 0.0
     speed: float = APPROACH_SPEED
     targets: tuple = ()  # ((joint, angle), ...)
-    guard: str = ""  # "grip"/"push": may stop short against the cube; "unload": ends when the table takes the load
+    guard: str = ""  # "grip"/"push": may stop short against the cube (a drive: when blocked, :data:`BLOCKED_TIME`);
+    # "unload": ends when the table takes the load
     arm_speed: float = 0.0  # rad/s, the fastest joint's interpolation speed (0: :data:`ARM_SPEED`)
     pitch: float = math.nan  # rad, the balancing pitch the targets were solved at (arms phases)
     sway: tuple = ()  # ((joint, d angle / d x), ...): moving both hands forward (the anti-sway of "settle")
@@ -206,6 +221,9 @@ class ManipulationStatus:
     x0: float = 0.0
     x_start: float = 0.0  # odometry travel when the skill started
     x_hold: float = math.nan  # odometry travel the base holds while the hands grip (nan: no hold)
+    moved_x: float = 0.0  # odometry travel when the base last advanced BLOCKED_MOVE in a guarded drive ...
+    moved_t: float = 0.0  # ... and when
+    blocked: str = ""  # the guarded drive that ended short, blocked (BLOCKED_TIME without progress)
     q_from: tuple = ()  # the arm targets at the phase start
     pitch_from: float = math.nan  # the pitch those targets were solved at
     load0: float = 0.0  # wrists' vertical force with free hands
@@ -241,9 +259,13 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
         raise ValueError(f"manipulation_plan: {req.skill}'s via waypoints must be (x, y) finite [m], got {req.via!r}")
     if req.skill in CARRY_SKILLS and math.isinf(req.place_heading):
         raise ValueError(f"manipulation_plan: {req.skill}'s place_heading = {req.place_heading} (nan keeps the heading)")
+    if not req.reach >= 0.0:
+        raise ValueError(f"manipulation_plan: reach = {req.reach} m must be >= 0 (inf: no table in the way)")
     s, rh = req.edge / 2, model.layout.hand_radius
     xc, zc = STANDOFF[req.skill], req.height
     approach = req.range - xc
+    if req.skill == "PUSH":  # pushing drives on into the table: stop at the reach, the hand doing what it can
+        approach = min(approach, req.reach)
     def arms(name: str, q: dict, guard: str = "", speed: float = 0.0) -> Phase:
         return Phase(name, "arms", targets=tuple(sorted(q.items())), guard=guard, arm_speed=speed,
                      pitch=balance_pitch(model, q, level_head=False))
@@ -261,7 +283,8 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
         # lifts the cube a little instead of pressing it into the table as a sagging arm would
         press = arm_press(model, reach, {"right": [PUSH_GAP + PUSH_PRESS, 0.0, PUSH_PRESS]})
         phases += [arms("clear", clear), arms("reach", reach), arms("press", press, "push"),
-                   Phase("push", "drive", approach + PUSH_GAP + PUSH_DISTANCE, PUSH_SPEED),
+                   Phase("push", "drive", min(approach + PUSH_GAP + PUSH_DISTANCE, req.reach), PUSH_SPEED,
+                         guard="push"),
                    arms("relax", reach, "push"), Phase("withdraw", "drive", approach, PUSH_SPEED), arms("back", clear),
                    arms("home", home), Phase("back off", "drive", 0.0)]
         return phases
@@ -349,6 +372,14 @@ def _skipped(name: str, st: ManipulationStatus) -> bool:
     if name == "let go":
         return not st.slipped
     return st.slipped and name in SLIPPED_SKIP or not st.settled and name in UNSETTLED_SKIP
+
+
+def _blocked(st: ManipulationStatus, x: float, t: float) -> bool:
+    """Whether a guarded drive has advanced less than :data:`BLOCKED_MOVE` (odometry ``x``) in the
+    last :data:`BLOCKED_TIME` (updating the last advance, ``st.moved_x`` / ``st.moved_t``)."""
+    if abs(x - st.moved_x) > BLOCKED_MOVE:
+        st.moved_x, st.moved_t = x, t
+    return t - st.moved_t > BLOCKED_TIME
 
 
 def _sway(model, q: dict[str, float], dx: float = 1e-3) -> tuple:
@@ -472,7 +503,7 @@ class ManipulationSkill(LeafSystem):
         if req.id > 0 and req.id != st.id and req.skill in SKILLS:
             st = ManipulationStatus(id=req.id, skill=req.skill, phase=0, t_start=t, phase_t0=t, psi0=float(s[2]),
                                     x0=float(s[0]), x_start=float(s[0]), q_from=tuple(q_ref.tolist()),
-                                    cube_range=float(req.range),
+                                    cube_range=float(req.range), moved_x=float(s[0]), moved_t=t,
                                     pitch_from=balance_pitch(self._model, self._home, level_head=False))
             try:
                 self.plan(req)
@@ -515,6 +546,7 @@ class ManipulationSkill(LeafSystem):
                 st.phase_times.append((phase.name, t))
                 st.phase += 1
                 st.phase_t0, st.psi0, st.x0, st.q_from = t, float(s[2]), float(s[0]), tuple(q_ref.tolist())
+                st.moved_x, st.moved_t = float(s[0]), t
                 if phase.kind == "arms" and not _skipped(phase.name, st):
                     st.pitch_from = phase.pitch  # (a skipped phase left the targets, so their pitch, as they were)
                 nxt = phases[st.phase] if st.phase < len(phases) else None
@@ -543,6 +575,9 @@ class ManipulationSkill(LeafSystem):
             return cmd, q_from, np.zeros(n), done
         if phase.kind == "drive":
             cmd, done = line_command(phase.amount, x - st.x_start, xd, st.psi0, psi, speed=phase.speed)
+            if phase.guard and not done and _blocked(st, float(x), t):
+                st.blocked = phase.name
+                return np.zeros(2), q_from, np.zeros(n), True
             return cmd, q_from, np.zeros(n), done
         if _skipped(phase.name, st):
             return np.zeros(2), q_from, np.zeros(n), True

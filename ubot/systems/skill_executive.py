@@ -64,6 +64,7 @@ from .abp_decision import ActionCommand, SkillStatus as DoneStatus
 from .carry_route import carry_waypoints
 from .manipulation import CARRY_BACK, CARRY_SKILLS, MANUAL_SKILLS, STANDOFF, ManipulationRequest, ManipulationStatus
 from .orbit import OrbitRequest, SkillStatus as OrbitStatus, orbit_phases
+from .table_reach import travel_to_table
 
 __all__ = ["SkillExecutive", "ExecutiveLog", "Executed", "Target", "StructureLayout", "TemplatePart", "BUILT_SKILLS",
            "orbit_angle", "square_offset",
@@ -221,6 +222,14 @@ def in_odometry(o, odom: Odometry, lead: float) -> np.ndarray | None:
     return np.array([odom.xy[0] + c * fwd - s * left, odom.xy[1] + s * fwd + c * left, float(p[2])])
 
 
+def yaw_in_odometry(o, odom: Odometry) -> float:
+    """The heading [rad, odometry frame] of the side-face normal of detection ``o``'s cube most
+    nearly horizontal (its yaw, modulo a quarter turn): the camera's frame turned onto the odometry's."""
+    R = o.X_WO.rotation().matrix()
+    n = max((R[:, i] for i in range(3)), key=lambda v: float(np.hypot(v[0], v[1])))
+    return float(math.atan2(n[1], n[0]) - o.camera_heading + odom.psi)
+
+
 def cluster_hypotheses(positions: np.ndarray, gate: float = HYPOTHESIS_GATE) -> np.ndarray:
     """Spatial hypotheses (Sec. 4.3.2) of detections at ``positions`` (n x 2 or 3, world):
     single-linkage clusters within ``gate`` metres, labelled 0, 1, ... in order of first detection."""
@@ -243,6 +252,7 @@ class Target:
     view_angle: float
     #: where the survey first placed the cube: its table's centre (a PUSH moves the cube, not the table)
     table: np.ndarray | None = None
+    table_yaw: float = 0.0  # rad, odometry frame: the table is square to the cube as first seen
 
 
 @dataclass(frozen=True)
@@ -273,13 +283,14 @@ class ExecutiveLog:
     after_view: str = ""  # the stage "await_view" goes on to
     view_after: float = math.nan  # a frame taken after this time locates the cube
     square_offset: float = 0.0  # rad, the orbit that would face the located cube's front (the ATG's) square-on
+    reach: float = math.inf  # m, the manual skill's travel that keeps the wheels off the table (fixed at "act")
     orbit: OrbitRequest = field(default_factory=OrbitRequest)  # the last orbit / route request sent
     route: tuple = ()  # travel legs still to drive
     targets: dict = field(default_factory=dict)  # hypothesis -> Target
     focus: object = None  # the hypothesis whose observing circle the robot is on (None: the hub)
     hub: tuple = ()  # (x, y) the robot started from (odometry frame)
     odometry: Odometry = field(default_factory=Odometry)
-    survey: list = field(default_factory=list)  # [(position, key, off-axis angle, faces)] of the survey's frames
+    survey: list = field(default_factory=list)  # [(position, key, off-axis angle, faces, yaw)] of the survey's frames
     template: tuple = ()  # structure copy: the template's parts (TemplatePart) the survey saw
     #: structure copy, the carry under way: (place, via, place heading), the request's frame
     carry: tuple = ()
@@ -288,13 +299,21 @@ class ExecutiveLog:
 
 class SkillExecutive(LeafSystem):
     def __init__(self, model, hypothesis=0, period: float = 0.05, radius: float = 1.2, camera_lead: float = 0.0,
-                 hypotheses: tuple | None = None, layout: StructureLayout | None = None):
+                 hypotheses: tuple | None = None, layout: StructureLayout | None = None, table_size: float = 0.0,
+                 front: tuple[float, float] = (0.0, 0.0)):
         """``camera_lead``: the camera's horizontal offset ahead of the wheel axle [m] in the posture
         the robot observes from (:func:`ubot.diagrams.skills.camera_lead`, from the kinematics).
         ``hypotheses``: the scene's object hypotheses (default ``(hypothesis,)``: one cube, no survey).
         ``layout``: a structure copy's scene (Sec. 5.4.3): the survey also perceives the template, and
-        ``PICK-AND-PLACE+k`` carries a hypothesis's cube to staging slot k."""
+        ``PICK-AND-PLACE+k`` carries a hypothesis's cube to staging slot k.  ``table_size`` [m]: the
+        square table each cube was first seen on (0: none known), and ``front``: (ahead of the axle,
+        either side of it) [m], the wheels' leading edge; a manual skill's forward drives stop
+        short of the table (:func:`~ubot.systems.table_reach.travel_to_table`)."""
         super().__init__()
+        if not (math.isfinite(table_size) and table_size >= 0 and len(front) == 2 and all(
+                math.isfinite(v) and v >= 0 for v in front)):
+            raise ValueError(f"SkillExecutive: table_size = {table_size}, front = {front!r} must be finite, >= 0 [m]")
+        self._table_size, self._front = float(table_size), (float(front[0]), float(front[1]))
         if layout is not None:
             layout.validate()
             if hypotheses is None:
@@ -388,7 +407,7 @@ class SkillExecutive(LeafSystem):
                 d = o.X_WO.translation()[:2] - o.camera_position[:2]
                 off = abs(_wrap(math.atan2(d[1], d[0]) - o.camera_heading))
                 faces = observed_faces(o) if self._layout is not None else None
-                log.survey = [*log.survey, (p, o.key, off, faces)]
+                log.survey = [*log.survey, (p, o.key, off, faces, yaw_in_odometry(o, log.odometry))]
 
     def _end_survey(self, log: ExecutiveLog) -> None:
         """The survey's detections -> one Target and first observation per hypothesis (and, for a
@@ -412,8 +431,8 @@ class SkillExecutive(LeafSystem):
         observation, targets = {}, {}
         for k, h in enumerate(self._hs):
             members = [survey[i] for i in np.flatnonzero(labels == k)]
-            p, key = min(members, key=lambda m: m[2])[:2]  # the view nearest the optical axis
-            targets[h] = Target(p, math.atan2(hub[1] - p[1], hub[0] - p[0]), np.array(p[:2], float))
+            p, key, _, _, yaw = min(members, key=lambda m: m[2])  # the view nearest the optical axis
+            targets[h] = Target(p, math.atan2(hub[1] - p[1], hub[0] - p[0]), np.array(p[:2], float), yaw)
             try:
                 observation[h] = self._model.aspect_index(key) if key is not None else None
             except KeyError:
@@ -430,7 +449,7 @@ class SkillExecutive(LeafSystem):
         for k in range(int(labels.max()) + 1):
             members = [detections[i] for i in np.flatnonzero(labels == k)]
             with_faces = [m for m in members if m[3] is not None] or members
-            p, key, _, faces = min(with_faces, key=lambda m: m[2])
+            p, key, _, faces = min(with_faces, key=lambda m: m[2])[:4]
             near = [math.dist(p[:2], q) for q in self._layout.template_slots]
             slot = int(np.argmin(near))
             if near[slot] < SLOT_GATE and (slot not in best or near[slot] < best[slot][0]):
@@ -514,6 +533,7 @@ class SkillExecutive(LeafSystem):
     def _act(self, log: ExecutiveLog) -> None:
         """Stage "act"; a carry is planned now, from the odometry and the cube the camera located."""
         log.stage = "act"
+        log.reach = self._reach(log, log.executing.hypothesis)
         if log.executing.type in CARRY_SKILLS:
             log.carry = ()
             try:
@@ -565,9 +585,11 @@ class SkillExecutive(LeafSystem):
             else:
                 z, key = self._locate(frames, log, self._h)
                 obs = [o for o in frames if o.key is not None]
-                p = in_odometry(max(obs, key=lambda o: o.score), log.odometry, self._lead) if obs else None
+                best = max(obs, key=lambda o: o.score) if obs else None
+                p = in_odometry(best, log.odometry, self._lead) if obs else None
                 if p is not None:
-                    log.targets = {self._h: Target(p, math.atan2(-p[1], -p[0]))}
+                    log.targets = {self._h: Target(p, math.atan2(-p[1], -p[0]), np.array(p[:2], float),
+                                                   yaw_in_odometry(best, log.odometry))}
                 log.observation, log.finished = {self._h: z}, 0
                 log.history.append(Executed(0, "VIEW", t, t, key, self._h))
         elif log.stage == "survey":
@@ -643,13 +665,23 @@ class SkillExecutive(LeafSystem):
         log = self.log(context)
         cmd = log.executing
         if cmd.type in MANUAL_SKILLS and log.stage == "act" and not log.failed:
-            output.set_value(ManipulationRequest(cmd.sequence, cmd.type, log.radius, log.bearing, log.height))
+            output.set_value(ManipulationRequest(cmd.sequence, cmd.type, log.radius, log.bearing, log.height,
+                                                 reach=log.reach))
         elif cmd.type in CARRY_SKILLS and log.stage == "act" and log.carry and not log.failed:
             place, via, heading = log.carry
             output.set_value(ManipulationRequest(cmd.sequence, cmd.type, log.radius, log.bearing, log.height,
                                                  place=place, via=via, place_heading=heading))
         else:
             output.set_value(ManipulationRequest())
+
+    def _reach(self, log: ExecutiveLog, h) -> float:
+        """The travel toward hypothesis ``h``'s cube that keeps the wheels off its table (inf: no table
+        known, or none given, ``table_size`` 0)."""
+        target = log.targets.get(h)
+        if target is None or target.table is None or self._table_size <= 0:
+            return math.inf
+        return travel_to_table(log.odometry.xy, log.odometry.psi + log.bearing, target.table, target.table_yaw,
+                               self._table_size, *self._front)
 
     def _request(self, context, output) -> None:
         log = self.log(context)

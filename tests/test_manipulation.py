@@ -134,10 +134,12 @@ def test_a_uniform_cube_gets_the_outcome_sec_5_2_1_describes_while_the_robot_bal
 
 
 @pytest.mark.slow
-def test_a_push_on_the_far_half_of_the_table_keeps_the_wheels_off_it_and_the_robot_up():
-    """A cube 12 cm beyond its table's centre (where one PUSH leaves it): from the old 0.46 m
-    standoff the wheels met the table's edge and the robot fell (pitch 40 deg, measured); from
-    0.52 m the push goes on and, physics deciding, takes the cube over the far edge."""
+def test_a_push_on_the_far_half_of_its_table_pushes_on_until_blocked_with_the_robot_balanced():
+    """A cube 12 cm beyond its table's centre (where one PUSH leaves it), no executive to stop the
+    drive short of the table: from the old 0.46 m standoff the wheels met the table's edge and the
+    robot fell (pitch 40 deg, measured); from 0.52 m the push takes the cube over the far edge
+    (physics deciding), the wheels then meet the table and the guarded drive ends blocked (without
+    the guard it would run into its 20 s timeout: "stalled")."""
     from ubot.belief.arcube import named_model_set
     from ubot.diagrams.skills import MakeSkillScene, SkillSceneConfig, run_skill
     from ubot.perception.arcube_body import CubeMass
@@ -146,6 +148,7 @@ def test_a_push_on_the_far_half_of_the_table_keeps_the_wheels_off_it_and_the_rob
     scene = MakeSkillScene(SkillSceneConfig(cube, camera=False, mass=CubeMass("uniform", ()), table_shift=0.12))
     out = run_skill(scene, "PUSH")
     assert out.status == "failed: cube fell off the table", out.status  # measured: pushed 23 cm, off the far edge
+    assert out.blocked == "push"
     assert out.max_pitch_error_deg < 10  # balanced throughout, and backed off again
 
 
@@ -161,7 +164,8 @@ def test_a_guarded_drive_ends_blocked_once_the_odometry_stops_advancing_for_bloc
         return math.inf
 
     creep = BLOCKED_MOVE / BLOCKED_TIME
-    assert blocked_at(1.25 * creep) == blocked_at(-1.25 * creep) == math.inf  # a slow push (or back) goes on
+    assert blocked_at(1.25 * creep) == math.inf  # a slow push goes on
+    assert BLOCKED_TIME < blocked_at(-1.25 * creep) < BLOCKED_TIME + 0.02  # pushed back is no progress
     assert BLOCKED_TIME < blocked_at(0.0) < BLOCKED_TIME + 0.02
     assert BLOCKED_TIME < blocked_at(0.5 * creep) < BLOCKED_TIME + 0.02  # creeping less than BLOCKED_MOVE
 
@@ -377,12 +381,34 @@ def test_travel_to_table_keeps_the_wheels_front_a_margin_off_a_square_table_from
     assert go((0.0, 0.5)) == math.inf  # passes beside it
     assert go((0.0, 0.0), heading=math.pi) == math.inf  # driving away
     assert go((0.8, 0.0)) == 0.0  # already over it
+    assert travel_to_table((0.85, 0.0), 0.0, (1.0, 0.0), 0.0, 0.1, 0.115, 0.3) == 0.0  # a front wider than the table
     # the table turned with the robot's view: a heading along the table's diagonal meets the corner
     assert go((1.0, -1.0), heading=math.pi / 2, yaw=math.pi / 4, margin=0.0) == pytest.approx(
         1.0 - 0.225 * math.sqrt(2) - 0.115)
 
 
+@pytest.mark.parametrize("turn_up", [False, True])
+def test_the_remembered_tables_yaw_is_the_cubes_side_face_normal_turned_into_the_odometry_frame(turn_up):
+    """The camera's world is not the odometry's: a cube at 20 deg in the camera's frame, seen along
+    10 deg, by a robot whose odometry heading is 40 deg, lies at 50 deg (modulo a quarter turn)
+    in the odometry frame, whichever face is up."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    from ubot.perception.system import ArcubeObservation
+    from ubot.systems.skill_executive import Odometry, yaw_in_odometry
+
+    R = RotationMatrix.MakeZRotation(math.radians(20.0))
+    if turn_up:
+        R = R @ RotationMatrix.MakeXRotation(math.pi / 2)
+    o = ArcubeObservation("2:0-4", (0, 4), RigidTransform(R, [1.0, 0.0, 0.25]), 1.0, "", 0.0,
+                          camera_position=np.zeros(3), camera_heading=math.radians(10.0))
+    odom = Odometry(xy=(0.3, -0.2), psi=math.radians(40.0))
+    got = math.degrees(yaw_in_odometry(o, odom))
+    assert math.remainder(got - 50.0, 90.0) == pytest.approx(0.0, abs=1e-9)
+
+
 def test_a_push_stops_at_the_reach_the_table_leaves_the_wheels(ubot6):
+    from ubot.plant.reach import ReachError
     from ubot.systems.manipulation import STANDOFF, ManipulationRequest, manipulation_plan
 
     model, home = ubot6
@@ -391,6 +417,11 @@ def test_a_push_stops_at_the_reach_the_table_leaves_the_wheels(ubot6):
     drives = {p.name: p.amount for p in free if p.kind == "drive"}
     assert drives["push"] > 0.5 and drives["approach"] == pytest.approx(1.0 - STANDOFF["PUSH"])
     assert max(p.amount for p in short if p.kind == "drive") == pytest.approx(0.5)  # the push stops at the reach
+    # the table nearer still: the robot stands farther off and the arm reaches out, as far as it goes
+    out = manipulation_plan(model, home, ManipulationRequest(1, "PUSH", 1.0, 0.0, 0.25, 0.2, reach=0.47))
+    assert max(p.amount for p in out if p.kind == "drive") == pytest.approx(0.47)
+    with pytest.raises(ReachError):  # 0.60 m off, the hand 0.4 m ahead: beyond the arm
+        manipulation_plan(model, home, ManipulationRequest(1, "PUSH", 1.0, 0.0, 0.25, 0.2, reach=0.40))
     flip = manipulation_plan(model, home, ManipulationRequest(1, "FLIP", 1.0, 0.0, 0.25, 0.2, reach=0.3))
     assert next(p.amount for p in flip if p.name == "approach") == pytest.approx(1.0 - STANDOFF["FLIP"])
     with pytest.raises(ValueError, match="reach = -0.1"):

@@ -62,6 +62,9 @@ def MakePhysicalArcubeWorld(model, config: SkillSceneConfig, hypothesis=0, meshc
     if config.others and (hypotheses is None or len(hypotheses) < 2):
         raise ValueError(f"MakePhysicalArcubeWorld: a scene of {1 + len(config.others)} cubes needs object hypotheses "
                          f"(hypotheses = {hypotheses!r}): one hypothesis would take any cube's detection as its own")
+    if config.table_shift != 0.0:  # the executive takes where it first sees a cube for its table's centre
+        raise ValueError(f"MakePhysicalArcubeWorld: SkillSceneConfig.table_shift = {config.table_shift} m: the skill "
+                         "executive assumes each cube starts at its table's centre")
     scene = MakeSkillScene(config, meshcat)
     builder = DiagramBuilder()
     sd = builder.AddNamedSystem("skill_scene", scene.diagram)

@@ -223,7 +223,9 @@ class ManipulationStatus:
     x_hold: float = math.nan  # odometry travel the base holds while the hands grip (nan: no hold)
     moved_x: float = 0.0  # odometry travel when the base last advanced BLOCKED_MOVE in a guarded drive ...
     moved_t: float = 0.0  # ... and when
-    blocked: str = ""  # the guarded drive that ended short, blocked (BLOCKED_TIME without progress)
+    #: what cut the push short: the guarded drive that stopped advancing (BLOCKED_TIME), or "table"
+    #: when the table left the wheels less than the push's travel (``ManipulationRequest.reach``)
+    blocked: str = ""
     q_from: tuple = ()  # the arm targets at the phase start
     pitch_from: float = math.nan  # the pitch those targets were solved at
     load0: float = 0.0  # wrists' vertical force with free hands
@@ -263,9 +265,9 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
         raise ValueError(f"manipulation_plan: reach = {req.reach} m must be >= 0 (inf: no table in the way)")
     s, rh = req.edge / 2, model.layout.hand_radius
     xc, zc = STANDOFF[req.skill], req.height
+    if req.skill == "PUSH":  # pushing drives on into the table: stand off farther if the table is in the
+        xc = max(xc, req.range - req.reach)  # way, the arm reaching out (ReachError beyond it)
     approach = req.range - xc
-    if req.skill == "PUSH":  # pushing drives on into the table: stop at the reach, the hand doing what it can
-        approach = min(approach, req.reach)
     def arms(name: str, q: dict, guard: str = "", speed: float = 0.0) -> Phase:
         return Phase(name, "arms", targets=tuple(sorted(q.items())), guard=guard, arm_speed=speed,
                      pitch=balance_pitch(model, q, level_head=False))
@@ -375,9 +377,10 @@ def _skipped(name: str, st: ManipulationStatus) -> bool:
 
 
 def _blocked(st: ManipulationStatus, x: float, t: float) -> bool:
-    """Whether a guarded drive has advanced less than :data:`BLOCKED_MOVE` (odometry ``x``) in the
-    last :data:`BLOCKED_TIME` (updating the last advance, ``st.moved_x`` / ``st.moved_t``)."""
-    if abs(x - st.moved_x) > BLOCKED_MOVE:
+    """Whether a (forward) guarded drive's odometry ``x`` has passed its farthest advance by less
+    than :data:`BLOCKED_MOVE` for :data:`BLOCKED_TIME` (updating that advance, ``st.moved_x`` /
+    ``st.moved_t``): a robot rocking against what blocks it makes no progress."""
+    if x - st.moved_x > BLOCKED_MOVE:
         st.moved_x, st.moved_t = x, t
     return t - st.moved_t > BLOCKED_TIME
 
@@ -504,6 +507,8 @@ class ManipulationSkill(LeafSystem):
             st = ManipulationStatus(id=req.id, skill=req.skill, phase=0, t_start=t, phase_t0=t, psi0=float(s[2]),
                                     x0=float(s[0]), x_start=float(s[0]), q_from=tuple(q_ref.tolist()),
                                     cube_range=float(req.range), moved_x=float(s[0]), moved_t=t,
+                                    blocked="table" if req.skill == "PUSH" and req.reach < req.range - STANDOFF[
+                                        "PUSH"] + PUSH_GAP + PUSH_DISTANCE else "",
                                     pitch_from=balance_pitch(self._model, self._home, level_head=False))
             try:
                 self.plan(req)

@@ -39,25 +39,33 @@ def travel_to_table(axle, heading: float, table_xy, table_yaw: float, table_size
     h = table_size / 2 + margin
     a0 = local(axle) + front * u
     ends = (a0 - half_width * n, a0 + half_width * n)
+    d = ends[1] - ends[0]
+    lo, hi = _slab(ends[0], d, h)
+    if lo <= hi and lo <= 1.0 and hi >= 0.0:  # the front already over it
+        return 0.0
     best = math.inf
-    for p in ends:  # the front's ends run into the square (slab method)
-        lo, hi = -math.inf, math.inf
-        for i in range(2):
-            if abs(u[i]) < 1e-12:
-                if abs(p[i]) > h:
-                    lo, hi = math.inf, -math.inf
-                continue
-            t1, t2 = (-h - p[i]) / u[i], (h - p[i]) / u[i]
-            lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
+    for p in ends:  # the front's ends run into the square
+        lo, hi = _slab(p, u, h)
         if lo <= hi and hi >= 0:
             best = min(best, max(lo, 0.0))
-    d = ends[1] - ends[0]
-    for corner in ((h, h), (h, -h), (-h, h), (-h, -h)):  # or a corner of the square meets the front between them
-        # corner - t u = ends[0] + lam d
-        A = np.column_stack([d, u])
-        if abs(np.linalg.det(A)) < 1e-12:
-            continue
-        lam, t = np.linalg.solve(A, np.asarray(corner, float) - ends[0])
-        if 0.0 <= lam <= 1.0 and t >= 0.0:
-            best = min(best, float(t))
+    A = np.column_stack([d, u])
+    if abs(np.linalg.det(A)) > 1e-12:
+        for corner in ((h, h), (h, -h), (-h, h), (-h, -h)):  # or a corner of it meets the front between them
+            lam, t = np.linalg.solve(A, np.asarray(corner, float) - ends[0])  # corner - t u = ends[0] + lam d
+            if 0.0 <= lam <= 1.0 and t >= 0.0:
+                best = min(best, float(t))
     return float(best)
+
+
+def _slab(p: np.ndarray, u: np.ndarray, h: float) -> tuple[float, float]:
+    """The parameters (lo, hi) over which the line ``p + t u`` is inside the square ``|x|, |y| <= h``
+    (lo > hi: never)."""
+    lo, hi = -math.inf, math.inf
+    for i in range(2):
+        if abs(u[i]) < 1e-12:
+            if abs(p[i]) > h:
+                return math.inf, -math.inf
+            continue
+        t1, t2 = (-h - p[i]) / u[i], (h - p[i]) / u[i]
+        lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
+    return lo, hi

@@ -409,9 +409,13 @@ def test_the_remembered_tables_yaw_is_the_cubes_side_face_normal_turned_into_the
 
 def test_a_push_stops_at_the_reach_the_table_leaves_the_wheels(ubot6):
     from ubot.plant.reach import ReachError
-    from ubot.systems.manipulation import STANDOFF, ManipulationRequest, manipulation_plan
+    from ubot.systems.manipulation import STANDOFF, ManipulationRequest, _cut_by_table, manipulation_plan
 
     model, home = ubot6
+    # the status says the table cut the push short when the reach is less than the push's travel (0.56 m)
+    assert [_cut_by_table(ManipulationRequest(1, "PUSH", 1.0, reach=r)) for r in (0.5, 0.57, math.inf)] == [
+        True, False, False]
+    assert not _cut_by_table(ManipulationRequest(1, "FLIP", 1.0, reach=0.3))
     free = manipulation_plan(model, home, ManipulationRequest(1, "PUSH", 1.0, 0.0, 0.25, 0.2))
     short = manipulation_plan(model, home, ManipulationRequest(1, "PUSH", 1.0, 0.0, 0.25, 0.2, reach=0.5))
     drives = {p.name: p.amount for p in free if p.kind == "drive"}

@@ -60,7 +60,7 @@ MANUAL_SKILLS = ("PUSH", "LIFT", "FLIP")
 CARRY_SKILLS = ("PICK-AND-PLACE",)  # not an ARcube ATG action: the structure copy's (Sec. 5.4.3)
 SKILLS = MANUAL_SKILLS + CARRY_SKILLS
 #: cube centre ahead of the axle while acting [m]: the grasp points within reach (Sec. 5.2.1)
-#: PUSH stands farther off, its hand 2 cm short of the arm's reach (0.54 m is out of it): a
+#: PUSH stands farther off, its hand within the arm's reach (from 0.58 m it is not): a
 #: push drives the robot on by 10-15 cm, and from 0.46 m the wheels (0.115 m radius) met the edge
 #: of a 0.45 m table whose cube had been pushed to its far half (Table 5.2 episodes, trials 7 and
 #: 8): propped on the table by its wheels and its hand, the robot could neither push nor back off
@@ -121,8 +121,8 @@ UNSETTLED_SKIP = ("put back", "resettle")
 UNLOAD = 0.35  # lowering ends when the wrists carry less than this fraction of the lifted load
 DROPPED = 2.0  # N, a raised grasp carrying less than this holds nothing
 PHASE_TIMEOUT = 20.0  # s
-#: The "push" drive is guarded: it ends once the odometry has advanced less than BLOCKED_MOVE in
-#: BLOCKED_TIME (the cube will not go, or the wheels have met the cube's table): the push did what
+#: The "push" drive is guarded: it ends once the odometry has not passed its farthest advance by
+#: BLOCKED_MOVE for BLOCKED_TIME (the cube will not go, or the wheels met the table): the push did what
 #: it could, and the cube's pose is its outcome (``ManipulationStatus.blocked``).  The time lets the
 #: balancer's reference run MOVING_LAG (0.4 m) ahead at PUSH_SPEED: its full push.
 BLOCKED_MOVE = 0.01  # m
@@ -221,7 +221,7 @@ class ManipulationStatus:
     x0: float = 0.0
     x_start: float = 0.0  # odometry travel when the skill started
     x_hold: float = math.nan  # odometry travel the base holds while the hands grip (nan: no hold)
-    moved_x: float = 0.0  # odometry travel when the base last advanced BLOCKED_MOVE in a guarded drive ...
+    moved_x: float = 0.0  # a guarded drive's farthest odometry travel (advanced by BLOCKED_MOVE) ...
     moved_t: float = 0.0  # ... and when
     #: what cut the push short: the guarded drive that stopped advancing (BLOCKED_TIME), or "table"
     #: when the table left the wheels less than the push's travel (``ManipulationRequest.reach``)
@@ -376,6 +376,11 @@ def _skipped(name: str, st: ManipulationStatus) -> bool:
     return st.slipped and name in SLIPPED_SKIP or not st.settled and name in UNSETTLED_SKIP
 
 
+def _cut_by_table(req: ManipulationRequest) -> bool:
+    """Whether the table leaves a PUSH less travel (``req.reach``) than its push would drive."""
+    return req.skill == "PUSH" and req.reach < req.range - STANDOFF["PUSH"] + PUSH_GAP + PUSH_DISTANCE
+
+
 def _blocked(st: ManipulationStatus, x: float, t: float) -> bool:
     """Whether a (forward) guarded drive's odometry ``x`` has passed its farthest advance by less
     than :data:`BLOCKED_MOVE` for :data:`BLOCKED_TIME` (updating that advance, ``st.moved_x`` /
@@ -507,8 +512,7 @@ class ManipulationSkill(LeafSystem):
             st = ManipulationStatus(id=req.id, skill=req.skill, phase=0, t_start=t, phase_t0=t, psi0=float(s[2]),
                                     x0=float(s[0]), x_start=float(s[0]), q_from=tuple(q_ref.tolist()),
                                     cube_range=float(req.range), moved_x=float(s[0]), moved_t=t,
-                                    blocked="table" if req.skill == "PUSH" and req.reach < req.range - STANDOFF[
-                                        "PUSH"] + PUSH_GAP + PUSH_DISTANCE else "",
+                                    blocked="table" if _cut_by_table(req) else "",
                                     pitch_from=balance_pitch(self._model, self._home, level_head=False))
             try:
                 self.plan(req)

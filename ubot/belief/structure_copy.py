@@ -122,7 +122,8 @@ class StructureCopySequencer:
         self.done, self.reason = True, reason
         return Decision(None, AT_GOAL, -1, 0.0, 0, time.perf_counter() - start)
 
-    def plan(self, beliefs) -> Decision:
+    def plan(self, beliefs, feasible=None) -> Decision:
+        """The next decision; ``feasible(h, action)`` vetoes find and orient actions (Algorithm 2 lines 21-23)."""
         start = time.perf_counter()
         bs = beliefs if isinstance(beliefs, dict) else {self._hs[0]: beliefs}
         if self.parts is None:
@@ -154,7 +155,7 @@ class StructureCopySequencer:
                     self.trace.append((part.slot, "found", log.hypothesis, "",
                                        {h: float(task.cell_belief(b)[task.goal_cell]) for h, b in cand.items()}))
                     continue
-                d = planner.plan(cand)
+                d = planner.plan(cand, feasible=feasible)
                 log.find_actions += 1
                 self.trace.append((part.slot, "find", d.hypothesis, d.action,
                                    {h: float(task.cell_belief(b)[task.goal_cell]) for h, b in cand.items()}))
@@ -171,7 +172,7 @@ class StructureCopySequencer:
                 action = f"{PLACE_ACTION}+{part.slot}"
                 self.trace.append((part.slot, "place", h, action, {h: float(task.cell_belief(bs[h])[task.goal_cell])}))
                 return Decision(h, action, -1, 0.0, 0, time.perf_counter() - start)
-            d = planner.plan({h: bs[h]})
+            d = planner.plan({h: bs[h]}, feasible=feasible)
             log.orient_actions += 1
             self.trace.append((part.slot, "orient", h, d.action, {h: float(task.cell_belief(bs[h])[task.goal_cell])}))
             return Decision(h, d.action, d.action_index, d.gain, d.depth, time.perf_counter() - start, d.ranking)

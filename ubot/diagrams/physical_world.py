@@ -115,8 +115,9 @@ class BuiltSkillsPlanner:
     def __init__(self, planner, built=BUILT_SKILLS):
         self.planner, self.built = planner, tuple(built)
 
-    def plan(self, beliefs):
-        return self.planner.plan(beliefs, feasible=lambda h, action: action.split("+")[0] in self.built)
+    def plan(self, beliefs, feasible=None):
+        return self.planner.plan(beliefs, feasible=lambda h, action: action.split("+")[0] in self.built and (
+            feasible is None or feasible(h, action)))
 
 
 @dataclass
@@ -139,6 +140,9 @@ class EpisodeStep:
     view_deg: float = math.nan
     range_m: float = math.nan
     facing_deg: float = math.nan
+    #: the skills the cube's table ruled out for the next decision, and why (the robot's knowledge,
+    #: :func:`~ubot.systems.table_feasibility.infeasible_skills`)
+    vetoed: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -267,10 +271,12 @@ def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max
     dctx, ectx = decide.GetMyContextFromRoot(context), world.executive.GetMyContextFromRoot(context)
     seen, start = 0, time.perf_counter()
 
-    def log_step(seq, action, key, h, ex) -> None:
+    def log_step(seq, action, key, h, ex, vetoed=None) -> None:
         i = _true_cube(world, context, h, ex)
+        vetoed = {skill: why for (hh, skill), why in (vetoed or {}).items() if hh == h}
         if i is None:  # no such hypothesis: nothing true to log beside it
-            episode.steps.append(EpisodeStep(seq, action, key, "", "", math.nan, math.nan, context.get_time(), h))
+            episode.steps.append(EpisodeStep(seq, action, key, "", "", math.nan, math.nan, context.get_time(), h,
+                                             vetoed=vetoed))
         else:
             node = _true_node(world, context, i)
             xy, heading = _base_pose(world, context)
@@ -279,7 +285,8 @@ def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max
                 seq, action, key, node_name(node), aspect_key(scene_cubes[i].labeling, node), math.nan, math.nan,
                 context.get_time(), h, scene_cubes[i].name, view_deg=math.degrees(math.atan2(d[1], d[0])),
                 range_m=float(np.linalg.norm(d)),
-                facing_deg=math.degrees(math.remainder(math.atan2(-d[1], -d[0]) - heading, 2 * math.pi))))
+                facing_deg=math.degrees(math.remainder(math.atan2(-d[1], -d[0]) - heading, 2 * math.pi)),
+                vetoed=vetoed))
         if progress is not None:
             progress(episode.steps[-1])
 
@@ -304,9 +311,9 @@ def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max
                 if e.action == "SURVEY":  # one first view per hypothesis
                     for h in hypotheses:
                         z = ex.observation.get(h)
-                        log_step(0, e.action, model.aspect_keys[z] if z is not None else None, h, ex)
+                        log_step(0, e.action, model.aspect_keys[z] if z is not None else None, h, ex, e.vetoed)
                 else:
-                    log_step(e.sequence, e.action, e.key, e.hypothesis, ex)
+                    log_step(e.sequence, e.action, e.key, e.hypothesis, ex, e.vetoed)
             seen = len(ex.history)
         fill_beliefs(log)
         if result.reason() == result.ReturnReason.kReachedTerminationCondition:

@@ -7,7 +7,8 @@ abstract state.  Ports (all abstract):
   aspect was seen, e.g. the camera found fewer than two tags; the belief then takes the
   action's process update only),
 * input ``skill_done``: a :class:`SkillStatus` -- the sequence number of the last skill
-  that finished,
+  that finished, and the (hypothesis, skill) pairs the world cannot execute from where the
+  robot stands (the planner takes its best feasible action, Algorithm 2 lines 21-23),
 * output ``action``: the chosen :class:`ActionCommand` (type, object-frame parameters,
   hypothesis, sequence number), or one of type ``"DONE"`` once the task succeeds
   (Eq. 4.12 / 4.13) or the action limit is reached.
@@ -52,6 +53,8 @@ class ActionCommand:
 @dataclass(frozen=True)
 class SkillStatus:
     sequence: int = 0  # last finished command (0: the initial observation is ready)
+    #: {(hypothesis, skill type)} infeasible for the next decision (the ATG world vetoes nothing)
+    vetoed: frozenset = frozenset()
 
 
 @dataclass
@@ -61,6 +64,7 @@ class DecisionLog:
     issued: ActionCommand = field(default_factory=ActionCommand)
     history: list = field(default_factory=list)  # (time, command, planning time)
     done: bool = False
+    vetoes: list = field(default_factory=list)  # (sequence decided, sorted vetoed (hypothesis, skill) pairs)
 
 
 class AbpDecisionSystem(LeafSystem):
@@ -103,13 +107,20 @@ class AbpDecisionSystem(LeafSystem):
                 beliefs[h] = process_update(self._model, beliefs[h], cmd.action)
             else:
                 beliefs[h] = bayes_update(self._model, beliefs[h], cmd.action, z[h])
-        new = DecisionLog(beliefs, status.sequence, log.issued, list(log.history), False)
+        new = DecisionLog(beliefs, status.sequence, log.issued, list(log.history), False, list(log.vetoes))
         t = context.get_time()
         if self._task.succeeded(beliefs, self._beta) or len(new.history) >= self._max_actions:
             new.issued = ActionCommand(status.sequence + 1, "DONE")
             new.done = True
         else:
-            decision = self._planner.plan(beliefs if len(beliefs) > 1 else beliefs[self._hypotheses[0]])
+            b = beliefs if len(beliefs) > 1 else beliefs[self._hypotheses[0]]
+            if status.vetoed:  # lines 21-23: the best action the world can execute (h None: the one hypothesis)
+                only, vetoed = self._hypotheses[0], status.vetoed
+                new.vetoes.append((status.sequence + 1, sorted(vetoed, key=repr)))
+                decision = self._planner.plan(b, feasible=lambda h, action: (
+                    only if h is None else h, action.split("+")[0]) not in vetoed)
+            else:
+                decision = self._planner.plan(b)
             h = decision.hypothesis if len(beliefs) > 1 else self._hypotheses[0]
             if decision.action == AT_GOAL:  # a POMDP planner declares the goal (Sec. 4.4.3)
                 new.issued = ActionCommand(status.sequence + 1, "DONE", AT_GOAL, h)

@@ -64,6 +64,7 @@ from .abp_decision import ActionCommand, SkillStatus as DoneStatus
 from .carry_route import carry_waypoints
 from .manipulation import CARRY_BACK, CARRY_SKILLS, MANUAL_SKILLS, STANDOFF, ManipulationRequest, ManipulationStatus
 from .orbit import OrbitRequest, SkillStatus as OrbitStatus, orbit_phases
+from .table_feasibility import infeasible_skills
 from .table_reach import travel_to_table
 
 __all__ = ["SkillExecutive", "ExecutiveLog", "Executed", "Target", "StructureLayout", "TemplatePart", "BUILT_SKILLS",
@@ -263,6 +264,8 @@ class Executed:
     t_end: float  # when the skill ended
     key: str | None  # the camera's aspect after it
     hypothesis: object = 0
+    #: {(hypothesis, skill): why} the tables ruled out for the next decision (:meth:`SkillExecutive.vetoes`)
+    vetoed: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -294,6 +297,9 @@ class ExecutiveLog:
     template: tuple = ()  # structure copy: the template's parts (TemplatePart) the survey saw
     #: structure copy, the carry under way: (place, via, place heading), the request's frame
     carry: tuple = ()
+    #: {(hypothesis, skill): why}: what the cubes' tables rule out from where the robot would act
+    #: (:func:`~ubot.systems.table_feasibility.infeasible_skills`), published with ``skill_done``
+    vetoed: dict = field(default_factory=dict)
     history: list = field(default_factory=list)  # [Executed]
 
 
@@ -343,7 +349,8 @@ class SkillExecutive(LeafSystem):
                                        lambda c, o: o.set_value(dict(self.log(c).observation)),
                                        prerequisites_of_calc=held)
         self.DeclareAbstractOutputPort("skill_done", lambda: AbstractValue.Make(DoneStatus()),
-                                       lambda c, o: o.set_value(DoneStatus(self.log(c).finished)),
+                                       lambda c, o: o.set_value(DoneStatus(self.log(c).finished,
+                                                                           frozenset(self.log(c).vetoed))),
                                        prerequisites_of_calc=held)
 
     @property
@@ -590,8 +597,8 @@ class SkillExecutive(LeafSystem):
                 if p is not None:
                     log.targets = {self._h: Target(p, math.atan2(-p[1], -p[0]), np.array(p[:2], float),
                                                    yaw_in_odometry(best, log.odometry))}
-                log.observation, log.finished = {self._h: z}, 0
-                log.history.append(Executed(0, "VIEW", t, t, key, self._h))
+                log.observation, log.finished, log.vetoed = {self._h: z}, 0, self.vetoes(log)
+                log.history.append(Executed(0, "VIEW", t, t, key, self._h, log.vetoed))
         elif log.stage == "survey":
             if self._orbit_done(context, log) and frame_time > log.view_after:
                 self._record_survey(frames, log)
@@ -601,8 +608,8 @@ class SkillExecutive(LeafSystem):
                 else:
                     self._end_survey(log)
                     if not log.failed:
-                        log.stage, log.finished = "", 0
-                        log.history.append(Executed(0, "SURVEY", 0.0, t, None, self._hs))
+                        log.stage, log.finished, log.vetoed = "", 0, self.vetoes(log)
+                        log.history.append(Executed(0, "SURVEY", 0.0, t, None, self._hs, log.vetoed))
         elif cmd.sequence > log.executing.sequence and cmd.type not in ("NONE", "DONE") and log.finished >= 0:
             log.executing, log.skill_end, log.command_start = cmd, math.nan, t
             if cmd.type not in BUILT_SKILLS and not (self._layout is not None and cmd.type in CARRY_SKILLS):
@@ -657,8 +664,9 @@ class SkillExecutive(LeafSystem):
                     p, c = log.odometry.position, log.targets[h].position
                     log.targets = {**log.targets, h: replace(log.targets[h],
                                                              view_angle=math.atan2(p[1] - c[1], p[0] - c[0]))}
+                log.vetoed = self.vetoes(log)
                 log.history.append(Executed(log.executing.sequence, log.executing.action, log.command_start,
-                                            log.skill_end, key, h))
+                                            log.skill_end, key, h, log.vetoed))
         state.get_mutable_abstract_state(int(self._log)).set_value(log)
 
     def _manip_request(self, context, output) -> None:
@@ -682,6 +690,24 @@ class SkillExecutive(LeafSystem):
             return math.inf
         return travel_to_table(log.odometry.xy, log.odometry.psi + log.bearing, target.table, target.table_yaw,
                                self._table_size, *self._front)
+
+    def vetoes(self, log: ExecutiveLog) -> dict:
+        """``{(hypothesis, skill): why}``: the manual skills each remembered cube's table rules out
+        (:func:`~ubot.systems.table_feasibility.infeasible_skills`), acting from the side the robot
+        last saw it from, turned by the reposition onto its ATG front for the cube it stands at (the
+        robot's own knowledge: camera and odometry)."""
+        if self._table_size <= 0:
+            return {}
+        here = log.focus if self.multi else self._h
+        out = {}
+        for h, target in log.targets.items():
+            if target.table is None:
+                continue
+            a = target.view_angle + (log.square_offset if h == here else 0.0)
+            why = infeasible_skills(target.position[:2], (math.cos(a), math.sin(a)), target.table, target.table_yaw,
+                                    self._table_size, *self._front)
+            out.update({(h, skill): reason for skill, reason in why.items()})
+        return out
 
     def _request(self, context, output) -> None:
         log = self.log(context)

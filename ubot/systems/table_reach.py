@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-__all__ = ["travel_to_table", "TABLE_MARGIN"]
+__all__ = ["travel_to_table", "square_slab", "TABLE_MARGIN"]
 
 TABLE_MARGIN = 0.02  # m kept between the wheels' leading edge and the table
 
@@ -40,12 +40,12 @@ def travel_to_table(axle, heading: float, table_xy, table_yaw: float, table_size
     a0 = local(axle) + front * u
     ends = (a0 - half_width * n, a0 + half_width * n)
     d = ends[1] - ends[0]
-    lo, hi = _slab(ends[0], d, h)
+    lo, hi = square_slab(ends[0], d, h)
     if lo <= hi and lo <= 1.0 and hi >= 0.0:  # the front already over it
         return 0.0
     best = math.inf
     for p in ends:  # the front's ends run into the square
-        lo, hi = _slab(p, u, h)
+        lo, hi = square_slab(p, u, h)
         if lo <= hi and hi >= 0:
             best = min(best, max(lo, 0.0))
     A = np.column_stack([d, u])
@@ -57,7 +57,7 @@ def travel_to_table(axle, heading: float, table_xy, table_yaw: float, table_size
     return float(best)
 
 
-def _slab(p: np.ndarray, u: np.ndarray, h: float) -> tuple[float, float]:
+def square_slab(p: np.ndarray, u: np.ndarray, h: float) -> tuple[float, float]:
     """The parameters (lo, hi) over which the line ``p + t u`` is inside the square ``|x|, |y| <= h``
     (lo > hi: never)."""
     lo, hi = -math.inf, math.inf

@@ -1,0 +1,115 @@
+"""The skills a cube's table rules out (Algorithm 2 lines 21-23), from hand geometry: a 0.45 m
+square table, a 0.2 m cube, the wheels' front 0.115 m ahead of the axle and 0.175 m either side (uBot-6's)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ubot.systems.table_feasibility import infeasible_skills, room_on_table
+
+TABLE, FRONT, HALF = 0.45, 0.115, 0.175
+
+
+@pytest.fixture(scope="module")
+def model30():
+    from ubot.belief.arcube import compile_arcube_set, named_model_set
+
+    return compile_arcube_set(named_model_set(30))
+
+
+def test_room_on_table_runs_to_the_edge_of_a_turned_table_and_is_zero_off_it():
+    assert room_on_table((1.0, 0.0), (1.0, 0.0), (1.0, 0.0), 0.0, TABLE) == pytest.approx(0.225)
+    assert room_on_table((1.1, 0.0), (-1.0, 0.0), (1.0, 0.0), 0.0, TABLE) == pytest.approx(0.325)
+    # turned 45 deg: straight at a corner, half the diagonal
+    assert room_on_table((1.0, 0.0), (1.0, 0.0), (1.0, 0.0), math.pi / 4, TABLE) == pytest.approx(0.225 * math.sqrt(2))
+    assert room_on_table((1.5, 0.0), (1.0, 0.0), (1.0, 0.0), 0.0, TABLE) == 0.0
+
+
+def test_a_centred_cube_allows_every_skill_from_its_tables_sides_and_no_push_toward_a_corner():
+    """From a corner (a cube a PUSH pivoted 45 deg): the table's corner, grown by the 2 cm margin,
+    stands 0.245 sqrt 2 = 0.346 m out, so the wheels' front stops at 0.461 m and from PUSH's 0.52 m
+    standoff the hand pushes 0.52 - 0.461 - 0.03 = 2.85 cm (session 13's trial 7: PUSHes cut to
+    2.6 cm, again and again).  LIFT at 0.44 m stands 0.7 cm short of the bare corner."""
+    for a in np.radians([0, 90, 180, 270]):
+        assert infeasible_skills((1.0, 0.0), (math.cos(a), math.sin(a)), (1.0, 0.0), 0.0, TABLE, FRONT, HALF) == {}
+    out = infeasible_skills((1.0, 0.0), (1.0, 1.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF)
+    assert set(out) == {"PUSH"} and "2.9 cm" in out["PUSH"]
+
+
+def test_a_cube_drawn_toward_the_robot_rules_out_flip_but_not_lift():
+    """The traced Table 5.2 episode: a FLIP left the cube 6.8 cm nearer the robot, its front face
+    5.7 cm from the edge; FLIP's near bottom edge sweeps (sqrt 5 - 1)/2 * 0.1 = 6.2 cm past the
+    face (the next FLIP lodged on the edge and fell).  LIFT keeps only the 3 cm drag margin."""
+    out = infeasible_skills((1.068, 0.0), (1.0, 0.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF)
+    assert set(out) == {"FLIP"} and "5.7 cm" in out["FLIP"]
+    # 2 cm nearer the centre, the face keeps 7.7 cm: still short of FLIP's 9.2 cm
+    assert set(infeasible_skills((1.048, 0.0), (1.0, 0.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF)) == {"FLIP"}
+    assert infeasible_skills((1.03, 0.0), (1.0, 0.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF) == {}
+    # the same cube acted on from the far side: it has the room
+    assert infeasible_skills((1.068, 0.0), (-1.0, 0.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF) == {}
+
+
+def test_a_cube_on_the_far_half_rules_out_the_push_and_the_standing_skills_whose_wheels_meet_the_table():
+    """A cube d beyond its table's centre: the wheels touch the table with the axle 0.225 + d +
+    0.115 m from the cube's centre (LIFT stands at 0.44 m, FLIP at 0.48 m), and the push from
+    PUSH's 0.52 m standoff, 3 cm short of the face, is 0.52 - (0.36 + d) - 0.03 m before the
+    wheels come within the 2 cm margin."""
+    def ruled(d):
+        return set(infeasible_skills((1.0 - d, 0.0), (1.0, 0.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF))
+
+    assert ruled(0.08) == set()  # touch at 0.42 m, a 5 cm push
+    assert ruled(0.11) == {"PUSH", "LIFT"}  # touch at 0.45 m, a 2 cm push
+    assert ruled(0.15) == {"PUSH", "LIFT", "FLIP"}  # touch at 0.49 m
+    out = infeasible_skills((0.85, 0.0), (1.0, 0.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF)
+    assert "wheels" in out["LIFT"] and "1.0 cm" in out["FLIP"] and "push" in out["PUSH"]
+
+
+def test_the_executive_rules_skills_out_from_the_side_its_reposition_would_act_from(model30):
+    """A cube 6.8 cm off its table's centre along +y, seen from -x: from there FLIP has room,
+    but the reposition onto the ATG's front (an orbit by -90 deg, to the +y side) faces the near
+    edge; by +90 deg the far one."""
+    from ubot.systems.skill_executive import ExecutiveLog, SkillExecutive, Target
+
+    ex = SkillExecutive(model30, table_size=TABLE, front=(FRONT, HALF))
+    target = Target(np.array([1.0, 0.068, 0.25]), math.pi, np.array([1.0, 0.0]), 0.0)
+    got = {off: set(ex.vetoes(ExecutiveLog(targets={0: target}, square_offset=off)))
+           for off in (0.0, -math.pi / 2, math.pi / 2)}
+    assert got == {0.0: set(), -math.pi / 2: {(0, "FLIP")}, math.pi / 2: set()}
+    assert SkillExecutive(model30).vetoes(ExecutiveLog(targets={0: target}, square_offset=-math.pi / 2)) == {}
+
+
+def test_the_decision_system_takes_the_best_action_the_world_can_execute(model30):
+    """The skill status's veto (Algorithm 2 lines 21-23): the skill the planner would choose is
+    ruled out, and it chooses the best of the rest; the veto is logged."""
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.analysis import Simulator
+
+    from ubot.belief.abp import ActiveBeliefPlanner
+    from ubot.belief.belief import observation_update, uniform_prior
+    from ubot.belief.tasks import recognition
+    from ubot.systems.abp_decision import AbpDecisionSystem, SkillStatus
+
+    m = model30
+    z = m.aspect_index(m.aspect_keys[3])
+
+    def decide(vetoed: frozenset):
+        system = AbpDecisionSystem(m, recognition(m), ActiveBeliefPlanner(m, recognition(m)), (0,), max_actions=5)
+        ctx = system.CreateDefaultContext()
+        system.GetInputPort("observation").FixValue(ctx, AbstractValue.Make({0: z}))
+        system.GetInputPort("skill_done").FixValue(ctx, AbstractValue.Make(SkillStatus(0, vetoed)))
+        Simulator(system, ctx).AdvanceTo(0.01)
+        return system.log(ctx)
+
+    b = observation_update(m, uniform_prior(m), z)
+    ranking = [a for _, _, a in ActiveBeliefPlanner(m, recognition(m)).plan(b).ranking]  # by information gain
+    free = decide(frozenset())
+    assert free.vetoes == [] and free.issued.action == ranking[0]
+    ruled_out = set()
+    for _ in range(2):  # rule out the chosen skill, then the next: each time the best of the rest
+        ruled_out.add(decide(frozenset((0, k) for k in ruled_out)).issued.type)
+        log = decide(frozenset((0, k) for k in ruled_out))
+        assert log.issued.action == next(a for a in ranking if a.split("+")[0] not in ruled_out)
+        assert log.vetoes == [(1, sorted(((0, k) for k in ruled_out), key=repr))]

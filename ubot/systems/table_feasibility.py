@@ -1,0 +1,84 @@
+"""Which manual skills a cube's table leaves feasible from the side the robot would act from
+(Algorithm 2, lines 21-23: the ABP takes its best action that is feasible).
+
+The ATG's actions know nothing of the table the cube stands on (Sec. 5.2.1); the robot does.  The
+skill executive remembers each cube's table (:mod:`ubot.systems.table_reach`) and, before every
+decision, rules out the skills that from the side it stands on would take the cube off the table
+or run the wheels into it.  Measured in Table 5.2 episodes (session 13, 30 episodes): every one of
+the six that ended "cube fell off the table" ended in a FLIP, and in the traced one the first FLIP
+left the cube 6.8 cm nearer the robot, its front face 5.7 cm from the table's edge; the second
+FLIP's cube lodged half turned on the edge and fell off it.  One more ended with a PUSH whose
+table left the arm out of reach, after five PUSHes the table had cut to nothing.
+
+* **PUSH**: the robot's front may come no nearer the cube's centre along the push than
+  ``x_table`` (:func:`~ubot.systems.table_reach.travel_to_table` from far off).  From its standoff
+  the hand pushes ``STANDOFF - x_table - PUSH_GAP`` before the wheels stop at the table (the plan
+  clips the drive there); less than :data:`PUSH_MIN` is no push (a cube pivoted 45 deg on its
+  table's centre, pushed again toward the table's corner: 2.85 cm).
+* **LIFT / FLIP**: the wheels must not touch the table at the skill's standoff (``x_touch <=
+  STANDOFF``, ``x_table`` without the margin: these skills stand still against the cube; from a
+  corner of the table, LIFT's front stands 0.7 cm short of it), and the cube's face toward the robot must keep :data:`KEEP` from the
+  table's edge on that side.  FLIP turns the cube about its grip line, a quarter edge in front of
+  the centre at the centre's height (:func:`~ubot.systems.manipulation.manipulation_plan`): its
+  near bottom edge, ``sqrt((s/2)^2 + s^2)`` from that line (``s`` the half edge), sweeps
+  ``(sqrt(5) - 1) s / 2`` beyond the front face toward the robot; LIFT's cube turns (if it turns)
+  raised clear of the table.  Both then allow :data:`DRAG` for the cube being put down nearer the
+  robot than it was (FLIP's measured drags in the learned trials: 1.4-1.9 cm uniform, 4.2-6.8 cm
+  top-heavy; LIFT's 0.4-5.5 cm).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .manipulation import PUSH_GAP, STANDOFF
+from .table_reach import TABLE_MARGIN, square_slab, travel_to_table
+
+__all__ = ["infeasible_skills", "room_on_table", "PUSH_MIN", "DRAG", "KEEP"]
+
+PUSH_MIN = 0.03  # m: a push the table cuts shorter than this moves nothing the ATG models
+DRAG = 0.03  # m kept for a put-down nearer the robot
+EDGE = 0.2  # m, the ARcube's edge (:class:`~ubot.systems.manipulation.ManipulationRequest`'s)
+#: m, per skill: the room the cube's near face keeps to its table's edge
+KEEP = {"FLIP": (math.sqrt(5.0) - 1.0) / 2 * EDGE / 2 + DRAG, "LIFT": DRAG}
+_FAR = 3.0  # m: the robot starts a PUSH's table check from beyond any table
+
+
+def room_on_table(point, direction, table_xy, table_yaw: float, table_size: float) -> float:
+    """Distance [m] from ``point`` (x, y) along ``direction`` (x, y) to the edge of the square
+    table (centre ``table_xy``, turned by ``table_yaw``, side ``table_size``); 0 off the table."""
+    c, s = math.cos(-table_yaw), math.sin(-table_yaw)
+    R = np.array([[c, -s], [s, c]])
+    p = R @ (np.asarray(point, float)[:2] - np.asarray(table_xy, float)[:2])
+    u = R @ (np.asarray(direction, float)[:2] / np.linalg.norm(np.asarray(direction, float)[:2]))
+    lo, hi = square_slab(p, u, table_size / 2)
+    return max(0.0, float(hi)) if lo <= 0.0 <= hi else 0.0
+
+
+def infeasible_skills(cube_xy, to_robot, table_xy, table_yaw: float, table_size: float, front: float,
+                      half_width: float, edge: float = EDGE) -> dict[str, str]:
+    """``{skill: why}`` for the manual skills the table rules out when the robot acts on the cube
+    at ``cube_xy`` from the side ``to_robot`` (a horizontal direction, cube to robot); ``front``,
+    ``half_width``: the wheels' leading edge (:func:`~ubot.systems.table_reach.travel_to_table`)."""
+    u = np.asarray(to_robot, float)[:2]
+    u = u / np.linalg.norm(u)
+    cube = np.asarray(cube_xy, float)[:2]
+    def nearest(margin: float) -> float:  # the axle's nearest distance to the cube's centre, coming at it
+        t = travel_to_table(cube + _FAR * u, math.atan2(-u[1], -u[0]), table_xy, table_yaw, table_size, front,
+                            half_width, margin)
+        return _FAR - t if math.isfinite(t) else 0.0
+
+    x_table, x_touch = nearest(TABLE_MARGIN), nearest(0.0)
+    out = {}
+    push = STANDOFF["PUSH"] - x_table - PUSH_GAP
+    if push < PUSH_MIN:
+        out["PUSH"] = f"the table leaves the push {100 * push:.1f} cm (< {100 * PUSH_MIN:.0f} cm)"
+    near = room_on_table(cube, u, table_xy, table_yaw, table_size) - edge / 2
+    for skill, keep in KEEP.items():
+        if x_touch > STANDOFF[skill]:
+            out[skill] = f"the wheels would meet the table {100 * (x_touch - STANDOFF[skill]):.1f} cm before the standoff"
+        elif near < keep:
+            out[skill] = f"the near face is {100 * near:.1f} cm from the table's edge (keeps {100 * keep:.1f} cm)"
+    return out

@@ -30,8 +30,8 @@ def test_room_on_table_runs_to_the_edge_of_a_turned_table_and_is_zero_off_it():
 
 def test_a_centred_cube_allows_every_skill_from_its_tables_sides_and_no_push_toward_a_corner():
     """From a corner (a cube a PUSH pivoted 45 deg): the table's corner, grown by the 2 cm margin,
-    stands 0.245 sqrt 2 = 0.346 m out, so the wheels' front stops at 0.461 m and from PUSH's 0.52 m
-    standoff the hand pushes 0.52 - 0.461 - 0.03 = 2.85 cm (session 13's trial 7: PUSHes cut to
+    stands 0.245 sqrt 2 = 0.346 m out, so the axle stops 0.346 + 0.115 = 0.461 m from the cube's
+    centre and from PUSH's 0.52 m standoff the hand pushes 0.52 - 0.461 - 0.03 = 2.85 cm (session 13's trial 7: PUSHes cut to
     2.6 cm, again and again).  LIFT at 0.44 m stands 0.7 cm short of the bare corner."""
     for a in np.radians([0, 90, 180, 270]):
         assert infeasible_skills((1.0, 0.0), (math.cos(a), math.sin(a)), (1.0, 0.0), 0.0, TABLE, FRONT, HALF) == {}
@@ -39,17 +39,19 @@ def test_a_centred_cube_allows_every_skill_from_its_tables_sides_and_no_push_tow
     assert set(out) == {"PUSH"} and "2.9 cm" in out["PUSH"]
 
 
-def test_a_cube_drawn_toward_the_robot_rules_out_flip_but_not_lift():
+def test_a_cube_drawn_toward_the_robot_rules_out_flip_then_lift():
     """The traced Table 5.2 episode: a FLIP left the cube 6.8 cm nearer the robot, its front face
-    5.7 cm from the edge; FLIP's near bottom edge sweeps (sqrt 5 - 1)/2 * 0.1 = 6.2 cm past the
-    face (the next FLIP lodged on the edge and fell).  LIFT keeps only the 3 cm drag margin."""
-    out = infeasible_skills((1.068, 0.0), (1.0, 0.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF)
-    assert set(out) == {"FLIP"} and "5.7 cm" in out["FLIP"]
-    # 2 cm nearer the centre, the face keeps 7.7 cm: still short of FLIP's 9.2 cm
-    assert set(infeasible_skills((1.048, 0.0), (1.0, 0.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF)) == {"FLIP"}
-    assert infeasible_skills((1.03, 0.0), (1.0, 0.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF) == {}
-    # the same cube acted on from the far side: it has the room
-    assert infeasible_skills((1.068, 0.0), (-1.0, 0.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF) == {}
+    5.7 cm from the edge, and the next FLIP took it off.  FLIP keeps s/2 = 5 cm (its turned cube
+    hangs under the grip, a quarter edge nearer) + 3 cm; LIFT keeps 6 cm (its largest drag)."""
+    def ruled(d, side=1.0):
+        return infeasible_skills((1.0 + d, 0.0), (side, 0.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF)
+
+    out = ruled(0.068)
+    assert set(out) == {"FLIP", "LIFT"} and "5.7 cm" in out["FLIP"]
+    assert set(ruled(0.048)) == {"FLIP"}  # the face keeps 7.7 cm
+    assert ruled(0.03) == {}  # 9.5 cm
+    assert ruled(0.068, side=-1.0) == {}  # the same cube acted on from the far side has the room
+    assert ruled(0.5) == {}  # not on this table (carried away): nothing to keep to
 
 
 def test_a_cube_on_the_far_half_rules_out_the_push_and_the_standing_skills_whose_wheels_meet_the_table():
@@ -67,18 +69,23 @@ def test_a_cube_on_the_far_half_rules_out_the_push_and_the_standing_skills_whose
     assert "wheels" in out["LIFT"] and "1.0 cm" in out["FLIP"] and "push" in out["PUSH"]
 
 
-def test_the_executive_rules_skills_out_from_the_side_its_reposition_would_act_from(model30):
-    """A cube 6.8 cm off its table's centre along +y, seen from -x: from there FLIP has room,
-    but the reposition onto the ATG's front (an orbit by -90 deg, to the +y side) faces the near
-    edge; by +90 deg the far one."""
+def test_the_executive_rules_skills_out_from_the_side_each_cubes_reposition_would_act_from(model30):
+    """Two cubes 4.8 cm off their tables' centres along +y, each last seen from -x (the face
+    there keeps 12.5 cm).  The reposition measured onto the ATG's front decides the side: by
+    -90 deg (to the +y side) the face keeps 7.7 cm, short of FLIP's 8; by +90 deg, 17.3 cm."""
     from ubot.systems.skill_executive import ExecutiveLog, SkillExecutive, Target
 
-    ex = SkillExecutive(model30, table_size=TABLE, front=(FRONT, HALF))
-    target = Target(np.array([1.0, 0.068, 0.25]), math.pi, np.array([1.0, 0.0]), 0.0)
-    got = {off: set(ex.vetoes(ExecutiveLog(targets={0: target}, square_offset=off)))
-           for off in (0.0, -math.pi / 2, math.pi / 2)}
-    assert got == {0.0: set(), -math.pi / 2: {(0, "FLIP")}, math.pi / 2: set()}
-    assert SkillExecutive(model30).vetoes(ExecutiveLog(targets={0: target}, square_offset=-math.pi / 2)) == {}
+    ex = SkillExecutive(model30, hypotheses=(0, 1), table_size=TABLE, front=(FRONT, HALF))
+
+    def target(y0, offset):
+        return Target(np.array([1.0, y0 + 0.048, 0.25]), math.pi, np.array([1.0, y0]), 0.0, offset)
+
+    for offsets, want in (((0.0, 0.0), set()), ((-math.pi / 2, 0.0), {(0, "FLIP")}),
+                          ((math.pi / 2, -math.pi / 2), {(1, "FLIP")})):
+        log = ExecutiveLog(targets={0: target(0.0, offsets[0]), 1: target(3.0, offsets[1])})
+        assert set(ex.vetoes(log)) == want, offsets
+    log = ExecutiveLog(targets={0: target(0.0, -math.pi / 2)})
+    assert SkillExecutive(model30).vetoes(log) == {}  # no table known (table_size 0)
 
 
 def test_the_decision_system_takes_the_best_action_the_world_can_execute(model30):

@@ -140,8 +140,8 @@ class EpisodeStep:
     view_deg: float = math.nan
     range_m: float = math.nan
     facing_deg: float = math.nan
-    #: the skills the cube's table ruled out for the next decision, and why (the robot's knowledge,
-    #: :func:`~ubot.systems.table_feasibility.infeasible_skills`)
+    #: the skills its cube's table ruled out for the next decision, and why (the robot's knowledge,
+    #: :func:`~ubot.systems.table_feasibility.infeasible_skills`; every hypothesis's: the decision log's ``vetoes``)
     vetoed: dict = field(default_factory=dict)
 
 
@@ -273,7 +273,7 @@ def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max
 
     def log_step(seq, action, key, h, ex, vetoed=None) -> None:
         i = _true_cube(world, context, h, ex)
-        vetoed = {skill: why for (hh, skill), why in (vetoed or {}).items() if hh == h}
+        vetoed = {skill: why for (hh, skill), why in (vetoed or ()) if hh == h}
         if i is None:  # no such hypothesis: nothing true to log beside it
             episode.steps.append(EpisodeStep(seq, action, key, "", "", math.nan, math.nan, context.get_time(), h,
                                              vetoed=vetoed))

@@ -6,7 +6,9 @@ which the skill controllers execute in physics, until the true object's posterio
 beta = 0.95 or ``max_actions`` have run (Table 5.1's stopping rule).
 
 Config: ``method`` (``abp``: the greedy Active Belief Planner, alpha = 0.1; ``random``: uniform
-over the actions available at the likely aspect nodes, Sec. 5.3.1), ``model`` (the planning
+over the actions available at the likely aspect nodes, Sec. 5.3.1; both only among the actions
+the robot can execute from where it stands, Algorithm 2 lines 21-23: its memory of the cube's
+table rules some out, :mod:`ubot.systems.table_feasibility`), ``model`` (the planning
 model's transition tables: ``handbuilt``, the thesis's, or ``learned``, the committed tables
 measured in physics by ``ubot learn-transitions``), ``max_actions``.  The trial's seed derives
 from the trial index alone, so every method and model meets the same cube in the same start
@@ -15,7 +17,8 @@ and eccentric), the start pose from the 24 upright orientations x 8 yaw bins (45
 +-8 deg jitter).
 
 Record: the cube, its start node (from the poses), per step the action, the camera's aspect
-(what the planner was given), the true node and the true object's belief and entropy; why the
+(what the planner was given), the true node and the true object's belief and entropy, the skills
+the table ruled out for the decision after it (``vetoed``: entry i for action i + 1); why the
 episode ended (task done, action limit, robot fell, a skill's failure); whether the true object
 is most probable at the end (Table 5.3's criterion).  Beside it the symbolic world's ABP episode
 for the same cube, start node and model (``symbolic``).  Wall and planning times are

@@ -185,6 +185,11 @@ def orbit_angle(action: str) -> float:
 
 
 
+def _pairs(vetoed: dict) -> tuple:
+    """A veto dict as sorted ((hypothesis, skill), why) pairs (immutable, for the history)."""
+    return tuple(sorted(vetoed.items(), key=repr))
+
+
 def _wrap(a: float) -> float:
     return float(math.remainder(a, 2 * math.pi))
 
@@ -254,6 +259,9 @@ class Target:
     #: where the survey first placed the cube: its table's centre (a PUSH moves the cube, not the table)
     table: np.ndarray | None = None
     table_yaw: float = 0.0  # rad, odometry frame: the table is square to the cube as first seen
+    #: rad: the reposition orbit (:func:`square_offset`) from the view it was last located from onto
+    #: the face its manual skills act on (the side they act from: :meth:`SkillExecutive.vetoes`)
+    square_offset: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -264,8 +272,8 @@ class Executed:
     t_end: float  # when the skill ended
     key: str | None  # the camera's aspect after it
     hypothesis: object = 0
-    #: {(hypothesis, skill): why} the tables ruled out for the next decision (:meth:`SkillExecutive.vetoes`)
-    vetoed: dict = field(default_factory=dict)
+    #: ((hypothesis, skill), why) pairs the tables ruled out for the next decision (:meth:`SkillExecutive.vetoes`)
+    vetoed: tuple = ()
 
 
 @dataclass
@@ -400,7 +408,7 @@ class SkillExecutive(LeafSystem):
             log.square_offset = square_offset(o.X_WO.rotation().matrix(), -d, diagonal=o.key.startswith("3:"),
                                               toward=front_direction(o))
             if target is not None and where[id(o)] is not None:
-                log.targets = {**log.targets, h: replace(target, position=where[id(o)])}
+                log.targets = {**log.targets, h: replace(target, position=where[id(o)], square_offset=log.square_offset)}
         try:
             return self._model.aspect_index(o.key), o.key
         except KeyError:  # an aspect no model of the set has: no observation
@@ -414,7 +422,9 @@ class SkillExecutive(LeafSystem):
                 d = o.X_WO.translation()[:2] - o.camera_position[:2]
                 off = abs(_wrap(math.atan2(d[1], d[0]) - o.camera_heading))
                 faces = observed_faces(o) if self._layout is not None else None
-                log.survey = [*log.survey, (p, o.key, off, faces, yaw_in_odometry(o, log.odometry))]
+                square = square_offset(o.X_WO.rotation().matrix(), -d, diagonal=o.key.startswith("3:"),
+                                       toward=front_direction(o))
+                log.survey = [*log.survey, (p, o.key, off, faces, yaw_in_odometry(o, log.odometry), square)]
 
     def _end_survey(self, log: ExecutiveLog) -> None:
         """The survey's detections -> one Target and first observation per hypothesis (and, for a
@@ -438,8 +448,8 @@ class SkillExecutive(LeafSystem):
         observation, targets = {}, {}
         for k, h in enumerate(self._hs):
             members = [survey[i] for i in np.flatnonzero(labels == k)]
-            p, key, _, _, yaw = min(members, key=lambda m: m[2])  # the view nearest the optical axis
-            targets[h] = Target(p, math.atan2(hub[1] - p[1], hub[0] - p[0]), np.array(p[:2], float), yaw)
+            p, key, _, _, yaw, square = min(members, key=lambda m: m[2])  # the view nearest the optical axis
+            targets[h] = Target(p, math.atan2(hub[1] - p[1], hub[0] - p[0]), np.array(p[:2], float), yaw, square)
             try:
                 observation[h] = self._model.aspect_index(key) if key is not None else None
             except KeyError:
@@ -596,9 +606,9 @@ class SkillExecutive(LeafSystem):
                 p = in_odometry(best, log.odometry, self._lead) if obs else None
                 if p is not None:
                     log.targets = {self._h: Target(p, math.atan2(-p[1], -p[0]), np.array(p[:2], float),
-                                                   yaw_in_odometry(best, log.odometry))}
+                                                   yaw_in_odometry(best, log.odometry), log.square_offset)}
                 log.observation, log.finished, log.vetoed = {self._h: z}, 0, self.vetoes(log)
-                log.history.append(Executed(0, "VIEW", t, t, key, self._h, log.vetoed))
+                log.history.append(Executed(0, "VIEW", t, t, key, self._h, _pairs(log.vetoed)))
         elif log.stage == "survey":
             if self._orbit_done(context, log) and frame_time > log.view_after:
                 self._record_survey(frames, log)
@@ -609,7 +619,7 @@ class SkillExecutive(LeafSystem):
                     self._end_survey(log)
                     if not log.failed:
                         log.stage, log.finished, log.vetoed = "", 0, self.vetoes(log)
-                        log.history.append(Executed(0, "SURVEY", 0.0, t, None, self._hs, log.vetoed))
+                        log.history.append(Executed(0, "SURVEY", 0.0, t, None, self._hs, _pairs(log.vetoed)))
         elif cmd.sequence > log.executing.sequence and cmd.type not in ("NONE", "DONE") and log.finished >= 0:
             log.executing, log.skill_end, log.command_start = cmd, math.nan, t
             if cmd.type not in BUILT_SKILLS and not (self._layout is not None and cmd.type in CARRY_SKILLS):
@@ -666,7 +676,7 @@ class SkillExecutive(LeafSystem):
                                                              view_angle=math.atan2(p[1] - c[1], p[0] - c[0]))}
                 log.vetoed = self.vetoes(log)
                 log.history.append(Executed(log.executing.sequence, log.executing.action, log.command_start,
-                                            log.skill_end, key, h, log.vetoed))
+                                            log.skill_end, key, h, _pairs(log.vetoed)))
         state.get_mutable_abstract_state(int(self._log)).set_value(log)
 
     def _manip_request(self, context, output) -> None:
@@ -694,16 +704,15 @@ class SkillExecutive(LeafSystem):
     def vetoes(self, log: ExecutiveLog) -> dict:
         """``{(hypothesis, skill): why}``: the manual skills each remembered cube's table rules out
         (:func:`~ubot.systems.table_feasibility.infeasible_skills`), acting from the side the robot
-        last saw it from, turned by the reposition onto its ATG front for the cube it stands at (the
-        robot's own knowledge: camera and odometry)."""
+        would act from: where it last saw the cube from (a travel comes back there), turned by the
+        reposition onto its ATG front measured then (the robot's own knowledge: camera and odometry)."""
         if self._table_size <= 0:
             return {}
-        here = log.focus if self.multi else self._h
         out = {}
         for h, target in log.targets.items():
             if target.table is None:
                 continue
-            a = target.view_angle + (log.square_offset if h == here else 0.0)
+            a = target.view_angle + target.square_offset
             why = infeasible_skills(target.position[:2], (math.cos(a), math.sin(a)), target.table, target.table_yaw,
                                     self._table_size, *self._front)
             out.update({(h, skill): reason for skill, reason in why.items()})

@@ -10,21 +10,26 @@ left the cube 6.8 cm nearer the robot, its front face 5.7 cm from the table's ed
 FLIP's cube lodged half turned on the edge and fell off it.  One more ended with a PUSH whose
 table left the arm out of reach, after five PUSHes the table had cut to nothing.
 
-* **PUSH**: the robot's front may come no nearer the cube's centre along the push than
-  ``x_table`` (:func:`~ubot.systems.table_reach.travel_to_table` from far off).  From its standoff
-  the hand pushes ``STANDOFF - x_table - PUSH_GAP`` before the wheels stop at the table (the plan
-  clips the drive there); less than :data:`PUSH_MIN` is no push (a cube pivoted 45 deg on its
-  table's centre, pushed again toward the table's corner: 2.85 cm).
+* **PUSH**: the axle may come no nearer the cube's centre along the push than ``x_table`` (the
+  wheels' front :data:`~ubot.systems.table_reach.TABLE_MARGIN` off the table,
+  :func:`~ubot.systems.table_reach.travel_to_table` from far off).  From its standoff the hand
+  pushes ``STANDOFF - x_table - PUSH_GAP`` before the wheels stop (the plan clips the drive
+  there); less than :data:`PUSH_MIN` is no push (a cube a PUSH pivoted 45 deg on its table's
+  centre, pushed again toward the table's corner: 2.85 cm; session 13's trial 7 pushed 2.6 cm
+  five times, then failed out of the arm's reach).
 * **LIFT / FLIP**: the wheels must not touch the table at the skill's standoff (``x_touch <=
   STANDOFF``, ``x_table`` without the margin: these skills stand still against the cube; from a
-  corner of the table, LIFT's front stands 0.7 cm short of it), and the cube's face toward the robot must keep :data:`KEEP` from the
-  table's edge on that side.  FLIP turns the cube about its grip line, a quarter edge in front of
-  the centre at the centre's height (:func:`~ubot.systems.manipulation.manipulation_plan`): its
-  near bottom edge, ``sqrt((s/2)^2 + s^2)`` from that line (``s`` the half edge), sweeps
-  ``(sqrt(5) - 1) s / 2`` beyond the front face toward the robot; LIFT's cube turns (if it turns)
-  raised clear of the table.  Both then allow :data:`DRAG` for the cube being put down nearer the
-  robot than it was (FLIP's measured drags in the learned trials: 1.4-1.9 cm uniform, 4.2-6.8 cm
-  top-heavy; LIFT's 0.4-5.5 cm).
+  corner of the table, LIFT's front stands 0.7 cm short of it), and the cube's face toward the
+  robot must keep :data:`KEEP` from the table's edge on that side: where the cube is put down,
+  plus its drag.  FLIP grips a quarter edge in front of the centre (``s/2``, ``s`` the half edge,
+  :func:`~ubot.systems.manipulation.manipulation_plan`) and the turned cube hangs centred under
+  the grip, ``s/2`` nearer the robot; a cube still swinging when the settle gives up is put down
+  there (:data:`~ubot.systems.manipulation.UNSETTLED_SKIP`).  LIFT grips above the centre.  The
+  drags measured in the learned trials (the cube's travel, done trials): FLIP 1.4-1.9 cm uniform,
+  4.2-6.8 cm top-heavy (the ``s/2`` included); LIFT 2.4 cm uniform, 0.4-5.5 cm top-heavy, so
+  :data:`DRAG` is FLIP's 3 cm beyond ``s/2`` and LIFT's largest, rounded up.
+
+A cube not on its remembered table (carried to a staging slot) has no table to keep to.
 """
 
 from __future__ import annotations
@@ -39,22 +44,26 @@ from .table_reach import TABLE_MARGIN, square_slab, travel_to_table
 __all__ = ["infeasible_skills", "room_on_table", "PUSH_MIN", "DRAG", "KEEP"]
 
 PUSH_MIN = 0.03  # m: a push the table cuts shorter than this moves nothing the ATG models
-DRAG = 0.03  # m kept for a put-down nearer the robot
 EDGE = 0.2  # m, the ARcube's edge (:class:`~ubot.systems.manipulation.ManipulationRequest`'s)
+DRAG = {"FLIP": 0.03, "LIFT": 0.06}  # m kept for the put-down's drag toward the robot
 #: m, per skill: the room the cube's near face keeps to its table's edge
-KEEP = {"FLIP": (math.sqrt(5.0) - 1.0) / 2 * EDGE / 2 + DRAG, "LIFT": DRAG}
+KEEP = {"FLIP": EDGE / 4 + DRAG["FLIP"], "LIFT": DRAG["LIFT"]}
 _FAR = 3.0  # m: the robot starts a PUSH's table check from beyond any table
 
 
 def room_on_table(point, direction, table_xy, table_yaw: float, table_size: float) -> float:
     """Distance [m] from ``point`` (x, y) along ``direction`` (x, y) to the edge of the square
     table (centre ``table_xy``, turned by ``table_yaw``, side ``table_size``); 0 off the table."""
-    c, s = math.cos(-table_yaw), math.sin(-table_yaw)
-    R = np.array([[c, -s], [s, c]])
-    p = R @ (np.asarray(point, float)[:2] - np.asarray(table_xy, float)[:2])
-    u = R @ (np.asarray(direction, float)[:2] / np.linalg.norm(np.asarray(direction, float)[:2]))
+    p, u = _in_table_frame(point, direction, table_xy, table_yaw)
     lo, hi = square_slab(p, u, table_size / 2)
     return max(0.0, float(hi)) if lo <= 0.0 <= hi else 0.0
+
+
+def _in_table_frame(point, direction, table_xy, table_yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    c, s = math.cos(-table_yaw), math.sin(-table_yaw)
+    R = np.array([[c, -s], [s, c]])
+    d = np.asarray(direction, float)[:2]
+    return R @ (np.asarray(point, float)[:2] - np.asarray(table_xy, float)[:2]), R @ (d / np.linalg.norm(d))
 
 
 def infeasible_skills(cube_xy, to_robot, table_xy, table_yaw: float, table_size: float, front: float,
@@ -65,7 +74,10 @@ def infeasible_skills(cube_xy, to_robot, table_xy, table_yaw: float, table_size:
     u = np.asarray(to_robot, float)[:2]
     u = u / np.linalg.norm(u)
     cube = np.asarray(cube_xy, float)[:2]
-    def nearest(margin: float) -> float:  # the axle's nearest distance to the cube's centre, coming at it
+    if np.abs(_in_table_frame(cube, u, table_xy, table_yaw)[0]).max() > table_size / 2:
+        return {}  # the cube is not on this table
+    def nearest(margin: float) -> float:  # the axle's nearest distance to the cube's centre, coming at it,
+        # the wheels' front ``margin`` off the table
         t = travel_to_table(cube + _FAR * u, math.atan2(-u[1], -u[0]), table_xy, table_yaw, table_size, front,
                             half_width, margin)
         return _FAR - t if math.isfinite(t) else 0.0

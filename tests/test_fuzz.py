@@ -140,7 +140,9 @@ def test_the_checkers_catch_invalid_models():
 
 
 def test_every_bad_command_line_is_refused_cleanly():
-    bad = [a for a in fuzz.BAD_COMMAND_LINES if not fuzz.cli_refuses_cleanly(a)]
+    from ubot.cli import main
+
+    bad = [a for a in fuzz.BAD_COMMAND_LINES if not fuzz.cli_refuses_cleanly(a, main)]
     assert not bad, bad
 
 

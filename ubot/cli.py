@@ -198,6 +198,7 @@ def cmd_simulate_postures(args) -> int:
 def cmd_bench(args) -> int:
     from .bench import run_benchmark
 
+    args.cli_main = main  # bench fuzz tries bad command lines on it (the bench layer does not import the CLI)
     return run_benchmark(args)
 
 

@@ -576,10 +576,9 @@ BAD_COMMAND_LINES = [
 ]
 
 
-def run_cli_line(argv: list[str]) -> tuple[int, str]:
-    """Run ``ubot argv`` in this process; (exit status, stderr)."""
-    from ..cli import main
-
+def run_cli_line(argv: list[str], main) -> tuple[int, str]:
+    """Run ``ubot argv`` in this process through the CLI's entry point ``main`` (handed in by the
+    CLI that runs this bench, so the bench does not import the layer above it); (exit status, stderr)."""
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
         try:
@@ -591,8 +590,8 @@ def run_cli_line(argv: list[str]) -> tuple[int, str]:
     return code, err.getvalue()
 
 
-def cli_refuses_cleanly(argv: list[str]) -> bool:
-    code, err = run_cli_line(argv)
+def cli_refuses_cleanly(argv: list[str], main) -> bool:
+    code, err = run_cli_line(argv, main)
     lines = err.strip().splitlines()
     return code == 2 and len(lines) == 1 and "Traceback" not in err
 
@@ -677,7 +676,10 @@ def run(args) -> BenchResult:
             if accepted % args.drake_every == 0:
                 outcome, detail = classify_spec(kw, args.limit, drake=True)
         record("spec", outcome, f"{what}: {detail}")
-    cli_bad = [argv for argv in BAD_COMMAND_LINES if not cli_refuses_cleanly(argv)]
+    main = getattr(args, "cli_main", None)
+    if main is None:
+        raise RuntimeError("bench fuzz: run it as `ubot bench fuzz` (the CLI hands in its entry point, args.cli_main)")
+    cli_bad = [argv for argv in BAD_COMMAND_LINES if not cli_refuses_cleanly(argv, main)]
     times = []
     text = tag_like_text()
     for _ in range(3):

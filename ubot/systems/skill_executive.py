@@ -185,6 +185,13 @@ def orbit_angle(action: str) -> float:
 
 
 
+def _onto_front(o) -> float:
+    """The reposition orbit [rad] from the camera's view of detection ``o`` onto the face its manual
+    skills act on (:func:`square_offset`)."""
+    d = o.X_WO.translation()[:2] - o.camera_position[:2]
+    return square_offset(o.X_WO.rotation().matrix(), -d, diagonal=o.key.startswith("3:"), toward=front_direction(o))
+
+
 def _pairs(vetoed: dict) -> tuple:
     """A veto dict as sorted ((hypothesis, skill), why) pairs (immutable, for the history)."""
     return tuple(sorted(vetoed.items(), key=repr))
@@ -405,8 +412,7 @@ class SkillExecutive(LeafSystem):
             if math.isfinite(o.camera_heading):
                 log.bearing = float(math.remainder(math.atan2(d[1], d[0]) - o.camera_heading, 2 * math.pi))
             log.height = float(o.X_WO.translation()[2])
-            log.square_offset = square_offset(o.X_WO.rotation().matrix(), -d, diagonal=o.key.startswith("3:"),
-                                              toward=front_direction(o))
+            log.square_offset = _onto_front(o)
             if target is not None and where[id(o)] is not None:
                 log.targets = {**log.targets, h: replace(target, position=where[id(o)], square_offset=log.square_offset)}
         try:
@@ -422,9 +428,7 @@ class SkillExecutive(LeafSystem):
                 d = o.X_WO.translation()[:2] - o.camera_position[:2]
                 off = abs(_wrap(math.atan2(d[1], d[0]) - o.camera_heading))
                 faces = observed_faces(o) if self._layout is not None else None
-                square = square_offset(o.X_WO.rotation().matrix(), -d, diagonal=o.key.startswith("3:"),
-                                       toward=front_direction(o))
-                log.survey = [*log.survey, (p, o.key, off, faces, yaw_in_odometry(o, log.odometry), square)]
+                log.survey = [*log.survey, (p, o.key, off, faces, yaw_in_odometry(o, log.odometry), _onto_front(o))]
 
     def _end_survey(self, log: ExecutiveLog) -> None:
         """The survey's detections -> one Target and first observation per hypothesis (and, for a

@@ -39,7 +39,7 @@ import math
 import numpy as np
 
 from .manipulation import PUSH_GAP, STANDOFF
-from .table_reach import TABLE_MARGIN, square_slab, travel_to_table
+from .table_reach import TABLE_MARGIN, in_table_frame, square_slab, travel_to_table
 
 __all__ = ["infeasible_skills", "room_on_table", "PUSH_MIN", "DRAG", "KEEP"]
 
@@ -54,16 +54,9 @@ _FAR = 3.0  # m: the robot starts a PUSH's table check from beyond any table
 def room_on_table(point, direction, table_xy, table_yaw: float, table_size: float) -> float:
     """Distance [m] from ``point`` (x, y) along ``direction`` (x, y) to the edge of the square
     table (centre ``table_xy``, turned by ``table_yaw``, side ``table_size``); 0 off the table."""
-    p, u = _in_table_frame(point, direction, table_xy, table_yaw)
+    p, u = in_table_frame(point, direction, table_xy, table_yaw)
     lo, hi = square_slab(p, u, table_size / 2)
     return max(0.0, float(hi)) if lo <= 0.0 <= hi else 0.0
-
-
-def _in_table_frame(point, direction, table_xy, table_yaw: float) -> tuple[np.ndarray, np.ndarray]:
-    c, s = math.cos(-table_yaw), math.sin(-table_yaw)
-    R = np.array([[c, -s], [s, c]])
-    d = np.asarray(direction, float)[:2]
-    return R @ (np.asarray(point, float)[:2] - np.asarray(table_xy, float)[:2]), R @ (d / np.linalg.norm(d))
 
 
 def infeasible_skills(cube_xy, to_robot, table_xy, table_yaw: float, table_size: float, front: float,
@@ -74,8 +67,9 @@ def infeasible_skills(cube_xy, to_robot, table_xy, table_yaw: float, table_size:
     u = np.asarray(to_robot, float)[:2]
     u = u / np.linalg.norm(u)
     cube = np.asarray(cube_xy, float)[:2]
-    if np.abs(_in_table_frame(cube, u, table_xy, table_yaw)[0]).max() > table_size / 2:
+    if np.abs(in_table_frame(cube, u, table_xy, table_yaw)[0]).max() > table_size / 2:
         return {}  # the cube is not on this table
+
     def nearest(margin: float) -> float:  # the axle's nearest distance to the cube's centre, coming at it,
         # the wheels' front ``margin`` off the table
         t = travel_to_table(cube + _FAR * u, math.atan2(-u[1], -u[0]), table_xy, table_yaw, table_size, front,

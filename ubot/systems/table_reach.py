@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-__all__ = ["travel_to_table", "square_slab", "TABLE_MARGIN"]
+__all__ = ["travel_to_table", "in_table_frame", "square_slab", "TABLE_MARGIN"]
 
 TABLE_MARGIN = 0.02  # m kept between the wheels' leading edge and the table
 
@@ -28,16 +28,10 @@ def travel_to_table(axle, heading: float, table_xy, table_yaw: float, table_size
     ``front`` ahead of the axle and ``half_width`` either side, comes within ``margin`` of the square
     table (centre ``table_xy``, turned by ``table_yaw``, side ``table_size``); 0 if it already is
     within it, inf if the line misses the table.  The margin grows the square on every side."""
-    c, s = math.cos(-table_yaw), math.sin(-table_yaw)
-    R = np.array([[c, -s], [s, c]])  # world -> table frame
-
-    def local(p) -> np.ndarray:
-        return R @ (np.asarray(p, float)[:2] - np.asarray(table_xy, float)[:2])
-
-    u = R @ np.array([math.cos(heading), math.sin(heading)])
+    p, u = in_table_frame(axle, (math.cos(heading), math.sin(heading)), table_xy, table_yaw)
     n = np.array([-u[1], u[0]])
     h = table_size / 2 + margin
-    a0 = local(axle) + front * u
+    a0 = p + front * u
     ends = (a0 - half_width * n, a0 + half_width * n)
     d = ends[1] - ends[0]
     lo, hi = square_slab(ends[0], d, h)
@@ -55,6 +49,15 @@ def travel_to_table(axle, heading: float, table_xy, table_yaw: float, table_size
             if 0.0 <= lam <= 1.0 and t >= 0.0:
                 best = min(best, float(t))
     return float(best)
+
+
+def in_table_frame(point, direction, table_xy, table_yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """``point`` (x, y) and the unit ``direction`` (x, y) in the frame of the table centred at
+    ``table_xy`` and turned by ``table_yaw``."""
+    c, s = math.cos(-table_yaw), math.sin(-table_yaw)
+    R = np.array([[c, -s], [s, c]])
+    d = np.asarray(direction, float)[:2]
+    return R @ (np.asarray(point, float)[:2] - np.asarray(table_xy, float)[:2]), R @ (d / np.linalg.norm(d))
 
 
 def square_slab(p: np.ndarray, u: np.ndarray, h: float) -> tuple[float, float]:

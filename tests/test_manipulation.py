@@ -69,6 +69,30 @@ def test_a_payload_in_the_hands_leans_the_set_point_back_by_its_moment():
     assert with_payload(p, 0.0, 0.45, 0.3) == p
 
 
+def test_the_balancer_is_told_a_swinging_cubes_weight_not_its_swing():
+    """A 1 kg cube turning over in the grip loads the wrists from 0 to twice its weight at 5 Hz
+    (measured on the seed-8002 edge-insert FLIP, whose robot fell when told that raw): the payload
+    told settles within 15% of the mean and follows a lasting change with PAYLOAD_TAU's lag."""
+    from ubot.systems.manipulation import PAYLOAD_TAU, static_load
+
+    dt, told, seen = 0.01, np.zeros(3), []
+    for k in range(400):  # 4 s of a load flapping 0 <-> 2 kg every 0.1 s, the hands at (0.45, 0.1)
+        felt = np.array([2.0 if (k // 10) % 2 else 0.0, 0.45, 0.1])
+        told = static_load(told, felt, dt)
+        seen.append(told.copy())
+    late = np.array(seen[200:])
+    assert np.all(np.abs(late[:, 0] - 1.0) < 0.15)
+    assert np.allclose(late[:, 1:], [0.45, 0.1])  # the hands' place kept while the flap reads 0
+    held = np.array([1.0, 0.45, 0.1])
+    told = np.zeros(3)
+    for _ in range(round(PAYLOAD_TAU / dt)):  # a lasting 1 kg: 1 - 1/e of it after one time constant
+        told = static_load(told, held, dt)
+    assert told[0] == pytest.approx(1.0 - math.exp(-1.0), abs=0.02)
+    for _ in range(round(10 * PAYLOAD_TAU / dt)):  # the hands let go: nothing told, no NaN, no negative mass
+        told = static_load(told, np.zeros(3), dt)
+    assert told[0] == 0.0 and np.allclose(told[1:], [0.45, 0.1])
+
+
 def test_manipulation_plan_rejects_unknown_skills_and_out_of_reach_cubes(ubot6):
     from ubot.systems.manipulation import ManipulationRequest, manipulation_plan
 

@@ -54,7 +54,7 @@ from ..plant.specs import SIDES
 from .orbit import line_command, turn_command
 
 __all__ = ["MANUAL_SKILLS", "CARRY_SKILLS", "SKILLS", "ManipulationRequest", "ManipulationStatus", "Phase", "manipulation_plan",
-           "ManipulationSkill", "STANDOFF", "PUSH_DISTANCE", "PUSH_HEIGHT", "SQUEEZE", "RAISE"]
+           "ManipulationSkill", "static_load", "STANDOFF", "PUSH_DISTANCE", "PUSH_HEIGHT", "SQUEEZE", "RAISE"]
 
 MANUAL_SKILLS = ("PUSH", "LIFT", "FLIP")
 CARRY_SKILLS = ("PICK-AND-PLACE",)  # not an ARcube ATG action: the structure copy's (Sec. 5.4.3)
@@ -159,6 +159,14 @@ ALIGN_TIME = 3.0  # s: a balancing base that has not servoed the hands home by t
 #: stiffer hold (2 1/s, 0.1 m/s) rocked the base +-15 cm with the swinging cube; a higher FLIP
 #: raise (0.14 m) let the cube swing free and felled the robot.
 HOLD_GUARDS = ("grip", "settle", "unload")
+#: s: the ``payload`` the balancer is told (Sec. 3.4) is the wrists' vertical load low-passed with this
+#: time constant: the cube's weight, not its swing.  A cube swinging or turning over in the grip
+#: loads the wrists from 0 to twice its weight and back within 0.1 s; told that raw, the COM
+#: compensator threw the pitch set-point by +-3 deg at the swing's rate.  Measured on an
+#: edge-insert FLIP (``manual_trial`` FLIP / edge, seed 8002, ``o_0``, whose cube turns over at
+#: 8.7 rad/s): raw, the robot fell 1.7 s into the raise (pitch error 40 deg); low-passed at 0.5 s it
+#: held a 4.1 deg worst pitch error and the FLIP ended done, ``q=1``.
+PAYLOAD_TAU = 0.5
 HOLD_GAIN = 0.8  # 1/s
 HOLD_SPEED = 0.06  # m/s
 HOLD_DEADBAND = 0.005  # m
@@ -390,6 +398,16 @@ def _blocked(st: ManipulationStatus, x: float, t: float) -> bool:
     return t - st.moved_t > BLOCKED_TIME
 
 
+def static_load(told: np.ndarray, felt: np.ndarray, dt: float) -> np.ndarray:
+    """The payload ``[m, x, z]`` to tell the balancer ``dt`` seconds after ``told``: the mass felt
+    (``felt[0]``, 0 with free hands) low-passed, ``m += dt / (PAYLOAD_TAU + dt) (m_felt - m)``
+    (:data:`PAYLOAD_TAU`), at where the hands are (where they last held it while the mass told decays)."""
+    a = dt / (PAYLOAD_TAU + dt)
+    m = float(told[0] + a * (felt[0] - told[0]))
+    where = felt[1:] if felt[0] > 0 else told[1:]
+    return np.array([m if m > 1e-4 else 0.0, *where], float)
+
+
 def _sway(model, q: dict[str, float], dx: float = 1e-3) -> tuple:
     """d(arm joint angles) / d(both hands' x), from the arms' Jacobians at ``q`` (:func:`arm_press`)."""
     moved = arm_press(model, q, {"left": [dx, 0.0, 0.0], "right": [dx, 0.0, 0.0]})
@@ -400,7 +418,8 @@ class ManipulationSkill(LeafSystem):
     """Ports in: ``planar_state`` (6), ``joint_encoders`` (the sensors' 2n), ``wrist_wrenches``
     (12), ``request`` (:class:`ManipulationRequest`); out: ``command`` ``[v, omega]``,
     ``desired_state`` (the robot's PD targets, the arms moving, every other joint held),
-    ``payload`` ``[m, x, z]`` (the load felt at the wrists, for the COM compensator) and
+    ``payload`` ``[m, x, z]`` (the load felt at the wrists, low-passed: :data:`PAYLOAD_TAU`, for the COM
+    compensator) and
     ``status`` (:class:`ManipulationStatus`)."""
 
     def __init__(self, model, joint_names: list[str], home_targets: np.ndarray, home_joints: dict[str, float],
@@ -572,7 +591,7 @@ class ManipulationSkill(LeafSystem):
                 st.done, st.t_end = True, t
         state.get_mutable_abstract_state(int(self._status)).set_value(st)
         state.get_mutable_discrete_state().get_mutable_vector(0).SetFromVector(
-            np.concatenate([cmd, q_ref, rate, payload, [self._pitch_offset(st, s)]]))
+            np.concatenate([cmd, q_ref, rate, static_load(x[-4:-1], payload, self._period), [self._pitch_offset(st, s)]]))
 
     def _control(self, phase: Phase, st: ManipulationStatus, s, context, feel, t: float):
         """(command, arm targets, their rates, finished) for the phase now; ``feel()`` senses the wrists."""

@@ -99,6 +99,9 @@ CARRY_BACK = 0.30  # m backed off with the cube before driving across: the wheel
 CARRY_SPEED = 0.15  # m/s with the cube in the hands
 #: phases in which the wrists carry the cube: the balancer is told its weight (Sec. 3.4)
 CARRYING = ("raise", "settle", "put back", "resettle", "carry back", "carry turn", "carry", "carry face", "carry in", "steady", "lower")
+#: ... of which those in which it hangs from the grip, free of the table: the weight the balancer is
+#: told there is low-passed (:data:`PAYLOAD_TAU`); while "lower" hands it to the table, as felt
+HANGING = tuple(p for p in CARRYING if p != "lower")
 ARM_SPEED = 0.8  # rad/s, the fastest joint's interpolation speed
 LIFT_SPEED = 0.25  # rad/s while the cube is in the hands: slow enough that it turns about the grip quasi-statically
 ARM_STOPPED = 0.04  # rad/s, every arm joint slower than this: the move has ended
@@ -159,13 +162,16 @@ ALIGN_TIME = 3.0  # s: a balancing base that has not servoed the hands home by t
 #: stiffer hold (2 1/s, 0.1 m/s) rocked the base +-15 cm with the swinging cube; a higher FLIP
 #: raise (0.14 m) let the cube swing free and felled the robot.
 HOLD_GUARDS = ("grip", "settle", "unload")
-#: s: the ``payload`` the balancer is told (Sec. 3.4) is the wrists' vertical load low-passed with this
-#: time constant: the cube's weight, not its swing.  A cube swinging or turning over in the grip
-#: loads the wrists from 0 to twice its weight and back within 0.1 s; told that raw, the COM
-#: compensator threw the pitch set-point by +-3 deg at the swing's rate.  Measured on an
-#: edge-insert FLIP (``manual_trial`` FLIP / edge, seed 8002, ``o_0``, whose cube turns over at
-#: 8.7 rad/s): raw, the robot fell 1.7 s into the raise (pitch error 40 deg); low-passed at 0.5 s it
-#: held a 4.1 deg worst pitch error and the FLIP ended done, ``q=1``.
+#: s: the ``payload`` the balancer is told (Sec. 3.4) is, while the cube hangs in the grip
+#: (:data:`HANGING`), the wrists' vertical load low-passed with this time constant: the cube's
+#: weight, not its swing.  A cube swinging or turning over in the grip loads the wrists from 0 to
+#: twice its weight and back within 0.1 s; told that raw, the COM compensator threw the pitch
+#: set-point by +-3 deg at the swing's rate.  Measured on an edge-insert FLIP (``manual_trial``
+#: FLIP / edge, seed 8002, ``o_0``, whose cube turns over at 8.7 rad/s): raw, the robot fell 1.7 s
+#: into the raise (pitch error 40 deg); low-passed at 0.5 s it held a 4.1 deg worst pitch error and
+#: the FLIP ended done, ``q=1``.  Once the table takes the load the lag is wrong: told a weight its
+#: hands had put down, the robot leaned back and rolled 23 cm back as the hands opened, dragging
+#: the cube 12 cm (an edge-insert LIFT, seed 5001); so lowering and letting go are told as felt.
 PAYLOAD_TAU = 0.5
 HOLD_GAIN = 0.8  # 1/s
 HOLD_SPEED = 0.06  # m/s
@@ -398,11 +404,11 @@ def _blocked(st: ManipulationStatus, x: float, t: float) -> bool:
     return t - st.moved_t > BLOCKED_TIME
 
 
-def static_load(told: np.ndarray, felt: np.ndarray, dt: float) -> np.ndarray:
+def static_load(told: np.ndarray, felt: np.ndarray, dt: float, tau: float) -> np.ndarray:
     """The payload ``[m, x, z]`` to tell the balancer ``dt`` seconds after ``told``: the mass felt
-    (``felt[0]``, 0 with free hands) low-passed, ``m += dt / (PAYLOAD_TAU + dt) (m_felt - m)``
-    (:data:`PAYLOAD_TAU`), at where the hands are (where they last held it while the mass told decays)."""
-    a = dt / (PAYLOAD_TAU + dt)
+    (``felt[0]``, 0 with free hands) low-passed, ``m += dt / (tau + dt) (m_felt - m)`` (``tau`` = 0:
+    as felt), at where the hands are (where they last held it once the mass felt is 0)."""
+    a = dt / (tau + dt)
     m = float(told[0] + a * (felt[0] - told[0]))
     where = felt[1:] if felt[0] > 0 else told[1:]
     return np.array([m if m > 1e-4 else 0.0, *where], float)
@@ -418,7 +424,7 @@ class ManipulationSkill(LeafSystem):
     """Ports in: ``planar_state`` (6), ``joint_encoders`` (the sensors' 2n), ``wrist_wrenches``
     (12), ``request`` (:class:`ManipulationRequest`); out: ``command`` ``[v, omega]``,
     ``desired_state`` (the robot's PD targets, the arms moving, every other joint held),
-    ``payload`` ``[m, x, z]`` (the load felt at the wrists, low-passed: :data:`PAYLOAD_TAU`, for the COM
+    ``payload`` ``[m, x, z]`` (the load felt at the wrists, low-passed while the cube hangs: :data:`PAYLOAD_TAU`, for the COM
     compensator) and
     ``status`` (:class:`ManipulationStatus`)."""
 
@@ -526,7 +532,7 @@ class ManipulationSkill(LeafSystem):
         st.phase_times = list(st.phase_times)
         x = np.array(context.get_discrete_state(0).value())
         n = len(self._arm)
-        q_ref, cmd, rate, payload = x[2:2 + n].copy(), np.zeros(2), np.zeros(n), np.zeros(3)
+        q_ref, cmd, rate, payload, hanging = x[2:2 + n].copy(), np.zeros(2), np.zeros(n), np.zeros(3), False
         if req.id > 0 and req.id != st.id and req.skill in SKILLS:
             st = ManipulationStatus(id=req.id, skill=req.skill, phase=0, t_start=t, phase_t0=t, psi0=float(s[2]),
                                     x0=float(s[0]), x_start=float(s[0]), q_from=tuple(q_ref.tolist()),
@@ -552,6 +558,7 @@ class ManipulationSkill(LeafSystem):
                 if phase.name in CARRYING:  # the cube in the hands: tell the balancer (Sec. 3.4)
                     force, mid = feel()
                     payload = np.array([max(0.0, force[2] - st.load0) / GRAVITY, mid[0], mid[2]])
+                    hanging = phase.name in HANGING
                 if st.failure:
                     st.done, st.t_end = True, t
                     break
@@ -590,8 +597,9 @@ class ManipulationSkill(LeafSystem):
             if st.phase >= len(phases) and not st.done:
                 st.done, st.t_end = True, t
         state.get_mutable_abstract_state(int(self._status)).set_value(st)
+        told = static_load(x[-4:-1], payload, self._period, PAYLOAD_TAU if hanging else 0.0)
         state.get_mutable_discrete_state().get_mutable_vector(0).SetFromVector(
-            np.concatenate([cmd, q_ref, rate, static_load(x[-4:-1], payload, self._period), [self._pitch_offset(st, s)]]))
+            np.concatenate([cmd, q_ref, rate, told, [self._pitch_offset(st, s)]]))
 
     def _control(self, phase: Phase, st: ManipulationStatus, s, context, feel, t: float):
         """(command, arm targets, their rates, finished) for the phase now; ``feel()`` senses the wrists."""

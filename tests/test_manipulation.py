@@ -96,6 +96,128 @@ def test_the_balancer_is_told_a_swinging_cubes_weight_not_its_swing():
     assert released[0] == 0.0 and np.allclose(released[1:], [0.44, 0.05])
 
 
+def test_manipulation_plan_rejects_unknown_skills_and_out_of_reach_cubes(ubot6):
+    from ubot.systems.manipulation import ManipulationRequest, manipulation_plan
+
+    model, home = ubot6
+    with pytest.raises(ValueError, match="ORBIT"):
+        manipulation_plan(model, home, ManipulationRequest(1, "ORBIT", 1.0))
+    with pytest.raises(ReachError, match="out of reach"):
+        manipulation_plan(model, home, ManipulationRequest(1, "FLIP", 1.0, height=0.1))  # a cube on the floor
+    plan = manipulation_plan(model, home, ManipulationRequest(1, "FLIP", 1.0, height=0.25))
+    names = [p.name for p in plan]
+    assert names[:4] == ["approach", "open", "align", "grasp"] and names[-1] == "back off"
+    assert plan[0].amount == pytest.approx(1.0 - 0.48)
+
+
+@pytest.mark.slow
+def test_an_unreachable_manual_skill_fails_with_its_reason_and_leaves_the_cube_where_it_was():
+    from ubot.belief.arcube import named_model_set
+    from ubot.diagrams.skills import MakeSkillScene, SkillSceneConfig, run_skill
+
+    cube = named_model_set(30)[0]
+    scene = MakeSkillScene(SkillSceneConfig(cube, camera=False, table_height=0.0))  # on the floor: out of reach
+    out = run_skill(scene, "LIFT", timeout=5.0)
+    assert out.status.startswith("failed: out of reach"), out.status
+    assert not out.ok
+    assert np.linalg.norm(out.cube_xy - [scene.config.distance, 0.0]) < 1e-3
+    assert out.node_after == out.node_before
+
+
+def _skill_scene(mass=None):
+    from ubot.belief.arcube import named_model_set
+    from ubot.diagrams.skills import MakeSkillScene, SkillSceneConfig
+
+    cube = named_model_set(30)[0]
+    return MakeSkillScene(SkillSceneConfig(cube, camera=False, mass=mass))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("skill", ["PUSH", "LIFT", "FLIP"])
+def test_a_uniform_cube_gets_the_outcome_sec_5_2_1_describes_while_the_robot_balances(skill):
+    """Sec. 5.2.1: PUSH moves a uniform cube straight (no visual change), LIFT leaves it unchanged,
+    FLIP turns its front face to the top; compared with the hand-built row's most likely outcome.
+    LIFT and FLIP put the cube back down near where they grasped it (the "put back" drive): here
+    the FLIP's cube moved 4.6 cm (it hangs 14 deg short of the quarter turn, and lands on a corner)
+    and the LIFT's 2.3 cm; before the put-back, 11.5 and 4.0 cm."""
+    from ubot.belief.arcube import outcome_distribution
+    from ubot.diagrams.skills import run_skill
+    from ubot.perception.arcube_body import CubeMass
+
+    scene = _skill_scene(CubeMass("uniform", ()))  # o_0's own model has its mass at a face
+    out = run_skill(scene, skill)
+    assert out.ok, out.status
+    dist = outcome_distribution(out.node_before, skill, None)
+    assert out.node_after == max(dist, key=dist.get), (skill, out.node_before, out.node_after)
+    assert out.node_error_deg < 15
+    assert out.max_pitch_error_deg < 10  # balanced throughout (a fall is 30 deg)
+    moved = np.linalg.norm(out.cube_xy - [scene.config.distance, 0.0])
+    if skill == "PUSH":
+        assert 0.05 < moved < 0.2  # pushed along the face normal, still on the table
+    else:
+        assert out.load > 0.6 * 9.81  # the wrists carried the cube's weight at the top of the raise
+        assert moved < 0.06
+    assert abs(out.cube_z - 0.25) < 0.01  # back on the table, resting on a face
+
+
+@pytest.mark.slow
+def test_a_push_on_the_far_half_of_its_table_pushes_on_until_blocked_with_the_robot_balanced():
+    """A cube 12 cm beyond its table's centre (where one PUSH leaves it), no executive to stop the
+    drive short of the table: from the old 0.46 m standoff the wheels met the table's edge and the
+    robot fell (pitch 40 deg, measured); from 0.52 m the push takes the cube over the far edge
+    (physics deciding), the wheels then meet the table and the guarded drive ends blocked (without
+    the guard it would run into its 20 s timeout: "stalled")."""
+    from ubot.belief.arcube import named_model_set
+    from ubot.diagrams.skills import MakeSkillScene, SkillSceneConfig, run_skill
+    from ubot.perception.arcube_body import CubeMass
+
+    cube = named_model_set(30)[0]
+    scene = MakeSkillScene(SkillSceneConfig(cube, camera=False, mass=CubeMass("uniform", ()), table_shift=0.12))
+    out = run_skill(scene, "PUSH")
+    assert out.status == "failed: cube fell off the table", out.status  # measured: pushed 23 cm, off the far edge
+    assert out.blocked == "push"
+    assert out.max_pitch_error_deg < 10  # balanced throughout, and backed off again
+
+
+def test_a_guarded_drive_ends_blocked_once_the_odometry_stops_advancing_for_blocked_time():
+    from ubot.systems.manipulation import BLOCKED_MOVE, BLOCKED_TIME, ManipulationStatus, _blocked
+
+    def blocked_at(rate: float) -> float:  # the odometry advancing at ``rate`` [m/s]: when the guard fires
+        st, t, x = ManipulationStatus(), 0.0, 0.0
+        while t < 4 * BLOCKED_TIME:
+            t, x = t + 0.01, x + rate * 0.01
+            if _blocked(st, x, t):
+                return t
+        return math.inf
+
+    creep = BLOCKED_MOVE / BLOCKED_TIME
+    assert blocked_at(1.25 * creep) == math.inf  # a slow push goes on
+    assert BLOCKED_TIME < blocked_at(-1.25 * creep) < BLOCKED_TIME + 0.02  # pushed back is no progress
+    assert BLOCKED_TIME < blocked_at(0.0) < BLOCKED_TIME + 0.02
+    assert BLOCKED_TIME < blocked_at(0.5 * creep) < BLOCKED_TIME + 0.02  # creeping less than BLOCKED_MOVE
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("skill", ["FLIP", "LIFT"])
+def test_a_top_heavy_cube_turns_so_that_its_mass_moves_to_the_base(skill):
+    """Sec. 5.2.1: FLIP, "if the center of mass is not on a side face, the most likely outcome will
+    be a rotation such that the center of mass moves to the base"; LIFT, "if the center of mass is
+    at the top-most face of the cube, the action results in the object flipping 180 deg around the
+    axis between the hands such that the eccentric mass is now at the bottom"."""
+    from ubot.belief.arcube import FACE_NORMALS, ROTATIONS, manual_outcome_nodes
+    from ubot.diagrams.skills import run_skill
+    from ubot.perception.arcube_body import CubeMass
+
+    scene = _skill_scene(CubeMass("face", (4,)))  # the insert at the cube's top face
+    out = run_skill(scene, skill)
+    assert out.ok, out.status
+    R = ROTATIONS[out.node_after // 2]
+    assert (R @ FACE_NORMALS[4])[2] == -1, out.node_after  # face 4 now points down
+    if skill == "LIFT":  # turned about the grip line: the half turn of the LIFT outcomes
+        assert manual_outcome_nodes(out.node_before, "LIFT")["q=2"] == out.node_after
+    assert out.max_pitch_error_deg < 10
+
+
 @pytest.mark.slow
 def test_a_cube_turning_over_fast_in_the_flips_raise_leaves_the_robot_balanced():
     """The learning run's edge-insert FLIP whose cube (``o_0``) turns over under the grip at

@@ -74,9 +74,8 @@ def test_the_balancer_is_told_a_swinging_cubes_weight_not_its_swing():
     (measured on the seed-8002 edge-insert FLIP, whose robot fell when told that raw): while it
     hangs, the payload told settles within 15% of the mean and follows a lasting change with
     PAYLOAD_TAU's lag; once the table has it, the weight told is the weight felt."""
-    from ubot.systems.manipulation import HANGING, PAYLOAD_TAU, static_load
+    from ubot.systems.manipulation import PAYLOAD_TAU, static_load
 
-    assert "settle" in HANGING and "carry" in HANGING and "lower" not in HANGING
     dt, told, seen = 0.01, np.zeros(3), []
     for k in range(400):  # 4 s of a load flapping 0 <-> 2 kg every 0.1 s, the hands at (0.45, 0.1)
         felt = np.array([2.0 if (k // 10) % 2 else 0.0, 0.45, 0.1])

@@ -99,8 +99,9 @@ CARRY_BACK = 0.30  # m backed off with the cube before driving across: the wheel
 CARRY_SPEED = 0.15  # m/s with the cube in the hands
 #: phases in which the wrists carry the cube: the balancer is told its weight (Sec. 3.4)
 CARRYING = ("raise", "settle", "put back", "resettle", "carry back", "carry turn", "carry", "carry face", "carry in", "steady", "lower")
-#: ... of which those in which it hangs from the grip, free of the table: the weight the balancer is
-#: told there is low-passed (:data:`PAYLOAD_TAU`); while "lower" hands it to the table, as felt
+#: ... of which those in which it hangs from the grip, from the raise on (a FLIP's cube turns over
+#: during the raise): the weight the balancer is told there is low-passed (:data:`PAYLOAD_TAU`);
+#: while "lower" hands it to the table, as felt
 HANGING = tuple(p for p in CARRYING if p != "lower")
 ARM_SPEED = 0.8  # rad/s, the fastest joint's interpolation speed
 LIFT_SPEED = 0.25  # rad/s while the cube is in the hands: slow enough that it turns about the grip quasi-statically
@@ -119,7 +120,8 @@ SLIPPED_SKIP = ("put back", "resettle", "lower")
 #: A cube still swinging or rocking when "settle" gives up (:data:`SETTLE_MAX`: an eccentric cube
 #: tumbling about the grip line, or one lodged half turned on the table's edge) is not put back:
 #: the drive chased the swing.  Measured on a top-insert FLIP (``o_5``, learn-transitions seed 7002):
-#: the base rocked +-13 cm and the cube ended 17.7 cm from where it stood (6.8 cm without it).
+#: the base rocked +-13 cm and the cube ended 17.7 cm from where it stood (6.8 cm without it;
+#: session 12).
 UNSETTLED_SKIP = ("put back", "resettle")
 UNLOAD = 0.35  # lowering ends when the wrists carry less than this fraction of the lifted load
 DROPPED = 2.0  # N, a raised grasp carrying less than this holds nothing
@@ -162,20 +164,23 @@ ALIGN_TIME = 3.0  # s: a balancing base that has not servoed the hands home by t
 #: stiffer hold (2 1/s, 0.1 m/s) rocked the base +-15 cm with the swinging cube; a higher FLIP
 #: raise (0.14 m) let the cube swing free and felled the robot.
 HOLD_GUARDS = ("grip", "settle", "unload")
+HOLD_GAIN = 0.8  # 1/s
+HOLD_SPEED = 0.06  # m/s
+HOLD_DEADBAND = 0.005  # m
 #: s: the ``payload`` the balancer is told (Sec. 3.4) is, while the cube hangs in the grip
 #: (:data:`HANGING`), the wrists' vertical load low-passed with this time constant: the cube's
 #: weight, not its swing.  A cube swinging or turning over in the grip loads the wrists from 0 to
-#: twice its weight and back within 0.1 s; told that raw, the COM compensator threw the pitch
+#: twice its weight and back within 0.2 s; told that raw, the COM compensator threw the pitch
 #: set-point by +-3 deg at the swing's rate.  Measured on an edge-insert FLIP (``manual_trial``
 #: FLIP / edge, seed 8002, ``o_0``, whose cube turns over at 8.7 rad/s): raw, the robot fell 1.7 s
 #: into the raise (pitch error 40 deg); low-passed at 0.5 s it held a 4.1 deg worst pitch error and
 #: the FLIP ended done, ``q=1``.  Once the table takes the load the lag is wrong: told a weight its
-#: hands had put down, the robot leaned back and rolled 23 cm back as the hands opened, dragging
-#: the cube 12 cm (an edge-insert LIFT, seed 5001); so lowering and letting go are told as felt.
+#: hands had put down, the robot leaned back and rolled 23 cm back as the hands opened (an
+#: edge-insert LIFT, seed 5001), so lowering and letting go are told as felt.  What the lag costs:
+#: while the cube leaves the table the balancer learns of its weight late, and the base rolls on
+#: under it (that LIFT: 13 cm, against 6 cm told raw); the re-learning run's edge-insert LIFTs,
+#: whose cube whirls on the grip line through the whole settle, moved it 13-15 cm (0.4-1.4 cm raw).
 PAYLOAD_TAU = 0.5
-HOLD_GAIN = 0.8  # 1/s
-HOLD_SPEED = 0.06  # m/s
-HOLD_DEADBAND = 0.005  # m
 GRAVITY = 9.81
 
 

@@ -27,7 +27,10 @@ table left the arm out of reach, after five PUSHes the table had cut to nothing.
   there (:data:`~ubot.systems.manipulation.UNSETTLED_SKIP`).  LIFT grips above the centre.  The
   drags measured in the learned trials (the cube's travel, done trials): FLIP 1.4-1.9 cm uniform,
   4.2-6.8 cm top-heavy (the ``s/2`` included); LIFT 2.4 cm uniform, 0.4-5.5 cm top-heavy, so
-  :data:`DRAG` is FLIP's 3 cm beyond ``s/2`` and LIFT's largest, rounded up.
+  :data:`DRAG` is FLIP's 3 cm beyond ``s/2`` and LIFT's largest, rounded up (session 13's
+  rows).  Re-learned with the static-load payload (session 15, :data:`~ubot.systems.manipulation.
+  PAYLOAD_TAU`) they were FLIP 0.7-2.6 cm uniform, 4.9-11.8 cm top-heavy; LIFT 1.7-1.8 cm uniform,
+  2.2-6.3 cm top-heavy; :data:`DRAG` was not raised for them.
 
 A cube not on its remembered table (carried to a staging slot) has no table to keep to.
 """

@@ -69,32 +69,6 @@ def test_a_payload_in_the_hands_leans_the_set_point_back_by_its_moment():
     assert with_payload(p, 0.0, 0.45, 0.3) == p
 
 
-def test_the_balancer_is_told_a_swinging_cubes_weight_not_its_swing():
-    """A 1 kg cube turning over in the grip loads the wrists from 0 to twice its weight at 5 Hz
-    (measured on the seed-8002 edge-insert FLIP, whose robot fell when told that raw): while it
-    hangs, the payload told settles within 15% of the mean and follows a lasting change with
-    PAYLOAD_TAU's lag; once the table has it, the weight told is the weight felt."""
-    from ubot.systems.manipulation import PAYLOAD_TAU, static_load
-
-    dt, told, seen = 0.01, np.zeros(3), []
-    for k in range(400):  # 4 s of a load flapping 0 <-> 2 kg every 0.1 s, the hands at (0.45, 0.1)
-        felt = np.array([2.0 if (k // 10) % 2 else 0.0, 0.45, 0.1])
-        told = static_load(told, felt, dt, PAYLOAD_TAU)
-        seen.append(told.copy())
-    late = np.array(seen[200:])
-    assert np.all(np.abs(late[:, 0] - 1.0) < 0.15)
-    assert np.allclose(late[:, 1:], [0.45, 0.1])  # the hands' place kept while the flap reads 0
-    held = np.array([1.0, 0.45, 0.1])
-    told = np.zeros(3)
-    for _ in range(round(PAYLOAD_TAU / dt)):  # a lasting 1 kg: 1 - 1/e of it after one time constant
-        told = static_load(told, held, dt, PAYLOAD_TAU)
-    assert told[0] == pytest.approx(1.0 - math.exp(-1.0), abs=0.02)
-    lowered = static_load(told, np.array([0.3, 0.44, 0.05]), dt, 0.0)  # the table takes it: as felt
-    assert lowered == pytest.approx([0.3, 0.44, 0.05])
-    released = static_load(lowered, np.zeros(3), dt, 0.0)  # the hands open: nothing told at once
-    assert released[0] == 0.0 and np.allclose(released[1:], [0.44, 0.05])
-
-
 def test_manipulation_plan_rejects_unknown_skills_and_out_of_reach_cubes(ubot6):
     from ubot.systems.manipulation import ManipulationRequest, manipulation_plan
 
@@ -215,20 +189,6 @@ def test_a_top_heavy_cube_turns_so_that_its_mass_moves_to_the_base(skill):
     if skill == "LIFT":  # turned about the grip line: the half turn of the LIFT outcomes
         assert manual_outcome_nodes(out.node_before, "LIFT")["q=2"] == out.node_after
     assert out.max_pitch_error_deg < 10
-
-
-@pytest.mark.slow
-def test_a_cube_turning_over_fast_in_the_flips_raise_leaves_the_robot_balanced():
-    """The learning run's edge-insert FLIP whose cube (``o_0``) turns over under the grip at
-    8.7 rad/s 1.5 s into the raise: told the wrists' raw load, the balancer's set-point followed
-    the swing and the robot fell (pitch error 40 deg, session 14); told its static weight
-    (:data:`~ubot.systems.manipulation.PAYLOAD_TAU`), it stays balanced and the FLIP ends done."""
-    from ubot.diagrams.skill_trials import manual_trial
-
-    r = manual_trial({"skill": "FLIP", "mass": "edge"}, 8002)
-    assert r["cube"] == "o_0"  # the seed still draws the cube the fall was traced on
-    assert r["ok"], r["status"]
-    assert r["max_pitch_error_deg"] < 10
 
 
 def test_manual_rows_by_mass_position_reproduce_the_hand_built_model_and_learned_rows_replace_them():

@@ -50,7 +50,7 @@ def test_a_cube_drawn_toward_the_robot_rules_out_flip_then_lift():
     assert set(out) == {"FLIP", "LIFT"} and "5.7 cm" in out["FLIP"]
     assert set(ruled(0.048)) == {"FLIP"}  # the face keeps 7.7 cm
     assert ruled(0.03) == {}  # 9.5 cm
-    assert ruled(0.048, side=-1.0) == {}  # the same cube acted on from the far side has the room
+    assert ruled(0.068, side=-1.0) == {}  # the same cube acted on from the far side has the room
     assert ruled(0.5) == {}  # not on this table (carried away): nothing to keep to
 
 
@@ -62,27 +62,11 @@ def test_a_cube_on_the_far_half_rules_out_the_push_and_the_standing_skills_whose
     def ruled(d):
         return set(infeasible_skills((1.0 - d, 0.0), (1.0, 0.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF))
 
-    assert ruled(0.06) == set()  # touch at 0.40 m, a 7 cm push, the far face 6.5 cm from the edge
-    assert ruled(0.08) == {"FLIP"}  # touch at 0.42 m, a 5 cm push, but FLIP's pivot 4.5 cm from the edge
-    assert ruled(0.11) == {"PUSH", "LIFT", "FLIP"}  # touch at 0.45 m, a 2 cm push
+    assert ruled(0.08) == set()  # touch at 0.42 m, a 5 cm push
+    assert ruled(0.11) == {"PUSH", "LIFT"}  # touch at 0.45 m, a 2 cm push
     assert ruled(0.15) == {"PUSH", "LIFT", "FLIP"}  # touch at 0.49 m
     out = infeasible_skills((0.85, 0.0), (1.0, 0.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF)
     assert "wheels" in out["LIFT"] and "1.0 cm" in out["FLIP"] and "push" in out["PUSH"]
-
-
-def test_a_cube_pushed_to_its_tables_far_edge_rules_out_the_flip_that_would_push_its_pivot_off():
-    """The traced episode (session 15, ``o_20``): a PUSH left the cube 12 cm beyond its table's
-    centre, its far face 0.5 cm from the edge, and two FLIPs lodged it half turned on that edge.
-    FLIP's pivot keeps 6 cm; LIFT and PUSH do not pivot on the far edge."""
-    def ruled(d):
-        return infeasible_skills((1.0 - d, 0.0), (1.0, 0.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF)
-
-    out = ruled(0.12)
-    assert "0.5 cm" in out["FLIP"] and "pivot" in out["FLIP"]
-    assert "far face" not in out.get("LIFT", "") and "far face" not in out.get("PUSH", "")
-    assert "FLIP" not in ruled(0.06)  # 6.5 cm of far room
-    # from the side the pivot edge runs along the table: 12.5 cm of far room
-    assert "FLIP" not in infeasible_skills((0.88, 0.0), (0.0, 1.0), (1.0, 0.0), 0.0, TABLE, FRONT, HALF)
 
 
 def test_the_executive_rules_skills_out_from_the_side_each_cubes_reposition_would_act_from(model30):

@@ -54,7 +54,7 @@ from ..plant.specs import SIDES
 from .orbit import line_command, turn_command
 
 __all__ = ["MANUAL_SKILLS", "CARRY_SKILLS", "SKILLS", "ManipulationRequest", "ManipulationStatus", "Phase", "manipulation_plan",
-           "ManipulationSkill", "static_load", "STANDOFF", "PUSH_DISTANCE", "PUSH_HEIGHT", "SQUEEZE", "RAISE"]
+           "ManipulationSkill", "STANDOFF", "PUSH_DISTANCE", "PUSH_HEIGHT", "SQUEEZE", "RAISE"]
 
 MANUAL_SKILLS = ("PUSH", "LIFT", "FLIP")
 CARRY_SKILLS = ("PICK-AND-PLACE",)  # not an ARcube ATG action: the structure copy's (Sec. 5.4.3)
@@ -99,10 +99,6 @@ CARRY_BACK = 0.30  # m backed off with the cube before driving across: the wheel
 CARRY_SPEED = 0.15  # m/s with the cube in the hands
 #: phases in which the wrists carry the cube: the balancer is told its weight (Sec. 3.4)
 CARRYING = ("raise", "settle", "put back", "resettle", "carry back", "carry turn", "carry", "carry face", "carry in", "steady", "lower")
-#: ... of which those in which it hangs from the grip, from the raise on (a FLIP's cube turns over
-#: during the raise): the weight the balancer is told there is low-passed (:data:`PAYLOAD_TAU`);
-#: while "lower" hands it to the table, as felt
-HANGING = tuple(p for p in CARRYING if p != "lower")
 ARM_SPEED = 0.8  # rad/s, the fastest joint's interpolation speed
 LIFT_SPEED = 0.25  # rad/s while the cube is in the hands: slow enough that it turns about the grip quasi-statically
 ARM_STOPPED = 0.04  # rad/s, every arm joint slower than this: the move has ended
@@ -120,8 +116,7 @@ SLIPPED_SKIP = ("put back", "resettle", "lower")
 #: A cube still swinging or rocking when "settle" gives up (:data:`SETTLE_MAX`: an eccentric cube
 #: tumbling about the grip line, or one lodged half turned on the table's edge) is not put back:
 #: the drive chased the swing.  Measured on a top-insert FLIP (``o_5``, learn-transitions seed 7002):
-#: the base rocked +-13 cm and the cube ended 17.7 cm from where it stood (6.8 cm without it;
-#: session 12).
+#: the base rocked +-13 cm and the cube ended 17.7 cm from where it stood (6.8 cm without it).
 UNSETTLED_SKIP = ("put back", "resettle")
 UNLOAD = 0.35  # lowering ends when the wrists carry less than this fraction of the lifted load
 DROPPED = 2.0  # N, a raised grasp carrying less than this holds nothing
@@ -167,20 +162,6 @@ HOLD_GUARDS = ("grip", "settle", "unload")
 HOLD_GAIN = 0.8  # 1/s
 HOLD_SPEED = 0.06  # m/s
 HOLD_DEADBAND = 0.005  # m
-#: s: the ``payload`` the balancer is told (Sec. 3.4) is, while the cube hangs in the grip
-#: (:data:`HANGING`), the wrists' vertical load low-passed with this time constant: the cube's
-#: weight, not its swing.  A cube swinging or turning over in the grip loads the wrists from 0 to
-#: twice its weight and back within 0.2 s; told that raw, the COM compensator threw the pitch
-#: set-point by +-3 deg at the swing's rate.  Measured on an edge-insert FLIP (``manual_trial``
-#: FLIP / edge, seed 8002, ``o_0``, whose cube turns over at 8.7 rad/s): raw, the robot fell 1.7 s
-#: into the raise (pitch error 40 deg); low-passed at 0.5 s it held a 4.1 deg worst pitch error and
-#: the FLIP ended done, ``q=1``.  Once the table takes the load the lag is wrong: told a weight its
-#: hands had put down, the robot leaned back and rolled 23 cm back as the hands opened (an
-#: edge-insert LIFT, seed 5001), so lowering and letting go are told as felt.  What the lag costs:
-#: while the cube leaves the table the balancer learns of its weight late, and the base rolls on
-#: under it (that LIFT: 13 cm, against 6 cm told raw); the re-learning run's edge-insert LIFTs,
-#: whose cube whirls on the grip line through the whole settle, moved it 13-15 cm (0.4-1.4 cm raw).
-PAYLOAD_TAU = 0.5
 GRAVITY = 9.81
 
 
@@ -409,16 +390,6 @@ def _blocked(st: ManipulationStatus, x: float, t: float) -> bool:
     return t - st.moved_t > BLOCKED_TIME
 
 
-def static_load(told: np.ndarray, felt: np.ndarray, dt: float, tau: float) -> np.ndarray:
-    """The payload ``[m, x, z]`` to tell the balancer ``dt`` seconds after ``told``: the mass felt
-    (``felt[0]``, 0 with free hands) low-passed, ``m += dt / (tau + dt) (m_felt - m)`` (``tau`` = 0:
-    as felt), at where the hands are (where they last held it once the mass felt is 0)."""
-    a = dt / (tau + dt)
-    m = float(told[0] + a * (felt[0] - told[0]))
-    where = felt[1:] if felt[0] > 0 else told[1:]
-    return np.array([m if m > 1e-4 else 0.0, *where], float)
-
-
 def _sway(model, q: dict[str, float], dx: float = 1e-3) -> tuple:
     """d(arm joint angles) / d(both hands' x), from the arms' Jacobians at ``q`` (:func:`arm_press`)."""
     moved = arm_press(model, q, {"left": [dx, 0.0, 0.0], "right": [dx, 0.0, 0.0]})
@@ -429,8 +400,7 @@ class ManipulationSkill(LeafSystem):
     """Ports in: ``planar_state`` (6), ``joint_encoders`` (the sensors' 2n), ``wrist_wrenches``
     (12), ``request`` (:class:`ManipulationRequest`); out: ``command`` ``[v, omega]``,
     ``desired_state`` (the robot's PD targets, the arms moving, every other joint held),
-    ``payload`` ``[m, x, z]`` (the load felt at the wrists, low-passed while the cube hangs: :data:`PAYLOAD_TAU`, for the COM
-    compensator) and
+    ``payload`` ``[m, x, z]`` (the load felt at the wrists, for the COM compensator) and
     ``status`` (:class:`ManipulationStatus`)."""
 
     def __init__(self, model, joint_names: list[str], home_targets: np.ndarray, home_joints: dict[str, float],
@@ -537,7 +507,7 @@ class ManipulationSkill(LeafSystem):
         st.phase_times = list(st.phase_times)
         x = np.array(context.get_discrete_state(0).value())
         n = len(self._arm)
-        q_ref, cmd, rate, payload, hanging = x[2:2 + n].copy(), np.zeros(2), np.zeros(n), np.zeros(3), False
+        q_ref, cmd, rate, payload = x[2:2 + n].copy(), np.zeros(2), np.zeros(n), np.zeros(3)
         if req.id > 0 and req.id != st.id and req.skill in SKILLS:
             st = ManipulationStatus(id=req.id, skill=req.skill, phase=0, t_start=t, phase_t0=t, psi0=float(s[2]),
                                     x0=float(s[0]), x_start=float(s[0]), q_from=tuple(q_ref.tolist()),
@@ -563,7 +533,6 @@ class ManipulationSkill(LeafSystem):
                 if phase.name in CARRYING:  # the cube in the hands: tell the balancer (Sec. 3.4)
                     force, mid = feel()
                     payload = np.array([max(0.0, force[2] - st.load0) / GRAVITY, mid[0], mid[2]])
-                    hanging = phase.name in HANGING
                 if st.failure:
                     st.done, st.t_end = True, t
                     break
@@ -602,9 +571,8 @@ class ManipulationSkill(LeafSystem):
             if st.phase >= len(phases) and not st.done:
                 st.done, st.t_end = True, t
         state.get_mutable_abstract_state(int(self._status)).set_value(st)
-        told = static_load(x[-4:-1], payload, self._period, PAYLOAD_TAU if hanging else 0.0)
         state.get_mutable_discrete_state().get_mutable_vector(0).SetFromVector(
-            np.concatenate([cmd, q_ref, rate, told, [self._pitch_offset(st, s)]]))
+            np.concatenate([cmd, q_ref, rate, payload, [self._pitch_offset(st, s)]]))
 
     def _control(self, phase: Phase, st: ManipulationStatus, s, context, feel, t: float):
         """(command, arm targets, their rates, finished) for the phase now; ``feel()`` senses the wrists."""

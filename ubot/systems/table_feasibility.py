@@ -27,19 +27,7 @@ table left the arm out of reach, after five PUSHes the table had cut to nothing.
   there (:data:`~ubot.systems.manipulation.UNSETTLED_SKIP`).  LIFT grips above the centre.  The
   drags measured in the learned trials (the cube's travel, done trials): FLIP 1.4-1.9 cm uniform,
   4.2-6.8 cm top-heavy (the ``s/2`` included); LIFT 2.4 cm uniform, 0.4-5.5 cm top-heavy, so
-  :data:`DRAG` is FLIP's 3 cm beyond ``s/2`` and LIFT's largest, rounded up (session 13's
-  rows).  Re-learned with the static-load payload (session 15, :data:`~ubot.systems.manipulation.
-  PAYLOAD_TAU`) they were FLIP 0.7-2.6 cm uniform, 4.9-11.8 cm top-heavy; LIFT 1.7-1.8 cm uniform,
-  2.2-6.3 cm top-heavy; :data:`DRAG` was not raised for them.
-
-* **FLIP** pivots on the cube's far bottom edge, so that edge must stand on the table with room
-  to spare: the cube's far face keeps :data:`FAR_KEEP` to the edge beyond it.  While the raise
-  takes the cube's weight the base rolls on toward it and the hands push the pivot along.  Traced in a
-  Table 5.2 episode (session 15, hand-built trial 1, ``o_20``, uniform): a PUSH left the cube
-  12 cm beyond its table's centre, its far face 0.5 cm from the edge; two FLIPs in a row pushed
-  it 3.2 cm on, it lodged at 35-40 deg on the edge, was lowered back unturned, and the ABP read
-  "FLIP changes nothing" as an eccentric cube and named the wrong one.  In another run of
-  the same episode a FLIP with 8.4 cm of far room turned the cube, though it was pushed 5.3 cm.
+  :data:`DRAG` is FLIP's 3 cm beyond ``s/2`` and LIFT's largest, rounded up.
 
 A cube not on its remembered table (carried to a staging slot) has no table to keep to.
 """
@@ -53,16 +41,13 @@ import numpy as np
 from .manipulation import PUSH_GAP, STANDOFF
 from .table_reach import TABLE_MARGIN, in_table_frame, square_slab, travel_to_table
 
-__all__ = ["infeasible_skills", "room_on_table", "PUSH_MIN", "DRAG", "KEEP", "FAR_KEEP"]
+__all__ = ["infeasible_skills", "room_on_table", "PUSH_MIN", "DRAG", "KEEP"]
 
 PUSH_MIN = 0.03  # m: a push the table cuts shorter than this moves nothing the ATG models
 EDGE = 0.2  # m, the ARcube's edge (:class:`~ubot.systems.manipulation.ManipulationRequest`'s)
 DRAG = {"FLIP": 0.03, "LIFT": 0.06}  # m kept for the put-down's drag toward the robot
 #: m, per skill: the room the cube's near face keeps to its table's edge
 KEEP = {"FLIP": EDGE / 4 + DRAG["FLIP"], "LIFT": DRAG["LIFT"]}
-#: m: the room FLIP's pivot edge (the cube's far face) keeps to the table's edge beyond it: the
-#: 5.3 cm a raise was measured to push the cube along, rounded up
-FAR_KEEP = 0.06
 _FAR = 3.0  # m: the robot starts a PUSH's table check from beyond any table
 
 
@@ -102,7 +87,4 @@ def infeasible_skills(cube_xy, to_robot, table_xy, table_yaw: float, table_size:
             out[skill] = f"the wheels would meet the table {100 * (x_touch - STANDOFF[skill]):.1f} cm before the standoff"
         elif near < keep:
             out[skill] = f"the near face is {100 * near:.1f} cm from the table's edge (keeps {100 * keep:.1f} cm)"
-    far = room_on_table(cube, -u, table_xy, table_yaw, table_size) - edge / 2
-    if "FLIP" not in out and far < FAR_KEEP:
-        out["FLIP"] = f"the far face, FLIP's pivot, is {100 * far:.1f} cm from the table's edge (keeps {100 * FAR_KEEP:.0f} cm)"
     return out

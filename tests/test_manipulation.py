@@ -69,6 +69,30 @@ def test_a_payload_in_the_hands_leans_the_set_point_back_by_its_moment():
     assert with_payload(p, 0.0, 0.45, 0.3) == p
 
 
+def test_the_balancer_is_told_a_swinging_cubes_weight_not_its_swing():
+    """A 1 kg cube turning over in the grip loads the wrists from 0 to twice its weight at 5 Hz
+    (the seed-8002 edge-insert FLIP, whose robot fell when told that raw, session 15): the mass
+    told over PAYLOAD_WINDOW stays within 20% of the weight; a load that comes on is told in full
+    one window later (session 15's 0.5 s low-pass still missed a third of it after 0.5 s)."""
+    from ubot.systems.manipulation import PAYLOAD_WINDOW, windowed_load
+
+    dt = 0.01
+    n = round(PAYLOAD_WINDOW / dt)
+    felt, told = (), []
+    for k in range(400):  # 4 s of a load flapping 0 <-> 2 kg every 0.1 s
+        felt, m = windowed_load(felt, 2.0 if (k // 10) % 2 else 0.0, n)
+        told.append(m)
+        assert len(felt) <= n
+    assert np.all(np.abs(np.array(told[n:]) - 1.0) < 0.2)
+    felt = ()
+    for k in range(n):  # free hands, then 1 kg
+        felt, m = windowed_load(felt, 0.0, n)
+    for k in range(n):
+        felt, m = windowed_load(felt, 1.0, n)
+        assert m == pytest.approx((k + 1) / n)
+    assert m == 1.0
+
+
 def test_manipulation_plan_rejects_unknown_skills_and_out_of_reach_cubes(ubot6):
     from ubot.systems.manipulation import ManipulationRequest, manipulation_plan
 
@@ -189,6 +213,20 @@ def test_a_top_heavy_cube_turns_so_that_its_mass_moves_to_the_base(skill):
     if skill == "LIFT":  # turned about the grip line: the half turn of the LIFT outcomes
         assert manual_outcome_nodes(out.node_before, "LIFT")["q=2"] == out.node_after
     assert out.max_pitch_error_deg < 10
+
+
+@pytest.mark.slow
+def test_a_cube_turning_over_fast_in_the_flips_raise_leaves_the_robot_balanced():
+    """The learning run's edge-insert FLIP whose cube (``o_0``) turns over under the grip 1.5 s
+    into the raise: told the wrists' raw load, the balancer's set-point followed the swing and the
+    robot fell (pitch error 40 deg, sessions 13-15); told its mean over PAYLOAD_WINDOW, the FLIP
+    ends done with the robot balanced (5.7 deg, session 16)."""
+    from ubot.diagrams.skill_trials import manual_trial
+
+    r = manual_trial({"skill": "FLIP", "mass": "edge"}, 8002)
+    assert r["cube"] == "o_0"  # the seed still draws the cube the fall was traced on
+    assert r["ok"], r["status"]
+    assert r["max_pitch_error_deg"] < 10
 
 
 def test_manual_rows_by_mass_position_reproduce_the_hand_built_model_and_learned_rows_replace_them():

@@ -54,7 +54,7 @@ from ..plant.specs import SIDES
 from .orbit import line_command, turn_command
 
 __all__ = ["MANUAL_SKILLS", "CARRY_SKILLS", "SKILLS", "ManipulationRequest", "ManipulationStatus", "Phase", "manipulation_plan",
-           "ManipulationSkill", "STANDOFF", "PUSH_DISTANCE", "PUSH_HEIGHT", "SQUEEZE", "RAISE"]
+           "ManipulationSkill", "windowed_load", "STANDOFF", "PUSH_DISTANCE", "PUSH_HEIGHT", "SQUEEZE", "RAISE"]
 
 MANUAL_SKILLS = ("PUSH", "LIFT", "FLIP")
 CARRY_SKILLS = ("PICK-AND-PLACE",)  # not an ARcube ATG action: the structure copy's (Sec. 5.4.3)
@@ -162,6 +162,17 @@ HOLD_GUARDS = ("grip", "settle", "unload")
 HOLD_GAIN = 0.8  # 1/s
 HOLD_SPEED = 0.06  # m/s
 HOLD_DEADBAND = 0.005  # m
+#: s: the ``payload`` mass the balancer is told (Sec. 3.4) while the wrists carry the cube
+#: (:data:`CARRYING`) is the mean of the load felt over this window (:func:`windowed_load`).
+#: A cube turning over in the grip loads the wrists from 0 to twice its weight within 0.2 s;
+#: told that raw, the COM compensator threw the pitch set-point between -8.5 and -14 deg and the
+#: robot fell (``manual_trial`` FLIP / edge, seed 8002, ``o_0``; session 15).  Averaged over
+#: 0.4 s that FLIP ends done with a 5.7 deg worst pitch error.  A box, not the 0.5 s low-pass
+#: session 15 tried: a load that comes on is told in full after one window (the low-pass still
+#: missed 45% of it then, and the base rolled on under the unannounced cube).  A slower swing
+#: (a top-insert cube's, about 1 Hz) is not averaged out; the 27 re-learning trials' worst pitch
+#: error was 5.7 deg (7.9 told raw).
+PAYLOAD_WINDOW = 0.4
 GRAVITY = 9.81
 
 
@@ -230,6 +241,7 @@ class ManipulationStatus:
     pitch_from: float = math.nan  # the pitch those targets were solved at
     load0: float = 0.0  # wrists' vertical force with free hands
     load: float = 0.0  # the load carried at the end of the raise
+    felt: tuple = ()  # the masses felt at the wrists over the last PAYLOAD_WINDOW while carrying, newest last
     settle_force: tuple = ()  # the wrists' summed force when it last changed by more than SETTLED
     settle_t: float = 0.0
     pivot: float = 0.0  # m, the hands' anti-sway shift along the heading
@@ -390,6 +402,13 @@ def _blocked(st: ManipulationStatus, x: float, t: float) -> bool:
     return t - st.moved_t > BLOCKED_TIME
 
 
+def windowed_load(felt: tuple, mass: float, n: int) -> tuple[tuple, float]:
+    """The last ``n`` masses felt, ``mass`` appended, and their mean (a box filter: a load that
+    comes on is told in full after ``n`` samples; a swing of period ``n`` samples averages out)."""
+    window = (*felt, float(mass))[-n:]
+    return window, sum(window) / len(window)
+
+
 def _sway(model, q: dict[str, float], dx: float = 1e-3) -> tuple:
     """d(arm joint angles) / d(both hands' x), from the arms' Jacobians at ``q`` (:func:`arm_press`)."""
     moved = arm_press(model, q, {"left": [dx, 0.0, 0.0], "right": [dx, 0.0, 0.0]})
@@ -400,7 +419,8 @@ class ManipulationSkill(LeafSystem):
     """Ports in: ``planar_state`` (6), ``joint_encoders`` (the sensors' 2n), ``wrist_wrenches``
     (12), ``request`` (:class:`ManipulationRequest`); out: ``command`` ``[v, omega]``,
     ``desired_state`` (the robot's PD targets, the arms moving, every other joint held),
-    ``payload`` ``[m, x, z]`` (the load felt at the wrists, for the COM compensator) and
+    ``payload`` ``[m, x, z]`` (the load felt at the wrists over :data:`PAYLOAD_WINDOW`, for the COM
+    compensator) and
     ``status`` (:class:`ManipulationStatus`)."""
 
     def __init__(self, model, joint_names: list[str], home_targets: np.ndarray, home_joints: dict[str, float],
@@ -430,6 +450,7 @@ class ManipulationSkill(LeafSystem):
         self._xd = self.DeclareDiscreteState(np.concatenate([[0.0, 0.0], q_home, np.zeros(n), np.zeros(3), [0.0]]))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
         self._period = float(period)
+        self._window = max(1, round(PAYLOAD_WINDOW / self._period))
         held = {self.xd_ticket()}
         self.DeclareVectorOutputPort("command", 2, lambda c, o: o.SetFromVector(c.get_discrete_state(0).value()[:2]),
                                      prerequisites_of_calc=held)
@@ -508,6 +529,7 @@ class ManipulationSkill(LeafSystem):
         x = np.array(context.get_discrete_state(0).value())
         n = len(self._arm)
         q_ref, cmd, rate, payload = x[2:2 + n].copy(), np.zeros(2), np.zeros(n), np.zeros(3)
+        carrying, told = False, 0.0  # the wrists sampled this tick; the mass told
         if req.id > 0 and req.id != st.id and req.skill in SKILLS:
             st = ManipulationStatus(id=req.id, skill=req.skill, phase=0, t_start=t, phase_t0=t, psi0=float(s[2]),
                                     x0=float(s[0]), x_start=float(s[0]), q_from=tuple(q_ref.tolist()),
@@ -532,7 +554,10 @@ class ManipulationSkill(LeafSystem):
                 cmd, q_ref, rate, finished = self._control(phase, st, s, context, feel, t)
                 if phase.name in CARRYING:  # the cube in the hands: tell the balancer (Sec. 3.4)
                     force, mid = feel()
-                    payload = np.array([max(0.0, force[2] - st.load0) / GRAVITY, mid[0], mid[2]])
+                    if not carrying:  # one sample a tick, however many phases it passes
+                        st.felt, told = windowed_load(st.felt, max(0.0, force[2] - st.load0) / GRAVITY, self._window)
+                        carrying = True
+                    payload = np.array([told, mid[0], mid[2]])
                 if st.failure:
                     st.done, st.t_end = True, t
                     break
@@ -540,14 +565,15 @@ class ManipulationSkill(LeafSystem):
                     if t - st.phase_t0 > PHASE_TIMEOUT:
                         st.failure, st.done, st.t_end = f"stalled in phase '{phase.name}'", True, t
                     break
-                if phase.name == "settle":
-                    st.load = float(feel()[0][2]) - st.load0
-                    if st.load < DROPPED and req.skill in CARRY_SKILLS:
+                if phase.name == "settle":  # one sample of a swinging cube's load reads 0-2x its weight:
+                    st.load = GRAVITY * told  # the weight is the window's mean, and a cube swinging
+                    held = GRAVITY * max(st.felt) >= DROPPED  # in the grip pulls within any window
+                    if not held and req.skill in CARRY_SKILLS:
                         st.failure, st.done, st.t_end = "cube dropped", True, t
                         break
                     # the cube left the grip (or leans on the table, half held): an outcome for the ATG to
                     # weigh, not a failure; open the hands where they are (SLIPPED_SKIP)
-                    st.slipped = st.load < DROPPED
+                    st.slipped = not held
                     st.settled = t - st.settle_t > SETTLE_TIME
                 if phase.name == "carry in" and float(feel()[0][2]) - st.load0 < DROPPED:
                     st.failure, st.done, st.t_end = "cube dropped while carried", True, t
@@ -570,6 +596,8 @@ class ManipulationSkill(LeafSystem):
                 cmd, rate = np.zeros(2), np.zeros(n)
             if st.phase >= len(phases) and not st.done:
                 st.done, st.t_end = True, t
+        if not carrying:
+            st.felt = ()
         state.get_mutable_abstract_state(int(self._status)).set_value(st)
         state.get_mutable_discrete_state().get_mutable_vector(0).SetFromVector(
             np.concatenate([cmd, q_ref, rate, payload, [self._pitch_offset(st, s)]]))

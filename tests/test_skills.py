@@ -71,6 +71,19 @@ def test_learned_orbit_rows_replace_the_hand_built_ones(tmp_path):
     assert np.array_equal(T[other], T_hand[other])  # rows not learned stay hand-built
 
 
+def test_a_merged_files_provenance_lists_each_run_once_newest_first():
+    """Session 15's committed file nested seven runs seven deep; the runs come out flat, newest
+    first, whether the file nests them (older files) or lists them (merge of a merge)."""
+    from ubot.belief.learned import merged_runs
+
+    orbit = {"command": "orbit", "trials": 42}
+    nested = {"command": "manual 2", "merged_from": {"command": "manual 1", "merged_from": orbit}}
+    assert merged_runs(nested) == [{"command": "manual 2"}, {"command": "manual 1"}, orbit]
+    listed = {"command": "manual 3", "merged_from": merged_runs(nested)}
+    assert [r["command"] for r in merged_runs(listed)] == ["manual 3", "manual 2", "manual 1", "orbit"]
+    assert merged_runs({}) == []
+
+
 def test_learned_table_errors_name_action_and_outcome(tmp_path):
     import json
 

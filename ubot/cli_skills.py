@@ -83,7 +83,7 @@ def cmd_learn(args) -> int:
 
     from tqdm import tqdm
 
-    from .belief.learned import read_learned, write_learned
+    from .belief.learned import merged_runs, read_learned, write_learned
     from .diagrams import skill_trials as st
 
     if args.trials < 1:
@@ -101,6 +101,7 @@ def cmd_learn(args) -> int:
     for cfg, seed in tqdm(jobs(args.trials, args.seed), desc=f"learn-transitions: {args.skill} trials", unit="trial"):
         records.append(trial(cfg, seed))
     new_counts, new_durations, failed, unmodelled = summary(records)
+    kept = sorted(set(counts) - set(new_counts))
     counts.update(new_counts)
     durations.update(new_durations)
     wall = time.perf_counter() - start
@@ -108,8 +109,9 @@ def cmd_learn(args) -> int:
                        + (f" --merge {args.merge}" if args.merge else ""),
             "trials": len(records), "failed": failed, "unmodelled": unmodelled,
             "wall_s": round(wall, 1), "outcomes_from": "ground-truth poses (node_of_view)"}
-    if args.merge:
-        prov["merged_from"] = read_learned(args.merge).provenance
+    if args.merge:  # which rows this run learned, which it kept, and the runs those came from
+        prov.update(rows_learned=sorted(new_counts), rows_kept=kept,
+                    merged_from=merged_runs(read_learned(args.merge).provenance))
     mean = {a: (sum(v) / len(v) if v else None) for a, v in durations.items()}
     path = write_learned(args.out, counts, mean, provenance=prov)
     if args.records:

@@ -29,7 +29,7 @@ from ..fileio import atomic_write_text, read_json_document
 from .arcube import ACTIONS, MANUAL_OUTCOMES, MASS_POSITIONS, ORBIT_D, ROTATIONS, hand_built_manual_row
 
 __all__ = ["LearnedTables", "LearnedTableError", "FORMAT", "orbit_label", "read_learned", "write_learned",
-           "posterior_row", "hand_built_row", "OUTCOME_LABELS"]
+           "posterior_row", "hand_built_row", "merged_runs", "OUTCOME_LABELS"]
 
 FORMAT = "ubot-learned-arcube/1"
 ORBIT_LABELS = tuple(f"d={d:+d}" for d in range(-3, 5))
@@ -93,6 +93,20 @@ class LearnedTables:
                 dist = tuple(sorted((label, float(p)) for label, p in self.rows[action].items()))
             out.append((action, dist, self.costs.get(action)))
         return tuple(out)
+
+
+def merged_runs(provenance: dict) -> list[dict]:
+    """The learning runs behind a file's rows, newest first, each without its ``merged_from``
+    (a file written with ``--merge`` lists the runs it was merged onto; older files nested them)."""
+    runs, todo = [], [provenance]
+    while todo:
+        p = todo.pop(0)
+        if not p:
+            continue
+        runs.append({k: v for k, v in p.items() if k != "merged_from"})
+        merged = p.get("merged_from") or []
+        todo[:0] = merged if isinstance(merged, list) else [merged]
+    return runs
 
 
 def write_learned(path: str | os.PathLike, counts: dict, durations: dict, prior_weight: float = 2.0,

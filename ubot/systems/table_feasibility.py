@@ -25,9 +25,11 @@ table left the arm out of reach, after five PUSHes the table had cut to nothing.
   :func:`~ubot.systems.manipulation.manipulation_plan`) and the turned cube hangs centred under
   the grip, ``s/2`` nearer the robot; a cube still swinging when the settle gives up is put down
   there (:data:`~ubot.systems.manipulation.UNSETTLED_SKIP`).  LIFT grips above the centre.  The
-  drags measured in the learned trials (the cube's travel, done trials): FLIP 1.4-1.9 cm uniform,
-  4.2-6.8 cm top-heavy (the ``s/2`` included); LIFT 2.4 cm uniform, 0.4-5.5 cm top-heavy, so
-  :data:`DRAG` is FLIP's 3 cm beyond ``s/2`` and LIFT's largest, rounded up.
+  drags measured in the learned trials (the cube's travel, done trials; session 13): FLIP 1.4-1.9 cm
+  uniform, 4.2-6.8 cm top-heavy (the ``s/2`` included); LIFT 2.4 cm uniform, 0.4-5.5 cm top-heavy,
+  so :data:`DRAG` is FLIP's 3 cm beyond ``s/2`` and LIFT's largest, rounded up.  Re-learned with
+  the windowed payload (session 16): FLIP 1.2-1.8 and 3.5-4.2 cm (one top-heavy cube turned a
+  quarter only and moved 20 cm), LIFT 1.4 and 3.5-5.9 cm.
 
 A cube not on its remembered table (carried to a staging slot) has no table to keep to.
 """

@@ -407,6 +407,23 @@ def test_lift_and_flip_put_a_still_cube_back_where_they_grasped_it_and_let_a_sli
     assert runs[(True, True)] == runs[(True, False)] == ("let go", "release")
 
 
+def test_the_put_back_drives_to_a_goal_sensed_once_and_stops_short_of_the_table(ubot6):
+    """The put-back servoed to the hands' reach re-sensed every tick, and chased the swing it set up
+    (a Table 5.2 fall): its goal is fixed as it starts, and never past the table's reach; the grasp's
+    "align" still follows the hands."""
+    from ubot.systems.manipulation import ManipulationRequest, ManipulationStatus, _align_goal, manipulation_plan
+
+    model, home = ubot6
+    plan = manipulation_plan(model, home, ManipulationRequest(1, "FLIP", 1.0, 0.0, 0.25, 0.2, reach=0.62))
+    put, align = next(p for p in plan if p.name == "put back"), next(p for p in plan if p.name == "align")
+    assert put.limit == pytest.approx(0.62) and align.limit == math.inf
+    st = ManipulationStatus()
+    goals = [_align_goal(put, st, 0.55 + 0.01 * k, miss) for k, miss in enumerate((0.04, 0.10, -0.05))]
+    assert goals == [pytest.approx(0.59)] * 3  # the hands swinging 10 cm back and forth move it no more
+    assert _align_goal(put, ManipulationStatus(), 0.55, 0.11) == pytest.approx(0.62)  # the table's reach
+    assert [_align_goal(align, st, 0.5, miss) for miss in (0.02, -0.03)] == [pytest.approx(0.52), pytest.approx(0.47)]
+
+
 def test_travel_to_table_keeps_the_wheels_front_a_margin_off_a_square_table_from_any_side():
     from ubot.systems.table_reach import travel_to_table
 

@@ -173,6 +173,13 @@ HOLD_DEADBAND = 0.005  # m
 #: (a top-insert cube's, about 1 Hz) is not averaged out; the 27 re-learning trials' worst pitch
 #: error was 5.7 deg (7.9 told raw).
 PAYLOAD_WINDOW = 0.4
+#: phases after the settle whose payload is the weight the settle measured (``st.load``), not the
+#: window: the cube's mass does not change while it is put back, and a 1 Hz swing told through the
+#: window moved the set-point with it, the base rocked with the swing, and the rocking grew (Table
+#: 5.2, hand-built trial 0, ``o_1``'s third FLIP: the window told 0.02-0.96 kg of a 0.9 kg cube, the
+#: resettle's base swung over 22 cm and its wheels ran into the table).  "lower" still feels the
+#: table take the load.
+KNOWN_LOAD = ("put back", "resettle")
 GRAVITY = 9.81
 
 
@@ -215,6 +222,9 @@ class Phase:
     arm_speed: float = 0.0  # rad/s, the fastest joint's interpolation speed (0: :data:`ARM_SPEED`)
     pitch: float = math.nan  # rad, the balancing pitch the targets were solved at (arms phases)
     sway: tuple = ()  # ((joint, d angle / d x), ...): moving both hands forward (the anti-sway of "settle")
+    #: m: the farthest odometry travel (since the skill began) an "align" may servo to: the put-back's
+    #: stops short of the cube's table (``ManipulationRequest.reach``)
+    limit: float = math.inf
 
 
 @dataclass
@@ -250,6 +260,9 @@ class ManipulationStatus:
     cube_range: float = math.nan  # m, the request's range: the cube's centre ahead of the axle at the start
     align_miss: float = math.nan  # m, how far the hands missed their grasp point when the "align" drive began
     align_left: float = math.nan  # m, ... and when it ended (within ALIGN_TOL, or as ALIGN_TIME left it)
+    #: m: the put-back's odometry goal, sensed once as it began (the settle left the cube hanging still)
+    #: and limited by the table (:attr:`Phase.limit`); nan: not begun
+    put_goal: float = math.nan
 
     def __deepcopy__(self, memo):
         """Drake copies abstract state every 10 ms: every field is immutable except the list,
@@ -328,7 +341,7 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
     else:  # put the cube down where it was (the grip line back over the centre it was grasped at), or
         # open the hands where they are if the grasp holds nothing (SLIPPED_SKIP; a carry fails instead)
         let_go = arm_reach(model, raised, hands(s + rh + OPEN, RAISE[req.skill]))
-        phases += [Phase("put back", "align", 0.0, PUSH_SPEED), replace(arms("resettle", raised, "settle"), sway=sway),
+        phases += [Phase("put back", "align", 0.0, PUSH_SPEED, limit=req.reach), replace(arms("resettle", raised, "settle"), sway=sway),
                    arms("let go", let_go)]
     # the open hands back away from the cube before they swing home: a cube left leaning on a hand
     # (a grasp that slipped) would otherwise block the arm
@@ -400,6 +413,20 @@ def _blocked(st: ManipulationStatus, x: float, t: float) -> bool:
     if x - st.moved_x > BLOCKED_MOVE:
         st.moved_x, st.moved_t = x, t
     return t - st.moved_t > BLOCKED_TIME
+
+
+def _align_goal(phase: Phase, st: ManipulationStatus, travelled: float, miss: float) -> float:
+    """The odometry travel an "align" phase servos to: where the hands' ``miss`` says, within the
+    phase's :attr:`~Phase.limit` (the table).  The put-back's goal is sensed once, at its start
+    (``st.put_goal``): re-sensed every tick, the hands' reach swung with the cube the drive itself
+    set swinging and the drive chased it (Table 5.2 episode, hand-built trial 0: 3 s of chasing
+    left the hands 11 cm past the grasp, and the robot fell over its wheels against the table)."""
+    goal = min(travelled + miss, phase.limit)
+    if phase.name != "put back":
+        return goal
+    if math.isnan(st.put_goal):
+        st.put_goal = float(goal)
+    return st.put_goal
 
 
 def windowed_load(felt: tuple, mass: float, n: int) -> tuple[tuple, float]:
@@ -556,6 +583,8 @@ class ManipulationSkill(LeafSystem):
                     force, mid = feel()
                     if not carrying:  # one sample a tick, however many phases it passes
                         st.felt, told = windowed_load(st.felt, max(0.0, force[2] - st.load0) / GRAVITY, self._window)
+                        if phase.name in KNOWN_LOAD and not st.slipped:
+                            told = st.load / GRAVITY
                         carrying = True
                     payload = np.array([told, mid[0], mid[2]])
                 if st.failure:
@@ -628,7 +657,8 @@ class ManipulationSkill(LeafSystem):
                 if math.isnan(st.align_miss):
                     st.align_miss = float(miss)
                 st.align_left = float(miss)
-            cmd, done = line_command(travelled + miss, travelled, xd, st.psi0, psi, speed=phase.speed, tol=ALIGN_TOL)
+            cmd, done = line_command(_align_goal(phase, st, travelled, miss), travelled, xd, st.psi0, psi,
+                                     speed=phase.speed, tol=ALIGN_TOL)
             return cmd, q_from, np.zeros(n), done or t - st.phase_t0 > ALIGN_TIME
         goal = np.array([dict(phase.targets)[j] for j in self._arm])
         span = float(np.max(np.abs(goal - q_from))) / (phase.arm_speed or ARM_SPEED)

@@ -93,6 +93,22 @@ def test_the_balancer_is_told_a_swinging_cubes_weight_not_its_swing():
     assert m == 1.0
 
 
+def test_a_grasp_holds_a_cube_that_pulled_within_the_window_though_its_last_sample_read_nothing():
+    """The settle's and the carry's drop checks read the window, not one sample: a 0.5 kg cube
+    swinging 0 <-> 1 kg in the grip reads 0 at the bottom of a swing (the carry's check once
+    compared that sample); hands that held nothing for a window hold nothing."""
+    from ubot.systems.manipulation import DROPPED, GRAVITY, PAYLOAD_WINDOW, holds, windowed_load
+
+    n = round(PAYLOAD_WINDOW / 0.01)
+    felt = ()
+    for k in range(n):
+        felt, _ = windowed_load(felt, 0.0 if (k // 10) % 2 else 1.0, n)
+    assert felt[-1] == 0.0 and holds(felt)
+    for _ in range(n):  # the cube slipped out: the hands' own weight is already subtracted
+        felt, _ = windowed_load(felt, 0.5 * DROPPED / GRAVITY, n)
+    assert not holds(felt) and not holds(())
+
+
 def test_manipulation_plan_rejects_unknown_skills_and_out_of_reach_cubes(ubot6):
     from ubot.systems.manipulation import ManipulationRequest, manipulation_plan
 

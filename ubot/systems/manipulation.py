@@ -54,7 +54,7 @@ from ..plant.specs import SIDES
 from .orbit import line_command, turn_command
 
 __all__ = ["MANUAL_SKILLS", "CARRY_SKILLS", "SKILLS", "ManipulationRequest", "ManipulationStatus", "Phase", "manipulation_plan",
-           "ManipulationSkill", "windowed_load", "STANDOFF", "PUSH_DISTANCE", "PUSH_HEIGHT", "SQUEEZE", "RAISE"]
+           "ManipulationSkill", "windowed_load", "holds", "STANDOFF", "PUSH_DISTANCE", "PUSH_HEIGHT", "SQUEEZE", "RAISE"]
 
 MANUAL_SKILLS = ("PUSH", "LIFT", "FLIP")
 CARRY_SKILLS = ("PICK-AND-PLACE",)  # not an ARcube ATG action: the structure copy's (Sec. 5.4.3)
@@ -436,6 +436,13 @@ def windowed_load(felt: tuple, mass: float, n: int) -> tuple[tuple, float]:
     return window, sum(window) / len(window)
 
 
+def holds(felt: tuple) -> bool:
+    """Whether the grasp holds a cube, by the masses ``felt`` over the last window
+    (:func:`windowed_load`): one pulled :data:`DROPPED` at least once (a cube swinging in the grip
+    pulls within any window, though a single sample may read nothing)."""
+    return GRAVITY * max(felt, default=0.0) >= DROPPED
+
+
 def _sway(model, q: dict[str, float], dx: float = 1e-3) -> tuple:
     """d(arm joint angles) / d(both hands' x), from the arms' Jacobians at ``q`` (:func:`arm_press`)."""
     moved = arm_press(model, q, {"left": [dx, 0.0, 0.0], "right": [dx, 0.0, 0.0]})
@@ -595,8 +602,8 @@ class ManipulationSkill(LeafSystem):
                         st.failure, st.done, st.t_end = f"stalled in phase '{phase.name}'", True, t
                     break
                 if phase.name == "settle":  # one sample of a swinging cube's load reads 0-2x its weight:
-                    st.load = GRAVITY * told  # the weight is the window's mean, and a cube swinging
-                    held = GRAVITY * max(st.felt) >= DROPPED  # in the grip pulls within any window
+                    st.load = GRAVITY * told  # the weight is the window's mean
+                    held = holds(st.felt)
                     if not held and req.skill in CARRY_SKILLS:
                         st.failure, st.done, st.t_end = "cube dropped", True, t
                         break
@@ -604,7 +611,7 @@ class ManipulationSkill(LeafSystem):
                     # weigh, not a failure; open the hands where they are (SLIPPED_SKIP)
                     st.slipped = not held
                     st.settled = t - st.settle_t > SETTLE_TIME
-                if phase.name == "carry in" and float(feel()[0][2]) - st.load0 < DROPPED:
+                if phase.name == "carry in" and not holds(st.felt):  # (one sample of a swinging cube may read 0)
                     st.failure, st.done, st.t_end = "cube dropped while carried", True, t
                     break
                 st.phase_times.append((phase.name, t))

@@ -6,8 +6,8 @@ environment is guaranteed to match the models").  :class:`RandomPolicy` picks un
 among the actions available from the current belief (Sec. 5.3.1).
 
 :func:`run_recognition_episode` is one Table 5.1 trial: uniform prior, a first
-observation, then at most ``max_actions`` actions until the true object's posterior
-exceeds ``stop`` (0.95).  :func:`table_5_1` runs N trials per model-set size and method;
+observation, then at most ``max_actions`` actions until some object's posterior exceeds
+``stop`` (0.95; Eq. 4.12, the robot's own test: it cannot stop on the truth it does not know).  :func:`table_5_1` runs N trials per model-set size and method;
 :func:`multi_object_episode` is the three-object scene of Sec. 5.3.3.
 """
 
@@ -122,7 +122,7 @@ def run_recognition_episode(model: CompiledModel, policy, true_object: int, star
                             max_actions: int = 30, stop: float = 0.95, keep_trace: bool = False) -> EpisodeResult:
     sim = AtgSimulator(model, true_object, start_node, rng)
     b = observation_update(model, uniform_prior(model), sim.observe())
-    log = run_episode(model, policy, sim, b, max_actions, stop=lambda b: object_belief(model, b)[sim.object] > stop)
+    log = run_episode(model, policy, sim, b, max_actions, stop=lambda b: object_belief(model, b).max() > stop)
     ob = object_belief(model, log.final)
     trace = [object_belief(model, b) for b in log.beliefs] if keep_trace else []
     return EpisodeResult(log.actions, log.cost, float(sum(log.planning_times)), float(ob[sim.object]),

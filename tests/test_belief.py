@@ -421,18 +421,18 @@ def test_abp_beats_random_on_recognition():
 
 def test_a_recognition_episode_stops_on_the_robots_belief_not_on_the_truth():
     """Eq. 4.12: an episode ends when some object's posterior passes beta, whichever it is (the
-    rule once read the true object's posterior, an oracle: an episode could then never stop on
-    the wrong object).  At beta = 0.3 a cube with a mass twin is often taken for its twin."""
+    rule once read the true object's posterior, an oracle: an episode stopped only once the truth
+    had passed beta).  At beta = 0.3 a cube with a mass twin is often taken for its twin."""
     model = compile_arcube_set(named_model_set(30))
     task = recognition(model)
-    wrong_stops = 0
+    truth_short = 0
     for i in range(30):
         r = run_recognition_episode(model, ActiveBeliefPlanner(model, task), i, (11 * i) % 48,
                                     np.random.default_rng(i), stop=0.3, keep_trace=True)
         assert r.actions < 30 and max(r.trace[-1]) > 0.3  # stopped by the rule ...
         assert all(max(ob) <= 0.3 for ob in r.trace[:-1])  # ... as soon as it held, not later
-        wrong_stops += not r.correct
-    assert wrong_stops > 0
+        truth_short += r.object_belief <= 0.3  # stopped though the true object had not passed beta
+    assert truth_short > 0
 
 
 def test_multi_object_scene_identifies_all_three():

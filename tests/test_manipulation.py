@@ -93,6 +93,20 @@ def test_the_balancer_is_told_a_swinging_cubes_weight_not_its_swing():
     assert m == 1.0
 
 
+def test_a_cube_put_back_is_told_at_the_weight_the_settle_measured_not_its_swing():
+    """Table 5.2, hand-built trial 0 (``o_1``, the third FLIP): the window told 0.02-0.96 kg of a
+    0.9 kg cube swinging at 1 Hz through the put-back, the base rocked with it and fell; while a
+    held cube is put back the balancer is told the settle's weight.  Everywhere else the window:
+    the raise and settle (the load comes on), the carry, the lower (the table takes it)."""
+    from ubot.systems.manipulation import CARRYING, GRAVITY, ManipulationStatus, told_mass
+
+    st = ManipulationStatus(load=0.9 * GRAVITY)
+    assert [told_mass(p, 0.02, st) for p in ("put back", "resettle")] == [pytest.approx(0.9)] * 2
+    others = [p for p in CARRYING if p not in ("put back", "resettle")]
+    assert others and all(told_mass(p, 0.02, st) == 0.02 for p in others)
+    assert told_mass("put back", 0.02, ManipulationStatus(load=0.9 * GRAVITY, slipped=True)) == 0.02
+
+
 def test_a_grasp_holds_a_cube_that_pulled_within_the_window_though_its_last_sample_read_nothing():
     """The settle's and the carry's drop checks read the window, not one sample: a 0.5 kg cube
     swinging 0 <-> 1 kg in the grip reads 0 at the bottom of a swing (the carry's check once
@@ -437,6 +451,10 @@ def test_the_put_back_drives_to_a_goal_sensed_once_and_stops_short_of_the_table(
     goals = [_align_goal(put, st, 0.55 + 0.01 * k, miss) for k, miss in enumerate((0.04, 0.10, -0.05))]
     assert goals == [pytest.approx(0.59)] * 3  # the hands swinging 10 cm back and forth move it no more
     assert _align_goal(put, ManipulationStatus(), 0.55, 0.11) == pytest.approx(0.62)  # the table's reach
+    # a base that already stands past the reach (the grasp's align crept on) stays: no drive back
+    # that would drag the cube toward the table's near edge
+    assert _align_goal(put, ManipulationStatus(), 0.64, 0.0) == pytest.approx(0.64)
+    assert _align_goal(put, ManipulationStatus(), 0.64, -0.03) == pytest.approx(0.61)
     assert [_align_goal(align, st, 0.5, miss) for miss in (0.02, -0.03)] == [pytest.approx(0.52), pytest.approx(0.47)]
 
 

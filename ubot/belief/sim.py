@@ -172,10 +172,13 @@ def multi_object_episode(model: CompiledModel, policy, objects: list[int], start
     sims = {h: AtgSimulator(model, o, s, rng) for h, (o, s) in enumerate(zip(objects, starts))}
     beliefs = {h: observation_update(model, uniform_prior(model), sim.observe()) for h, sim in sims.items()}
 
-    def identified(bs):
+    def condensed(bs):  # Eq. 4.12: the robot's own test, every hypothesis's belief condensed on some object
+        return all(object_belief(model, bs[h]).max() > stop for h in sims)
+
+    def identified(bs):  # ... and on the right one (the experimenter's test)
         return all(object_belief(model, bs[h])[sims[h].object] > stop for h in sims)
 
-    log = run_episode(model, policy, sims, beliefs, max_actions, stop=identified)
+    log = run_episode(model, policy, sims, beliefs, max_actions, stop=condensed)
     per_h = {h: sum(d.hypothesis == h for d in log.decisions) for h in sims}
     ob = {h: object_belief(model, log.final[h]) for h in sims}
     return {"actions": log.actions, "time": log.cost, "actions_per_hypothesis": per_h,

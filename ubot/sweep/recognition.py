@@ -2,8 +2,8 @@
 
 uBot-6 stands 1 m from one ARcube of the |M| = 30 set on a low table; its head camera's aspects
 (Algorithm 1) update the belief (Eq. 4.8-4.9), and a policy picks ORBIT / PUSH / LIFT / FLIP,
-which the skill controllers execute in physics, until the true object's posterior exceeds
-beta = 0.95 or ``max_actions`` have run (Table 5.1's stopping rule).
+which the skill controllers execute in physics, until some object's posterior exceeds
+beta = 0.95 (Eq. 4.12: the robot's own test, not the truth) or ``max_actions`` have run.
 
 Config: ``method`` (``abp``: the greedy Active Belief Planner, alpha = 0.1; ``random``: uniform
 over the actions available at the likely aspect nodes, Sec. 5.3.1; both only among the actions

@@ -54,7 +54,7 @@ from ..plant.specs import SIDES
 from .orbit import line_command, turn_command
 
 __all__ = ["MANUAL_SKILLS", "CARRY_SKILLS", "SKILLS", "ManipulationRequest", "ManipulationStatus", "Phase", "manipulation_plan",
-           "ManipulationSkill", "windowed_load", "holds", "STANDOFF", "PUSH_DISTANCE", "PUSH_HEIGHT", "SQUEEZE", "RAISE"]
+           "ManipulationSkill", "windowed_load", "holds", "told_mass", "STANDOFF", "PUSH_DISTANCE", "PUSH_HEIGHT", "SQUEEZE", "RAISE"]
 
 MANUAL_SKILLS = ("PUSH", "LIFT", "FLIP")
 CARRY_SKILLS = ("PICK-AND-PLACE",)  # not an ARcube ATG action: the structure copy's (Sec. 5.4.3)
@@ -163,7 +163,8 @@ HOLD_GAIN = 0.8  # 1/s
 HOLD_SPEED = 0.06  # m/s
 HOLD_DEADBAND = 0.005  # m
 #: s: the ``payload`` mass the balancer is told (Sec. 3.4) while the wrists carry the cube
-#: (:data:`CARRYING`) is the mean of the load felt over this window (:func:`windowed_load`).
+#: (:data:`CARRYING`) is the mean of the load felt over this window (:func:`windowed_load`; but
+#: see :data:`KNOWN_LOAD`).
 #: A cube turning over in the grip loads the wrists from 0 to twice its weight within 0.2 s;
 #: told that raw, the COM compensator threw the pitch set-point between -8.5 and -14 deg and the
 #: robot fell (``manual_trial`` FLIP / edge, seed 8002, ``o_0``; session 15).  Averaged over
@@ -180,6 +181,9 @@ PAYLOAD_WINDOW = 0.4
 #: resettle's base swung over 22 cm and its wheels ran into the table).  "lower" still feels the
 #: table take the load.
 KNOWN_LOAD = ("put back", "resettle")
+#: phases of a PICK-AND-PLACE carrying its cube across: a grasp that holds nothing over the window
+#: (:func:`holds`) in any of them ends the skill, "cube dropped while carried"
+CARRIED = ("carry back", "carry turn", "carry", "carry face", "carry in", "steady")
 GRAVITY = 9.81
 
 
@@ -203,8 +207,8 @@ class ManipulationRequest:
     #: heading the robot grasped it with.  The cube turns with the robot, so its front faces the robot.
     place_heading: float = math.nan
     #: m: the odometry travel along the heading (after the "face" turn) that keeps the wheels off the
-    #: cube's table (:func:`~ubot.systems.table_reach.travel_to_table`); a PUSH's drives stop there (a
-    #: LIFT or FLIP, which stand still against the cube, and bring it nearer, approach as they would)
+    #: cube's table (:func:`~ubot.systems.table_reach.travel_to_table`); a PUSH's drives and a LIFT's or
+    #: FLIP's put-back stop there (their approach, which stands still against the cube, is not cut)
     reach: float = math.inf
 
 
@@ -421,7 +425,7 @@ def _align_goal(phase: Phase, st: ManipulationStatus, travelled: float, miss: fl
     (``st.put_goal``): re-sensed every tick, the hands' reach swung with the cube the drive itself
     set swinging and the drive chased it (Table 5.2 episode, hand-built trial 0: 3 s of chasing
     left the hands 11 cm past the grasp, and the robot fell over its wheels against the table)."""
-    goal = min(travelled + miss, phase.limit)
+    goal = min(travelled + miss, max(phase.limit, travelled))  # a base already past its limit stays
     if phase.name != "put back":
         return goal
     if math.isnan(st.put_goal):
@@ -434,6 +438,15 @@ def windowed_load(felt: tuple, mass: float, n: int) -> tuple[tuple, float]:
     comes on is told in full after ``n`` samples; a swing of period ``n`` samples averages out)."""
     window = (*felt, float(mass))[-n:]
     return window, sum(window) / len(window)
+
+
+def told_mass(phase: str, window_mean: float, st: ManipulationStatus) -> float:
+    """The payload mass [kg] the balancer is told in ``phase`` (Sec. 3.4): the window's mean of the
+    load felt (:data:`PAYLOAD_WINDOW`), except while a held cube is put back (:data:`KNOWN_LOAD`),
+    when it is the weight the settle measured (``st.load`` [N])."""
+    if phase in KNOWN_LOAD and not st.slipped:
+        return st.load / GRAVITY
+    return window_mean
 
 
 def holds(felt: tuple) -> bool:
@@ -453,8 +466,8 @@ class ManipulationSkill(LeafSystem):
     """Ports in: ``planar_state`` (6), ``joint_encoders`` (the sensors' 2n), ``wrist_wrenches``
     (12), ``request`` (:class:`ManipulationRequest`); out: ``command`` ``[v, omega]``,
     ``desired_state`` (the robot's PD targets, the arms moving, every other joint held),
-    ``payload`` ``[m, x, z]`` (the load felt at the wrists over :data:`PAYLOAD_WINDOW`, for the COM
-    compensator) and
+    ``payload`` ``[m, x, z]`` (the load felt at the wrists over :data:`PAYLOAD_WINDOW`, or the
+    settled weight while a cube is put back, :func:`told_mass`, for the COM compensator) and
     ``status`` (:class:`ManipulationStatus`)."""
 
     def __init__(self, model, joint_names: list[str], home_targets: np.ndarray, home_joints: dict[str, float],
@@ -590,12 +603,14 @@ class ManipulationSkill(LeafSystem):
                     force, mid = feel()
                     if not carrying:  # one sample a tick, however many phases it passes
                         st.felt, told = windowed_load(st.felt, max(0.0, force[2] - st.load0) / GRAVITY, self._window)
-                        if phase.name in KNOWN_LOAD and not st.slipped:
-                            told = st.load / GRAVITY
+                        told = told_mass(phase.name, told, st)
                         carrying = True
                     payload = np.array([told, mid[0], mid[2]])
                 if st.failure:
                     st.done, st.t_end = True, t
+                    break
+                if phase.name in CARRIED and not holds(st.felt):  # checked every tick, over the window
+                    st.failure, st.done, st.t_end = "cube dropped while carried", True, t
                     break
                 if not finished:
                     if t - st.phase_t0 > PHASE_TIMEOUT:
@@ -611,9 +626,6 @@ class ManipulationSkill(LeafSystem):
                     # weigh, not a failure; open the hands where they are (SLIPPED_SKIP)
                     st.slipped = not held
                     st.settled = t - st.settle_t > SETTLE_TIME
-                if phase.name == "carry in" and not holds(st.felt):  # (one sample of a swinging cube may read 0)
-                    st.failure, st.done, st.t_end = "cube dropped while carried", True, t
-                    break
                 st.phase_times.append((phase.name, t))
                 st.phase += 1
                 st.phase_t0, st.psi0, st.x0, st.q_from = t, float(s[2]), float(s[0]), tuple(q_ref.tolist())

@@ -8,7 +8,7 @@ the robot, propped on both, stalled for 20 s with 13 deg of lean).  The skill ex
 the table the cube was first seen on (its centre and the cube's yaw then: the table is square to
 the cube); :func:`travel_to_table` is the odometry travel along a heading that keeps the robot's
 front (the wheels' leading edge) :data:`TABLE_MARGIN` off it, and a PUSH's plan clips its forward
-drives to it (:attr:`~ubot.systems.manipulation.ManipulationRequest.reach`).
+drives to it, a LIFT's or FLIP's its put-back (:attr:`~ubot.systems.manipulation.ManipulationRequest.reach`).
 """
 
 from __future__ import annotations

@@ -7,7 +7,8 @@ among the actions available from the current belief (Sec. 5.3.1).
 
 :func:`run_recognition_episode` is one Table 5.1 trial: uniform prior, a first
 observation, then at most ``max_actions`` actions until some object's posterior exceeds
-``stop`` (0.95; Eq. 4.12, the robot's own test: it cannot stop on the truth it does not know).  :func:`table_5_1` runs N trials per model-set size and method;
+``stop`` (0.95; Eq. 4.12, the robot's own test: it cannot stop on the truth it does not
+know).  :func:`table_5_1` runs N trials per model-set size and method;
 :func:`multi_object_episode` is the three-object scene of Sec. 5.3.3.
 """
 

@@ -4,10 +4,10 @@ Runs the ``recognition`` sweep (:mod:`ubot.sweep.recognition`): per trial index 
 |M| = 30 set, drawn at random (uniform and eccentric), in a random start pose, met by each
 method and planning model in turn; uBot-6 sees it with its head camera (Algorithm 1) and
 executes the chosen ORBIT / PUSH / LIFT / FLIP in physics until some object's posterior
-exceeds 0.95 (Eq. 4.12, the robot's own test) or the action limit.  Columns as Table 5.2 (Obj. Bel and entropy mean +- std,
-actions, time = simulated action time + decision latency) and Table 5.3 (accuracy: the true
-object most probable at the end), the thesis's rows beside ours, and the symbolic world's ABP
-for the same cubes and start nodes.  An episode ended by a fall or a failed skill counts (its
+exceeds 0.95 (Eq. 4.12, the robot's own test) or the action limit.  Columns as Table 5.2
+(Obj. Bel and entropy mean +- std, actions, time = simulated action time + decision latency)
+and Table 5.3 (accuracy: the true object most probable at the end), the thesis's rows beside
+ours, and the symbolic world's ABP for the same cubes and start nodes.  An episode ended by a fall or a failed skill counts (its
 belief is what it was); the failure column says how many.
 
 The trials run on Dask (``--workers``, default 2) and stream into ``--results`` (JSON lines);

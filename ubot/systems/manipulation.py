@@ -229,6 +229,9 @@ class Phase:
     #: m: the farthest odometry travel (since the skill began) an "align" may servo to: the put-back's
     #: stops short of the cube's table (``ManipulationRequest.reach``)
     limit: float = math.inf
+    #: an "align" whose goal is sensed once, as it starts (``ManipulationStatus.align_goal``), not re-sensed
+    #: every tick: the put-back's, whose cube hangs still then and swings once the drive moves it
+    goal_once: bool = False
 
 
 @dataclass
@@ -264,9 +267,9 @@ class ManipulationStatus:
     cube_range: float = math.nan  # m, the request's range: the cube's centre ahead of the axle at the start
     align_miss: float = math.nan  # m, how far the hands missed their grasp point when the "align" drive began
     align_left: float = math.nan  # m, ... and when it ended (within ALIGN_TOL, or as ALIGN_TIME left it)
-    #: m: the put-back's odometry goal, sensed once as it began (the settle left the cube hanging still)
-    #: and limited by the table (:attr:`Phase.limit`); nan: not begun
-    put_goal: float = math.nan
+    #: m: a :attr:`Phase.goal_once` align's odometry goal, sensed as it began and limited by the table
+    #: (:attr:`Phase.limit`); nan: not begun (one such phase per plan, the put-back)
+    align_goal: float = math.nan
 
     def __deepcopy__(self, memo):
         """Drake copies abstract state every 10 ms: every field is immutable except the list,
@@ -345,7 +348,7 @@ def manipulation_plan(model, home: dict[str, float], req: ManipulationRequest) -
     else:  # put the cube down where it was (the grip line back over the centre it was grasped at), or
         # open the hands where they are if the grasp holds nothing (SLIPPED_SKIP; a carry fails instead)
         let_go = arm_reach(model, raised, hands(s + rh + OPEN, RAISE[req.skill]))
-        phases += [Phase("put back", "align", 0.0, PUSH_SPEED, limit=req.reach), replace(arms("resettle", raised, "settle"), sway=sway),
+        phases += [Phase("put back", "align", 0.0, PUSH_SPEED, limit=req.reach, goal_once=True), replace(arms("resettle", raised, "settle"), sway=sway),
                    arms("let go", let_go)]
     # the open hands back away from the cube before they swing home: a cube left leaning on a hand
     # (a grasp that slipped) would otherwise block the arm
@@ -421,16 +424,17 @@ def _blocked(st: ManipulationStatus, x: float, t: float) -> bool:
 
 def _align_goal(phase: Phase, st: ManipulationStatus, travelled: float, miss: float) -> float:
     """The odometry travel an "align" phase servos to: where the hands' ``miss`` says, within the
-    phase's :attr:`~Phase.limit` (the table).  The put-back's goal is sensed once, at its start
-    (``st.put_goal``): re-sensed every tick, the hands' reach swung with the cube the drive itself
-    set swinging and the drive chased it (Table 5.2 episode, hand-built trial 0: 3 s of chasing
-    left the hands 11 cm past the grasp, and the robot fell over its wheels against the table)."""
+    phase's :attr:`~Phase.limit` (the table).  A :attr:`~Phase.goal_once` phase (the put-back) keeps
+    the goal it sensed first (``st.align_goal``): re-sensed every tick, the hands' reach swung with
+    the cube the drive itself set swinging and the drive chased it (Table 5.2 episode, hand-built
+    trial 0: 3 s of chasing left the hands 11 cm past the grasp, and the robot fell over its wheels
+    against the table)."""
+    if phase.goal_once and not math.isnan(st.align_goal):
+        return st.align_goal
     goal = min(travelled + miss, max(phase.limit, travelled))  # a base already past its limit stays
-    if phase.name != "put back":
-        return goal
-    if math.isnan(st.put_goal):
-        st.put_goal = float(goal)
-    return st.put_goal
+    if phase.goal_once:
+        st.align_goal = float(goal)
+    return goal
 
 
 def windowed_load(felt: tuple, mass: float, n: int) -> tuple[tuple, float]:

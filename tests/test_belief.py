@@ -34,7 +34,9 @@ def test_arcube_counts():
     for u, v, d in g.edges(data=True):
         if u == "R00-sq":
             outcomes[d["type"]] += 1
-    assert outcomes["ORBIT"] == 7 * 8 and outcomes["FLIP"] == 4 and outcomes["LIFT"] == 4 and outcomes["PUSH"] == 3
+    # each manual skill on each of 4 faces (Sec. 5.2.1): 4 quarter-turn outcomes, 3 push outcomes
+    assert outcomes["ORBIT"] == 7 * 8 and outcomes["FLIP"] == 4 * 4 and outcomes["LIFT"] == 4 * 4
+    assert outcomes["PUSH"] == 4 * 3 and len(ACTIONS) == 7 + 3 * 4
     assert n_visually_distinct(6) == 30 == len(distinct_labelings(range(6)))
     assert n_visually_distinct(7) == 7 * 30
 
@@ -56,6 +58,27 @@ def test_probability_rows_and_eccentric_reweighting():
     assert sorted(np.round(row[row > 0], 9)) == sorted(np.round([v / total for v in raw.values()], 9))
     push = ACTIONS.index("PUSH")
     assert sorted(Tu[push, 0][Tu[push, 0] > 0]) == pytest.approx([0.1, 0.1, 0.8])
+
+
+def test_a_manual_action_on_another_face_acts_where_the_orbit_to_that_face_lands():
+    """FLIP+90 from a node = FLIP from the node ORBIT+90's likeliest outcome reaches (the face that
+    orbit brings in front, Sec. 5.2.1), timed as both; a +270 turn goes the short way (an ORBIT+90's
+    time); FLIP+180's quarter turn puts the face that was at the back on top."""
+    from ubot.belief.arcube import face_at
+
+    for mass in (None, 2):
+        T, cost = arcube_blocks(mass)
+        orbit90, flip = ACTIONS.index("ORBIT+90"), ACTIONS.index("FLIP")
+        for n in (0, 1, 17, 40):
+            lands = int(np.argmax(T[orbit90, n]))
+            assert np.array_equal(T[ACTIONS.index("FLIP+90"), n], T[flip, lands])
+            assert cost[ACTIONS.index("FLIP+90"), n] == cost[flip, lands] + 40
+            assert cost[ACTIONS.index("PUSH+270"), n] == 30 + 40 and cost[ACTIONS.index("LIFT+180"), n] == 45 + 60
+    T, _ = arcube_blocks(None)
+    back = face_at(0, "back")  # node 0: identity rotation, square view
+    row = T[ACTIONS.index("FLIP+180"), 0]
+    m = int(np.argmax(row))  # the likeliest outcome: one quarter turn, the acted-on face to the top
+    assert row[m] == pytest.approx(0.7) and face_at(m // 2, "top") == back
 
 
 def test_orbit_outcome_distribution():

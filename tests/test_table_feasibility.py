@@ -71,8 +71,9 @@ def test_a_cube_on_the_far_half_rules_out_the_push_and_the_standing_skills_whose
 
 def test_the_executive_rules_skills_out_from_the_side_each_cubes_reposition_would_act_from(model30):
     """Two cubes 4.8 cm off their tables' centres along +y, each last seen from -x (the face
-    there keeps 12.5 cm).  The reposition measured onto the ATG's front decides the side: by
-    -90 deg (to the +y side) the face keeps 7.7 cm, short of FLIP's 8; by +90 deg, 17.3 cm."""
+    there keeps 12.5 cm).  The reposition measured onto the ATG's front, and then the action's face
+    turn (Sec. 5.2.1; ``+90`` orbits +90 deg), decide the side: on the +y side the face keeps
+    7.7 cm, short of FLIP's 8, so exactly the FLIP acting from +y is ruled out; on -y, 17.3 cm."""
     from ubot.systems.skill_executive import ExecutiveLog, SkillExecutive, Target
 
     ex = SkillExecutive(model30, hypotheses=(0, 1), table_size=TABLE, front=(FRONT, HALF))
@@ -80,8 +81,10 @@ def test_the_executive_rules_skills_out_from_the_side_each_cubes_reposition_woul
     def target(y0, offset):
         return Target(np.array([1.0, y0 + 0.048, 0.25]), math.pi, np.array([1.0, y0]), 0.0, offset)
 
-    for offsets, want in (((0.0, 0.0), set()), ((-math.pi / 2, 0.0), {(0, "FLIP")}),
-                          ((math.pi / 2, -math.pi / 2), {(1, "FLIP")})):
+    # from -x (heading pi), +y lies at -90 deg of orbit (270), +180 from +90, 0 from -90
+    for offsets, want in (((0.0, 0.0), {(0, "FLIP+270"), (1, "FLIP+270")}),
+                          ((-math.pi / 2, 0.0), {(0, "FLIP"), (1, "FLIP+270")}),
+                          ((math.pi / 2, -math.pi / 2), {(0, "FLIP+180"), (1, "FLIP")})):
         log = ExecutiveLog(targets={0: target(0.0, offsets[0]), 1: target(3.0, offsets[1])})
         assert set(ex.vetoes(log)) == want, offsets
     log = ExecutiveLog(targets={0: target(0.0, -math.pi / 2)})
@@ -120,3 +123,7 @@ def test_the_decision_system_takes_the_best_action_the_world_can_execute(model30
         log = decide(frozenset((0, k) for k in ruled_out))
         assert log.issued.action == next(a for a in ranking if a.split("+")[0] not in ruled_out)
         assert log.vetoes == [(1, sorted(((0, k) for k in ruled_out), key=repr))]
+    # a veto of one face (the executive's ``FLIP+90``) leaves the same skill's other faces
+    top = ranking[0]
+    one_face = decide(frozenset({(0, top)})).issued.action
+    assert one_face == ranking[1] and one_face != top

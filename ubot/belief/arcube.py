@@ -14,8 +14,11 @@ Actions (this project's hand-built model, the issue's numbers):
 
 * ``ORBIT+{45k}``, k = 1..7: relative yaw changes by 45 k degrees; outcome k + d for
   d = -3..4 with probability 0.6 (d = 0), 0.15 (d = +-1), 0.02 otherwise.  Cost 20 + 10 k s.
-* Manual actions from a diagonal node first reposition in front of its front face (a
-  deterministic -45 degree orbit), then act:
+* Manual actions are parameterised by face (Sec. 5.2.1: the robot repositions "in front of the
+  face" first): ``SKILL`` acts on the front face, ``SKILL+90`` / ``+180`` / ``+270`` on the face an
+  ``ORBIT+90`` / ``+180`` / ``+270`` would bring in front, the orbit there deterministic and timed as
+  the shorter ORBIT (270 as 90): 7 ORBITs + 3 x 4 manual actions = 19.  From a diagonal node the
+  robot first repositions in front of its front face (a deterministic -45 degree orbit), then acts:
 * ``FLIP`` (45 s): about the robot's left-right axis, front face to the top; quarter
   turns 1/0/2/3 with 0.7/0.1/0.1/0.1.  ``LIFT`` (45 s): quarter turns 0/1/3/2 with
   0.85/0.05/0.05/0.05.  Eccentric cubes: outcomes leaving the mass face at the bottom
@@ -44,7 +47,7 @@ __all__ = ["FACE_NORMALS", "VIEW_POSITIONS", "ROTATIONS", "ACTIONS", "ARCube", "
            "make_model_set", "named_model_set", "NAMED_SETS", "node_name", "node_from_name", "EDGE_LENGTH", "N_NODES",
            "action_parameters", "aspect_features", "aspect_key", "TAG_SIGMA", "view_rotation", "node_of_view",
            "outcome_distribution", "MANUAL_OUTCOMES", "MASS_POSITIONS", "mass_position", "manual_outcome_nodes",
-           "hand_built_manual_row"]
+           "hand_built_manual_row", "FACE_TURNS", "MANUAL_SKILLS", "split_action", "face_node", "reposition_orbit"]
 
 EDGE_LENGTH = 0.2  # m
 TAG_SIGMA = 0.005  # m, tag position standard deviation in the aspect geometry
@@ -54,12 +57,35 @@ FACE_NORMALS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]
 VIEW_POSITIONS = {"front": (1, 0, 0), "back": (-1, 0, 0), "right": (0, 1, 0), "left": (0, -1, 0),
                   "top": (0, 0, 1), "bottom": (0, 0, -1)}
 POSITION_NAMES = tuple(VIEW_POSITIONS)
-ACTIONS = [f"ORBIT+{45 * k}" for k in range(1, 8)] + ["PUSH", "FLIP", "LIFT"]
+#: a manual action's face parameter (Sec. 5.2.1, "in front of the face"): ``PUSH+90`` acts on the face an
+#: ``ORBIT+90`` would bring in front, ``PUSH`` (``+0``) on the face in front now
+FACE_TURNS = (0, 90, 180, 270)
+MANUAL_SKILLS = ("PUSH", "FLIP", "LIFT")
+ACTIONS = [f"ORBIT+{45 * k}" for k in range(1, 8)] + [m if d == 0 else f"{m}+{d}" for m in MANUAL_SKILLS
+                                                       for d in FACE_TURNS]
 ORBIT_D = {d: (0.6 if d == 0 else 0.15 if abs(d) == 1 else 0.02) for d in range(-3, 5)}
 FLIP_Q = {1: 0.7, 0: 0.1, 2: 0.1, 3: 0.1}
 LIFT_Q = {0: 0.85, 1: 0.05, 3: 0.05, 2: 0.05}
 ECCENTRIC_BOTTOM, ECCENTRIC_TOP = 8.0, 0.2
 COSTS = {**{f"ORBIT+{45 * k}": 20.0 + 10.0 * k for k in range(1, 8)}, "PUSH": 30.0, "FLIP": 45.0, "LIFT": 45.0}
+
+
+def split_action(action: str) -> tuple[str, int]:
+    """``"FLIP+90"`` -> ``("FLIP", 90)``, ``"FLIP"`` -> ``("FLIP", 0)``: a manual action's skill and face
+    turn (:data:`FACE_TURNS`); an ORBIT's is its angle."""
+    skill, _, turn = action.partition("+")
+    if not turn:
+        return skill, 0
+    if not turn.isdigit():
+        raise KeyError(f"unknown ARcube action {action!r}: the part after '+' must be degrees")
+    return skill, int(turn)
+
+
+def reposition_orbit(turn: int) -> str:
+    """The ORBIT whose time a face turn adds to a manual action: the shorter way round (270 -> -90,
+    timed as ``ORBIT+90``); ``""`` for none."""
+    steps = (turn // 45) % 8
+    return f"ORBIT+{45 * min(steps, 8 - steps)}" if steps else ""
 
 
 def _rotations() -> list[np.ndarray]:
@@ -166,6 +192,13 @@ def mass_position(n: int, mass_face: int | None) -> str:
     return next(name for name, d in VIEW_POSITIONS.items() if tuple(v) == d)
 
 
+def face_node(n: int, turn: int) -> int:
+    """The node a manual action with face turn ``turn`` acts from: node ``n`` with the face an
+    ``ORBIT+{turn}`` brings in front there (the cube turned by -turn about the vertical)."""
+    r, view = divmod(n, 2)
+    return node_index(_rot(np.linalg.matrix_power(RZ_MINUS, (turn // 90) % 4) @ ROTATIONS[r]), view)
+
+
 def manual_outcome_nodes(n: int, action: str) -> dict[str, int]:
     """Node of each relative outcome of a manual action from node ``n`` (after the reposition to the
     square view): FLIP / LIFT ``q=k``, k quarter turns about the robot's left-right axis (front to
@@ -219,12 +252,15 @@ def outcome_distribution(n: int, action: str, mass_face: int | None, orbit_d: di
             m = node_index(_rot(R2), v2)
             out[m] = out.get(m, 0.0) + p
         return out
-    # manual: from a diagonal node, reposition (-45 deg) to the square node first
-    if action in MANUAL_OUTCOMES:
-        row = (manual_rows or {}).get(f"{action}|{mass_position(n, mass_face)}")
+    # manual: from a diagonal node, reposition (-45 deg) to the square node first; a face turn first
+    # brings that face in front (a deterministic orbit, Sec. 5.2.1)
+    skill, turn = split_action(action)
+    if skill in MANUAL_OUTCOMES and turn in FACE_TURNS:
+        n = face_node(n, turn)
+        row = (manual_rows or {}).get(f"{skill}|{mass_position(n, mass_face)}")
         if row is None:
-            row = hand_built_manual_row(n, action, mass_face)
-        nodes = manual_outcome_nodes(n, action)
+            row = hand_built_manual_row(n, skill, mass_face)
+        nodes = manual_outcome_nodes(n, skill)
         out = {}
         for label, p in row.items():
             out[nodes[label]] = out.get(nodes[label], 0.0) + p
@@ -242,14 +278,22 @@ def arcube_blocks(mass_face: int | None, learned: tuple = ()) -> tuple[np.ndarra
     manual = {k: row for k, (row, _) in rows.items() if "|" in k}
     T = np.zeros((len(ACTIONS), N_NODES, N_NODES))
     cost = np.zeros((len(ACTIONS), N_NODES))
+    def time_of(key: str, hand_built: str) -> float:
+        learned_cost = rows[key][1] if key in rows else None
+        return COSTS[hand_built] if learned_cost is None else learned_cost
+
     for a, action in enumerate(ACTIONS):
         orbit_d = rows[action][0] if action in rows and action.startswith("ORBIT") else None
+        skill, turn = split_action(action)
         for n in range(N_NODES):
             for m, p in outcome_distribution(n, action, mass_face, orbit_d, manual).items():
                 T[a, n, m] += p
-            key = f"{action}|{mass_position(n, mass_face)}" if action in MANUAL_OUTCOMES else action
-            learned_cost = rows[key][1] if key in rows else None
-            cost[a, n] = COSTS[action] if learned_cost is None else learned_cost
+            if skill in MANUAL_OUTCOMES:  # the skill where it acts, plus the orbit onto its face
+                cost[a, n] = time_of(f"{skill}|{mass_position(face_node(n, turn), mass_face)}", skill)
+                if reposition_orbit(turn):
+                    cost[a, n] += time_of(reposition_orbit(turn), reposition_orbit(turn))
+            else:
+                cost[a, n] = time_of(action, action)
     T.setflags(write=False)
     return T, cost
 
@@ -286,7 +330,10 @@ def _params(cube: ARCube, n: int, action: str) -> dict:
     s = cube.edge / 2
     if action.startswith("ORBIT"):
         return {"angle_deg": int(action.split("+")[1])}
-    params: dict = {"reposition_deg": -45 if view == 1 else 0}
+    action, turn = split_action(action)
+    r = face_node(n, turn) // 2
+    R = ROTATIONS[r]
+    params: dict = {"reposition_deg": (-45 if view == 1 else 0) + turn, "face_turn_deg": turn}
     to_cube = lambda v: (R.T @ np.asarray(v, float)).tolist()  # noqa: E731
     if action == "PUSH":
         params["face"] = face_at(r, "front")
@@ -299,7 +346,7 @@ def _params(cube: ARCube, n: int, action: str) -> dict:
 
 
 def arcube_atg(cube: ARCube):
-    """The cube's full ATG (48 aspect nodes, 10 actions) as a ``networkx.MultiDiGraph``."""
+    """The cube's full ATG (48 aspect nodes, 19 actions) as a ``networkx.MultiDiGraph``."""
     g = make_atg(cube.name)
     g.graph.update(labeling=list(cube.labeling), mass_face=cube.mass_face, domain="arcube")
     faces = _faces_table()

@@ -110,13 +110,18 @@ def hub_scene(cubes: list[ARCube], poses: list[tuple[int, float]] | None = None)
 
 
 class BuiltSkillsPlanner:
-    """A planner restricted to the skills the physical world has (``feasible`` veto)."""
+    """A planner restricted to the skills the physical world has (``feasible`` veto); ``face_turns``
+    False also rules out the manual actions on another face than the front (``FLIP+90``, Sec. 5.2.1)."""
 
-    def __init__(self, planner, built=BUILT_SKILLS):
-        self.planner, self.built = planner, tuple(built)
+    def __init__(self, planner, built=BUILT_SKILLS, face_turns: bool = True):
+        self.planner, self.built, self.face_turns = planner, tuple(built), bool(face_turns)
+
+    def _built(self, action: str) -> bool:
+        skill, _, turn = action.partition("+")
+        return skill in self.built and (self.face_turns or not turn or skill == "ORBIT")
 
     def plan(self, beliefs, feasible=None):
-        return self.planner.plan(beliefs, feasible=lambda h, action: action.split("+")[0] in self.built and (
+        return self.planner.plan(beliefs, feasible=lambda h, action: self._built(action) and (
             feasible is None or feasible(h, action)))
 
 

@@ -24,6 +24,10 @@ Departures from Sec. 5.4.3, stated: the thesis's robot "can then check the stagi
 determine what parts are missing"; ours starts with it empty and ignores what it sees there.
 Its wall fiducials re-localise the robot; ours knows the areas in the frame it started in and
 navigates by dead reckoning only, so the odometry's drift is part of the placement error.
+The find and orient act on the face in front only (no ``FLIP+90``, Sec. 5.2.1's face parameter):
+the carry acts from the side the orient ended on and checks no table, and measured (session 18)
+a find's ``PUSH+180`` pushed the cube to its table's far edge from the robot, whose carry then
+drove the wheels into the table and fell.
 """
 
 from __future__ import annotations
@@ -146,8 +150,8 @@ def run_structure_copy(search: list[ARCube], template: list[ARCube], cubes: list
     config = structure_scene(search, template, search_poses, template_rotations, library_cubes=cubes)
     hypotheses = (0, 1)
     world = MakePhysicalArcubeWorld(model, config, 0, meshcat, hypotheses, layout=STRUCTURE_LAYOUT)
-    fsm = StructureCopySequencer(model, lambda m, task: BuiltSkillsPlanner(planner_factory(m, task)), hypotheses,
-                                 beta, seed)
+    fsm = StructureCopySequencer(model, lambda m, task: BuiltSkillsPlanner(planner_factory(m, task), face_turns=False),
+                                 hypotheses, beta, seed)
     diagram, decide, context, simulator = episode_simulator(world, model, fsm, fsm, hypotheses, max_actions, beta)
     scene = world.scene
     ex_sys = world.executive

@@ -117,8 +117,8 @@ class AbpDecisionSystem(LeafSystem):
             if status.vetoed:  # lines 21-23: the best action the world can execute (h None: the one hypothesis)
                 only, vetoed = self._hypotheses[0], status.vetoed
                 new.vetoes.append((status.sequence + 1, sorted(vetoed, key=repr)))
-                decision = self._planner.plan(b, feasible=lambda h, action: (
-                    only if h is None else h, action.split("+")[0]) not in vetoed)
+                decision = self._planner.plan(b, feasible=lambda h, action: not {
+                    (only if h is None else h, action), (only if h is None else h, action.split("+")[0])} & vetoed)
             else:
                 decision = self._planner.plan(b)
             h = decision.hypothesis if len(beliefs) > 1 else self._hypotheses[0]

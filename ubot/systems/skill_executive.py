@@ -20,7 +20,9 @@ of the face the ATG acts on: from a square view the face seen in front, from a c
 clockwise one of the two side faces seen (the diagonal node's front, as the ATG's model of those
 actions has it, :mod:`ubot.belief.arcube`; which face from where the tags were seen,
 :func:`~ubot.perception.faces.front_direction`, the angle from the camera's pose estimate,
-:func:`square_offset`), takes the cube's range and bearing from the next frame, then acts.
+:func:`square_offset`), takes the cube's range and bearing from the next frame, then acts.  A face parameter
+(``FLIP+90``, :func:`~ubot.belief.arcube.split_action`, Sec. 5.2.1) turns that reposition on by
+the ORBIT that brings the face in front (:func:`face_turn`), so the skill acts on that face.
 A skill that reports a failure, or one not in :data:`BUILT_SKILLS`, ends the episode with
 ``failed`` set, never with an invented outcome.
 
@@ -59,6 +61,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from scipy.cluster.hierarchy import fclusterdata
 
+from ..belief.arcube import FACE_TURNS, split_action
 from ..perception.faces import front_direction, observed_faces
 from .abp_decision import ActionCommand, SkillStatus as DoneStatus
 from .carry_route import carry_waypoints
@@ -183,6 +186,18 @@ def orbit_angle(action: str) -> float:
     theta = math.remainder(math.radians(k), 2 * math.pi)
     return theta - 2 * math.pi if theta >= math.pi - 1e-9 else theta
 
+
+
+def face_turn(action: str) -> float:
+    """The orbit [rad] a manual action's face parameter adds to the reposition onto the front face:
+    ``FLIP+90`` -> the ``ORBIT+90``'s angle, ``FLIP`` -> 0 (Sec. 5.2.1)."""
+    _, turn = split_action(action)
+    return orbit_angle(f"ORBIT+{turn}") if turn % 360 else 0.0
+
+
+def face_action(skill: str, turn: int) -> str:
+    """The ATG action of ``skill`` on the face turn ``turn`` brings in front: ``("FLIP", 90)`` -> ``FLIP+90``."""
+    return skill if turn % 360 == 0 else f"{skill}+{turn}"
 
 
 def _onto_front(o) -> float:
@@ -542,9 +557,10 @@ class SkillExecutive(LeafSystem):
         """The commanded skill itself, the robot in front of its cube."""
         cmd = log.executing
         if cmd.type in MANUAL_SKILLS + CARRY_SKILLS:  # Sec. 5.2.2's model: from a diagonal node, reposition first
-            if abs(log.square_offset) > SQUARE_TOL:
+            turn = _wrap(log.square_offset + (face_turn(cmd.action) if cmd.type in MANUAL_SKILLS else 0.0))
+            if abs(turn) > SQUARE_TOL:
                 log.stage, log.after_view = "reposition", "act"
-                self._send(log, log.square_offset, log.radius)
+                self._send(log, turn, log.radius)
             else:
                 self._act(log)
         else:
@@ -706,20 +722,22 @@ class SkillExecutive(LeafSystem):
                                self._table_size, *self._front)
 
     def vetoes(self, log: ExecutiveLog) -> dict:
-        """``{(hypothesis, skill): why}``: the manual skills each remembered cube's table rules out
+        """``{(hypothesis, action): why}``: the manual actions each remembered cube's table rules out
         (:func:`~ubot.systems.table_feasibility.infeasible_skills`), acting from the side the robot
         would act from: where it last saw the cube from (a travel comes back there), turned by the
-        reposition onto its ATG front measured then (the robot's own knowledge: camera and odometry)."""
+        reposition onto its ATG front measured then (the robot's own knowledge: camera and odometry)
+        and by the action's face turn (``FLIP+90``: from the side an ORBIT+90 brings it to)."""
         if self._table_size <= 0:
             return {}
         out = {}
         for h, target in log.targets.items():
             if target.table is None:
                 continue
-            a = target.view_angle + target.square_offset
-            why = infeasible_skills(target.position[:2], (math.cos(a), math.sin(a)), target.table, target.table_yaw,
-                                    self._table_size, *self._front)
-            out.update({(h, skill): reason for skill, reason in why.items()})
+            for turn in FACE_TURNS:
+                a = target.view_angle + target.square_offset + face_turn(f"FLIP+{turn}")
+                why = infeasible_skills(target.position[:2], (math.cos(a), math.sin(a)), target.table,
+                                        target.table_yaw, self._table_size, *self._front)
+                out.update({(h, face_action(skill, turn)): reason for skill, reason in why.items()})
         return out
 
     def _request(self, context, output) -> None:

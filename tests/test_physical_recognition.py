@@ -43,8 +43,13 @@ def test_one_physical_episode_raises_the_true_objects_belief_from_camera_observa
     assert ep.reason == "action limit (1)", ep.reason
     view, act = ep.steps
     assert act.action.split("+")[0] in ("ORBIT", "PUSH", "LIFT", "FLIP")
-    # the planner was given what the camera saw, which here agrees with the poses
-    assert view.camera_aspect == view.true_aspect and act.camera_aspect == act.true_aspect
+    # the planner was given what the camera saw, which agrees with the poses: the first view exactly;
+    # after the action every tag of the true aspect (the first action is PUSH+90 since session 18: the
+    # push turns the cube, whose insert sits at a side, part way, so a third tag may show at its corner)
+    def tags(key):
+        return set(key.split(":")[1].split("-"))
+
+    assert view.camera_aspect == view.true_aspect and tags(act.true_aspect) <= tags(act.camera_aspect)
     assert act.object_belief > view.object_belief > 1 / 30
 
 

@@ -118,12 +118,12 @@ def test_the_decision_system_takes_the_best_action_the_world_can_execute(model30
     free = decide(frozenset())
     assert free.vetoes == [] and free.issued.action == ranking[0]
     ruled_out = set()
-    for _ in range(2):  # rule out the chosen skill, then the next: each time the best of the rest
-        ruled_out.add(decide(frozenset((0, k) for k in ruled_out)).issued.type)
+    for _ in range(3):  # rule out the chosen action, then the next: each time the best of the rest
+        ruled_out.add(decide(frozenset((0, k) for k in ruled_out)).issued.action)
         log = decide(frozenset((0, k) for k in ruled_out))
-        assert log.issued.action == next(a for a in ranking if a.split("+")[0] not in ruled_out)
+        assert log.issued.action == next(a for a in ranking if a not in ruled_out)
         assert log.vetoes == [(1, sorted(((0, k) for k in ruled_out), key=repr))]
-    # a veto of one face (the executive's ``FLIP+90``) leaves the same skill's other faces
-    top = ranking[0]
-    one_face = decide(frozenset({(0, top)})).issued.action
-    assert one_face == ranking[1] and one_face != top
+    # a veto names one face: the same skill on another face stays (here the best three are PUSHes)
+    assert {a.split("+")[0] for a in ranking[:3]} == {"PUSH"} and log.issued.type != "PUSH"
+    front = decide(frozenset({(0, "PUSH")})).issued.action
+    assert front == ranking[0] and front.startswith("PUSH+")

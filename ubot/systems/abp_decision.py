@@ -7,8 +7,9 @@ abstract state.  Ports (all abstract):
   aspect was seen, e.g. the camera found fewer than two tags; the belief then takes the
   action's process update only),
 * input ``skill_done``: a :class:`SkillStatus` -- the sequence number of the last skill
-  that finished, and the (hypothesis, skill) pairs the world cannot execute from where the
-  robot stands (the planner takes its best feasible action, Algorithm 2 lines 21-23),
+  that finished, and the (hypothesis, action) pairs the world cannot execute from where the
+  robot stands (the action's planning label: ``FLIP`` on the front face, ``FLIP+90`` on the
+  next; the planner takes its best feasible action, Algorithm 2 lines 21-23),
 * output ``action``: the chosen :class:`ActionCommand` (type, object-frame parameters,
   hypothesis, sequence number), or one of type ``"DONE"`` once the task succeeds
   (Eq. 4.12 / 4.13) or the action limit is reached.
@@ -53,7 +54,7 @@ class ActionCommand:
 @dataclass(frozen=True)
 class SkillStatus:
     sequence: int = 0  # last finished command (0: the initial observation is ready)
-    #: {(hypothesis, skill type)} infeasible for the next decision (the ATG world vetoes nothing)
+    #: {(hypothesis, action label)} infeasible for the next decision (the ATG world vetoes nothing)
     vetoed: frozenset = frozenset()
 
 
@@ -64,7 +65,7 @@ class DecisionLog:
     issued: ActionCommand = field(default_factory=ActionCommand)
     history: list = field(default_factory=list)  # (time, command, planning time)
     done: bool = False
-    vetoes: list = field(default_factory=list)  # (sequence decided, sorted vetoed (hypothesis, skill) pairs)
+    vetoes: list = field(default_factory=list)  # (sequence decided, sorted vetoed (hypothesis, action) pairs)
 
 
 class AbpDecisionSystem(LeafSystem):
@@ -117,8 +118,8 @@ class AbpDecisionSystem(LeafSystem):
             if status.vetoed:  # lines 21-23: the best action the world can execute (h None: the one hypothesis)
                 only, vetoed = self._hypotheses[0], status.vetoed
                 new.vetoes.append((status.sequence + 1, sorted(vetoed, key=repr)))
-                decision = self._planner.plan(b, feasible=lambda h, action: not {
-                    (only if h is None else h, action), (only if h is None else h, action.split("+")[0])} & vetoed)
+                decision = self._planner.plan(b, feasible=lambda h, action: (
+                    only if h is None else h, action) not in vetoed)
             else:
                 decision = self._planner.plan(b)
             h = decision.hypothesis if len(beliefs) > 1 else self._hypotheses[0]

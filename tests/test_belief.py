@@ -62,8 +62,10 @@ def test_probability_rows_and_eccentric_reweighting():
 
 def test_a_manual_action_on_another_face_acts_where_the_orbit_to_that_face_lands():
     """FLIP+90 from a node = FLIP from the node ORBIT+90's likeliest outcome reaches (the face that
-    orbit brings in front, Sec. 5.2.1), timed as both; a +270 turn goes the short way (an ORBIT+90's
-    time); FLIP+180's quarter turn puts the face that was at the back on top."""
+    orbit brings in front, Sec. 5.2.1), timed as both; the orbit is timed as driven the short way:
+    from a square node +270 as ORBIT+90 (40 s), from a diagonal one, after the uncharged -45 deg onto
+    the front, +90 as ORBIT+45 (30 s), +180 and +270 as ORBIT+135 (50 s); FLIP+180's quarter turn
+    puts the face that was at the back on top."""
     from ubot.belief.arcube import face_at
 
     for mass in (None, 2):
@@ -72,8 +74,10 @@ def test_a_manual_action_on_another_face_acts_where_the_orbit_to_that_face_lands
         for n in (0, 1, 17, 40):
             lands = int(np.argmax(T[orbit90, n]))
             assert np.array_equal(T[ACTIONS.index("FLIP+90"), n], T[flip, lands])
-            assert cost[ACTIONS.index("FLIP+90"), n] == cost[flip, lands] + 40
-            assert cost[ACTIONS.index("PUSH+270"), n] == 30 + 40 and cost[ACTIONS.index("LIFT+180"), n] == 45 + 60
+            square = n % 2 == 0
+            assert cost[ACTIONS.index("FLIP+90"), n] == cost[flip, lands] + (40 if square else 30)
+            assert cost[ACTIONS.index("PUSH+270"), n] == 30 + (40 if square else 50)
+            assert cost[ACTIONS.index("LIFT+180"), n] == 45 + (60 if square else 50)
     T, _ = arcube_blocks(None)
     back = face_at(0, "back")  # node 0: identity rotation, square view
     row = T[ACTIONS.index("FLIP+180"), 0]

@@ -127,3 +127,23 @@ def test_the_decision_system_takes_the_best_action_the_world_can_execute(model30
     assert {a.split("+")[0] for a in ranking[:3]} == {"PUSH"} and log.issued.type != "PUSH"
     front = decide(frozenset({(0, "PUSH")})).issued.action
     assert front == ranking[0] and front.startswith("PUSH+")
+
+
+def test_a_planner_kept_to_the_front_face_refuses_face_turns_only_of_manual_skills():
+    """``BuiltSkillsPlanner(face_turns=False)`` (the structure copy's): FLIP+90 is ruled out, FLIP
+    and ORBIT+90 stay; a built carry's ``+k`` is a staging slot, not a face turn."""
+    from ubot.diagrams.physical_world import BuiltSkillsPlanner
+
+    asked = []
+
+    class Every:
+        def plan(self, beliefs, feasible=None):
+            return {a: feasible(None, a) for a in ("FLIP", "FLIP+90", "PUSH+270", "ORBIT+90", "PICK-AND-PLACE+1")}
+
+    front = BuiltSkillsPlanner(Every(), built=("ORBIT", "FLIP", "PUSH", "PICK-AND-PLACE"), face_turns=False)
+    assert front.plan(None) == {"FLIP": True, "FLIP+90": False, "PUSH+270": False, "ORBIT+90": True,
+                                "PICK-AND-PLACE+1": True}
+    every = BuiltSkillsPlanner(Every(), built=("ORBIT", "FLIP"))
+    assert every.plan(None, feasible=lambda h, a: asked.append(a) or a != "FLIP") == {
+        "FLIP": False, "FLIP+90": True, "PUSH+270": False, "ORBIT+90": True, "PICK-AND-PLACE+1": False}
+    assert "PUSH+270" not in asked  # not built: the world's veto is not even asked

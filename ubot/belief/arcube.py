@@ -17,7 +17,8 @@ Actions (this project's hand-built model, the issue's numbers):
 * Manual actions are parameterised by face (Sec. 5.2.1: the robot repositions "in front of the
   face" first): ``SKILL`` acts on the front face, ``SKILL+90`` / ``+180`` / ``+270`` on the face an
   ``ORBIT+90`` / ``+180`` / ``+270`` would bring in front, the orbit there deterministic and timed as
-  the shorter ORBIT (270 as 90): 7 ORBITs + 3 x 4 manual actions = 19.  From a diagonal node the
+  the ORBIT the robot drives the shorter way round (from a square node 270 as 90; from a diagonal
+  one -45 + 90 as ORBIT+45, -45 + 270 as ORBIT+135): 7 ORBITs + 3 x 4 manual actions = 19.  From a diagonal node the
   robot first repositions in front of its front face (a deterministic -45 degree orbit), then acts:
 * ``FLIP`` (45 s): about the robot's left-right axis, front face to the top; quarter
   turns 1/0/2/3 with 0.7/0.1/0.1/0.1.  ``LIFT`` (45 s): quarter turns 0/1/3/2 with
@@ -47,7 +48,8 @@ __all__ = ["FACE_NORMALS", "VIEW_POSITIONS", "ROTATIONS", "ACTIONS", "ARCube", "
            "make_model_set", "named_model_set", "NAMED_SETS", "node_name", "node_from_name", "EDGE_LENGTH", "N_NODES",
            "action_parameters", "aspect_features", "aspect_key", "TAG_SIGMA", "view_rotation", "node_of_view",
            "outcome_distribution", "MANUAL_OUTCOMES", "MASS_POSITIONS", "mass_position", "manual_outcome_nodes",
-           "hand_built_manual_row", "FACE_TURNS", "MANUAL_SKILLS", "split_action", "face_node", "reposition_orbit"]
+           "hand_built_manual_row", "FACE_TURNS", "MANUAL_SKILLS", "split_action", "face_node", "reposition_orbit",
+           "reposition_deg"]
 
 EDGE_LENGTH = 0.2  # m
 TAG_SIGMA = 0.005  # m, tag position standard deviation in the aspect geometry
@@ -81,11 +83,20 @@ def split_action(action: str) -> tuple[str, int]:
     return skill, int(turn)
 
 
-def reposition_orbit(turn: int) -> str:
-    """The ORBIT whose time a face turn adds to a manual action: the shorter way round (270 -> -90,
-    timed as ``ORBIT+90``); ``""`` for none."""
-    steps = (turn // 45) % 8
-    return f"ORBIT+{45 * min(steps, 8 - steps)}" if steps else ""
+def reposition_deg(turn: int, view: int) -> int:
+    """The orbit [deg, in (-180, 180]] a manual action with face turn ``turn`` drives before it acts
+    from a square (``view`` 0) or diagonal (1) node: the -45 deg onto the front face plus the turn."""
+    d = (-45 * view + turn) % 360
+    return d - 360 if d > 180 else d
+
+
+def reposition_orbit(turn: int, view: int = 0) -> str:
+    """The ORBIT whose time a face turn adds to a manual action: the orbit driven
+    (:func:`reposition_deg`) the shorter way round (-90 timed as ``ORBIT+90``), ``""`` for none.
+    The -45 deg from a diagonal node alone stays uncharged, as without a face turn."""
+    if turn % 360 == 0:
+        return ""
+    return f"ORBIT+{abs(reposition_deg(turn, view))}"
 
 
 def _rotations() -> list[np.ndarray]:
@@ -290,8 +301,9 @@ def arcube_blocks(mass_face: int | None, learned: tuple = ()) -> tuple[np.ndarra
                 T[a, n, m] += p
             if skill in MANUAL_OUTCOMES:  # the skill where it acts, plus the orbit onto its face
                 cost[a, n] = time_of(f"{skill}|{mass_position(face_node(n, turn), mass_face)}", skill)
-                if reposition_orbit(turn):
-                    cost[a, n] += time_of(reposition_orbit(turn), reposition_orbit(turn))
+                orbit = reposition_orbit(turn, n % 2)
+                if orbit:
+                    cost[a, n] += time_of(orbit, orbit)
             else:
                 cost[a, n] = time_of(action, action)
     T.setflags(write=False)
@@ -333,7 +345,7 @@ def _params(cube: ARCube, n: int, action: str) -> dict:
     action, turn = split_action(action)
     r = face_node(n, turn) // 2
     R = ROTATIONS[r]
-    params: dict = {"reposition_deg": (-45 if view == 1 else 0) + turn, "face_turn_deg": turn}
+    params: dict = {"reposition_deg": reposition_deg(turn, view), "face_turn_deg": turn}
     to_cube = lambda v: (R.T @ np.asarray(v, float)).tolist()  # noqa: E731
     if action == "PUSH":
         params["face"] = face_at(r, "front")

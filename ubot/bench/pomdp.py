@@ -4,7 +4,7 @@ and the ARcube ORIENT task (Sec. 5.3.4).
 For each problem and solver: planning time, belief points (PBVI) or bounds (HSVI), and
 the mean discounted reward +- standard error over ``--runs`` simulated runs of
 ``--steps`` steps from the start distribution.  ARcube: ORIENT tasks ('4' on top, '0' in
-front) on one cube (48 aspect nodes + heaven/hell, 10 actions + at_goal), online: success
+front) on one cube (48 aspect nodes + heaven/hell, 19 actions + at_goal), online: success
 rate, actions to goal and planning time per action (PBVI at 10 belief points and horizon
 7, against the thesis's ~55 s); and, for ``--first-beliefs`` episodes, the time a fresh HSVI
 takes to bring the relative bound gap at the episode's first belief (after the robot's

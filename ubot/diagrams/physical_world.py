@@ -27,8 +27,8 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 
-from ..belief.arcube import (ARCube, aspect_key, compile_arcube_set, node_from_name, node_name, node_of_view,
-                             view_rotation)
+from ..belief.arcube import (MANUAL_SKILLS, ARCube, aspect_key, compile_arcube_set, node_from_name, node_name,
+                             node_of_view, split_action, view_rotation)
 from ..belief.belief import object_belief
 from ..belief.tasks import entropy, recognition
 from ..plant.postures import apply_posture
@@ -117,8 +117,10 @@ class BuiltSkillsPlanner:
         self.planner, self.built, self.face_turns = planner, tuple(built), bool(face_turns)
 
     def _built(self, action: str) -> bool:
-        skill, _, turn = action.partition("+")
-        return skill in self.built and (self.face_turns or not turn or skill == "ORBIT")
+        skill = action.split("+")[0]
+        if skill not in self.built:
+            return False
+        return self.face_turns or skill not in MANUAL_SKILLS or split_action(action)[1] == 0
 
     def plan(self, beliefs, feasible=None):
         return self.planner.plan(beliefs, feasible=lambda h, action: self._built(action) and (
@@ -145,7 +147,7 @@ class EpisodeStep:
     view_deg: float = math.nan
     range_m: float = math.nan
     facing_deg: float = math.nan
-    #: the skills its cube's table ruled out for the next decision, and why (the robot's knowledge,
+    #: the actions (per face: ``FLIP+90``) its cube's table ruled out for the next decision, and why (the robot's knowledge,
     #: :func:`~ubot.systems.table_feasibility.infeasible_skills`; every hypothesis's: the decision log's ``vetoes``)
     vetoed: dict = field(default_factory=dict)
 

@@ -414,8 +414,9 @@ def _place_in_robot_frame(scene: SkillScene, context) -> tuple[float, float]:
 
 def run_skill(scene: SkillScene, action: str, settle: float = 0.6, timeout: float = 90.0,
               context=None, simulator: Simulator | None = None) -> SkillOutcome:
-    """Execute one ATG action (``ORBIT+45k``, ``PUSH``, ``LIFT`` or ``FLIP``) from rest (or from
-    ``context``) and report the physical outcome."""
+    """Execute one ATG action (``ORBIT+45k``, ``PUSH``, ``LIFT`` or ``FLIP``: the front face; the
+    executive's orbit makes ``FLIP+90`` and the other faces) from rest (or from ``context``) and
+    report the physical outcome."""
     diagram, plant = scene.diagram, scene.station.plant
     if context is None:
         context = diagram.CreateDefaultContext()

@@ -17,8 +17,8 @@ and eccentric), the start pose from the 24 upright orientations x 8 yaw bins (45
 +-8 deg jitter).
 
 Record: the cube, its start node (from the poses), per step the action, the camera's aspect
-(what the planner was given), the true node and the true object's belief and entropy, the skills
-the table ruled out for the decision after it (``vetoed``: entry i for action i + 1); why the
+(what the planner was given), the true node and the true object's belief and entropy, the actions
+(per face: ``FLIP+90``) the table ruled out for the decision after it (``vetoed``: entry i for action i + 1); why the
 episode ended (task done, action limit, robot fell, a skill's failure); whether the true object
 is most probable at the end (Table 5.3's criterion).  Beside it the symbolic world's ABP episode
 for the same cube, start node and model (``symbolic``).  Wall and planning times are

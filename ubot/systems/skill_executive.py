@@ -140,7 +140,8 @@ def square_offset(R_WO: np.ndarray, to_camera: np.ndarray, diagonal: bool | None
                   toward: np.ndarray | None = None) -> float:
     """The orbit angle [rad] (counter-clockwise positive) that turns the horizontal line of sight
     (cube to camera, ``to_camera``) onto a side-face normal of the cube at ``R_WO``: orbiting by it
-    leaves the robot square in front of the face the ATG acts on (Sec. 5.2.2).
+    leaves the robot square in front of the face the ATG acts on (Sec. 5.2.2) without a face turn
+    (``FLIP``; ``FLIP+90`` adds :func:`face_turn`).
 
     * ``diagonal`` True (the camera saw a corner, a ``3:`` aspect): the ATG's diagonal node (R,
       diagonal) is what an ORBIT+45 from (R, square) sees, and its manual actions act on R's front,
@@ -208,7 +209,7 @@ def _onto_front(o) -> float:
 
 
 def _pairs(vetoed: dict) -> tuple:
-    """A veto dict as sorted ((hypothesis, skill), why) pairs (immutable, for the history)."""
+    """A veto dict as sorted ((hypothesis, action), why) pairs (immutable, for the history)."""
     return tuple(sorted(vetoed.items(), key=repr))
 
 
@@ -294,7 +295,7 @@ class Executed:
     t_end: float  # when the skill ended
     key: str | None  # the camera's aspect after it
     hypothesis: object = 0
-    #: ((hypothesis, skill), why) pairs the tables ruled out for the next decision (:meth:`SkillExecutive.vetoes`)
+    #: ((hypothesis, action), why) pairs the tables ruled out for the next decision (:meth:`SkillExecutive.vetoes`)
     vetoed: tuple = ()
 
 
@@ -327,7 +328,7 @@ class ExecutiveLog:
     template: tuple = ()  # structure copy: the template's parts (TemplatePart) the survey saw
     #: structure copy, the carry under way: (place, via, place heading), the request's frame
     carry: tuple = ()
-    #: {(hypothesis, skill): why}: what the cubes' tables rule out from where the robot would act
+    #: {(hypothesis, action): why}: what the cubes' tables rule out from where the robot would act (per face: ``FLIP+90``)
     #: (:func:`~ubot.systems.table_feasibility.infeasible_skills`), published with ``skill_done``
     vetoed: dict = field(default_factory=dict)
     history: list = field(default_factory=list)  # [Executed]

@@ -3,7 +3,8 @@
 
 The ATG's actions know nothing of the table the cube stands on (Sec. 5.2.1); the robot does.  The
 skill executive remembers each cube's table (:mod:`ubot.systems.table_reach`) and, before every
-decision, rules out the skills that from the side it stands on would take the cube off the table
+decision, rules out the skills that from the side they would act from (per face, ``FLIP+90``:
+:meth:`~ubot.systems.skill_executive.SkillExecutive.vetoes`) would take the cube off the table
 or run the wheels into it.  Measured in Table 5.2 episodes (session 13, 30 episodes): every one of
 the six that ended "cube fell off the table" ended in a FLIP, and in the traced one the first FLIP
 left the cube 6.8 cm nearer the robot, its front face 5.7 cm from the table's edge; the second

@@ -43,6 +43,27 @@ def test_bad_max_actions_is_named():
         rec.configs(_args(max_actions=0))
 
 
+def test_the_action_set_is_a_named_config_field():
+    """``--faces front`` keeps PUSH / LIFT / FLIP to the face in front (the set before Sec. 5.2.1's face
+    parameter), ``all`` (default) is the thesis's; a bad value in a config is named before any physics."""
+    assert {c["faces"] for c in rec.configs(_args())} == {"all"}
+    assert {c["faces"] for c in rec.configs(_args(faces="front"))} == {"front"}
+    with pytest.raises(ValueError, match="'faces' = 'back'"):
+        rec.trial({"size": 30, "method": "abp", "model": "handbuilt", "max_actions": 1, "faces": "back"}, 0)
+
+
+def test_the_symbolic_column_takes_the_physical_runs_action_set():
+    """The same cube and start in the symbolic world: with the front face only the ABP needs more actions
+    on these seeds than with every face (Table 5.1 measured 6.2 against 4.15 at |M| = 30)."""
+    from ubot.belief.tasks import recognition
+
+    model, _ = rec._planning_model("handbuilt")
+    task = recognition(model)
+    n = {faces: [rec._symbolic(model, task, f"o_{i}", 2 * i % 48, 100 + i, 30, faces)["actions"] for i in range(12)]
+         for faces in (True, False)}
+    assert sum(n[False]) > sum(n[True])
+
+
 @pytest.mark.slow
 def test_a_physical_trial_starts_at_its_seeds_node_and_counts_its_actions():
     """One action in the contact simulation: the cube stands in the start pose its seed drew (the

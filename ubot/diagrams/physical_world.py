@@ -235,12 +235,14 @@ def robot_fell(world: PhysicalWorld, root_context) -> bool:
 def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max_actions: int = 8,
                          beta: float = 0.95, distance: float = 1.0, cube_yaw: float = 0.0, cube_bearing: float = 0.0,
                          cube_rotation: int = 0, max_time: float = 600.0, learned=None, observation=None, meshcat=None,
-                         progress=None, others: tuple = (), task=None) -> PhysicalEpisode:
+                         progress=None, others: tuple = (), task=None, face_turns: bool = True) -> PhysicalEpisode:
     """One episode of a task (default recognition, Sec. 5.3.2; ``task(model) -> TaskPartition``
     for the find and orient tasks of Sec. 5.4.1-5.4.2) in the contact simulation.
 
     ``planner_factory(model, task)`` builds the planner (e.g. ``ActiveBeliefPlanner``); it is
-    restricted to the built skills.  ``learned`` / ``observation``: learned transition tables
+    restricted to the built skills (and with ``face_turns`` False to the manual actions on the face
+    in front, no ``FLIP+90``: the action set before the face parameter, Sec. 5.2.1).  ``learned`` /
+    ``observation``: learned transition tables
     and a measured confusion matrix for the planning model.  ``others``
     (:class:`~ubot.diagrams.skills.CubePlacement`): the multi-object scene (Sec. 5.3.3), every cube
     at ``distance`` from the robot's start; the robot surveys it, the planner keeps a belief per
@@ -261,7 +263,7 @@ def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max
                                                             library_cubes=cubes, others=tuple(others)),
                                     0, meshcat, hypotheses)
     scene_cubes = [p.cube for p in world.scene.config.placements()]
-    planner = BuiltSkillsPlanner(planner_factory(model, task))
+    planner = BuiltSkillsPlanner(planner_factory(model, task), face_turns=face_turns)
     diagram, decide, context, simulator = episode_simulator(world, model, task, planner, hypotheses, max_actions, beta)
     scene = world.scene
 

@@ -39,6 +39,9 @@ SEED_FIELDS = ("size",)
 SIZE = 30
 METHODS = ("abp", "random")
 MODELS = ("handbuilt", "learned")
+#: ``all``: PUSH / LIFT / FLIP on any of the four side faces (``FLIP+90``, Sec. 5.2.1); ``front``: on
+#: the face in front only (the action set before session 18)
+FACES = ("all", "front")
 YAW_JITTER_DEG = 8.0
 #: Table 5.2 (uBot-6, |M| = 30, alpha = 0.1): method -> (obj. belief mean, std, entropy mean, std, actions, time s)
 THESIS_TABLE_5_2 = {"random": (0.48, 0.42, 0.98, 0.72, 8.7, 1149.1), "abp": (0.98, 0.04, 0.14, 0.21, 4.1, 680.6)}
@@ -54,15 +57,22 @@ def add_arguments(parser) -> None:
                              "nothing and updates with the hand-built model")
     parser.add_argument("--max-actions", type=int, default=10,
                         help="actions before an episode stops (default 10; Table 5.2's random mean was 8.7)")
+    parser.add_argument("--faces", choices=FACES, default="all",
+                        help="manual actions on every side face (all, the thesis's, Sec. 5.2.1; default) or on "
+                             "the face in front only (front); the symbolic column the same")
 
 
 def configs(args) -> list[dict]:
     if not 1 <= args.max_actions <= 30:
         raise ValueError(f"--max-actions = {args.max_actions} must be in 1..30")
+    faces = getattr(args, "faces", "all")
+    if faces not in FACES:
+        raise ValueError(f"--faces = {faces!r}: choose one of {FACES}")
     out = []
     for method in args.methods:
         for model in (args.models if method == "abp" else ["handbuilt"]):
-            out.append({"size": SIZE, "method": method, "model": model, "max_actions": int(args.max_actions)})
+            out.append({"size": SIZE, "method": method, "model": model, "max_actions": int(args.max_actions),
+                        "faces": faces})
     return out
 
 
@@ -92,15 +102,19 @@ def start_pose(seed: int) -> dict:
     return {"cube": cube, "rotation": rotation, "yaw_deg": yaw}
 
 
-def _symbolic(model, task, cube_name: str, start_node: int, seed: int, max_actions: int) -> dict:
-    """The same cube from the same node in the symbolic world (``AtgSimulator``), ABP."""
+def _symbolic(model, task, cube_name: str, start_node: int, seed: int, max_actions: int,
+              face_turns: bool = True) -> dict:
+    """The same cube from the same node in the symbolic world (``AtgSimulator``), ABP, with the
+    physical run's action set (``face_turns``)."""
     from ..belief.abp import ActiveBeliefPlanner
     from ..belief.sim import run_recognition_episode
+    from ..diagrams.physical_world import BuiltSkillsPlanner
 
     obj = model.object_index(cube_name)
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(3)[2])
-    r = run_recognition_episode(model, ActiveBeliefPlanner(model, task), obj, start_node, rng,
-                                max_actions=max_actions)
+    planner = BuiltSkillsPlanner(ActiveBeliefPlanner(model, task), built=("ORBIT", "PUSH", "LIFT", "FLIP"),
+                                 face_turns=face_turns)
+    r = run_recognition_episode(model, planner, obj, start_node, rng, max_actions=max_actions)
     return {"actions": int(r.actions), "action_time_s": float(r.action_time), "object_belief": float(r.object_belief),
             "correct": bool(r.correct)}
 
@@ -113,8 +127,11 @@ def trial(config: dict, seed: int) -> dict:
     from ..diagrams.physical_world import run_physical_recognition
 
     method, model_name, max_actions = config["method"], config["model"], int(config["max_actions"])
+    faces = config.get("faces", "all")
     if method not in METHODS:
         raise ValueError(f"recognition config 'method' = {method!r}: choose one of {METHODS}")
+    if faces not in FACES:
+        raise ValueError(f"recognition config 'faces' = {faces!r}: choose one of {FACES}")
     model, learned = _planning_model(model_name)
     cubes = named_model_set(SIZE)
     pose = start_pose(seed)
@@ -125,10 +142,11 @@ def trial(config: dict, seed: int) -> dict:
         return RandomPolicy(m, policy_rng) if method == "random" else ActiveBeliefPlanner(m, task)
 
     ep = run_physical_recognition(cube, cubes, factory, max_actions=max_actions, cube_yaw=math.radians(pose["yaw_deg"]),
-                                  cube_rotation=pose["rotation"], max_time=90.0 * max_actions, learned=learned)
+                                  cube_rotation=pose["rotation"], max_time=90.0 * max_actions, learned=learned,
+                                  face_turns=faces == "all")
     steps = ep.steps
     start_node = node_from_name(steps[0].true_node) if steps else None
-    symbolic = (_symbolic(model, recognition(model), cube.name, start_node, seed, max_actions)
+    symbolic = (_symbolic(model, recognition(model), cube.name, start_node, seed, max_actions, faces == "all")
                 if method == "abp" and start_node is not None else None)
     return {"cube": cube.name, "cube_index": pose["cube"], "eccentric": cube.mass_face is not None,
             "rotation": pose["rotation"], "yaw_deg": pose["yaw_deg"], "start_node": steps[0].true_node if steps else None,

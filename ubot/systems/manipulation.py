@@ -48,6 +48,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from ..belief.arcube import MANUAL_SKILLS  # the ARcube ATG's manual skills, defined once there
 from ..plant.postures import balance_pitch
 from ..plant.reach import ReachError, arm_joints, arm_press, arm_reach
 from ..plant.specs import SIDES
@@ -56,7 +57,6 @@ from .orbit import line_command, turn_command
 __all__ = ["MANUAL_SKILLS", "CARRY_SKILLS", "SKILLS", "ManipulationRequest", "ManipulationStatus", "Phase", "manipulation_plan",
            "ManipulationSkill", "windowed_load", "holds", "told_mass", "STANDOFF", "PUSH_DISTANCE", "PUSH_HEIGHT", "SQUEEZE", "RAISE"]
 
-MANUAL_SKILLS = ("PUSH", "LIFT", "FLIP")
 CARRY_SKILLS = ("PICK-AND-PLACE",)  # not an ARcube ATG action: the structure copy's (Sec. 5.4.3)
 SKILLS = MANUAL_SKILLS + CARRY_SKILLS
 #: cube centre ahead of the axle while acting [m]: the grasp points within reach (Sec. 5.2.1)

@@ -181,19 +181,21 @@ def square_offset(R_WO: np.ndarray, to_camera: np.ndarray, diagonal: bool | None
     return float(best)
 
 
-def orbit_angle(action: str) -> float:
-    """ORBIT+45k -> theta in [-pi, pi)."""
-    k = int(action.split("+")[1])
-    theta = math.remainder(math.radians(k), 2 * math.pi)
+def turn_angle(deg: float) -> float:
+    """An orbit of ``deg`` degrees as the executive drives it: theta in [-pi, pi)."""
+    theta = math.remainder(math.radians(deg), 2 * math.pi)
     return theta - 2 * math.pi if theta >= math.pi - 1e-9 else theta
 
+
+def orbit_angle(action: str) -> float:
+    """ORBIT+45k -> theta in [-pi, pi)."""
+    return turn_angle(int(action.split("+")[1]))
 
 
 def face_turn(action: str) -> float:
     """The orbit [rad] a manual action's face parameter adds to the reposition onto the front face:
-    ``FLIP+90`` -> the ``ORBIT+90``'s angle, ``FLIP`` -> 0 (Sec. 5.2.1)."""
-    _, turn = split_action(action)
-    return orbit_angle(f"ORBIT+{turn}") if turn % 360 else 0.0
+    ``FLIP+90`` -> an ``ORBIT+90``'s angle, ``FLIP`` -> 0 (Sec. 5.2.1)."""
+    return turn_angle(split_action(action)[1])
 
 
 def face_action(skill: str, turn: int) -> str:
@@ -735,7 +737,7 @@ class SkillExecutive(LeafSystem):
             if target.table is None:
                 continue
             for turn in FACE_TURNS:
-                a = target.view_angle + target.square_offset + face_turn(f"FLIP+{turn}")
+                a = target.view_angle + target.square_offset + turn_angle(turn)
                 why = infeasible_skills(target.position[:2], (math.cos(a), math.sin(a)), target.table,
                                         target.table_yaw, self._table_size, *self._front)
                 out.update({(h, face_action(skill, turn)): reason for skill, reason in why.items()})

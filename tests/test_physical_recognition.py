@@ -36,21 +36,36 @@ def test_physical_world_has_the_atg_worlds_ports():
 
 @pytest.mark.slow
 def test_one_physical_episode_raises_the_true_objects_belief_from_camera_observations():
+    """With the tables learned from physics (the hand-built PUSH row, a 45 deg pivot with 0.8 for a
+    side insert, is what the next test's push contradicts), the first action raises the belief."""
+    from ubot.belief.learned import read_learned
     from ubot.diagrams.physical_world import run_physical_recognition
+    from ubot.sweep.recognition import learned_path
 
     cube = CUBES[0]
-    ep = run_physical_recognition(cube, CUBES, _abp, max_actions=1)
+    ep = run_physical_recognition(cube, CUBES, _abp, max_actions=1, learned=read_learned(learned_path()))
     assert ep.reason == "action limit (1)", ep.reason
     view, act = ep.steps
     assert act.action.split("+")[0] in ("ORBIT", "PUSH", "LIFT", "FLIP")
-    # the planner was given what the camera saw, which agrees with the poses: the first view exactly;
-    # after the action every tag of the true aspect (the first action is PUSH+90 since session 18: the
-    # push turns the cube, whose insert sits at a side, part way, so a third tag may show at its corner)
-    def tags(key):
-        return set(key.split(":")[1].split("-"))
-
-    assert view.camera_aspect == view.true_aspect and tags(act.true_aspect) <= tags(act.camera_aspect)
+    # the planner was given what the camera saw, which agrees with the poses
+    assert view.camera_aspect == view.true_aspect and act.camera_aspect == act.true_aspect
     assert act.object_belief > view.object_belief > 1 / 30
+
+
+@pytest.mark.slow
+def test_a_push_that_turns_its_cube_part_way_is_observed_from_the_nearest_aspect_node():
+    """The hand-built ABP's first action on o_0 is PUSH+90; the push turns the cube (insert at a
+    side) some 15-20 deg, where the camera would see a third tag at the corner though the nearest
+    node is square.  The executive's align orbit leaves the view within a few degrees of that node
+    (from the poses), and the camera's aspect is the node's."""
+    from ubot.diagrams.physical_world import run_physical_recognition
+
+    ep = run_physical_recognition(CUBES[0], CUBES, _abp, max_actions=1)
+    assert ep.reason == "action limit (1)", ep.reason
+    view, act = ep.steps
+    assert act.action == "PUSH+90"
+    assert abs(act.aligned_deg) > 6.0 and act.node_error_deg < 8.0, act  # the align orbit was driven
+    assert act.camera_aspect == act.true_aspect, act
 
 
 @pytest.mark.slow

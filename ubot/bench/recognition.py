@@ -18,6 +18,7 @@ learned model than with the hand-built one.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -44,12 +45,18 @@ KEYS = {
     "symbolic_abp_accuracy": "ABP in the symbolic world: accuracy",
     "failure_rate": "fraction of all episodes ended by a fall or a failed skill",
     "wall_s_per_trial": "mean wall time per physical episode [s]",
+    "camera_agreement": "fraction of the observations after an action (all physical episodes) whose camera aspect "
+                        "is the one the poses give (the ATG's observation assumption; no aspect counts as a miss; absent for "
+                        "results from before it was logged)",
+    "align_rate": "fraction of the manual actions after which the executive orbited onto the nearest aspect node "
+                  "before observing (the cube turned part way)",
 }
 LEARNED_KEYS = {"abp_actions_mean_learned", "abp_accuracy_learned"}
 
 
 def optional_keys(args) -> set:
-    return set() if "learned" in args.models and "abp" in args.methods else set(LEARNED_KEYS)
+    step_keys = {"camera_agreement", "align_rate"}  # absent when no row logs its steps' true aspects and aligns
+    return step_keys | (set() if "learned" in args.models and "abp" in args.methods else set(LEARNED_KEYS))
 
 
 def add_arguments(parser) -> None:
@@ -66,6 +73,22 @@ def add_arguments(parser) -> None:
 def _mean_std(x) -> tuple[float, float]:
     x = np.asarray(x, float)
     return float(x.mean()), float(x.std())
+
+
+def _agreement(rows) -> tuple[float, float]:
+    """(camera aspect = the poses' after an action, align orbit after a manual action): fractions over
+    the observed steps (a failed action's has no truth) of ``rows`` (nan without such steps; rows from before these were logged are skipped)."""
+    agree, aligned = [], []
+    for r in rows:
+        if "true_aspect" not in r or "aligned_deg" not in r:
+            continue
+        for action, cam, true, al in zip(r["actions"], r["camera"][1:], r["true_aspect"][1:], r["aligned_deg"][1:]):
+            if not true:  # a step with nothing true beside it (a failed action) is not an observation
+                continue
+            agree.append(cam == true)
+            if not action.startswith("ORBIT"):
+                aligned.append(abs(al) > 0)
+    return (float(np.mean(agree)) if agree else math.nan), (float(np.mean(aligned)) if aligned else math.nan)
 
 
 def run(args) -> BenchResult:
@@ -125,7 +148,11 @@ def run(args) -> BenchResult:
     fig["actions_ratio"] = fig["abp_actions_mean"] / max(fig["random_actions_mean"], 1e-9)
     fig["failure_rate"] = float(np.mean([bool(r["failed"]) for r in every]))
     fig["wall_s_per_trial"] = float(np.mean([r["wall_s"] for r in rows]))
+    agreement, align_rate = _agreement(every)
+    fig.update({k: v for k, v in (("camera_agreement", agreement), ("align_rate", align_rate)) if math.isfinite(v)})
     notes = [f"actions ratio ABP / random {fig['actions_ratio']:.2f} (goal <= 0.5; thesis 4.1 / 8.7 = 0.47)",
+             f"camera aspect = the poses' after {fig['camera_agreement']:.0%} of the actions; align orbit after "
+             f"{fig['align_rate']:.0%} of the manual actions",
              f"{report.summary()}",
              f"Fig. 5.4 roll-outs: ubot plot recognition --results {args.results}"]
     if "abp_actions_mean_learned" in fig:

@@ -150,6 +150,10 @@ class EpisodeStep:
     #: the actions (per face: ``FLIP+90``) its cube's table ruled out for the next decision, and why (the robot's knowledge,
     #: :func:`~ubot.systems.table_feasibility.infeasible_skills`; every hypothesis's: the decision log's ``vetoes``)
     vetoed: dict = field(default_factory=dict)
+    #: deg, from the poses (logged only): how far the view is off that aspect node (a cube a skill
+    #: turned part way, before the executive's align orbit: :func:`~ubot.systems.skill_executive.node_offset`)
+    node_error_deg: float = math.nan
+    aligned_deg: float = 0.0  # the executive's align orbit before this step's observation (0: none)
 
 
 @dataclass
@@ -200,11 +204,16 @@ def _base_pose(world: PhysicalWorld, context) -> tuple[np.ndarray, float]:
     return X_WB.translation()[:2], math.atan2(heading[1], heading[0])
 
 
-def _true_node(world: PhysicalWorld, context, index: int = 0) -> int:
+def _true_view(world: PhysicalWorld, context, index: int = 0) -> tuple[int, float]:
+    """The aspect node the robot's view of cube ``index`` is nearest, from the poses, and the angle [rad] off it."""
     plant = world.scene.station.plant
     X_WO = _cube_poses(world, context)[index]
     X_WB = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context), world.scene.model.base)
-    return node_of_view(view_rotation(X_WO.rotation().matrix(), X_WO.translation(), X_WB.translation()))[0]
+    return node_of_view(view_rotation(X_WO.rotation().matrix(), X_WO.translation(), X_WB.translation()))
+
+
+def _true_node(world: PhysicalWorld, context, index: int = 0) -> int:
+    return _true_view(world, context, index)[0]
 
 
 def _truth_index(model, step: EpisodeStep) -> int:
@@ -280,14 +289,14 @@ def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max
     dctx, ectx = decide.GetMyContextFromRoot(context), world.executive.GetMyContextFromRoot(context)
     seen, start = 0, time.perf_counter()
 
-    def log_step(seq, action, key, h, ex, vetoed=None) -> None:
+    def log_step(seq, action, key, h, ex, vetoed=None, aligned=0.0) -> None:
         i = _true_cube(world, context, h, ex)
         vetoed = {skill: why for (hh, skill), why in (vetoed or ()) if hh == h}
         if i is None:  # no such hypothesis: nothing true to log beside it
             episode.steps.append(EpisodeStep(seq, action, key, "", "", math.nan, math.nan, context.get_time(), h,
-                                             vetoed=vetoed))
+                                             vetoed=vetoed, aligned_deg=math.degrees(aligned)))
         else:
-            node = _true_node(world, context, i)
+            node, error = _true_view(world, context, i)
             xy, heading = _base_pose(world, context)
             d = xy - _cube_poses(world, context)[i].translation()[:2]
             episode.steps.append(EpisodeStep(
@@ -295,7 +304,7 @@ def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max
                 context.get_time(), h, scene_cubes[i].name, view_deg=math.degrees(math.atan2(d[1], d[0])),
                 range_m=float(np.linalg.norm(d)),
                 facing_deg=math.degrees(math.remainder(math.atan2(-d[1], -d[0]) - heading, 2 * math.pi)),
-                vetoed=vetoed))
+                vetoed=vetoed, node_error_deg=math.degrees(error), aligned_deg=math.degrees(aligned)))
         if progress is not None:
             progress(episode.steps[-1])
 
@@ -322,7 +331,7 @@ def run_physical_episode(cube: ARCube, cubes: list[ARCube], planner_factory, max
                         z = ex.observation.get(h)
                         log_step(0, e.action, model.aspect_keys[z] if z is not None else None, h, ex, e.vetoed)
                 else:
-                    log_step(e.sequence, e.action, e.key, e.hypothesis, ex, e.vetoed)
+                    log_step(e.sequence, e.action, e.key, e.hypothesis, ex, e.vetoed, e.aligned)
             seen = len(ex.history)
         fill_beliefs(log)
         if result.reason() == result.ReturnReason.kReachedTerminationCondition:

@@ -23,6 +23,14 @@ actions has it, :mod:`ubot.belief.arcube`; which face from where the tags were s
 :func:`square_offset`), takes the cube's range and bearing from the next frame, then acts.  A face parameter
 (``FLIP+90``, :func:`~ubot.belief.arcube.split_action`, Sec. 5.2.1) turns that reposition on by
 the ORBIT that brings the face in front (:func:`face_turn`), so the skill acts on that face.
+A manual skill can turn its cube part way (a PUSH by 10-35 deg): the camera then sees the cube
+from between the ATG's aspect nodes, where a corner shows three tags though the nearest node is
+square-on, and the ORBITs after it land between nodes too.  So after a manual skill the executive
+**aligns** the view: if the next frame puts the line of sight more than :data:`ALIGN_TOL` off the
+nearest node (a side-face normal, or 45 deg from one: :func:`node_offset`), it orbits by that
+residual and observes from there.  The ATG's outcome of the skill is then the node nearest where
+the cube came to rest, which is how the learned tables count it (:mod:`ubot.diagrams.skill_trials`);
+the align orbit's time is part of the action's.
 A skill that reports a failure, or one not in :data:`BUILT_SKILLS`, ends the episode with
 ``failed`` set, never with an invented outcome.
 
@@ -71,13 +79,16 @@ from .table_feasibility import infeasible_skills
 from .table_reach import travel_to_table
 
 __all__ = ["SkillExecutive", "ExecutiveLog", "Executed", "Target", "StructureLayout", "TemplatePart", "BUILT_SKILLS",
-           "orbit_angle", "square_offset",
+           "orbit_angle", "square_offset", "node_offset", "ALIGN_TOL",
            "Odometry", "in_odometry", "cluster_hypotheses", "SURVEY_STEP", "HYPOTHESIS_GATE", "VIEW_RADIUS"]
 
 BUILT_SKILLS = ("ORBIT", "PUSH", "LIFT", "FLIP")
 
 
 SQUARE_TOL = math.radians(4.0)  # a manual skill starts without repositioning when this square to a face
+#: after a manual skill the robot observes from where it stands when this near an aspect node
+#: (above the orbits' own error, 1-3 deg; below where a side face starts to show its tag)
+ALIGN_TOL = math.radians(6.0)
 #: the survey's turns: nine, 18 deg less than the camera's 58 deg field, so every bearing is seen
 #: (and cubes spread at 120 deg are each seen on the optical axis)
 SURVEY_STEP = math.radians(40.0)
@@ -179,6 +190,15 @@ def square_offset(R_WO: np.ndarray, to_camera: np.ndarray, diagonal: bool | None
     if diagonal is None and best > math.radians(40.0):  # a diagonal view: onto the ATG's front (-45 deg)
         return float(best - math.pi / 2)
     return float(best)
+
+
+def node_offset(R_WO: np.ndarray, to_camera: np.ndarray) -> float:
+    """The orbit angle [rad] (counter-clockwise positive, as :func:`square_offset`) from the line of
+    sight ``to_camera`` onto the nearest of the ATG's aspect nodes about the cube at ``R_WO``: its
+    views square to a side face and at 45 deg from one (Sec. 5.2.1, Fig. 5.2).  With phi the angle
+    onto the nearest side-face normal (|phi| <= 45 deg): phi if |phi| <= 22.5 deg, else phi -+ 45 deg."""
+    phi = square_offset(R_WO, to_camera, diagonal=False)
+    return float(phi - math.copysign(math.pi / 4, phi) if abs(phi) > math.pi / 8 else phi)
 
 
 def turn_angle(deg: float) -> float:
@@ -299,6 +319,7 @@ class Executed:
     hypothesis: object = 0
     #: ((hypothesis, action), why) pairs the tables ruled out for the next decision (:meth:`SkillExecutive.vetoes`)
     vetoed: tuple = ()
+    aligned: float = 0.0  # rad, the orbit onto the nearest aspect node before the observation (0: none)
 
 
 @dataclass
@@ -314,11 +335,14 @@ class ExecutiveLog:
     height: float = 0.25  # m, its centre above the floor
     failed: str = ""
     #: "survey"; then per command: "travel" (another hypothesis), "reposition" (a manual skill off
-    #: square, an ORBIT), "await_view" (the next frame locates the cube), "act" (the skill itself)
+    #: square, an ORBIT), "await_view" (the next frame locates the cube), "act" (the skill itself),
+    #: "align" (after a manual skill, onto the nearest aspect node)
     stage: str = ""
     after_view: str = ""  # the stage "await_view" goes on to
     view_after: float = math.nan  # a frame taken after this time locates the cube
     square_offset: float = 0.0  # rad, the orbit that would face the located cube's front (the ATG's) square-on
+    node_offset: float = math.nan  # rad, the orbit onto the aspect node nearest the last frame's view (nan: not seen)
+    aligned: float = 0.0  # rad, the align orbit driven after the executing skill (0: none yet)
     reach: float = math.inf  # m, the manual skill's travel that keeps the wheels off the table (fixed at "act")
     orbit: OrbitRequest = field(default_factory=OrbitRequest)  # the last orbit / route request sent
     route: tuple = ()  # travel legs still to drive
@@ -416,6 +440,7 @@ class SkillExecutive(LeafSystem):
         """The aspect of hypothesis ``h`` in this frame (its best-scoring detection; with several
         hypotheses only one within ``gate`` of where that cube was), and its range, bearing and height."""
         keys = [o for o in frames if o.key is not None]
+        log.node_offset = math.nan
         target = log.targets.get(h)
         where = {id(o): in_odometry(o, log.odometry, self._lead) for o in keys}
         if self.multi and target is not None:
@@ -431,6 +456,7 @@ class SkillExecutive(LeafSystem):
                 log.bearing = float(math.remainder(math.atan2(d[1], d[0]) - o.camera_heading, 2 * math.pi))
             log.height = float(o.X_WO.translation()[2])
             log.square_offset = _onto_front(o)
+            log.node_offset = node_offset(o.X_WO.rotation().matrix(), -d)
             if target is not None and where[id(o)] is not None:
                 log.targets = {**log.targets, h: replace(target, position=where[id(o)], square_offset=log.square_offset)}
         try:
@@ -644,7 +670,7 @@ class SkillExecutive(LeafSystem):
                         log.stage, log.finished, log.vetoed = "", 0, self.vetoes(log)
                         log.history.append(Executed(0, "SURVEY", 0.0, t, None, self._hs, _pairs(log.vetoed)))
         elif cmd.sequence > log.executing.sequence and cmd.type not in ("NONE", "DONE") and log.finished >= 0:
-            log.executing, log.skill_end, log.command_start = cmd, math.nan, t
+            log.executing, log.skill_end, log.command_start, log.aligned = cmd, math.nan, t, 0.0
             if cmd.type not in BUILT_SKILLS and not (self._layout is not None and cmd.type in CARRY_SKILLS):
                 log.failed = f"skill {cmd.type} is not built in the physical world"
             elif cmd.hypothesis not in self._hs:
@@ -663,6 +689,9 @@ class SkillExecutive(LeafSystem):
         elif log.stage == "reposition":
             if self._orbit_done(context, log):
                 log.stage = "await_view"
+        elif log.stage == "align":
+            if self._orbit_done(context, log):  # the skill's observation is taken from here
+                log.stage, log.skill_end = "act", log.view_after
         elif log.stage == "await_view" and frame_time > log.view_after:
             h = log.executing.hypothesis
             z, key = self._locate(frames, log, h)  # the cube's range and bearing from in front of it
@@ -689,6 +718,12 @@ class SkillExecutive(LeafSystem):
                         [*slot, log.targets[h].position[2]]))}
                 # a copy is looked for only in its own slot: the staging slots are nearer than the gate
                 z, key = self._locate(frames, log, h, SLOT_GATE if carried else HYPOTHESIS_GATE)
+                if (log.executing.type in MANUAL_SKILLS and not log.aligned and math.isfinite(log.node_offset)
+                        and abs(log.node_offset) > ALIGN_TOL):
+                    log.stage, log.aligned = "align", log.node_offset
+                    self._send(log, log.node_offset, log.radius)
+                    state.get_mutable_abstract_state(int(self._log)).set_value(log)
+                    return
                 log.observation = {h: z}
                 # after a carry the robot stands at the staging area, at no search cube: a travel goes
                 # straight to the hub
@@ -699,7 +734,7 @@ class SkillExecutive(LeafSystem):
                                                              view_angle=math.atan2(p[1] - c[1], p[0] - c[0]))}
                 log.vetoed = self.vetoes(log)
                 log.history.append(Executed(log.executing.sequence, log.executing.action, log.command_start,
-                                            log.skill_end, key, h, _pairs(log.vetoed)))
+                                            log.skill_end, key, h, _pairs(log.vetoed), log.aligned))
         state.get_mutable_abstract_state(int(self._log)).set_value(log)
 
     def _manip_request(self, context, output) -> None:

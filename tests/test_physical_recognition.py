@@ -55,9 +55,9 @@ def test_one_physical_episode_raises_the_true_objects_belief_from_camera_observa
 @pytest.mark.slow
 def test_a_push_that_turns_its_cube_part_way_is_observed_from_the_nearest_aspect_node():
     """The hand-built ABP's first action on o_0 is PUSH+90; the push turns the cube (insert at a
-    side) some 15-20 deg, where the camera would see a third tag at the corner though the nearest
-    node is square.  The executive's align orbit leaves the view within a few degrees of that node
-    (from the poses), and the camera's aspect is the node's."""
+    side) about 20 deg, between the ATG's views, where a third tag shows at a corner.  The
+    executive's align orbit leaves the view within a few degrees of a node's (from the poses), the
+    camera's aspect is that node's, and the belief in o_0 rises (its hand-built PUSH pivots)."""
     from ubot.diagrams.physical_world import run_physical_recognition
 
     ep = run_physical_recognition(CUBES[0], CUBES, _abp, max_actions=1)
@@ -66,6 +66,7 @@ def test_a_push_that_turns_its_cube_part_way_is_observed_from_the_nearest_aspect
     assert act.action == "PUSH+90"
     assert abs(act.aligned_deg) > 6.0 and act.node_error_deg < 8.0, act  # the align orbit was driven
     assert act.camera_aspect == act.true_aspect, act
+    assert act.object_belief > view.object_belief, act
 
 
 @pytest.mark.slow

@@ -24,13 +24,59 @@ def _R(yaw_deg: float) -> np.ndarray:
     (-40.0, 5.0),  # the diagonal node on the other side
     (70.0, -20.0),  # the same as -20: a quarter turn changes nothing (the faces are the same set)
 ])
-def test_the_orbit_onto_the_nearest_aspect_node_from_a_cube_turned_part_way(yaw, expected):
+def test_without_an_aspect_the_orbit_is_onto_the_nearest_node_view(yaw, expected):
     """The camera on the cube's -x side (line of sight (-1, 0)) and the cube yawed by ``yaw``:
-    the nearest face normal is ``yaw`` away (counter-clockwise), the nodes lie every 45 deg."""
+    the nearest face normal is ``yaw`` away (counter-clockwise), the node views lie every 45 deg."""
     from ubot.systems.skill_executive import node_offset
 
     got = math.degrees(node_offset(_R(yaw), np.array([-1.0, 0.0, 0.0])))
     assert got == pytest.approx(expected, abs=1e-6)
+
+
+def test_the_aspect_seen_decides_between_the_square_and_the_corner_view():
+    """Sec. 5.2.2: a node is an aspect.  A cube turned 20 deg that shows two tags is aligned onto the
+    square view (+20), one that shows three onto the corner's (20 - 45 = -25), though 20 deg is
+    nearer square; 30 deg with two tags goes back to square (+30)."""
+    from ubot.systems.skill_executive import node_offset
+
+    v = np.array([-1.0, 0.0, 0.0])
+    assert math.degrees(node_offset(_R(20.0), v, diagonal=False)) == pytest.approx(20.0, abs=1e-6)
+    assert math.degrees(node_offset(_R(20.0), v, diagonal=True)) == pytest.approx(-25.0, abs=1e-6)
+    assert math.degrees(node_offset(_R(30.0), v, diagonal=False)) == pytest.approx(30.0, abs=1e-6)
+    assert math.degrees(node_offset(_R(-20.0), v, diagonal=True)) == pytest.approx(25.0, abs=1e-6)
+
+
+def _corner_tags(cube, yaw_deg: float) -> tuple:
+    """Tags (id, world position) of a corner view from the cube's -x side: the top tag 4, side tags
+    1 (the -x face, normal at 180 + yaw deg) and 3 (the +y face, 90 + yaw deg)."""
+    def at(deg):
+        return cube + 0.1 * np.array([math.cos(math.radians(deg)), math.sin(math.radians(deg)), 0.0])
+
+    return ((4, tuple(cube + [0, 0, 0.1])), (1, tuple(at(180 + yaw_deg))), (3, tuple(at(90 + yaw_deg))))
+
+
+def test_the_corner_view_comes_from_where_the_tags_were_seen_not_from_the_poses_yaw():
+    """Three tags from a cube turned 20 deg: the corner between the -x and +y faces lies at 155 deg
+    from the cube, 25 deg clockwise of the camera (at 180).  An estimate whose yaw came out -3 deg
+    (Algorithm 1's sign a few degrees off square) would send the robot +42 deg onto the other corner;
+    the tags' places still give -25."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    from ubot.perception.faces import corner_direction
+    from ubot.perception.system import ArcubeObservation
+    from ubot.systems.skill_executive import node_offset
+
+    cube = np.array([1.0, 0.0, 0.25])
+    camera = cube + np.array([-1.0, 0.0, 0.65])
+    o = ArcubeObservation("3:1-3-4", (1, 3, 4), RigidTransform(RotationMatrix.MakeZRotation(math.radians(-3.0)), cube),
+                          1.0, "", 0.0, camera, 0.0, _corner_tags(cube, 20.0))
+    c = corner_direction(o)
+    assert math.degrees(math.atan2(c[1], c[0])) == pytest.approx(155.0, abs=1e-6)
+    v = np.array([-1.0, 0.0, 0.0])
+    assert math.degrees(node_offset(_R(-3.0), v, diagonal=True)) == pytest.approx(42.0, abs=1e-6)
+    assert math.degrees(node_offset(_R(-3.0), v, diagonal=True, corner=c)) == pytest.approx(-25.0, abs=1e-6)
+    two = ArcubeObservation("2:1-4", (1, 4), o.X_WO, 1.0, "", 0.0, camera, 0.0, _corner_tags(cube, 20.0)[:2])
+    assert corner_direction(two) is None  # one side tag: no corner
 
 
 @pytest.fixture(scope="module")
@@ -40,9 +86,9 @@ def model30():
     return compile_arcube_set(named_model_set(30))
 
 
-def _frame(yaw_deg: float, view_deg: float, t: float):
-    """One frame's detection of the cube at (1, 0) yawed ``yaw_deg``, seen from the camera 1 m away
-    in direction ``view_deg`` from it, looking at it."""
+def _frame(yaw_deg: float, view_deg: float, t: float, key: str = "2:1-4"):
+    """One frame's detection (aspect ``key``) of the cube at (1, 0) yawed ``yaw_deg``, seen from the
+    camera 1 m away in direction ``view_deg`` from it, looking at it."""
     from pydrake.math import RigidTransform, RotationMatrix
 
     from ubot.perception.system import ArcubeObservation
@@ -51,10 +97,10 @@ def _frame(yaw_deg: float, view_deg: float, t: float):
     v = math.radians(view_deg)
     camera = cube + np.array([math.cos(v), math.sin(v), 0.65])
     X = RigidTransform(RotationMatrix.MakeZRotation(math.radians(yaw_deg)), cube)
-    return [ArcubeObservation("2:1-4", (1, 4), X, 1.0, "", t, camera, v + math.pi, ())]
+    return [ArcubeObservation(key, tuple(int(i) for i in key[2:].split("-")), X, 1.0, "", t, camera, v + math.pi, ())]
 
 
-def _executive(model30, push_yaw: float):
+def _executive(model30, push_yaw: float, key: str = "2:1-4"):
     """The executive with PUSH (sequence 1) reported done at t = 5 s, its cube left yawed ``push_yaw``
     and seen from where the robot stood (its -x side), a frame at t = 6 s."""
     from ubot.systems.abp_decision import ActionCommand
@@ -68,7 +114,7 @@ def _executive(model30, push_yaw: float):
     ex.GetInputPort("action").FixValue(ctx, push)
     ex.GetInputPort("manipulation_status").FixValue(ctx, ManipulationStatus(id=1, skill="PUSH", done=True, t_end=5.0))
     ex.GetInputPort("orbit_status").FixValue(ctx, OrbitStatus())
-    ex.GetInputPort("observations").FixValue(ctx, _frame(push_yaw, 180.0, 6.0))
+    ex.GetInputPort("observations").FixValue(ctx, _frame(push_yaw, 180.0, 6.0, key))
     ex.GetInputPort("frame_time").FixValue(ctx, [6.0])
     ex.GetInputPort("planar_state").FixValue(ctx, np.zeros(6))
     log = ExecutiveLog(executing=push, finished=0, stage="act", radius=1.0, command_start=1.0)
@@ -108,6 +154,12 @@ def test_a_push_that_turned_its_cube_part_way_is_observed_after_orbiting_onto_th
     last = log.history[-1]
     assert (last.action, last.t_start, last.t_end) == ("PUSH", 1.0, 12.0)
     assert math.degrees(last.aligned) == pytest.approx(20.0, abs=1e-6)
+
+
+def test_a_push_that_showed_a_corner_is_aligned_onto_the_corner_view(model30):
+    ex, ctx = _executive(model30, 20.0, "3:1-3-4")
+    log = _step(ex, ctx)
+    assert log.stage == "align" and math.degrees(log.orbit.theta) == pytest.approx(-25.0, abs=1e-6)
 
 
 def test_a_push_that_left_its_cube_near_a_node_is_observed_from_where_it_ended(model30):

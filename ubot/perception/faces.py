@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-__all__ = ["observed_faces", "front_direction"]
+__all__ = ["observed_faces", "front_direction", "corner_direction"]
 
 #: m: the top tag must stand this much higher than every other tag (a quarter of a 0.2 m edge;
 #: the true difference is half an edge)
@@ -66,3 +66,21 @@ def front_direction(obs) -> np.ndarray | None:
         return next(iter(sides.values()))
     # the signed angle from the line of sight, counter-clockwise positive: the clockwise face is the least
     return min(sides.values(), key=lambda h: math.atan2(v[0] * h[1] - v[1] * h[0], float(v @ h)))
+
+
+def corner_direction(obs) -> np.ndarray | None:
+    """The horizontal direction (world, unit) from the cube's centre to the vertical edge between
+    the two side faces a corner view (three tags) shows: the bisector of the two side tags'
+    offsets from the top tag, i.e. where the ATG's diagonal node is seen from (Sec. 5.2.2).  None
+    without a clear top tag or without exactly two side tags."""
+    faces = observed_faces(obs)
+    if faces is None:
+        return None
+    tags = {int(i): np.asarray(p, float) for i, p in obs.tag_positions}
+    top = tags[faces["top"]][:2]
+    sides = [p[:2] - top for i, p in tags.items() if i != faces["top"]]
+    sides = [h / np.linalg.norm(h) for h in sides if np.linalg.norm(h) > 1e-6]
+    if len(sides) != 2:
+        return None
+    c = sides[0] + sides[1]
+    return c / np.linalg.norm(c) if np.linalg.norm(c) > 1e-6 else None

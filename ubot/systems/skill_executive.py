@@ -23,14 +23,14 @@ actions has it, :mod:`ubot.belief.arcube`; which face from where the tags were s
 :func:`square_offset`), takes the cube's range and bearing from the next frame, then acts.  A face parameter
 (``FLIP+90``, :func:`~ubot.belief.arcube.split_action`, Sec. 5.2.1) turns that reposition on by
 the ORBIT that brings the face in front (:func:`face_turn`), so the skill acts on that face.
-A manual skill can turn its cube part way (a PUSH by 10-35 deg): the camera then sees the cube
-from between the ATG's aspect nodes, where a corner shows three tags though the nearest node is
-square-on, and the ORBITs after it land between nodes too.  So after a manual skill the executive
-**aligns** the view: if the next frame puts the line of sight more than :data:`ALIGN_TOL` off the
-nearest node (a side-face normal, or 45 deg from one: :func:`node_offset`), it orbits by that
-residual and observes from there.  The ATG's outcome of the skill is then the node nearest where
-the cube came to rest, which is how the learned tables count it (:mod:`ubot.diagrams.skill_trials`);
-the align orbit's time is part of the action's.
+A manual skill can turn its cube part way (a PUSH by 15-25 deg, where the thesis's robot saw
+"approximately 45 deg ... revealing a three-feature visual aspect", Sec. 5.2.1): the camera then
+sees the cube from between the ATG's canonical views, and the ORBITs after it land between nodes
+too.  So after a manual skill the executive **aligns** the view onto the node of the aspect the
+camera sees (Sec. 5.2.2: a node is an aspect, the tags visible): if the next frame puts the line
+of sight more than :data:`ALIGN_TOL` off that node's view (square to a side face for two tags,
+the corner between the two side faces seen for three: :func:`node_offset`), it orbits by the
+residual and observes from there.  The align orbit's time is part of the action's.
 A skill that reports a failure, or one not in :data:`BUILT_SKILLS`, ends the episode with
 ``failed`` set, never with an invented outcome.
 
@@ -70,7 +70,7 @@ from pydrake.systems.framework import LeafSystem
 from scipy.cluster.hierarchy import fclusterdata
 
 from ..belief.arcube import FACE_TURNS, split_action
-from ..perception.faces import front_direction, observed_faces
+from ..perception.faces import corner_direction, front_direction, observed_faces
 from .abp_decision import ActionCommand, SkillStatus as DoneStatus
 from .carry_route import carry_waypoints
 from .manipulation import CARRY_BACK, CARRY_SKILLS, MANUAL_SKILLS, STANDOFF, ManipulationRequest, ManipulationStatus
@@ -192,13 +192,24 @@ def square_offset(R_WO: np.ndarray, to_camera: np.ndarray, diagonal: bool | None
     return float(best)
 
 
-def node_offset(R_WO: np.ndarray, to_camera: np.ndarray) -> float:
+def node_offset(R_WO: np.ndarray, to_camera: np.ndarray, diagonal: bool | None = None,
+                corner: np.ndarray | None = None) -> float:
     """The orbit angle [rad] (counter-clockwise positive, as :func:`square_offset`) from the line of
-    sight ``to_camera`` onto the nearest of the ATG's aspect nodes about the cube at ``R_WO``: its
-    views square to a side face and at 45 deg from one (Sec. 5.2.1, Fig. 5.2).  With phi the angle
-    onto the nearest side-face normal (|phi| <= 45 deg): phi if |phi| <= 22.5 deg, else phi -+ 45 deg."""
+    sight ``to_camera`` onto the canonical view of an ATG aspect node about the cube at ``R_WO``
+    (Sec. 5.2.2): square to a side face, or at 45 deg from one, on a corner.  With phi the angle onto
+    the nearest side-face normal (|phi| <= 45 deg):
+
+    * ``diagonal`` False (two tags seen): phi;
+    * ``diagonal`` True (three tags): onto ``corner`` (the horizontal direction from the cube to the
+      corner seen, :func:`~ubot.perception.faces.corner_direction`) if given, else phi -+ 45 deg;
+    * None (no aspect): the nearer of the two, phi if |phi| <= 22.5 deg, else phi -+ 45 deg."""
     phi = square_offset(R_WO, to_camera, diagonal=False)
-    return float(phi - math.copysign(math.pi / 4, phi) if abs(phi) > math.pi / 8 else phi)
+    if diagonal and corner is not None:
+        v, c = np.asarray(to_camera, float)[:2], np.asarray(corner, float)[:2]
+        return float(math.atan2(v[0] * c[1] - v[1] * c[0], float(v @ c)))
+    if diagonal or (diagonal is None and abs(phi) > math.pi / 8):
+        return float(phi - math.copysign(math.pi / 4, phi))
+    return float(phi)
 
 
 def turn_angle(deg: float) -> float:
@@ -319,7 +330,7 @@ class Executed:
     hypothesis: object = 0
     #: ((hypothesis, action), why) pairs the tables ruled out for the next decision (:meth:`SkillExecutive.vetoes`)
     vetoed: tuple = ()
-    aligned: float = 0.0  # rad, the orbit onto the nearest aspect node before the observation (0: none)
+    aligned: float = 0.0  # rad, the orbit onto the seen aspect's node view before the observation (0: none)
 
 
 @dataclass
@@ -336,12 +347,12 @@ class ExecutiveLog:
     failed: str = ""
     #: "survey"; then per command: "travel" (another hypothesis), "reposition" (a manual skill off
     #: square, an ORBIT), "await_view" (the next frame locates the cube), "act" (the skill itself),
-    #: "align" (after a manual skill, onto the nearest aspect node)
+    #: "align" (after a manual skill, onto the view of the aspect node seen)
     stage: str = ""
     after_view: str = ""  # the stage "await_view" goes on to
     view_after: float = math.nan  # a frame taken after this time locates the cube
     square_offset: float = 0.0  # rad, the orbit that would face the located cube's front (the ATG's) square-on
-    node_offset: float = math.nan  # rad, the orbit onto the aspect node nearest the last frame's view (nan: not seen)
+    node_offset: float = math.nan  # rad, the orbit onto the canonical view of the last frame's aspect (nan: not seen)
     aligned: float = 0.0  # rad, the align orbit driven after the executing skill (0: none yet)
     reach: float = math.inf  # m, the manual skill's travel that keeps the wheels off the table (fixed at "act")
     orbit: OrbitRequest = field(default_factory=OrbitRequest)  # the last orbit / route request sent
@@ -456,7 +467,8 @@ class SkillExecutive(LeafSystem):
                 log.bearing = float(math.remainder(math.atan2(d[1], d[0]) - o.camera_heading, 2 * math.pi))
             log.height = float(o.X_WO.translation()[2])
             log.square_offset = _onto_front(o)
-            log.node_offset = node_offset(o.X_WO.rotation().matrix(), -d)
+            log.node_offset = node_offset(o.X_WO.rotation().matrix(), -d, diagonal=o.key.startswith("3:"),
+                                          corner=corner_direction(o))
             if target is not None and where[id(o)] is not None:
                 log.targets = {**log.targets, h: replace(target, position=where[id(o)], square_offset=log.square_offset)}
         try:

@@ -42,28 +42,36 @@ def observed_faces(obs) -> dict[str, int] | None:
     return {"front": front, "top": top}
 
 
+def _side_directions(obs) -> tuple[np.ndarray, dict[int, np.ndarray]] | None:
+    """(the top tag's horizontal place, {side tag: unit horizontal offset from it}) of ``obs``, or
+    None without a clear top tag (:func:`observed_faces`)."""
+    faces = observed_faces(obs)
+    if faces is None:
+        return None
+    tags = {int(i): np.asarray(p, float) for i, p in obs.tag_positions}
+    top = tags[faces["top"]][:2]
+    sides = {}
+    for i, p in tags.items():
+        h = p[:2] - top
+        if i != faces["top"] and np.linalg.norm(h) > 1e-6:
+            sides[i] = h / np.linalg.norm(h)
+    return top, sides
+
+
 def front_direction(obs) -> np.ndarray | None:
     """The horizontal direction (world, unit) the ATG's front face looks along, from the seen tags:
     for a square view (two tags) the side tag's offset from the top tag; for a corner view (three)
     the clockwise one, seen from above, of the two side tags, relative to the line of sight (the
     diagonal node's front, Sec. 5.2.2: the view an ORBIT+45 from that front's square view sees).
     None without a clear top tag or without a side tag."""
-    faces = observed_faces(obs)
-    if faces is None:
+    seen = _side_directions(obs)
+    if seen is None or not seen[1]:
         return None
-    tags = {int(i): np.asarray(p, float) for i, p in obs.tag_positions}
-    top = tags[faces["top"]][:2]
-    v = np.asarray(obs.camera_position, float)[:2] - top
-    v = v / np.linalg.norm(v)
-    sides = {}
-    for i, p in tags.items():
-        h = p[:2] - top
-        if i != faces["top"] and np.linalg.norm(h) > 1e-6:
-            sides[i] = h / np.linalg.norm(h)
-    if not sides:
-        return None
+    top, sides = seen
     if len(sides) == 1:
         return next(iter(sides.values()))
+    v = np.asarray(obs.camera_position, float)[:2] - top
+    v = v / np.linalg.norm(v)
     # the signed angle from the line of sight, counter-clockwise positive: the clockwise face is the least
     return min(sides.values(), key=lambda h: math.atan2(v[0] * h[1] - v[1] * h[0], float(v @ h)))
 
@@ -73,14 +81,8 @@ def corner_direction(obs) -> np.ndarray | None:
     the two side faces a corner view (three tags) shows: the bisector of the two side tags'
     offsets from the top tag, i.e. where the ATG's diagonal node is seen from (Sec. 5.2.2).  None
     without a clear top tag or without exactly two side tags."""
-    faces = observed_faces(obs)
-    if faces is None:
+    seen = _side_directions(obs)
+    if seen is None or len(seen[1]) != 2:
         return None
-    tags = {int(i): np.asarray(p, float) for i, p in obs.tag_positions}
-    top = tags[faces["top"]][:2]
-    sides = [p[:2] - top for i, p in tags.items() if i != faces["top"]]
-    sides = [h / np.linalg.norm(h) for h in sides if np.linalg.norm(h) > 1e-6]
-    if len(sides) != 2:
-        return None
-    c = sides[0] + sides[1]
+    c = sum(seen[1].values())
     return c / np.linalg.norm(c) if np.linalg.norm(c) > 1e-6 else None

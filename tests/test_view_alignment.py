@@ -86,21 +86,21 @@ def model30():
     return compile_arcube_set(named_model_set(30))
 
 
-def _frame(yaw_deg: float, view_deg: float, t: float, key: str = "2:1-4"):
+def _frame(yaw_deg: float, view_deg: float, t: float, key: str = "2:1-4", distance: float = 1.0):
     """One frame's detection (aspect ``key``) of the cube at (1, 0) yawed ``yaw_deg``, seen from the
-    camera 1 m away in direction ``view_deg`` from it, looking at it."""
+    camera ``distance`` away (horizontally) in direction ``view_deg`` from it, looking at it."""
     from pydrake.math import RigidTransform, RotationMatrix
 
     from ubot.perception.system import ArcubeObservation
 
     cube = np.array([1.0, 0.0, 0.25])
     v = math.radians(view_deg)
-    camera = cube + np.array([math.cos(v), math.sin(v), 0.65])
+    camera = cube + np.array([distance * math.cos(v), distance * math.sin(v), 0.65])
     X = RigidTransform(RotationMatrix.MakeZRotation(math.radians(yaw_deg)), cube)
     return [ArcubeObservation(key, tuple(int(i) for i in key[2:].split("-")), X, 1.0, "", t, camera, v + math.pi, ())]
 
 
-def _executive(model30, push_yaw: float, key: str = "2:1-4"):
+def _executive(model30, push_yaw: float, key: str = "2:1-4", distance: float = 1.0):
     """The executive with PUSH (sequence 1) reported done at t = 5 s, its cube left yawed ``push_yaw``
     and seen from where the robot stood (its -x side), a frame at t = 6 s."""
     from ubot.systems.abp_decision import ActionCommand
@@ -114,7 +114,7 @@ def _executive(model30, push_yaw: float, key: str = "2:1-4"):
     ex.GetInputPort("action").FixValue(ctx, push)
     ex.GetInputPort("manipulation_status").FixValue(ctx, ManipulationStatus(id=1, skill="PUSH", done=True, t_end=5.0))
     ex.GetInputPort("orbit_status").FixValue(ctx, OrbitStatus())
-    ex.GetInputPort("observations").FixValue(ctx, _frame(push_yaw, 180.0, 6.0, key))
+    ex.GetInputPort("observations").FixValue(ctx, _frame(push_yaw, 180.0, 6.0, key, distance))
     ex.GetInputPort("frame_time").FixValue(ctx, [6.0])
     ex.GetInputPort("planar_state").FixValue(ctx, np.zeros(6))
     log = ExecutiveLog(executing=push, finished=0, stage="act", radius=1.0, command_start=1.0)
@@ -184,3 +184,14 @@ def test_the_recognition_bench_counts_camera_agreement_per_action_and_aligns_per
     assert agree == pytest.approx(2 / 4)  # PUSH, LIFT agree; the ORBIT saw a corner, the FLIP+90 no aspect
     assert aligned == pytest.approx(2 / 3)  # PUSH and FLIP+90 aligned, LIFT not; the failed PUSH+90 uncounted
     assert all(map(math.isnan, _agreement(rows[2:])))
+
+
+def test_a_push_that_left_its_cube_farther_off_brings_the_robot_back_to_the_observing_distance(model30):
+    """The cube 1.27 m off after its push (a PUSH drives it 10-15 cm away; after three the camera
+    saw nothing, traced) and 3 deg off square: the align drives 0.27 m toward it and does not orbit."""
+    from ubot.systems.skill_executive import VIEW_RADIUS
+
+    ex, ctx = _executive(model30, 3.0, distance=1.27)
+    log = _step(ex, ctx)
+    assert log.stage == "align" and log.aligned == 0.0
+    assert log.orbit.phases == (("line", pytest.approx(1.27 - VIEW_RADIUS, abs=1e-6)),)

@@ -199,8 +199,10 @@ def cmd_simulate_recognition(args) -> int:
 
     def show(step):
         on = f"h{step.hypothesis} " if len(chosen) > 1 else ""
+        aligned = f", aligned {step.aligned_deg:+.0f} deg" if step.aligned_deg else ""
         print(f"  {step.sequence:2d} {on}{step.action:<10} camera {str(step.camera_aspect):<9} truth "
-              f"{step.true_object} {step.true_node} ({step.true_aspect})  t = {step.sim_time:6.1f} s", flush=True)
+              f"{step.true_object} {step.true_node} ({step.true_aspect})  t = {step.sim_time:6.1f} s{aligned}",
+              flush=True)
 
     label = "ABP" if args.method == "abp" else "random action selection"
     what = args.cube if len(chosen) == 1 else f"{len(chosen)} cubes around the hub ({args.cube}; Sec. 5.3.3)"

@@ -30,7 +30,10 @@ too.  So after a manual skill the executive **aligns** the view onto the node of
 camera sees (Sec. 5.2.2: a node is an aspect, the tags visible): if the next frame puts the line
 of sight more than :data:`ALIGN_TOL` off that node's view (square to a side face for two tags,
 the corner between the two side faces seen for three: :func:`node_offset`), it orbits by the
-residual and observes from there.  The align orbit's time is part of the action's.
+residual and observes from there.  It also comes back to the observing distance
+(:data:`VIEW_RADIUS`, within :data:`RANGE_TOL`): a PUSH leaves its cube 10-15 cm farther off, and
+after three pushes from 1.0 m (1.14, 1.27, 1.47 m, traced) the camera saw no aspect.  The
+align's time is part of the action's.
 A skill that reports a failure, or one not in :data:`BUILT_SKILLS`, ends the episode with
 ``failed`` set, never with an invented outcome.
 
@@ -89,6 +92,7 @@ SQUARE_TOL = math.radians(4.0)  # a manual skill starts without repositioning wh
 #: after a manual skill the robot observes from where it stands when this near an aspect node
 #: (above the orbits' own error, 1-3 deg; below where a side face starts to show its tag)
 ALIGN_TOL = math.radians(6.0)
+RANGE_TOL = 0.06  # m: nor when this near the observing distance (VIEW_RADIUS)
 #: the survey's turns: nine, 18 deg less than the camera's 58 deg field, so every bearing is seen
 #: (and cubes spread at 120 deg are each seen on the optical axis)
 SURVEY_STEP = math.radians(40.0)
@@ -353,7 +357,8 @@ class ExecutiveLog:
     view_after: float = math.nan  # a frame taken after this time locates the cube
     square_offset: float = 0.0  # rad, the orbit that would face the located cube's front (the ATG's) square-on
     node_offset: float = math.nan  # rad, the orbit onto the canonical view of the last frame's aspect (nan: not seen)
-    aligned: float = 0.0  # rad, the align orbit driven after the executing skill (0: none yet)
+    aligned: float = 0.0  # rad, the align orbit driven after the executing skill (0: none)
+    align_sent: bool = False  # the executing skill's align drive was sent (one per skill)
     reach: float = math.inf  # m, the manual skill's travel that keeps the wheels off the table (fixed at "act")
     orbit: OrbitRequest = field(default_factory=OrbitRequest)  # the last orbit / route request sent
     route: tuple = ()  # travel legs still to drive
@@ -682,7 +687,8 @@ class SkillExecutive(LeafSystem):
                         log.stage, log.finished, log.vetoed = "", 0, self.vetoes(log)
                         log.history.append(Executed(0, "SURVEY", 0.0, t, None, self._hs, _pairs(log.vetoed)))
         elif cmd.sequence > log.executing.sequence and cmd.type not in ("NONE", "DONE") and log.finished >= 0:
-            log.executing, log.skill_end, log.command_start, log.aligned = cmd, math.nan, t, 0.0
+            log.executing, log.skill_end, log.command_start = cmd, math.nan, t
+            log.aligned, log.align_sent = 0.0, False
             if cmd.type not in BUILT_SKILLS and not (self._layout is not None and cmd.type in CARRY_SKILLS):
                 log.failed = f"skill {cmd.type} is not built in the physical world"
             elif cmd.hypothesis not in self._hs:
@@ -730,12 +736,13 @@ class SkillExecutive(LeafSystem):
                         [*slot, log.targets[h].position[2]]))}
                 # a copy is looked for only in its own slot: the staging slots are nearer than the gate
                 z, key = self._locate(frames, log, h, SLOT_GATE if carried else HYPOTHESIS_GATE)
-                if (log.executing.type in MANUAL_SKILLS and not log.aligned and math.isfinite(log.node_offset)
-                        and abs(log.node_offset) > ALIGN_TOL):
-                    log.stage, log.aligned = "align", log.node_offset
-                    self._send(log, log.node_offset, log.radius)
-                    state.get_mutable_abstract_state(int(self._log)).set_value(log)
-                    return
+                if log.executing.type in MANUAL_SKILLS and not log.align_sent and key is not None:
+                    phases = self._align_phases(log)
+                    if phases:
+                        log.stage, log.align_sent = "align", True
+                        self._send(log, log.aligned, VIEW_RADIUS, phases)
+                        state.get_mutable_abstract_state(int(self._log)).set_value(log)
+                        return
                 log.observation = {h: z}
                 # after a carry the robot stands at the staging area, at no search cube: a travel goes
                 # straight to the hub
@@ -748,6 +755,21 @@ class SkillExecutive(LeafSystem):
                 log.history.append(Executed(log.executing.sequence, log.executing.action, log.command_start,
                                             log.skill_end, key, h, _pairs(log.vetoed), log.aligned))
         state.get_mutable_abstract_state(int(self._log)).set_value(log)
+
+    def _align_phases(self, log: ExecutiveLog) -> tuple:
+        """The drive that aligns the view after a manual skill, from the cube the camera just located:
+        face it, drive to :data:`VIEW_RADIUS` from it, orbit onto its aspect's node view
+        (:func:`node_offset`); () when already within :data:`RANGE_TOL` and :data:`ALIGN_TOL`.  Sets
+        ``log.aligned`` (the orbit's angle)."""
+        theta = log.node_offset if math.isfinite(log.node_offset) and abs(log.node_offset) > ALIGN_TOL else 0.0
+        line = log.radius - VIEW_RADIUS
+        if not theta and abs(line) <= RANGE_TOL:
+            return ()
+        log.aligned = theta
+        phases = [("turn", log.bearing)] if abs(log.bearing) > SKIP_ANGLE else []
+        if abs(line) > RANGE_TOL:
+            phases.append(("line", line))
+        return (*phases, *orbit_phases(theta, VIEW_RADIUS))
 
     def _manip_request(self, context, output) -> None:
         log = self.log(context)

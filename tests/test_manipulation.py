@@ -534,3 +534,19 @@ def test_pick_and_place_carries_a_uniform_cube_to_the_other_table_upright_while_
     assert out.place_tilt_deg < 10  # put down on the face it stood on
     assert abs(out.cube_z - 0.25) < 0.01  # resting on the second table
     assert out.max_pitch_error_deg < 10  # balanced throughout, the cube in the hands while driving
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, row", [(1001, "PUSH|right"), (1002, "PUSH|left")])
+def test_a_push_turns_a_side_heavy_cube_the_way_the_hand_built_row_expects_most(seed, row):
+    """A side insert's push pivots the cube toward its heavy side (the push line passes the light
+    side of the centre of mass); the hand-built row gives that pivot 0.8.  Until session 19 it gave
+    0.8 to the other one, and this pair (from the learning run, ``learned_arcube_manual_trials.jsonl``)
+    went against it."""
+    from ubot.belief.learned import hand_built_row
+    from ubot.diagrams.skill_trials import manual_trial
+
+    r = manual_trial({"skill": "PUSH", "mass": "face"}, seed)
+    assert r["ok"] and r["row"] == row, r
+    expected = hand_built_row(row)
+    assert r["outcome"] == max(expected, key=expected.get) != "straight", r

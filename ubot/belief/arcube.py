@@ -25,7 +25,11 @@ Actions (this project's hand-built model, the issue's numbers):
   0.85/0.05/0.05/0.05.  Eccentric cubes: outcomes leaving the mass face at the bottom
   x 8, on top x 0.2, renormalised.
 * ``PUSH`` (30 s) on the front face: straight (no visual change) / pivot +45 / pivot -45
-  with 0.8/0.1/0.1; mass at the right face 0.1/0.8/0.1, at the left face 0.1/0.1/0.8.
+  with 0.8/0.1/0.1; mass at the right face 0.1/0.1/0.8, at the left face 0.1/0.8/0.1: the cube
+  turns toward its heavy side (the push line passes the light side of the centre of mass, so
+  the light side runs ahead).  The thesis names no direction (Sec. 5.2.1: "pivot approximately
+  45 deg"); until session 19 this row had it the other way, and every side-insert pivot measured
+  in the contact simulation went this way (6 of 6: two learning trials, four Table 5.2 pushes).
 
 The number of visually distinct cubes from n tags is C(n, 6) * 5 * 3! (30 for 6 tags);
 each may have eccentric twins with the mass at one face, visually identical.
@@ -226,7 +230,7 @@ def manual_outcome_nodes(n: int, action: str) -> dict[str, int]:
 def hand_built_manual_row(n: int, action: str, mass_face: int | None) -> dict[str, float]:
     """This project's hand-built row (module docstring): FLIP 1/0/2/3 quarter turns 0.7/0.1/0.1/0.1,
     LIFT 0/1/3/2 0.85/0.05/0.05/0.05, outcomes leaving an eccentric mass at the bottom x 8, on top
-    x 0.2; PUSH straight/plus/minus 0.8/0.1/0.1, the pivot away from a side mass 0.8."""
+    x 0.2; PUSH straight/plus/minus 0.8/0.1/0.1, the pivot toward a side mass 0.8."""
     R = ROTATIONS[n // 2]
     if action in ("FLIP", "LIFT"):
         row = {}
@@ -241,7 +245,7 @@ def hand_built_manual_row(n: int, action: str, mass_face: int | None) -> dict[st
         probs = (0.8, 0.1, 0.1)
         if mass_face is not None:
             side = (R @ FACE_NORMALS[mass_face])[1]
-            probs = (0.1, 0.8, 0.1) if side == 1 else (0.1, 0.1, 0.8) if side == -1 else probs
+            probs = (0.1, 0.1, 0.8) if side == 1 else (0.1, 0.8, 0.1) if side == -1 else probs
         return dict(zip(MANUAL_OUTCOMES["PUSH"], probs))
     raise KeyError(f"{action!r} is not a manual ARcube action ({sorted(MANUAL_OUTCOMES)})")
 

@@ -52,15 +52,28 @@ def test_one_physical_episode_raises_the_true_objects_belief_from_camera_observa
     assert act.object_belief > view.object_belief > 1 / 30
 
 
+class _PushOnTheRightFace:
+    """Always PUSH+90 (the face an ORBIT+90 brings in front), as a planner would choose it."""
+
+    def __init__(self, model, task):
+        pass
+
+    def plan(self, beliefs, feasible=None):
+        from ubot.belief.abp import Decision
+        from ubot.belief.arcube import ACTIONS
+
+        return Decision(0, "PUSH+90", ACTIONS.index("PUSH+90"), 0.0, 1, 0.0)
+
+
 @pytest.mark.slow
 def test_a_push_that_turns_its_cube_part_way_is_observed_from_the_nearest_aspect_node():
-    """The hand-built ABP's first action on o_0 is PUSH+90; the push turns the cube (insert at a
-    side) about 20 deg, between the ATG's views, where a third tag shows at a corner.  The
-    executive's align orbit leaves the view within a few degrees of a node's (from the poses), the
-    camera's aspect is that node's, and the belief in o_0 rises (its hand-built PUSH pivots)."""
+    """PUSH+90 on o_0 (insert at a side face) turns the cube about 20 deg, between the ATG's views,
+    where a third tag shows at a corner.  The executive's align orbit leaves the view within a few
+    degrees of a node's (from the poses), the camera's aspect is that node's, and the belief in o_0
+    rises (the hand-built PUSH pivots toward the mass, as here)."""
     from ubot.diagrams.physical_world import run_physical_recognition
 
-    ep = run_physical_recognition(CUBES[0], CUBES, _abp, max_actions=1)
+    ep = run_physical_recognition(CUBES[0], CUBES, _PushOnTheRightFace, max_actions=1)
     assert ep.reason == "action limit (1)", ep.reason
     view, act = ep.steps
     assert act.action == "PUSH+90"

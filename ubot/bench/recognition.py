@@ -48,8 +48,9 @@ KEYS = {
     "camera_agreement": "fraction of the observations after an action (all physical episodes) whose camera aspect "
                         "is the one the poses give (the ATG's observation assumption; no aspect counts as a miss; absent for "
                         "results from before it was logged)",
-    "align_rate": "fraction of the manual actions after which the executive orbited onto the nearest aspect node "
-                  "before observing (the cube turned part way)",
+    "align_rate": "fraction of the observed manual actions after which the executive orbited onto the view of the "
+                  "aspect it saw before observing (the cube turned part way; a drive back to the observing distance "
+                  "alone is not counted)",
 }
 LEARNED_KEYS = {"abp_actions_mean_learned", "abp_accuracy_learned"}
 
@@ -77,7 +78,8 @@ def _mean_std(x) -> tuple[float, float]:
 
 def _agreement(rows) -> tuple[float, float]:
     """(camera aspect = the poses' after an action, align orbit after a manual action): fractions over
-    the observed steps (a failed action's has no truth) of ``rows`` (nan without such steps; rows from before these were logged are skipped)."""
+    the observed steps of ``rows`` (a failed action's has no truth); nan without such steps.  Rows
+    from before these were logged are skipped."""
     agree, aligned = [], []
     for r in rows:
         if "true_aspect" not in r or "aligned_deg" not in r:

@@ -89,6 +89,15 @@ def cmd_learn(args) -> int:
     if args.trials < 1:
         print(f"ubot learn-transitions: --trials = {args.trials} must be >= 1", file=sys.stderr)
         return 2
+    sweep = "transitions" if args.skill == "orbit" else "manual-transitions"
+    rows = None
+    if args.from_results:  # a sweep's trials, run on Dask (``ubot sweep transitions|manual-transitions``)
+        from .sweep import read_rows
+
+        rows = read_rows(args.from_results, sweep=sweep)
+        if not rows:
+            print(f"ubot learn-transitions: {args.from_results} has no {sweep} trials", file=sys.stderr)
+            return 2
     counts, durations = {}, {}
     if args.merge:  # keep another run's rows (their counts and mean durations)
         base = read_learned(args.merge)
@@ -98,17 +107,28 @@ def cmd_learn(args) -> int:
     jobs, trial, summary = ((st.orbit_jobs, st.orbit_trial, st.orbit_summary) if args.skill == "orbit"
                             else (st.manual_jobs, st.manual_trial, st.manual_summary))
     records, start = [], time.perf_counter()
-    for cfg, seed in tqdm(jobs(args.trials, args.seed), desc=f"learn-transitions: {args.skill} trials", unit="trial"):
-        records.append(trial(cfg, seed))
+    if rows is not None:
+        records = [dict(r["record"], seed=r["seed"]) for r in rows]
+    else:
+        for cfg, seed in tqdm(jobs(args.trials, args.seed), desc=f"learn-transitions: {args.skill} trials",
+                              unit="trial"):
+            records.append(trial(cfg, seed))
     new_counts, new_durations, failed, unmodelled = summary(records)
     kept = sorted(set(counts) - set(new_counts))
     counts.update(new_counts)
     durations.update(new_durations)
     wall = time.perf_counter() - start
-    prov = {"command": f"ubot learn-transitions --skill {args.skill} --trials {args.trials} --seed {args.seed}"
+    source = (f"--from-results {args.from_results}" if rows is not None
+              else f"--trials {args.trials} --seed {args.seed}")
+    prov = {"command": f"ubot learn-transitions --skill {args.skill} {source}"
                        + (f" --merge {args.merge}" if args.merge else ""),
             "trials": len(records), "failed": failed, "unmodelled": unmodelled,
-            "wall_s": round(wall, 1), "outcomes_from": "ground-truth poses (node_of_view)"}
+            "outcomes_from": _outcomes_from(records)}
+    if rows is None:
+        prov["wall_s"] = round(wall, 1)
+    else:  # the sweep's own wall time, summed over its trials
+        prov["trial_wall_s"] = round(sum(r.get("volatile", {}).get("wall_s", 0.0) for r in rows), 1)
+        prov["code"] = sorted({str((r.get("code") or {}).get("describe")) for r in rows})
     if args.merge:  # which rows this run learned, which it kept, and the runs those came from
         prov.update(rows_learned=sorted(new_counts), rows_kept=kept,
                     merged_from=merged_runs(read_learned(args.merge).provenance))
@@ -274,6 +294,17 @@ def add_simulate_recognition_parser(scen) -> None:
     s.set_defaults(func=cmd_simulate_recognition)
 
 
+def _outcomes_from(records: list[dict]) -> str:
+    """How the records' outcomes were counted: ORBIT by the poses; a manual skill by the camera's
+    aspect after it, by the poses where the camera saw no aspect of the row."""
+    by = [r.get("outcome_from") for r in records if r.get("row") and r.get("ok")]
+    if not by:
+        return "ground-truth poses (node_of_view)"
+    camera = sum(b == "camera" for b in by)
+    return (f"camera aspect after the skill ({camera} of {len(by)}; the poses' nearest node "
+            f"(node_of_view) for the other {len(by) - camera})")
+
+
 def add_learn_parser(sub) -> None:
     p = sub.add_parser("learn-transitions", help="learn ARcube transition tables from physics trials (issue 13)",
                        description="Run seeded skill trials in the contact simulation and write the outcome "
@@ -288,4 +319,8 @@ def add_learn_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     p.add_argument("--out", default=LEARN_DEFAULT_OUT, help=f"learned-table file (default {LEARN_DEFAULT_OUT})")
     p.add_argument("--records", metavar="FILE", help="also write every trial's record as JSON lines")
+    p.add_argument("--from-results", metavar="FILE",
+                   help="count the trials of a sweep's results file instead of running them (ubot sweep "
+                        "transitions for orbit, ubot sweep manual-transitions for manual: the same trials on "
+                        "Dask workers, resumable)")
     p.set_defaults(func=cmd_learn)

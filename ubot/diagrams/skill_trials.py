@@ -22,7 +22,7 @@ from .skills import MakeSkillScene, SkillSceneConfig, run_orbit, run_skill
 
 __all__ = ["orbit_trial", "orbit_offset", "orbit_jobs", "orbit_summary", "ORBIT_CONFIGS", "MANUAL_CONFIGS",
            "place_jobs", "place_trial",
-           "manual_trial", "manual_jobs", "manual_summary", "expected_manual_outcomes", "MASS_CLASSES"]
+           "manual_trial", "manual_jobs", "camera_outcome", "manual_summary", "expected_manual_outcomes", "MASS_CLASSES"]
 
 #: the grid of a learning run: every orbit angle from a square and from a diagonal start
 ORBIT_CONFIGS = [{"k": k, "view": v} for k in range(1, 8) for v in ("square", "diagonal")]
@@ -109,6 +109,19 @@ def expected_manual_outcomes(skill: str, node: int, mass_face: int | None) -> se
     return {max(dist, key=dist.get)}
 
 
+def camera_outcome(labeling: tuple, node_before: int, skill: str, aspect: str | None) -> str | None:
+    """The outcome label of a manual skill whose node has the aspect the camera saw after it
+    (:func:`ubot.belief.arcube.aspect_key`), or None if the camera saw no aspect or one that no
+    outcome of the row has.  An episode aligns onto the aspect it sees after a manual skill
+    (:mod:`ubot.systems.skill_executive`), so this is the transition its observation model meets:
+    a 20 deg pivot that the poses round to ``straight`` is ``plus`` / ``minus`` if the camera saw
+    the corner."""
+    if aspect is None:
+        return None
+    return next((label for label, m in manual_outcome_nodes(node_before, skill).items()
+                 if aspect_key(labeling, m) == aspect), None)
+
+
 def manual_jobs(trials: int, seed: int) -> list[tuple[dict, int]]:
     if trials < 1:
         raise ValueError(f"manual trials = {trials} must be >= 1")
@@ -118,7 +131,9 @@ def manual_jobs(trials: int, seed: int) -> list[tuple[dict, int]]:
 def manual_trial(config: dict, seed: int) -> dict:
     """``config``: {"skill": PUSH | LIFT | FLIP, "mass": uniform | face | edge}: one seeded execution
     (a random cube of the |M| = 30 set, 0.95-1.05 m ahead, yaw 0 or 180 deg +-5 deg, floor friction
-    0.6-1.2), the outcome from the poses, the camera beside it."""
+    0.6-1.2).  ``outcome`` is counted by the camera (:func:`camera_outcome`: the aspect the first
+    frame after the skill shows, which the episode's align follows), by the poses' nearest node
+    where the camera saw no aspect of the row; ``outcome_from`` says which, and both are kept."""
     from ..perception.arcube_body import CubeMass
 
     skill, mass = str(config["skill"]), str(config["mass"])
@@ -137,11 +152,14 @@ def manual_trial(config: dict, seed: int) -> dict:
     out = run_skill(MakeSkillScene(cfg), skill)
     mass_face = faces[0] if mass == "face" else None  # the ATG models a face insert only (Sec. 5.2.2)
     expected = expected_manual_outcomes(skill, out.node_before, faces[0] if faces else None)
-    outcome = next((label for label, m in manual_outcome_nodes(out.node_before, skill).items()
-                    if m == out.node_after), None) if out.ok else None
+    by_poses = next((label for label, m in manual_outcome_nodes(out.node_before, skill).items()
+                     if m == out.node_after), None) if out.ok else None
+    by_camera = camera_outcome(cube.labeling, out.node_before, skill, out.camera_aspect_after) if out.ok else None
     return {"skill": skill, "mass": mass, "seed": int(seed), "cube": cube.name, "status": out.status, "ok": out.ok,
             "row": None if mass == "edge" else f"{skill}|{mass_position(out.node_before, mass_face)}",
-            "outcome": outcome,
+            "outcome": by_camera if by_camera is not None else by_poses,
+            "outcome_from": None if not out.ok else "camera" if by_camera is not None else "poses",
+            "outcome_poses": by_poses, "outcome_camera": by_camera,
             "duration_s": round(out.duration, 4), "wall_s": round(out.wall_time, 3),
             "node_before": out.node_before, "node_after": out.node_after,
             "expected": bool(out.ok and out.node_after in expected), "node_error_deg": round(out.node_error_deg, 3),

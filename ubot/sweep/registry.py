@@ -23,6 +23,7 @@ SWEEPS = {
     "push-survival": "ubot.sweep.push_survival",
     "perception": "ubot.sweep.perception",
     "transitions": "ubot.sweep.transitions",
+    "manual-transitions": "ubot.sweep.manual_transitions",
     "recognition": "ubot.sweep.recognition",
     "multi-object": "ubot.sweep.multi_object",
     "turn-radius": "ubot.sweep.turn_radius",

@@ -550,3 +550,85 @@ def test_a_push_turns_a_side_heavy_cube_the_way_the_hand_built_row_expects_most(
     assert r["ok"] and r["row"] == row, r
     expected = hand_built_row(row)
     assert r["outcome"] == max(expected, key=expected.get) != "straight", r
+
+
+@pytest.mark.slow
+def test_a_pivot_the_poses_round_to_straight_is_counted_as_the_corner_the_camera_saw():
+    """Learning seed 1000 (PUSH, side insert on the right): the push turns the cube about 20 deg,
+    nearer the square node than the diagonal one, and the first frame after it shows the corner.
+    The episode aligns onto that corner, so the learned row counts the pivot (``minus``)."""
+    from ubot.diagrams.skill_trials import manual_trial
+
+    r = manual_trial({"skill": "PUSH", "mass": "face"}, 1000)
+    assert r["ok"] and r["row"] == "PUSH|right", r
+    assert r["node_error_deg"] > 10, r  # well off the square node the poses round to
+    assert (r["outcome_poses"], r["outcome_camera"]) == ("straight", "minus"), r
+    assert r["outcome"] == "minus" and r["outcome_from"] == "camera", r
+
+
+def _corner(top: int, front: int, right: int) -> str:
+    """A three-tag aspect key: tag ids in the view's cyclic order (top, front, right), smallest first."""
+    t = (top, front, right)
+    i = t.index(min(t))
+    t = t[i:] + t[:i]
+    return f"3:{t[0]}-{t[1]}-{t[2]}"
+
+
+def test_the_camera_counts_a_manual_outcome_by_the_aspect_it_saw():
+    from ubot.belief.arcube import named_model_set
+    from ubot.diagrams.skill_trials import camera_outcome
+
+    L = named_model_set(30)[3].labeling  # tag id per cube face: +x, -x, +y, -y, +z, -z
+    front, back, right, left, top, bottom = L[0], L[1], L[2], L[3], L[4], L[5]
+    # node 0: the cube unturned, its +x face towards the robot, +z up
+    assert camera_outcome(L, 0, "PUSH", f"2:{min(top, front)}-{max(top, front)}") == "straight"
+    # a pivot clockwise from above brings the right face round to the robot: minus; anticlockwise the left
+    assert camera_outcome(L, 0, "PUSH", _corner(top, front, right)) == "minus"
+    assert camera_outcome(L, 0, "PUSH", _corner(top, left, front)) == "plus"
+    # FLIP: one quarter turn puts the front on top and the bottom in front; two, the bottom on top, the back in front
+    assert camera_outcome(L, 0, "FLIP", f"2:{min(front, bottom)}-{max(front, bottom)}") == "q=1"
+    assert camera_outcome(L, 0, "FLIP", f"2:{min(bottom, back)}-{max(bottom, back)}") == "q=2"
+    # no aspect, or one no outcome of the row has (a PUSH does not turn the cube over): not counted by the camera
+    assert camera_outcome(L, 0, "PUSH", None) is None
+    assert camera_outcome(L, 0, "PUSH", f"2:{min(bottom, back)}-{max(bottom, back)}") is None
+
+
+def _manual_row(key: str, record: dict) -> str:
+    import json
+
+    return json.dumps({"key": key, "sweep": "manual-transitions", "config": {"skill": record["skill"], "mass": "face"},
+                       "trial": 0, "seed": 7, "record": record, "code": {"describe": "test"},
+                       "volatile": {"wall_s": 20.0}}) + "\n"
+
+
+def test_learn_transitions_counts_a_manual_sweep_by_the_camera_and_each_trial_once(tmp_path, capsys):
+    from ubot.belief.learned import read_learned
+    from ubot.cli import main
+
+    def rec(outcome_camera, outcome_poses, ok=True, row="PUSH|right"):
+        out = outcome_camera if outcome_camera is not None else outcome_poses
+        return {"skill": "PUSH", "row": row, "ok": ok, "status": "done" if ok else "failed: robot fell",
+                "outcome": out if ok else None, "outcome_camera": outcome_camera, "outcome_poses": outcome_poses,
+                "outcome_from": None if not ok else "camera" if outcome_camera else "poses", "duration_s": 30.0}
+
+    lines = [_manual_row("a", rec("minus", "straight")),  # a 20 deg pivot: the camera saw the corner
+             _manual_row("b", rec("minus", "minus")),
+             _manual_row("b", rec("minus", "minus")),  # the same trial twice in the file: counted once
+             _manual_row("c", rec(None, "straight")),  # the camera saw no aspect: the poses count
+             _manual_row("d", rec(None, None, ok=False)),
+             _manual_row("e", rec("plus", "plus", row=None))]  # an edge insert: run, not learned
+    results = tmp_path / "manual-transitions.jsonl"
+    results.write_text("".join(lines))
+    out = tmp_path / "learned.json"
+    assert main(["learn-transitions", "--skill", "manual", "--from-results", str(results), "--out", str(out)]) == 0
+    t = read_learned(out)
+    assert t.counts["PUSH|right"] == {"minus": 2, "straight": 1}
+    assert t.rows["PUSH|right"]["minus"] > t.rows["PUSH|right"]["straight"]
+    assert t.provenance["failed"] == 1 and t.provenance["trials"] == 5
+    assert "camera aspect after the skill (2 of 3" in t.provenance["outcomes_from"]
+    # an ORBIT sweep's file is not a manual one: the error names the file and the field
+    orbit = tmp_path / "transitions.jsonl"
+    orbit.write_text(lines[0].replace('"manual-transitions"', '"transitions"'))
+    assert main(["learn-transitions", "--skill", "manual", "--from-results", str(orbit), "--out", str(out)]) != 0
+    assert "transitions.jsonl:1: field 'sweep' = 'transitions'" in capsys.readouterr().err
+    assert read_learned(out).counts["PUSH|right"] == {"minus": 2, "straight": 1}  # the file written before stands

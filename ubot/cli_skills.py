@@ -89,6 +89,11 @@ def cmd_learn(args) -> int:
     if args.trials < 1:
         print(f"ubot learn-transitions: --trials = {args.trials} must be >= 1", file=sys.stderr)
         return 2
+    if args.from_episodes:
+        if args.from_results:
+            print("ubot learn-transitions: --from-episodes and --from-results exclude each other", file=sys.stderr)
+            return 2
+        return _learn_from_episodes(args)
     sweep = "transitions" if args.skill == "orbit" else "manual-transitions"
     rows = None
     if args.from_results:  # a sweep's trials, run on Dask (``ubot sweep transitions|manual-transitions``)
@@ -294,6 +299,56 @@ def add_simulate_recognition_parser(scen) -> None:
     s.set_defaults(func=cmd_simulate_recognition)
 
 
+def _learn_from_episodes(args) -> int:
+    """Count every action of a recognition sweep's physical episodes as its ATG row's outcome
+    (:mod:`ubot.belief.episode_transitions`); rows the episodes did not reach keep ``--merge``'s."""
+    from .belief.arcube import named_model_set
+    from .belief.episode_transitions import count_transitions, episode_transitions
+    from .belief.learned import merged_runs, read_learned, write_learned
+    from .sweep import read_rows
+
+    rows = read_rows(args.from_episodes, sweep="recognition")
+    if not rows:
+        print(f"ubot learn-transitions: {args.from_episodes} has no recognition episodes", file=sys.stderr)
+        return 2
+    cubes = {}
+    transitions = []
+    for r in rows:
+        size = int(r["config"]["size"])
+        if size not in cubes:
+            cubes[size] = {c.name: c for c in named_model_set(size)}
+        rec = r["record"]
+        if rec["cube"] not in cubes[size]:
+            raise ValueError(f"{args.from_episodes}: row {r['key']!r}: cube {rec['cube']!r} is not in the |M| = "
+                             f"{size} set")
+        transitions += episode_transitions(rec, cubes[size][rec["cube"]])
+    new_counts, tally = count_transitions(transitions)
+    counts, costs, base_prov = {}, {}, {}
+    if args.merge:
+        base = read_learned(args.merge)
+        counts = {a: dict(c) for a, c in base.counts.items()}
+        costs = dict(base.costs)
+        base_prov = base.provenance
+    kept = sorted(set(counts) - set(new_counts))
+    counts.update(new_counts)  # the episodes' counts replace a row; its mean duration (a trial's) stays
+    prov = {"command": f"ubot learn-transitions --from-episodes {args.from_episodes}"
+                       + (f" --merge {args.merge}" if args.merge else ""),
+            "episodes": len(rows), "transitions": len(transitions), "by": dict(sorted(tally.items())),
+            "methods": sorted({r["config"]["method"] for r in rows}),
+            "seeds": sorted({r["key"].split("/")[0] for r in rows}),
+            "code": sorted({str((r.get("code") or {}).get("describe")) for r in rows}),
+            "outcomes_from": "the episodes' actions: start node from the poses, outcome from the camera's aspect "
+                             "after the action (the poses' node where it saw none of the row's)",
+            "rows_learned": sorted(new_counts), "rows_kept": kept}
+    if args.merge:
+        prov["merged_from"] = merged_runs(base_prov)
+    path = write_learned(args.out, counts, {a: costs.get(a) for a in counts}, provenance=prov)
+    print(f"{len(rows)} episodes, {len(transitions)} actions "
+          f"({', '.join(f'{v} {k}' for k, v in sorted(tally.items()))}); {len(new_counts)} rows learned, "
+          f"{len(kept)} kept; wrote {path}")
+    return 0
+
+
 def _outcomes_from(records: list[dict]) -> str:
     """How the records' outcomes were counted: ORBIT by the poses; a manual skill by the camera's
     aspect after it, by the poses where the camera saw no aspect of the row."""
@@ -319,6 +374,10 @@ def add_learn_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     p.add_argument("--out", default=LEARN_DEFAULT_OUT, help=f"learned-table file (default {LEARN_DEFAULT_OUT})")
     p.add_argument("--records", metavar="FILE", help="also write every trial's record as JSON lines")
+    p.add_argument("--from-episodes", metavar="FILE",
+                   help="count every action of a recognition sweep's physical episodes (ubot sweep recognition: "
+                        "start node from the poses, outcome from the camera's aspect after it) instead of "
+                        "running skill trials; with --merge the rows they did not reach are kept")
     p.add_argument("--from-results", metavar="FILE",
                    help="count the trials of a sweep's results file instead of running them (ubot sweep "
                         "transitions for orbit, ubot sweep manual-transitions for manual: the same trials on "

@@ -632,3 +632,23 @@ def test_learn_transitions_counts_a_manual_sweep_by_the_camera_and_each_trial_on
     assert main(["learn-transitions", "--skill", "manual", "--from-results", str(orbit), "--out", str(out)]) != 0
     assert "transitions.jsonl:1: field 'sweep' = 'transitions'" in capsys.readouterr().err
     assert read_learned(out).counts["PUSH|right"] == {"minus": 2, "straight": 1}  # the file written before stands
+
+
+def test_the_manual_transitions_plot_shows_each_learnable_row_and_counts_the_failures(tmp_path):
+    from ubot.sweep import manual_transitions, read_rows
+
+    base = {"skill": "PUSH", "ok": True, "status": "done", "duration_s": 30.0}
+    rows = [_manual_row("a", dict(base, row="PUSH|right", outcome="minus")),
+            _manual_row("b", dict(base, row="PUSH|right", outcome="straight")),
+            _manual_row("c", dict(base, skill="LIFT", row="LIFT|top", outcome="q=2")),
+            _manual_row("d", dict(base, row="PUSH|uniform", ok=False, status="failed: robot fell", outcome=None)),
+            _manual_row("e", dict(base, row=None, outcome="plus"))]  # an edge insert: not a row of the ATG
+    path = tmp_path / "manual-transitions.jsonl"
+    path.write_text("".join(rows))
+    figures = manual_transitions.plot(read_rows(path, "manual-transitions"), tmp_path / "m.png")
+    assert (tmp_path / "m.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert figures == {"rows": 2, "failed": 1}  # PUSH|uniform had no success: no panel
+    only_failed = tmp_path / "f.jsonl"
+    only_failed.write_text(rows[3])
+    with pytest.raises(ValueError, match="no successful learnable trial"):
+        manual_transitions.plot(read_rows(only_failed), tmp_path / "f.png")

@@ -66,7 +66,7 @@ def plot(rows: list[dict], path) -> dict:
     learned = sorted(a for a in counts if sum(counts[a].values()))
     if not learned:
         raise ValueError("manual-transitions plot: the results file has no successful learnable trial")
-    fig, axes = plt.subplots(1, len(learned), figsize=(2.6 * len(learned), 3.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(learned), figsize=(max(6.0, 2.6 * len(learned)), 3.4), squeeze=False)
     for ax, action in zip(axes[0], learned):
         labels = list(OUTCOME_LABELS[action])
         n = np.array([counts[action].get(k, 0) for k in labels], float)
@@ -78,8 +78,8 @@ def plot(rows: list[dict], path) -> dict:
         ax.set_ylim(0, 1)
         ax.set_title(action, fontsize=10)
         ax.legend(fontsize=7)
-    fig.suptitle(f"manual skills in the contact simulation, outcome by the camera's aspect ({failed} failed)",
-                 fontsize=10)
+    fig.suptitle(f"manual skills in the contact simulation\noutcome by the camera's aspect ({failed} failed)",
+                 fontsize=9)
     fig.tight_layout()
     save_figure(fig, path)
     plt.close(fig)

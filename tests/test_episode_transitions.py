@@ -81,7 +81,7 @@ def _row(key: str, record: dict, method: str = "random") -> str:
                        "trial": 0, "seed": 1, "record": record, "code": {"describe": "test"}}) + "\n"
 
 
-def test_learn_transitions_from_episodes_replaces_the_rows_they_reached_and_keeps_the_others(tmp_path):
+def test_learn_transitions_from_episodes_replaces_the_rows_they_reached_and_keeps_the_others(tmp_path, capsys):
     from ubot.belief.learned import read_learned, write_learned
     from ubot.cli import main
 
@@ -106,4 +106,10 @@ def test_learn_transitions_from_episodes_replaces_the_rows_they_reached_and_keep
     other = tmp_path / "table51.jsonl"
     other.write_text(_row("a", pivot).replace('"recognition"', '"table51"'))
     assert main(["learn-transitions", "--from-episodes", str(other), "--out", str(out)]) != 0
+    # an episode whose truth names no ATG node: the error names the file, the row and the node
+    broken = tmp_path / "broken.jsonl"
+    broken.write_text(_row("z", dict(pivot, truth=["R00-sq", "R99-sq"])))
+    assert main(["learn-transitions", "--from-episodes", str(broken), "--out", str(out)]) != 0
+    err = capsys.readouterr().err
+    assert "broken.jsonl: row 'z'" in err and "'R99-sq'" in err, err
     assert read_learned(out).counts["PUSH|uniform"] == {"minus": 2, "straight": 1}

@@ -321,7 +321,10 @@ def _learn_from_episodes(args) -> int:
         if rec["cube"] not in cubes[size]:
             raise ValueError(f"{args.from_episodes}: row {r['key']!r}: cube {rec['cube']!r} is not in the |M| = "
                              f"{size} set")
-        transitions += episode_transitions(rec, cubes[size][rec["cube"]])
+        try:
+            transitions += episode_transitions(rec, cubes[size][rec["cube"]])
+        except (KeyError, ValueError) as exc:  # a missing field, a node name or action the ATG does not have
+            raise ValueError(f"{args.from_episodes}: row {r['key']!r}: {exc}") from None
     new_counts, tally = count_transitions(transitions)
     counts, costs, base_prov = {}, {}, {}
     if args.merge:

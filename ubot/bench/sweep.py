@@ -15,7 +15,9 @@ warmed the same way, beside one such process (the serial path may use a second B
 thread: 14.1 vs 15.7 ms per trial measured).  On this 2-vCPU
 machine a trial of ``table51`` (numpy on small arrays, cache-bound) runs slower when another
 runs beside it, so even two bare processes stay well below 2x; ``dask_vs_bare`` is the
-share of that ceiling the Dask path keeps.
+share of that ceiling the Dask path keeps.  Beneath both: a pure-Python integer loop (no numpy,
+no memory traffic) in two processes against one, what the two vCPUs give independent jobs at all
+(session 20, this VM idle: 1.21-1.56x).
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ KEYS = {
     "dask_vs_bare": "2 Dask workers / 2 bare processes throughput",
     "trials_per_s_1_process_bare": "the trials in 1 plain process with single-threaded BLAS, as a worker has [trials/s]",
     "speedup_2_vs_1_process_bare": "2 bare processes / 1 bare process: the hardware's own scaling",
+    "speedup_2_processes_cpu_loop": "a pure-Python integer loop (no numpy, no memory traffic) in 2 vs 1 plain "
+                                    "processes: what the CPUs give two independent jobs, the ceiling of any engine",
     "speedup_2_workers": "2 workers / serial throughput (goal >= 1.7)",
     "speedup_2_vs_1_worker": "2 workers / 1 worker throughput",
     "scaling_efficiency": "2-worker throughput / (2 x 1-worker throughput)",
@@ -104,6 +108,28 @@ def _bare_processes(specs: list[dict], configs: list[dict], n: int = 2) -> float
                 os.environ[k] = v
 
 
+def _cpu_loop(n: int) -> int:
+    s = 0
+    for i in range(n):
+        s += (i * i) % 7
+    return s
+
+
+def _cpu_loop_speedup(n: int = 3_000_000) -> float:
+    """Throughput of 2 spawned processes over 1 on the same pure-Python jobs (two per process)."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    rate = {}
+    for procs in (1, 2):
+        with ctx.Pool(procs) as pool:
+            pool.map(_cpu_loop, [1000] * procs)  # started before the clock
+            start = time.perf_counter()
+            pool.map(_cpu_loop, [n] * (2 * procs), chunksize=1)
+            rate[procs] = 2 * procs / (time.perf_counter() - start)
+    return rate[2] / rate[1]
+
+
 def run(args) -> BenchResult:
     from ..sweep import read_rows, run_sweep, specs_for, stable
     from ..sweep import table51
@@ -138,8 +164,9 @@ def run(args) -> BenchResult:
         table51.warm(configs)
         trial_ms = []
         dicts = [sp.as_dict() for sp in specs]
-        bare, bare1 = [], []
+        bare, bare1, loop = [], [], []
         for rep in range(args.repeats):  # interleaved: a burst of other load hits every path alike
+            loop.append(_cpu_loop_speedup())
             # serial with no cluster alive (a live Client's thread would take the GIL from the trials)
             serial_rows = once("serial", rep, workers=0)
             trial_ms.append(1e3 * sum(r["wall_s"] for r in serial_rows) / n)
@@ -169,6 +196,7 @@ def run(args) -> BenchResult:
     figures["trials_per_s_2_processes_bare"] = n / statistics.median(bare)
     figures["trials_per_s_1_process_bare"] = n / statistics.median(bare1)
     figures["speedup_2_vs_1_process_bare"] = figures["trials_per_s_2_processes_bare"] / figures["trials_per_s_1_process_bare"]
+    figures["speedup_2_processes_cpu_loop"] = statistics.median(loop)
     figures["speedup_2_workers"] = figures["trials_per_s_2_workers"] / figures["trials_per_s_serial"]
     figures["speedup_2_processes_bare"] = figures["trials_per_s_2_processes_bare"] / figures["trials_per_s_serial"]
     figures["dask_vs_bare"] = figures["trials_per_s_2_workers"] / figures["trials_per_s_2_processes_bare"]
@@ -188,7 +216,8 @@ def run(args) -> BenchResult:
                  figures["speedup_2_processes_bare"], "(not compared)"])
     notes = [f"speedup with 2 workers: {figures['speedup_2_workers']:.2f}x over serial (goal >= 1.7), "
              f"{figures['speedup_2_vs_1_worker']:.2f}x over 1 worker, {figures['dask_vs_bare']:.2f} of two bare "
-             f"processes ({figures['speedup_2_processes_bare']:.2f}x serial: this machine's ceiling); time outside the trials "
+             f"processes ({figures['speedup_2_processes_bare']:.2f}x serial: this machine's ceiling; a pure-Python loop "
+             f"gains {figures['speedup_2_processes_cpu_loop']:.2f}x from a second process); time outside the trials "
              f"{figures['overhead_ms_per_trial']:.2f} ms per trial with 1 worker at {chunk} trials per task, "
              f"{figures['serial_outside_trials_ms_per_trial']:.2f} ms serial (writing + fsync); "
              f"load average {figures['load_1min_before']:.2f} -> {figures['load_1min_after']:.2f} "

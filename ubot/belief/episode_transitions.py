@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from .arcube import (ARCube, aspect_key, face_node, manual_outcome_nodes, mass_position, node_from_name,
                      outcome_distribution, split_action, MANUAL_SKILLS)
 
-__all__ = ["Transition", "episode_transitions", "count_transitions"]
+__all__ = ["Transition", "episode_transitions", "count_transitions", "label_seen"]
 
 ORBIT_OFFSETS = range(-3, 5)
 
@@ -38,6 +38,14 @@ class Transition:
     by: str  # "camera", "poses", "failed" or "unmodelled"
     action: str
     step: int
+
+
+def label_seen(nodes: dict[str, int], labeling: tuple, aspect: str | None) -> str | None:
+    """The label of ``nodes`` (outcome label -> node) whose aspect is the one the camera saw, or None
+    (no aspect, or one no outcome has)."""
+    if aspect is None:
+        return None
+    return next((k for k, m in nodes.items() if aspect_key(labeling, m) == aspect), None)
 
 
 def _outcomes(n: int, action: str, mass_face: int | None) -> tuple[str, dict[str, int]]:
@@ -69,7 +77,7 @@ def episode_transitions(record: dict, cube: ARCube) -> list[Transition]:
             out.append(Transition(row, None, "failed", action, i))
             continue
         z, after = camera[i + 1], node_from_name(truth[i + 1])
-        by_camera = next((k for k, m in nodes.items() if z is not None and aspect_key(cube.labeling, m) == z), None)
+        by_camera = label_seen(nodes, cube.labeling, z)
         by_poses = next((k for k, m in nodes.items() if m == after), None)
         if by_camera is not None:
             out.append(Transition(row, by_camera, "camera", action, i))

@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 from ..belief.arcube import aspect_key, manual_outcome_nodes, mass_position, named_model_set, outcome_distribution
+from ..belief.episode_transitions import label_seen
 from .skills import MakeSkillScene, SkillSceneConfig, run_orbit, run_skill
 
 __all__ = ["orbit_trial", "orbit_offset", "orbit_jobs", "orbit_summary", "ORBIT_CONFIGS", "MANUAL_CONFIGS",
@@ -116,10 +117,7 @@ def camera_outcome(labeling: tuple, node_before: int, skill: str, aspect: str | 
     (:mod:`ubot.systems.skill_executive`), so this is the transition its observation model meets:
     a 20 deg pivot that the poses round to ``straight`` is ``plus`` / ``minus`` if the camera saw
     the corner."""
-    if aspect is None:
-        return None
-    return next((label for label, m in manual_outcome_nodes(node_before, skill).items()
-                 if aspect_key(labeling, m) == aspect), None)
+    return label_seen(manual_outcome_nodes(node_before, skill), labeling, aspect)
 
 
 def manual_jobs(trials: int, seed: int) -> list[tuple[dict, int]]:

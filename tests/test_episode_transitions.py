@@ -113,3 +113,32 @@ def test_learn_transitions_from_episodes_replaces_the_rows_they_reached_and_keep
     err = capsys.readouterr().err
     assert "broken.jsonl: row 'z'" in err and "'R99-sq'" in err, err
     assert read_learned(out).counts["PUSH|uniform"] == {"minus": 2, "straight": 1}
+
+
+def test_learn_transitions_pools_several_episode_files_and_counts_an_episode_in_two_once(tmp_path, capsys):
+    from ubot.belief.learned import read_learned
+    from ubot.cli import main
+
+    uniform = next(c for c in named_model_set(30) if c.mass_face is None)
+    F, B, R, L, T, D = uniform.labeling
+    pivot = {"cube": uniform.name, "actions": ["PUSH"], "truth": ["R00-sq", "R00-sq"],
+             "camera": [square(T, F), corner(T, F, R)], "failed": False}
+    straight = dict(pivot, camera=[square(T, F), square(T, F)])
+    random_runs, abp_runs = tmp_path / "random.jsonl", tmp_path / "abp.jsonl"
+    random_runs.write_text(_row("seed=1/a", pivot) + _row("seed=1/b", straight))
+    # the ABP file repeats episode seed=1/b (the same key: the same trial), and adds two of its own
+    abp_runs.write_text(_row("seed=1/b", straight) + _row("seed=2/c", pivot, "abp")
+                        + _row("seed=2/d", straight, "abp"))
+    out = tmp_path / "learned.json"
+    assert main(["learn-transitions", "--from-episodes", str(random_runs), str(abp_runs), "--out", str(out)]) == 0
+    t = read_learned(out)
+    assert t.counts["PUSH|uniform"] == {"minus": 2, "straight": 2}
+    assert t.provenance["episodes"] == 4 and t.provenance["seeds"] == ["seed=1", "seed=2"]
+    assert t.provenance["policies"] == {"abp/handbuilt": 2, "random": 2}
+    assert str(abp_runs) in t.provenance["command"]
+    # a bad row in the second file is named by that file
+    abp_runs.write_text(_row("seed=2/z", dict(pivot, truth=["R00-sq", "R99-sq"]), "abp"))
+    assert main(["learn-transitions", "--from-episodes", str(random_runs), str(abp_runs), "--out", str(out)]) != 0
+    err = capsys.readouterr().err
+    assert "abp.jsonl: row 'seed=2/z'" in err, err
+    assert read_learned(out).provenance["episodes"] == 4

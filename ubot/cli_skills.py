@@ -103,7 +103,7 @@ def cmd_learn(args) -> int:
         if not rows:
             print(f"ubot learn-transitions: {args.from_results} has no {sweep} trials", file=sys.stderr)
             return 2
-    counts, durations = {}, {}
+    counts, durations, base = {}, {}, None
     if args.merge:  # keep another run's rows (their counts and mean durations)
         base = read_learned(args.merge)
         counts = {a: dict(c) for a, c in base.counts.items()}
@@ -136,7 +136,7 @@ def cmd_learn(args) -> int:
         prov["code"] = sorted({str((r.get("code") or {}).get("describe")) for r in rows})
     if args.merge:  # which rows this run learned, which it kept, and the runs those came from
         prov.update(rows_learned=sorted(new_counts), rows_kept=kept,
-                    merged_from=merged_runs(read_learned(args.merge).provenance))
+                    merged_from=merged_runs(base.provenance))
     mean = {a: (sum(v) / len(v) if v else None) for a, v in durations.items()}
     path = write_learned(args.out, counts, mean, provenance=prov)
     if args.records:
@@ -307,10 +307,16 @@ def _learn_from_episodes(args) -> int:
     from .belief.learned import merged_runs, read_learned, write_learned
     from .sweep import read_rows
 
-    rows = read_rows(args.from_episodes, sweep="recognition")
-    if not rows:
-        print(f"ubot learn-transitions: {args.from_episodes} has no recognition episodes", file=sys.stderr)
-        return 2
+    rows, files = [], {}  # an episode (a key: config and seed) in two files is one episode, counted once
+    for path in args.from_episodes:
+        file_rows = read_rows(path, sweep="recognition")
+        if not file_rows:
+            print(f"ubot learn-transitions: {path} has no recognition episodes", file=sys.stderr)
+            return 2
+        for r in file_rows:
+            if r["key"] not in files:
+                files[r["key"]] = path
+                rows.append(r)
     cubes = {}
     transitions = []
     for r in rows:
@@ -319,12 +325,12 @@ def _learn_from_episodes(args) -> int:
             cubes[size] = {c.name: c for c in named_model_set(size)}
         rec = r["record"]
         if rec["cube"] not in cubes[size]:
-            raise ValueError(f"{args.from_episodes}: row {r['key']!r}: cube {rec['cube']!r} is not in the |M| = "
+            raise ValueError(f"{files[r['key']]}: row {r['key']!r}: cube {rec['cube']!r} is not in the |M| = "
                              f"{size} set")
         try:
             transitions += episode_transitions(rec, cubes[size][rec["cube"]])
         except (KeyError, ValueError) as exc:  # a missing field, a node name or action the ATG does not have
-            raise ValueError(f"{args.from_episodes}: row {r['key']!r}: {exc}") from None
+            raise ValueError(f"{files[r['key']]}: row {r['key']!r}: {exc}") from None
     new_counts, tally = count_transitions(transitions)
     counts, costs, base_prov = {}, {}, {}
     if args.merge:
@@ -334,10 +340,11 @@ def _learn_from_episodes(args) -> int:
         base_prov = base.provenance
     kept = sorted(set(counts) - set(new_counts))
     counts.update(new_counts)  # the episodes' counts replace a row; its mean duration (a trial's) stays
-    prov = {"command": f"ubot learn-transitions --from-episodes {args.from_episodes}"
+    prov = {"command": f"ubot learn-transitions --from-episodes {' '.join(args.from_episodes)}"
                        + (f" --merge {args.merge}" if args.merge else ""),
             "episodes": len(rows), "transitions": len(transitions), "by": dict(sorted(tally.items())),
             "methods": sorted({r["config"]["method"] for r in rows}),
+            "policies": {p: sum(_policy(r) == p for r in rows) for p in sorted({_policy(r) for r in rows})},
             "seeds": sorted({r["key"].split("/")[0] for r in rows}),
             "code": sorted({str((r.get("code") or {}).get("describe")) for r in rows}),
             "outcomes_from": "the episodes' actions: start node from the poses, outcome from the camera's aspect "
@@ -350,6 +357,12 @@ def _learn_from_episodes(args) -> int:
           f"({', '.join(f'{v} {k}' for k, v in sorted(tally.items()))}); {len(new_counts)} rows learned, "
           f"{len(kept)} kept; wrote {path}")
     return 0
+
+
+def _policy(row: dict) -> str:
+    """The policy that chose an episode's actions: ``random`` or ``abp/<planning model>``."""
+    cfg = row["config"]
+    return cfg["method"] if cfg["method"] == "random" else f"{cfg['method']}/{cfg.get('model', 'handbuilt')}"
 
 
 def _outcomes_from(records: list[dict]) -> str:
@@ -377,10 +390,11 @@ def add_learn_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     p.add_argument("--out", default=LEARN_DEFAULT_OUT, help=f"learned-table file (default {LEARN_DEFAULT_OUT})")
     p.add_argument("--records", metavar="FILE", help="also write every trial's record as JSON lines")
-    p.add_argument("--from-episodes", metavar="FILE",
-                   help="count every action of a recognition sweep's physical episodes (ubot sweep recognition: "
+    p.add_argument("--from-episodes", metavar="FILE", nargs="+",
+                   help="count every action of recognition sweeps' physical episodes (ubot sweep recognition: "
                         "start node from the poses, outcome from the camera's aspect after it) instead of "
-                        "running skill trials; with --merge the rows they did not reach are kept")
+                        "running skill trials; several files pool their episodes (one in two files counts "
+                        "once); with --merge the rows they did not reach are kept")
     p.add_argument("--from-results", metavar="FILE",
                    help="count the trials of a sweep's results file instead of running them (ubot sweep "
                         "transitions for orbit, ubot sweep manual-transitions for manual: the same trials on "

@@ -92,3 +92,21 @@ def test_node_names_parse_back_to_their_nodes_and_bad_ones_are_named():
     assert [node_from_name(node_name(n)) for n in range(N_NODES)] == list(range(N_NODES))
     with pytest.raises(ValueError, match="R24-sq"):
         node_from_name("R24-sq")
+
+
+def test_the_bench_pairs_learned_and_hand_built_episodes_by_trial_and_tests_the_difference():
+    from ubot.bench.recognition import paired_actions
+
+    def row(method, model, trial, n):
+        return {"config": {"method": method, "model": model}, "trial": trial, "record": {"n_actions": n}}
+
+    rows = [row("abp", "handbuilt", 0, 3), row("abp", "handbuilt", 1, 5), row("abp", "handbuilt", 2, 4),
+            row("abp", "handbuilt", 3, 2),  # no learned episode for trial 3: not a pair
+            row("abp", "learned", 2, 1), row("abp", "learned", 0, 2), row("abp", "learned", 1, 3),
+            row("random", "handbuilt", 0, 10)]  # random is no planning model: never paired
+    mean, p, pairs = paired_actions(rows)
+    # differences -1, -2, -3; three of one sign: exact two-sided signed-rank p = 2 / 2**3
+    assert pairs == 3 and mean == pytest.approx(-2.0) and p == pytest.approx(0.25)
+    ties = [row("abp", m, t, 4) for m in ("handbuilt", "learned") for t in range(3)]
+    assert paired_actions(ties) == (0.0, 1.0, 3)
+    assert paired_actions(rows[:4])[2] == 0

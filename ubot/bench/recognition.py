@@ -41,6 +41,10 @@ KEYS = {
     "abp_actions_mean_handbuilt": "ABP planning with the hand-built tables: mean actions (= abp_actions_mean)",
     "abp_actions_mean_learned": "ABP planning with the tables learned in physics: mean actions",
     "abp_accuracy_learned": "ABP with the learned tables: accuracy",
+    "learned_minus_handbuilt_actions": "ABP actions with the learned tables minus with the hand-built ones, paired by "
+                                       "trial (the same cube and start), mean over the pairs (goal < 0)",
+    "learned_minus_handbuilt_p": "two-sided Wilcoxon signed-rank p of those paired differences (exact for small n; "
+                                 "1 when every pair ties)",
     "symbolic_abp_actions_mean": "ABP in the symbolic world (AtgSimulator), same cubes, start nodes, hand-built model",
     "symbolic_abp_accuracy": "ABP in the symbolic world: accuracy",
     "failure_rate": "fraction of all episodes ended by a fall or a failed skill",
@@ -52,7 +56,8 @@ KEYS = {
                   "aspect it saw before observing (the cube turned part way; a drive back to the observing distance "
                   "alone is not counted)",
 }
-LEARNED_KEYS = {"abp_actions_mean_learned", "abp_accuracy_learned"}
+LEARNED_KEYS = {"abp_actions_mean_learned", "abp_accuracy_learned", "learned_minus_handbuilt_actions",
+                "learned_minus_handbuilt_p"}
 
 
 def optional_keys(args) -> set:
@@ -91,6 +96,23 @@ def _agreement(rows) -> tuple[float, float]:
             if not action.startswith("ORBIT"):
                 aligned.append(abs(al) > 0)
     return (float(np.mean(agree)) if agree else math.nan), (float(np.mean(aligned)) if aligned else math.nan)
+
+
+def paired_actions(rows) -> tuple[float, float, int]:
+    """(mean, Wilcoxon p, pairs) of the ABP's actions with the learned tables minus with the hand-built
+    ones, paired by trial index: common random numbers give both the same cube and start pose, so the
+    pair's difference is the model's alone.  ``(nan, nan, 0)`` without pairs."""
+    from scipy.stats import wilcoxon
+
+    by = {}
+    for r in rows:
+        if r["config"]["method"] == "abp":
+            by.setdefault(r["trial"], {})[r["config"]["model"]] = r["record"]["n_actions"]
+    d = np.array([p["learned"] - p["handbuilt"] for p in by.values() if {"learned", "handbuilt"} <= set(p)], float)
+    if not len(d):
+        return math.nan, math.nan, 0
+    p = 1.0 if not np.any(d) else float(wilcoxon(d).pvalue)
+    return float(d.mean()), p, len(d)
 
 
 def run(args) -> BenchResult:
@@ -157,7 +179,11 @@ def run(args) -> BenchResult:
              f"{fig['align_rate']:.0%} of the manual actions",
              f"{report.summary()}",
              f"Fig. 5.4 roll-outs: ubot plot recognition --results {args.results}"]
+    diff, p, pairs = paired_actions(rows)
+    if pairs:
+        fig["learned_minus_handbuilt_actions"], fig["learned_minus_handbuilt_p"] = diff, p
     if "abp_actions_mean_learned" in fig:
         notes.insert(1, f"ABP actions: learned model {fig['abp_actions_mean_learned']:.2f}, hand-built "
-                        f"{fig['abp_actions_mean_handbuilt']:.2f} (goal: learned fewer)")
+                        f"{fig['abp_actions_mean_handbuilt']:.2f} (goal: learned fewer); paired by trial "
+                        f"{diff:+.2f} over {pairs} pairs (Wilcoxon p = {p:.2f})")
     return BenchResult(columns, table, fig, notes)

@@ -81,15 +81,21 @@ def _row(key: str, record: dict, method: str = "random") -> str:
                        "trial": 0, "seed": 1, "record": record, "code": {"describe": "test"}}) + "\n"
 
 
-def test_learn_transitions_from_episodes_replaces_the_rows_they_reached_and_keeps_the_others(tmp_path, capsys):
-    from ubot.belief.learned import read_learned, write_learned
-    from ubot.cli import main
-
+def _uniform_pushes() -> tuple[dict, dict]:
+    """Two one-PUSH episodes of a uniform cube at R00-sq: the camera sees the corner with the right
+    face after it (a minus pivot), or the same square aspect (straight)."""
     uniform = next(c for c in named_model_set(30) if c.mass_face is None)
     F, B, R, L, T, D = uniform.labeling
     pivot = {"cube": uniform.name, "actions": ["PUSH"], "truth": ["R00-sq", "R00-sq"],
              "camera": [square(T, F), corner(T, F, R)], "failed": False}
-    straight = dict(pivot, camera=[square(T, F), square(T, F)])
+    return pivot, dict(pivot, camera=[square(T, F), square(T, F)])
+
+
+def test_learn_transitions_from_episodes_replaces_the_rows_they_reached_and_keeps_the_others(tmp_path, capsys):
+    from ubot.belief.learned import read_learned, write_learned
+    from ubot.cli import main
+
+    pivot, straight = _uniform_pushes()
     results = tmp_path / "recognition.jsonl"
     results.write_text(_row("a", pivot) + _row("b", pivot) + _row("c", straight) + _row("c", straight))
     base = write_learned(tmp_path / "base.json", {"PUSH|uniform": {"straight": 12}, "LIFT|top": {"q=2": 3}},
@@ -119,11 +125,7 @@ def test_learn_transitions_pools_several_episode_files_and_counts_an_episode_in_
     from ubot.belief.learned import read_learned
     from ubot.cli import main
 
-    uniform = next(c for c in named_model_set(30) if c.mass_face is None)
-    F, B, R, L, T, D = uniform.labeling
-    pivot = {"cube": uniform.name, "actions": ["PUSH"], "truth": ["R00-sq", "R00-sq"],
-             "camera": [square(T, F), corner(T, F, R)], "failed": False}
-    straight = dict(pivot, camera=[square(T, F), square(T, F)])
+    pivot, straight = _uniform_pushes()
     random_runs, abp_runs = tmp_path / "random.jsonl", tmp_path / "abp.jsonl"
     random_runs.write_text(_row("seed=1/a", pivot) + _row("seed=1/b", straight))
     # the ABP file repeats episode seed=1/b (the same key: the same trial), and adds two of its own

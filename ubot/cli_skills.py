@@ -304,6 +304,8 @@ def _learn_from_episodes(args) -> int:
     (:mod:`ubot.belief.episode_transitions`); rows the episodes did not reach keep ``--merge``'s."""
     from .belief.arcube import named_model_set
     from .belief.episode_transitions import count_transitions, episode_transitions
+    from collections import Counter
+
     from .belief.learned import merged_runs, read_learned, write_learned
     from .sweep import read_rows
 
@@ -344,7 +346,7 @@ def _learn_from_episodes(args) -> int:
                        + (f" --merge {args.merge}" if args.merge else ""),
             "episodes": len(rows), "transitions": len(transitions), "by": dict(sorted(tally.items())),
             "methods": sorted({r["config"]["method"] for r in rows}),
-            "policies": {p: sum(_policy(r) == p for r in rows) for p in sorted({_policy(r) for r in rows})},
+            "policies": dict(sorted(Counter(_policy(r) for r in rows).items())),
             "seeds": sorted({r["key"].split("/")[0] for r in rows}),
             "code": sorted({str((r.get("code") or {}).get("describe")) for r in rows}),
             "outcomes_from": "the episodes' actions: start node from the poses, outcome from the camera's aspect "

@@ -182,7 +182,6 @@ def run(args) -> BenchResult:
     diff, p, pairs = paired_actions(rows)
     if pairs:
         fig["learned_minus_handbuilt_actions"], fig["learned_minus_handbuilt_p"] = diff, p
-    if "abp_actions_mean_learned" in fig:
         notes.insert(1, f"ABP actions: learned model {fig['abp_actions_mean_learned']:.2f}, hand-built "
                         f"{fig['abp_actions_mean_handbuilt']:.2f} (goal: learned fewer); paired by trial "
                         f"{diff:+.2f} over {pairs} pairs (Wilcoxon p = {p:.2f})")
